@@ -1,0 +1,33 @@
+"""lmi_ptc — matrix-pencil and LMI design of prescribed-time leader-following consensus.
+
+The modules follow the design pipeline of the paper (Ye, Wen, Song):
+
+``model``      the graph, the agents and the closed-loop matrices (SPEC §1–2)
+``synthesis``  Pc and P0 from the Lyapunov inequalities (58) and (17)
+``pencil``     symmetric pencils, thresholds and certificates (SPEC §2, §4)
+``design``     Theorems 2, 3 and 4, every constant with its certificate
+``examples``   the paper's worked example and its reproduction table
+``solver``     Clarabel statuses and their mapping
+``tolerances`` every numerical tolerance
+``exceptions`` the error classes
+"""
+
+from .exceptions import (GraphError, InfeasibleError, LmiPtcError, ModelError, NotCertifiedError,
+                         NotHurwitzError, PencilError, SensitivityError, SolverError)
+from .model import ConsensusProblem, Network
+from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
+from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign, design_output_feedback,
+                     design_practical, design_state_feedback)
+from . import pencil
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Network", "ConsensusProblem",
+    "SynthesisResult", "synthesize_output_feedback", "synthesize_state_feedback",
+    "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
+    "design_output_feedback", "design_state_feedback", "design_practical",
+    "pencil",
+    "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
+    "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError",
+]

@@ -1,0 +1,83 @@
+"""Exception classes of lmi_ptc.
+
+Every error a user can meet subclasses :class:`ValueError` (bad input) or
+:class:`RuntimeError` (a computation that could not deliver what was asked),
+names the argument or the inequality concerned, and says what was found.
+"""
+
+__all__ = [
+    "LmiPtcError",
+    "ModelError",
+    "GraphError",
+    "NotHurwitzError",
+    "SensitivityError",
+    "PencilError",
+    "SolverError",
+    "InfeasibleError",
+    "NotCertifiedError",
+]
+
+
+class LmiPtcError(Exception):
+    """Base class of every error raised by lmi_ptc."""
+
+
+class ModelError(LmiPtcError, ValueError):
+    """An argument of the problem model has the wrong shape, type or value."""
+
+
+class GraphError(ModelError):
+    """The graph is not a weighted undirected graph with Lbar positive definite
+    (asymmetric or negative weights, disconnected, or no pinned follower)."""
+
+
+class NotHurwitzError(ModelError):
+    """A closed-loop matrix (``Ac`` or ``A0``, SPEC §2) is not Hurwitz."""
+
+
+class SensitivityError(ModelError):
+    """A sensor-sensitivity error ``delta_theta`` is outside ``[0, 1)``."""
+
+
+class PencilError(LmiPtcError, ValueError):
+    """A matrix pencil is not of a form whose eigenvalues are meaningful here:
+    its second matrix is indefinite, or the pencil is singular
+    (``det(Q1 - s Q2)`` identically zero)."""
+
+
+class SolverError(LmiPtcError, RuntimeError):
+    """The SDP solver did not return an accurate solution.
+
+    Attributes
+    ----------
+    status : str
+        The solver's own status string (e.g. Clarabel's ``"MaxIterations"``).
+    problem : str
+        Which SDP failed.
+    """
+
+    def __init__(self, message, *, status=None, problem=None):
+        super().__init__(message)
+        self.status = status
+        self.problem = problem
+
+
+class InfeasibleError(SolverError):
+    """The SDP is infeasible (the solver's certificate of infeasibility)."""
+
+
+class NotCertifiedError(LmiPtcError, RuntimeError):
+    """A design constant cannot be certified by its matrix inequality.
+
+    Attributes
+    ----------
+    failed : tuple of str
+        Names of the certificates that do not hold.
+    design : object or None
+        The design computed with ``strict=False``, marked non-certified.
+    """
+
+    def __init__(self, message, *, failed=(), design=None):
+        super().__init__(message)
+        self.failed = tuple(failed)
+        self.design = design

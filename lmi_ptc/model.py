@@ -1,0 +1,478 @@
+"""Problem model: the graph, the agents and the closed-loop matrices (SPEC §1–2).
+
+Stacking is agent-major throughout: ``eta = [eta_1; ...; eta_N]`` with blocks
+of length n, so a per-agent diagonal factor X enters as ``kron(X, I_n)``.
+
+References
+----------
+.. [1] H. Ye, C. Wen, Y. Song, "Distributed matrix pencil formulations for
+   prescribed-time leader-following consensus of MASs with unknown sensor
+   sensitivity", equations (model), (growth), (Ag), (Arhok), (33).
+"""
+
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+import numbers
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.sparse.csgraph import connected_components
+
+from .exceptions import GraphError, ModelError, NotHurwitzError, SensitivityError
+from .tolerances import HURWITZ_ATOL, SYMMETRY_RTOL
+
+__all__ = [
+    "he",
+    "chain_of_integrators",
+    "Network",
+    "ConsensusProblem",
+]
+
+
+def he(X):
+    """``He(X) = X + X'`` (SPEC §2)."""
+    return X + X.T
+
+
+def chain_of_integrators(n):
+    """Matrices ``A`` (shift), ``B = e_n`` and ``C = e_1'`` of one agent, (model).
+
+    Parameters
+    ----------
+    n : int
+        Order of the chain, n >= 1.
+
+    Returns
+    -------
+    A : (n, n) ndarray
+    B : (n, 1) ndarray
+    C : (1, n) ndarray
+    """
+    A = np.eye(n, k=1)
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    C = np.zeros((1, n))
+    C[0, 0] = 1.0
+    return A, B, C
+
+
+def _as_finite_array(value, name, *, ndim=None):
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name} must be numeric; got {value!r}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise ModelError(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name} must be finite; it contains NaN or inf")
+    arr.setflags(write=False)
+    return arr
+
+
+def _as_positive_int(value, name):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ModelError(f"{name} must be an integer >= 1; got {value!r}")
+    if value < 1:
+        raise ModelError(f"{name} must be >= 1; got {value}")
+    return int(value)
+
+
+def _check_symmetric(M, name):
+    scale = max(np.linalg.norm(M), 1.0)
+    if np.linalg.norm(M - M.T) > SYMMETRY_RTOL * scale:
+        i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
+        raise GraphError(
+            f"{name} must be symmetric (undirected graph); "
+            f"entry [{i}, {j}] = {M[i, j]:g} but [{j}, {i}] = {M[j, i]:g}")
+
+
+class Network:
+    """Weighted undirected graph of N followers with pinning to the leader.
+
+    ``Lbar = L_G + diag(pinning)`` must be symmetric positive definite: the
+    follower graph is connected and at least one follower is pinned (SPEC §1).
+
+    Parameters
+    ----------
+    adjacency : (N, N) array_like
+        Symmetric non-negative weights ``a[k, j]`` with zero diagonal.
+    pinning : (N,) array_like
+        Pinning weights ``p[k] >= 0``; ``p[k] > 0`` when follower k hears the leader.
+
+    Attributes
+    ----------
+    N : int
+        Number of followers.
+    adjacency, pinning : ndarray (read-only)
+    laplacian : (N, N) ndarray
+        ``L_G = diag(adjacency @ 1) - adjacency``.
+    lbar : (N, N) ndarray
+        ``L_G + diag(pinning)``.
+    eigenvalues : (N,) ndarray
+        Eigenvalues of Lbar, ascending (all > 0).
+    eigenvectors : (N, N) ndarray
+        Orthogonal U with ``Lbar = U diag(eigenvalues) U'`` (SPEC §6).
+
+    Notes
+    -----
+    Followers are indexed from 0 in this API (the paper numbers them from 1).
+    """
+
+    def __init__(self, adjacency, pinning):
+        adjacency = _as_finite_array(adjacency, "adjacency", ndim=2)
+        N = adjacency.shape[0]
+        if adjacency.shape != (N, N):
+            raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
+        if N < 1:
+            raise GraphError("adjacency must describe at least one follower; got an empty matrix")
+        pinning = _as_finite_array(pinning, "pinning")
+        if pinning.ndim == 0:
+            pinning = np.full(N, float(pinning))
+            pinning.setflags(write=False)
+        if pinning.shape != (N,):
+            raise GraphError(f"pinning must have shape ({N},) to match adjacency; got {pinning.shape}")
+        if np.any(np.diag(adjacency) != 0):
+            k = int(np.flatnonzero(np.diag(adjacency))[0])
+            raise GraphError(f"adjacency must have a zero diagonal (no self-loops); "
+                             f"adjacency[{k}, {k}] = {adjacency[k, k]:g}")
+        if np.any(adjacency < 0):
+            i, j = np.argwhere(adjacency < 0)[0]
+            raise GraphError(f"adjacency weights must be >= 0; adjacency[{i}, {j}] = {adjacency[i, j]:g}")
+        _check_symmetric(adjacency, "adjacency")
+        if np.any(pinning < 0):
+            k = int(np.flatnonzero(pinning < 0)[0])
+            raise GraphError(f"pinning weights must be >= 0; pinning[{k}] = {pinning[k]:g}")
+        n_comp, labels = connected_components(adjacency > 0, directed=False)
+        if n_comp > 1:
+            comps = "; ".join(
+                "{" + ", ".join(str(k) for k in np.flatnonzero(labels == c)) + "}"
+                for c in range(n_comp))
+            raise GraphError(
+                f"the follower graph (adjacency) must be connected; it has {n_comp} "
+                f"components (followers indexed from 0): {comps}")
+        if not np.any(pinning > 0):
+            raise GraphError("pinning must pin at least one follower to the leader; all pinning weights are 0")
+        self._adjacency = 0.5 * (adjacency + adjacency.T)
+        self._adjacency.setflags(write=False)
+        self._pinning = pinning
+
+    # -- constructors -------------------------------------------------------
+    @classmethod
+    def from_lbar(cls, lbar):
+        """Recover adjacency and pinning from ``Lbar = L_G + diag(p)``.
+
+        The off-diagonal entries give ``-a[k, j]`` and the row sums give ``p``.
+        """
+        lbar = _as_finite_array(lbar, "lbar", ndim=2)
+        if lbar.shape[0] != lbar.shape[1]:
+            raise GraphError(f"lbar must be square; got shape {lbar.shape}")
+        _check_symmetric(lbar, "lbar")
+        adjacency = -(lbar - np.diag(np.diag(lbar)))
+        if np.any(adjacency < 0):
+            i, j = np.argwhere(adjacency < 0)[0]
+            raise GraphError(f"lbar off-diagonal entries must be <= 0 (weights >= 0); "
+                             f"lbar[{i}, {j}] = {lbar[i, j]:g}")
+        pinning = lbar.sum(axis=1)
+        scale = max(np.abs(lbar).max(), 1.0)
+        pinning = np.where(np.abs(pinning) <= SYMMETRY_RTOL * scale, 0.0, pinning)
+        if np.any(pinning < 0):
+            k = int(np.flatnonzero(pinning < 0)[0])
+            raise GraphError(f"lbar row sums are the pinning weights and must be >= 0; "
+                             f"row {k} sums to {pinning[k]:g}")
+        return cls(adjacency, pinning)
+
+    @staticmethod
+    def _pinning_vector(N, pinned, pin_weight):
+        pinned = np.atleast_1d(np.asarray(pinned))
+        if pinned.dtype.kind not in "iu" or np.any(pinned < 0) or np.any(pinned >= N):
+            raise GraphError(f"pinned must list follower indices in 0..{N - 1}; got {pinned.tolist()}")
+        p = np.zeros(N)
+        p[pinned] = pin_weight
+        return p
+
+    @classmethod
+    def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
+        """Path 0 - 1 - ... - (N-1), ``pinned`` followers (0-based) hear the leader."""
+        N = _as_positive_int(N, "N")
+        adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
+        return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
+
+    @classmethod
+    def ring(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
+        """Cycle on N followers (a path for N <= 2)."""
+        N = _as_positive_int(N, "N")
+        adj = np.eye(N, k=1) + np.eye(N, k=-1)
+        if N > 2:
+            adj[0, -1] = adj[-1, 0] = 1.0
+        return cls(weight * adj, cls._pinning_vector(N, pinned, pin_weight))
+
+    @classmethod
+    def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
+        """Star with follower 0 at the centre."""
+        N = _as_positive_int(N, "N")
+        adj = np.zeros((N, N))
+        adj[0, 1:] = adj[1:, 0] = weight
+        return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
+
+    @classmethod
+    def complete(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
+        """Complete graph on N followers."""
+        N = _as_positive_int(N, "N")
+        adj = weight * (np.ones((N, N)) - np.eye(N))
+        return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
+
+    # -- attributes ---------------------------------------------------------
+    @property
+    def N(self):
+        return self._adjacency.shape[0]
+
+    @property
+    def adjacency(self):
+        return self._adjacency
+
+    @property
+    def pinning(self):
+        return self._pinning
+
+    @cached_property
+    def laplacian(self):
+        L = np.diag(self._adjacency.sum(axis=1)) - self._adjacency
+        L.setflags(write=False)
+        return L
+
+    @cached_property
+    def lbar(self):
+        Lb = self.laplacian + np.diag(self._pinning)
+        Lb.setflags(write=False)
+        return Lb
+
+    @cached_property
+    def _eig(self):
+        lam, U = np.linalg.eigh(self.lbar)
+        lam.setflags(write=False)
+        U.setflags(write=False)
+        return lam, U
+
+    @property
+    def eigenvalues(self):
+        return self._eig[0]
+
+    @property
+    def eigenvectors(self):
+        return self._eig[1]
+
+    def permuted(self, order):
+        """The same network with followers relabelled: new follower k is old ``order[k]``."""
+        order = np.asarray(order)
+        return Network(self._adjacency[np.ix_(order, order)], self._pinning[order])
+
+    def to_dict(self):
+        return {"adjacency": self._adjacency.tolist(), "pinning": self._pinning.tolist()}
+
+    def __eq__(self, other):
+        return (isinstance(other, Network) and self.N == other.N
+                and np.array_equal(self._adjacency, other._adjacency)
+                and np.array_equal(self._pinning, other._pinning))
+
+    def __hash__(self):
+        return hash((self.N, self._adjacency.tobytes(), self._pinning.tobytes()))
+
+    def __repr__(self):
+        return f"Network(N={self.N}, edges={int(np.count_nonzero(self._adjacency) // 2)}, pinned={np.flatnonzero(self._pinning).tolist()})"
+
+
+def _as_gain_row(value, n, name):
+    arr = _as_finite_array(value, name)
+    if arr.size != n or arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != 1):
+        raise ModelError(f"{name} must be a row of length n = {n} (shape ({n},) or (1, {n})); got shape {arr.shape}")
+    row = arr.reshape(1, n).copy()
+    row.setflags(write=False)
+    return row
+
+
+@dataclass(frozen=True, eq=False)
+class ConsensusProblem:
+    """Leader-following consensus problem of SPEC §1–2.
+
+    Parameters
+    ----------
+    n : int
+        Order of each agent's chain of integrators, n >= 1.
+    network : Network
+        Follower graph with pinning.
+    K : array_like, (n,) or (1, n)
+        Consensus gain row; ``Ac = kron(I_N, A) - kron(Lbar, B K)`` must be Hurwitz.
+    G : array_like, (n,) or (1, n)
+        Observer gain row; ``A0 = kron(I_N, A - G' C)`` must be Hurwitz.
+    delta_theta : float or (N,) array_like
+        Sensor-sensitivity error bounds ``dtheta_k`` in [0, 1) (Assumption 2).
+    rho : float, (n,) or (N, n) array_like
+        Growth rates ``rho[k, j] >= 0`` of Assumption 1, (growth).
+    T : float
+        Prescribed time, T > 0.
+
+    Attributes
+    ----------
+    N : int
+    A, B, C : agent matrices (model).
+    Ac, A0 : (nN, nN) closed-loop matrices (SPEC §2).
+    D : ``kron(I_N, diag(n, ..., 1))``.
+    Ag : ``kron(I_N, G' e_1')``, (Ag).
+    A_rho : block diagonal with lower-triangular blocks, (Arhok).
+    I_dtheta : ``diag(delta_theta)``.
+
+    Raises
+    ------
+    ModelError, SensitivityError, NotHurwitzError
+        On wrong shapes, NaN/inf, ``delta_theta`` outside [0, 1), negative
+        ``rho``, ``T <= 0`` or a non-Hurwitz closed loop (the failing block is named).
+    """
+
+    n: int
+    network: Network
+    K: np.ndarray
+    G: np.ndarray
+    delta_theta: np.ndarray = field(default=0.0)
+    rho: np.ndarray = field(default=0.0)
+    T: float = 1.0
+
+    def __post_init__(self):
+        n = _as_positive_int(self.n, "n")
+        if not isinstance(self.network, Network):
+            raise ModelError(f"network must be a lmi_ptc.Network; got {type(self.network).__name__}")
+        N = self.network.N
+        K = _as_gain_row(self.K, n, "K")
+        G = _as_gain_row(self.G, n, "G")
+        dth = _as_finite_array(self.delta_theta, "delta_theta")
+        if dth.ndim == 0:
+            dth = np.full(N, float(dth))
+        if dth.shape != (N,):
+            raise ModelError(f"delta_theta must be a scalar or have shape ({N},), one value per follower; got {dth.shape}")
+        bad = np.flatnonzero((dth < 0) | (dth >= 1))
+        if bad.size:
+            k = int(bad[0])
+            raise SensitivityError(f"delta_theta must lie in [0, 1) for every follower; "
+                                   f"delta_theta[{k}] = {dth[k]:g}")
+        rho = _as_finite_array(self.rho, "rho")
+        if rho.ndim == 0:
+            rho = np.full((N, n), float(rho))
+        elif rho.shape == (n,):
+            rho = np.tile(rho, (N, 1))
+        if rho.shape != (N, n):
+            raise ModelError(f"rho must be a scalar, shape ({n},) or ({N}, {n}); got {rho.shape}")
+        if np.any(rho < 0):
+            k, j = np.argwhere(rho < 0)[0]
+            raise ModelError(f"rho (growth rates) must be >= 0; rho[{k}, {j}] = {rho[k, j]:g}")
+        if isinstance(self.T, bool) or not isinstance(self.T, numbers.Real) or not np.isfinite(self.T) or self.T <= 0:
+            raise ModelError(f"T (prescribed time) must be a finite number > 0; got {self.T!r}")
+        for arr in (dth, rho):
+            arr.setflags(write=False)
+        object.__setattr__(self, "n", n)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "G", G)
+        object.__setattr__(self, "delta_theta", dth)
+        object.__setattr__(self, "rho", rho)
+        object.__setattr__(self, "T", float(self.T))
+        self._check_hurwitz()
+
+    # -- checks -------------------------------------------------------------
+    def _check_hurwitz(self):
+        A, B, C = self.agent_matrices
+        for i, lam in enumerate(self.network.eigenvalues):
+            abscissa = np.linalg.eigvals(A - lam * B @ self.K).real.max()
+            if abscissa >= -HURWITZ_ATOL:
+                raise NotHurwitzError(
+                    f"Ac is not Hurwitz: its block A - lambda_{i} B K with lambda_{i} = {lam:.6g} "
+                    f"(eigenvalue {i} of Lbar, ascending) has an eigenvalue with real part "
+                    f"{abscissa:.3g}; choose K = {self.K.ravel().tolist()} differently")
+        abscissa = np.linalg.eigvals(A - self.G.T @ C).real.max()
+        if abscissa >= -HURWITZ_ATOL:
+            raise NotHurwitzError(
+                f"A0 is not Hurwitz: A - G' C has an eigenvalue with real part {abscissa:.3g}; "
+                f"choose G = {self.G.ravel().tolist()} differently")
+
+    # -- sizes and agent matrices ----------------------------------------
+    @property
+    def N(self):
+        return self.network.N
+
+    @property
+    def nN(self):
+        return self.n * self.network.N
+
+    @cached_property
+    def agent_matrices(self):
+        return chain_of_integrators(self.n)
+
+    @property
+    def A(self):
+        return self.agent_matrices[0]
+
+    @property
+    def B(self):
+        return self.agent_matrices[1]
+
+    @property
+    def C(self):
+        return self.agent_matrices[2]
+
+    @property
+    def Dc(self):
+        """``diag(n, n-1, ..., 1)``."""
+        return np.diag(np.arange(self.n, 0, -1, dtype=float))
+
+    def block_closed_loops(self):
+        """The blocks ``A - lambda_i B K`` of Ac in the eigenbasis of Lbar (SPEC §6), shape (N, n, n)."""
+        A, B, _ = self.agent_matrices
+        return A[None] - self.network.eigenvalues[:, None, None] * (B @ self.K)[None]
+
+    @property
+    def observer_block(self):
+        """``A - G' C``, the diagonal block of A0."""
+        A, _, C = self.agent_matrices
+        return A - self.G.T @ C
+
+    # -- stacked matrices (SPEC §2) ---------------------------------------
+    @cached_property
+    def Ac(self):
+        A, B, _ = self.agent_matrices
+        return np.kron(np.eye(self.N), A) - np.kron(self.network.lbar, B @ self.K)
+
+    @cached_property
+    def A0(self):
+        return np.kron(np.eye(self.N), self.observer_block)
+
+    @cached_property
+    def D(self):
+        return np.kron(np.eye(self.N), self.Dc)
+
+    @cached_property
+    def Ag(self):
+        block = np.zeros((self.n, self.n))
+        block[:, 0] = self.G.ravel()
+        return np.kron(np.eye(self.N), block)
+
+    @cached_property
+    def A_rho(self):
+        blocks = [np.tril(np.tile(self.rho[k], (self.n, 1))) for k in range(self.N)]
+        return sla.block_diag(*blocks)
+
+    @property
+    def I_dtheta(self):
+        return np.diag(self.delta_theta)
+
+    # -- convenience --------------------------------------------------------
+    def replace(self, **changes):
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self):
+        return {
+            "n": self.n,
+            "network": self.network.to_dict(),
+            "K": self.K.ravel().tolist(),
+            "G": self.G.ravel().tolist(),
+            "delta_theta": self.delta_theta.tolist(),
+            "rho": self.rho.tolist(),
+            "T": self.T,
+        }

@@ -1,0 +1,332 @@
+"""Symmetric matrix pencils and their certificates (paper, Lemma "lemma-matrix"; SPEC §2, §4).
+
+``sigma(Q1, Q2)`` is the set of finite generalized eigenvalues s of
+``Q1 - s Q2``. Every pencil of the paper is symmetric with a *definite side*
+``Q2``: positive or negative definite, or — for the (c) pencil — semidefinite
+and singular. The routines here use symmetric solvers only:
+
+* ``Q2`` definite: ``scipy.linalg.eigh(Q1, Q2)``; when ``Q2`` is diagonal the
+  pencil is scaled to a standard symmetric problem.
+* ``Q2`` semidefinite and singular: its null space is deflated exactly. In a
+  basis ``[range, null]`` of Q2 the part of ``Q1`` on the null space is
+  eliminated by its Schur complement where it is nonsingular; where it is
+  singular, the coupled range directions are projected out (they carry
+  infinite eigenvalues of index two). No infinite or NaN value is ever
+  produced and then filtered.
+
+A *threshold* is the extreme s for which ``Q1 - s Q2 <= 0``: the largest
+finite eigenvalue when ``Q2 >= 0`` (Lemma part 1), the smallest when
+``Q2 <= 0`` (Lemma part 2). It exists if and only if ``Q1`` is negative
+definite on the null space of ``Q2``; otherwise the routine says so instead of
+returning a bare number.
+
+References
+----------
+.. [1] P. Krishnamurthy, F. Khorrami, "A matrix pencil formulation for
+   nonconservative realization of scaling-based controllers", 2020; the
+   paper's Lemma (lemma-matrix).
+"""
+
+from dataclasses import dataclass, asdict
+
+import numpy as np
+import scipy.linalg as sla
+
+from .exceptions import PencilError
+from .tolerances import CERTIFICATE_RTOL, RANK_RTOL, SYMMETRY_RTOL
+
+__all__ = [
+    "PencilSpectrum",
+    "PencilThreshold",
+    "pencil_spectrum",
+    "sigma",
+    "sigma_max",
+    "sigma_min",
+    "threshold",
+    "lambda_max",
+    "inequality_residual",
+]
+
+
+@dataclass(frozen=True)
+class PencilSpectrum:
+    """Finite spectrum of a symmetric pencil ``Q1 - s Q2``.
+
+    Attributes
+    ----------
+    finite : ndarray
+        Finite generalized eigenvalues, ascending (only the requested extreme
+        one when computed with ``which``).
+    n_infinite : int
+        Number of infinite eigenvalues (``size - number of finite ones``).
+    q2_sign : int
+        +1 when ``Q2 >= 0``, -1 when ``Q2 <= 0``.
+    null_definite : bool
+        True when Q2 is nonsingular, or ``Q1`` is negative definite on the null
+        space of ``Q2`` — exactly when a finite threshold exists.
+    """
+
+    finite: np.ndarray
+    n_infinite: int
+    q2_sign: int
+    null_definite: bool
+
+    def to_dict(self):
+        d = asdict(self)
+        d["finite"] = self.finite.tolist()
+        return d
+
+
+@dataclass(frozen=True)
+class PencilThreshold:
+    """Threshold of ``Q1 - s Q2 <= 0`` with its certificate.
+
+    Attributes
+    ----------
+    value : float
+        Least s with ``Q1 - s Q2 <= 0`` when ``Q2 >= 0``, largest s when
+        ``Q2 <= 0``. When no finite threshold exists this is the extreme finite
+        eigenvalue a generalized-eigenvalue routine would report (NaN if there
+        is none) and ``certified`` is False.
+    residual : float
+        ``lambda_max(Q1 - value Q2) / scale`` (see :func:`inequality_residual`).
+    certified : bool
+        ``residual <= CERTIFICATE_RTOL`` and a finite threshold exists.
+    n_infinite : int
+    reason : str
+        Empty when certified; otherwise why not.
+    """
+
+    value: float
+    residual: float
+    certified: bool
+    n_infinite: int
+    reason: str = ""
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def _check_pair(Q1, Q2):
+    Q1 = np.asarray(Q1, dtype=float)
+    Q2 = np.asarray(Q2, dtype=float)
+    if Q1.ndim != 2 or Q1.shape[0] != Q1.shape[1]:
+        raise PencilError(f"Q1 must be a square matrix; got shape {Q1.shape}")
+    if Q2.shape != Q1.shape:
+        raise PencilError(f"Q2 must have the shape of Q1 {Q1.shape}; got {Q2.shape}")
+    for name, Q in (("Q1", Q1), ("Q2", Q2)):
+        if not np.all(np.isfinite(Q)):
+            raise PencilError(f"{name} contains NaN or inf")
+        scale = np.linalg.norm(Q)
+        if np.linalg.norm(Q - Q.T) > SYMMETRY_RTOL * max(scale, 1e-300):
+            raise PencilError(f"{name} must be symmetric; ||{name} - {name}'||_F = "
+                              f"{np.linalg.norm(Q - Q.T):.3g} against ||{name}||_F = {scale:.3g}")
+    return Q1, Q2
+
+
+def _is_diagonal(Q):
+    return np.count_nonzero(Q - np.diag(np.diagonal(Q))) == 0
+
+
+def _extreme_eigh(M, N2=None, which=None, diagonal=False):
+    """Eigenvalues of the symmetric-definite pencil (M, N2), N2 > 0; all or one extreme."""
+    size = M.shape[0]
+    if size == 0:
+        return np.empty(0)
+    subset = None
+    if which == "max":
+        subset = [size - 1, size - 1]
+    elif which == "min":
+        subset = [0, 0]
+    if N2 is None:
+        return sla.eigh(M, eigvals_only=True, subset_by_index=subset, check_finite=False)
+    if diagonal:
+        s = 1.0 / np.sqrt(np.diagonal(N2))
+        return sla.eigh(M * s[:, None] * s[None, :], eigvals_only=True,
+                        subset_by_index=subset, check_finite=False)
+    return sla.eigh(M, N2, eigvals_only=True, subset_by_index=subset, check_finite=False)
+
+
+def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
+    """Finite generalized eigenvalues of the symmetric pencil ``Q1 - s Q2``.
+
+    Parameters
+    ----------
+    Q1, Q2 : (m, m) array_like
+        Symmetric. ``Q2`` definite of either sign, or semidefinite and singular.
+    which : {None, "max", "min", "threshold"}
+        Compute all finite eigenvalues (default) or only the largest or
+        smallest; "threshold" is "max" when ``Q2 >= 0`` and "min" when ``Q2 <= 0``.
+    q2_scale : float, optional
+        Scale against which the null space of Q2 is judged (eigenvalues with
+        ``|d| <= RANK_RTOL * q2_scale`` are exact zeros). Default ``max|d|``.
+        Pass the size of the terms Q2 is made of when Q2 is a difference that
+        may cancel, e.g. ``-(c1 He(Pc Ac) + 2 I)``: otherwise rounding noise
+        would count as a (tiny) definite matrix.
+
+    Returns
+    -------
+    PencilSpectrum
+
+    Raises
+    ------
+    PencilError
+        ``Q2`` indefinite or zero-and-``Q1``-singular, non-symmetric input, or a
+        singular pencil (``det(Q1 - s Q2)`` identically zero).
+    """
+    Q1, Q2 = _check_pair(Q1, Q2)
+    size = Q1.shape[0]
+    diagonal = _is_diagonal(Q2)
+    if diagonal:
+        d = np.diagonal(Q2).copy()
+        V = None
+    else:
+        d, V = sla.eigh(Q2, check_finite=False)
+    dscale = np.abs(d).max() if size else 0.0
+    if q2_scale is not None:
+        dscale = max(dscale, float(q2_scale))
+    q1scale = np.linalg.norm(Q1)
+    zero = np.abs(d) <= RANK_RTOL * max(dscale, 1e-300) if dscale > 0 else np.ones(size, bool)
+    pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
+    if pos.any() and neg.any():
+        raise PencilError(
+            f"Q2 is indefinite (eigenvalues from {d.min():.3g} to {d.max():.3g}); "
+            "the pencil's definite side must be semidefinite of one sign")
+    sign = -1 if neg.any() else 1
+    if which == "threshold":
+        which = "max" if sign > 0 else "min"
+    rng = ~zero
+    if V is None:
+        R_idx, Z_idx = np.flatnonzero(rng), np.flatnonzero(zero)
+        Q1rr = Q1[np.ix_(R_idx, R_idx)]
+        Q1r0 = Q1[np.ix_(R_idx, Z_idx)]
+        Q100 = Q1[np.ix_(Z_idx, Z_idx)]
+        Q2r = np.diag(d[R_idx])
+        q2r_diag = True
+    else:
+        R, Z = V[:, rng], V[:, zero]
+        Q1R = Q1 @ R
+        Q1rr = R.T @ Q1R
+        Q1r0 = Q1R.T @ Z
+        Q100 = Z.T @ Q1 @ Z
+        Q2r = np.diag(d[rng])
+        q2r_diag = True
+    k = int(zero.sum())
+    if k == 0:
+        # Q2 definite: (sign*Q1, sign*Q2) is a symmetric-definite pencil with the same
+        # eigenvalues in the same order.
+        w = _extreme_eigh(sign * Q1rr, sign * Q2r, which, diagonal=q2r_diag)
+        return PencilSpectrum(np.sort(w), 0, sign, True)
+    Q100 = 0.5 * (Q100 + Q100.T)
+    w0, W0 = sla.eigh(Q100, check_finite=False)
+    nonsing = np.abs(w0) > RANK_RTOL * max(q1scale, 1e-300)
+    null_definite = bool(np.all(nonsing) and np.all(w0 < 0))
+    C0 = Q1r0 @ W0
+    Cn, Cs = C0[:, nonsing], C0[:, ~nonsing]
+    S = Q1rr - (Cn / w0[nonsing]) @ Cn.T
+    S = 0.5 * (S + S.T)
+    m = Cs.shape[1]
+    n_inf = k
+    if m:
+        # Q1 singular on null(Q2): the coupling Cs pairs each such direction with a
+        # range direction (index-two infinite eigenvalues); a rank-deficient Cs leaves
+        # a common null vector of Q1 and Q2, i.e. a singular pencil.
+        if Cs.shape[0] < m:
+            raise PencilError(
+                "the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, "
+                "so det(Q1 - s Q2) is identically zero")
+        U, sv, _ = sla.svd(Cs, full_matrices=True)
+        if sv.min(initial=np.inf) <= RANK_RTOL * max(q1scale, 1e-300):
+            raise PencilError(
+                "the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, "
+                "so det(Q1 - s Q2) is identically zero")
+        P = U[:, m:]
+        S = P.T @ S @ P
+        Q2r = P.T @ Q2r @ P
+        q2r_diag = False
+        n_inf += m
+    if S.shape[0] == 0:
+        return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
+    w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=q2r_diag)
+    return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+
+
+def sigma(Q1, Q2):
+    """All finite generalized eigenvalues of ``Q1 - s Q2``, ascending (SPEC §2)."""
+    return pencil_spectrum(Q1, Q2).finite
+
+
+def sigma_max(Q1, Q2):
+    """Largest finite generalized eigenvalue of ``Q1 - s Q2`` (NaN if none is finite)."""
+    w = pencil_spectrum(Q1, Q2, which="max").finite
+    return float(w[-1]) if w.size else float("nan")
+
+
+def sigma_min(Q1, Q2):
+    """Smallest finite generalized eigenvalue of ``Q1 - s Q2`` (NaN if none is finite)."""
+    w = pencil_spectrum(Q1, Q2, which="min").finite
+    return float(w[0]) if w.size else float("nan")
+
+
+def lambda_max(M):
+    """Largest eigenvalue of a symmetric matrix (symmetric solver, only that eigenvalue)."""
+    M = np.asarray(M, dtype=float)
+    if M.shape[0] == 0:
+        return -np.inf
+    if _is_diagonal(M):
+        return float(np.diagonal(M).max())
+    return float(sla.eigh(0.5 * (M + M.T), eigvals_only=True,
+                          subset_by_index=[M.shape[0] - 1, M.shape[0] - 1], check_finite=False)[0])
+
+
+def inequality_residual(*terms):
+    """Certificate residual of ``sum(terms) <= 0``.
+
+    Returns ``lambda_max(sum(terms)) / scale`` with ``scale`` the largest
+    Frobenius norm of the terms (1 if they are all zero). The inequality is
+    certified when the residual is at most ``CERTIFICATE_RTOL``; a negative
+    residual says it holds strictly, with that relative margin.
+    """
+    total = sum(np.asarray(t, dtype=float) for t in terms)
+    scale = max((np.linalg.norm(t) for t in terms), default=0.0)
+    return lambda_max(total) / (scale if scale > 0 else 1.0)
+
+
+def threshold(Q1, Q2, q2_scale=None):
+    """Threshold of ``Q1 - s Q2 <= 0`` with its certificate.
+
+    For ``Q2 >= 0`` the least such s (``sigma_max``), for ``Q2 <= 0`` the
+    largest (``sigma_min``): the paper's Lemma (lemma-matrix), extended to a
+    singular semidefinite ``Q2`` through the Schur complement.
+
+    Parameters
+    ----------
+    Q1, Q2 : array_like
+        Symmetric; ``Q2`` semidefinite of one sign.
+    q2_scale : float, optional
+        See :func:`pencil_spectrum`.
+
+    Returns
+    -------
+    PencilThreshold
+        ``certified`` is False, with the reason, when ``Q1`` is not negative
+        definite on the null space of ``Q2`` (then no finite s works), or when
+        the rechecked residual exceeds ``CERTIFICATE_RTOL``.
+    """
+    Q1a, Q2a = _check_pair(Q1, Q2)
+    full = pencil_spectrum(Q1a, Q2a, which="threshold", q2_scale=q2_scale)
+    sign = full.q2_sign
+    w = full.finite
+    if w.size == 0:
+        return PencilThreshold(float("nan"), float("nan"), False, full.n_infinite,
+                               "the pencil has no finite eigenvalue")
+    value = float(w[-1] if sign > 0 else w[0])
+    residual = float(inequality_residual(Q1a, -value * Q2a))
+    if not full.null_definite:
+        return PencilThreshold(
+            value, residual, False, full.n_infinite,
+            f"Q1 is not negative definite on the null space of Q2 ({full.n_infinite} infinite "
+            "eigenvalues): no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
+    certified = bool(residual <= CERTIFICATE_RTOL)
+    reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
+    return PencilThreshold(value, residual, certified, full.n_infinite, reason)

@@ -1,0 +1,143 @@
+"""Clarabel through CVXPY: status constants and their explicit mapping.
+
+CVXPY folds Clarabel's statuses into its own (``MaxIterations`` and
+``MaxTime`` both become ``user_limit``). The toolbox keeps Clarabel's own
+status string by solving with a thin subclass of CVXPY's Clarabel interface
+that records it, and maps each status explicitly to an outcome here.
+"""
+
+from dataclasses import dataclass, asdict
+import warnings
+
+import cvxpy as cp
+import cvxpy.settings as cps
+from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
+
+from .exceptions import InfeasibleError, SolverError
+
+__all__ = [
+    "SOLVED", "ALMOST_SOLVED", "PRIMAL_INFEASIBLE", "DUAL_INFEASIBLE",
+    "ALMOST_PRIMAL_INFEASIBLE", "ALMOST_DUAL_INFEASIBLE", "MAX_ITERATIONS",
+    "MAX_TIME", "NUMERICAL_ERROR", "INSUFFICIENT_PROGRESS", "UNSOLVED",
+    "ACCEPTED", "INFEASIBLE", "FAILED", "OUTCOME",
+    "SolveInfo", "solve_sdp",
+]
+
+# Clarabel's statuses (clarabel.SolverStatus names).
+SOLVED = "Solved"
+ALMOST_SOLVED = "AlmostSolved"
+PRIMAL_INFEASIBLE = "PrimalInfeasible"
+DUAL_INFEASIBLE = "DualInfeasible"
+ALMOST_PRIMAL_INFEASIBLE = "AlmostPrimalInfeasible"
+ALMOST_DUAL_INFEASIBLE = "AlmostDualInfeasible"
+MAX_ITERATIONS = "MaxIterations"
+MAX_TIME = "MaxTime"
+NUMERICAL_ERROR = "NumericalError"
+INSUFFICIENT_PROGRESS = "InsufficientProgress"
+UNSOLVED = "Unsolved"
+
+# Outcomes.
+ACCEPTED = "accepted"      # a solution to be rechecked by eigenvalues
+INFEASIBLE = "infeasible"  # the SDP has no solution
+FAILED = "failed"          # no trustworthy answer
+
+#: Clarabel status -> outcome. "AlmostSolved" is not accepted: the toolbox
+#: rechecks every inequality itself, but an inaccurate solve is reported as a
+#: failure rather than silently used.
+OUTCOME = {
+    SOLVED: ACCEPTED,
+    ALMOST_SOLVED: FAILED,
+    PRIMAL_INFEASIBLE: INFEASIBLE,
+    ALMOST_PRIMAL_INFEASIBLE: INFEASIBLE,
+    DUAL_INFEASIBLE: FAILED,
+    ALMOST_DUAL_INFEASIBLE: FAILED,
+    MAX_ITERATIONS: FAILED,
+    MAX_TIME: FAILED,
+    NUMERICAL_ERROR: FAILED,
+    INSUFFICIENT_PROGRESS: FAILED,
+    UNSOLVED: FAILED,
+}
+
+
+class _RecordingClarabel(_CvxpyClarabel):
+    """CVXPY's Clarabel interface, keeping Clarabel's own status string."""
+
+    def name(self):
+        return "LMI_PTC_CLARABEL"
+
+    def invert(self, solution, inverse_data):
+        result = super().invert(solution, inverse_data)
+        result.attr[cps.EXTRA_STATS] = {"clarabel_status": str(solution.status)}
+        return result
+
+
+_SOLVER = _RecordingClarabel()
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """Outcome of one Clarabel solve.
+
+    Attributes
+    ----------
+    problem : str
+        Which SDP (e.g. ``"(58) Pc block 2"``).
+    status : str
+        Clarabel's status.
+    outcome : str
+        ``OUTCOME[status]``.
+    solve_time : float
+        Clarabel's solve time, seconds.
+    iterations : int
+    """
+
+    problem: str
+    status: str
+    outcome: str
+    solve_time: float
+    iterations: int
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
+    """Solve a CVXPY problem with Clarabel and map the status explicitly.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+    name : str
+        Name of the SDP, carried by errors.
+    time_limit : float, optional
+        Clarabel's ``time_limit`` in seconds.
+    raise_on_failure : bool
+        Raise :class:`InfeasibleError` / :class:`SolverError` (carrying
+        Clarabel's status) unless the status is accepted.
+
+    Returns
+    -------
+    SolveInfo
+    """
+    opts = {}
+    if time_limit is not None:
+        opts["time_limit"] = float(time_limit)
+    with warnings.catch_warnings():
+        # CVXPY warns about inaccurate solutions; the status is handled below.
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            problem.solve(solver=_SOLVER, **opts)
+        except cp.error.SolverError as exc:
+            if raise_on_failure:
+                raise SolverError(f"Clarabel failed on {name}: {exc}", status=UNSOLVED, problem=name) from exc
+            return SolveInfo(name, UNSOLVED, FAILED, float("nan"), 0)
+    stats = problem.solver_stats
+    status = (stats.extra_stats or {}).get("clarabel_status", UNSOLVED)
+    info = SolveInfo(name, status, OUTCOME.get(status, FAILED),
+                     float(stats.solve_time or 0.0), int(stats.num_iters or 0))
+    if raise_on_failure and info.outcome == INFEASIBLE:
+        raise InfeasibleError(f"{name} is infeasible (Clarabel status {status})", status=status, problem=name)
+    if raise_on_failure and info.outcome == FAILED:
+        raise SolverError(f"Clarabel did not solve {name} accurately (status {status})",
+                          status=status, problem=name)
+    return info

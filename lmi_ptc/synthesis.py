@@ -1,0 +1,441 @@
+"""Synthesis of the Lyapunov matrices: (58) for output feedback, (17) for state feedback.
+
+Three methods solve the same inequalities:
+
+``"decomposed"`` (default)
+    SPEC §6: with ``Lbar = U diag(lambda) U'`` and ``W = kron(U, I_n)``,
+    ``W' Ac W = blockdiag(A - lambda_i B K)`` while ``Ag``, ``D`` and
+    ``kron(I_N, X)`` are unchanged by W. For every objective here (the
+    Frobenius norm ``||Pc Ag||_F``, the trace, plain feasibility) replacing
+    ``W' Pc W`` by its block-diagonal part keeps the constraints and does not
+    increase the objective, so an optimal Pc is ``W blockdiag(P_1..P_N) W'``
+    with one n×n SDP per eigenvalue — exact, not an approximation. Likewise
+    ``P0 = kron(I_N, p0)``. Each block is a DPP-parametrized CVXPY problem,
+    compiled once and re-solved with Clarabel for every eigenvalue.
+``"full"``
+    The (nN)×(nN) SDPs as written; a validation path for small nN.
+``"lyapunov"``
+    The paper's own choice: Lyapunov *equations* with scaled-identity right
+    sides, ``c1 He(Pc Ac) = -(2 + mu) I`` and ``He(P0 A0) = -(1 + mu) I``
+    (scipy, block by block in the eigenbasis). Then ``He(P A)`` is diagonal
+    and ``delta_Ac = delta_A0 = 1``.
+
+Strictness margin ``mu`` (SPEC §3): (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)``
+positive definite, so the SDPs impose ``c1 He(Pc Ac) <= -(2 + mu) I`` and
+``He(P0 A0) <= -(1 + mu) I`` (and for (17): ``He(Pc Ac) <= -(1 + mu) I``,
+``He(Pc D) >= (1 + mu) I``). The default is ``tolerances.DEFAULT_MARGIN``.
+"""
+
+from dataclasses import dataclass, field
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from .exceptions import ModelError, SolverError
+from .model import ConsensusProblem, he
+from .pencil import lambda_max
+from .solver import SolveInfo, solve_sdp
+from .tolerances import DEFAULT_MARGIN, SDP_FEASIBILITY_RTOL
+
+__all__ = [
+    "OBJECTIVES",
+    "METHODS",
+    "SynthesisResult",
+    "synthesize_output_feedback",
+    "synthesize_state_feedback",
+    "assemble_from_eigenbasis",
+    "lyapunov_equation_pair",
+]
+
+#: Objectives of the synthesis SDPs. For Pc: "allowable" minimizes
+#: ``||Pc Ag||_F`` (maximizes the paper's allowable sensitivity bound
+#: ``1/|Pc Ag|``), "trace" minimizes ``trace(Pc)``, "feasibility" has none.
+#: P0 does not enter the allowable bound; it minimizes ``trace(P0)`` under
+#: "allowable" and "trace".
+OBJECTIVES = ("allowable", "trace", "feasibility")
+METHODS = ("decomposed", "full", "lyapunov")
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """Lyapunov matrices from (58) or (17), with the solver's account.
+
+    Attributes
+    ----------
+    Pc : (nN, nN) ndarray
+    P0 : (nN, nN) ndarray or None
+        None for the state-feedback inequalities (17).
+    inequality : str
+        ``"(58)"`` or ``"(17)"``.
+    method, objective : str
+    margin : float
+        The strictness margin ``mu`` imposed.
+    c1 : float or None
+    objective_value : float
+        Pc's objective at the solution (``||Pc Ag||_F``, ``trace(Pc)`` or 0).
+    objective_value_P0 : float
+        ``trace(P0)`` (0 for "feasibility", NaN for (17)).
+    margins : dict
+        Margins rechecked by eigenvalues on the returned matrices, each to be
+        compared with ``margin``: ``"Pc"`` is ``-lambda_max(c1 He(Pc Ac)) - 2``
+        for (58) and ``-lambda_max(He(Pc Ac)) - 1`` for (17); ``"P0"`` is
+        ``-lambda_max(He(P0 A0)) - 1``; ``"D"`` (17 only) is
+        ``lambda_min(He(Pc D)) - 1``.
+    solves : tuple of SolveInfo
+        Every Clarabel solve (one per distinct eigenvalue block when decomposed).
+    status : str
+        Clarabel's worst status over ``solves`` (``"Solved"`` when all are),
+        or ``"lyapunov"``.
+    wall_time : float
+        Seconds spent in the synthesis, compilation included.
+    """
+
+    Pc: np.ndarray
+    P0: np.ndarray
+    inequality: str
+    method: str
+    objective: str
+    margin: float
+    c1: float
+    objective_value: float
+    objective_value_P0: float
+    margins: dict = field(default_factory=dict)
+    solves: tuple = ()
+    status: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def solve_time(self):
+        """Clarabel's solve time summed over all solves, seconds."""
+        return float(sum(s.solve_time for s in self.solves))
+
+    def to_dict(self, matrices=True):
+        d = {
+            "inequality": self.inequality, "method": self.method, "objective": self.objective,
+            "margin": self.margin, "c1": self.c1, "objective_value": self.objective_value,
+            "objective_value_P0": self.objective_value_P0, "margins": dict(self.margins),
+            "status": self.status, "wall_time": self.wall_time, "solve_time": self.solve_time,
+            "solves": [s.to_dict() for s in self.solves],
+        }
+        if matrices:
+            d["Pc"] = self.Pc.tolist()
+            d["P0"] = None if self.P0 is None else self.P0.tolist()
+        return d
+
+
+# -- argument checks --------------------------------------------------------
+
+def _check_common(problem, objective, method, margin, allow_zero_margin):
+    if not isinstance(problem, ConsensusProblem):
+        raise ModelError(f"problem must be a lmi_ptc.ConsensusProblem; got {type(problem).__name__}")
+    if objective not in OBJECTIVES:
+        raise ModelError(f"objective must be one of {OBJECTIVES}; got {objective!r}")
+    if method not in METHODS:
+        raise ModelError(f"method must be one of {METHODS}; got {method!r}")
+    margin_ok = np.isfinite(margin) and (margin >= 0 if allow_zero_margin else margin > 0)
+    if not isinstance(margin, (int, float)) or isinstance(margin, bool) or not margin_ok:
+        need = ">= 0" if allow_zero_margin else "> 0"
+        raise ModelError(f"margin (strictness mu) must be a finite number {need}; got {margin!r}")
+    return float(margin)
+
+
+def check_c1(c1):
+    """Validate ``c1`` in (0, 1) of (58)."""
+    if isinstance(c1, bool) or not isinstance(c1, (int, float)) or not (0 < c1 < 1):
+        raise ModelError(f"c1 must be a number in (0, 1) (it splits He(Pc Ac) in (42) and (47)); got {c1!r}")
+    return float(c1)
+
+
+# -- eigenbasis assembly ------------------------------------------------------
+
+def assemble_from_eigenbasis(U, blocks):
+    """``W blockdiag(blocks) W'`` with ``W = kron(U, I_n)`` (SPEC §6).
+
+    Parameters
+    ----------
+    U : (N, N) ndarray, orthogonal
+    blocks : (N, n, n) ndarray
+
+    Returns
+    -------
+    (nN, nN) ndarray, agent-major.
+    """
+    N, n, _ = blocks.shape
+    out = np.empty((N, n, N, n))
+    for a in range(n):
+        for b in range(a, n):
+            # entry (a, b) of every agent pair: U diag(P_i[a, b]) U'
+            M = (U * blocks[:, a, b]) @ U.T
+            out[:, a, :, b] = M
+            out[:, b, :, a] = M.T
+    out = out.reshape(N * n, N * n)
+    return 0.5 * (out + out.T)
+
+
+def _unique_blocks(lams, rtol=1e-12):
+    """Indices of distinct eigenvalues and, per eigenvalue, which distinct one it is."""
+    order = np.argsort(lams)
+    reps, which = [], np.empty(lams.size, dtype=int)
+    for i in order:
+        if reps and abs(lams[i] - lams[reps[-1]]) <= rtol * max(1.0, abs(lams[i])):
+            which[i] = len(reps) - 1
+        else:
+            reps.append(i)
+            which[i] = len(reps) - 1
+    return np.array(reps, dtype=int), which
+
+
+def lyapunov_equation_pair(problem, rhs_c, rhs_0):
+    """Pc, P0 solving ``He(Pc Ac) = -rhs_c I`` and ``He(P0 A0) = -rhs_0 I`` exactly.
+
+    Solved block by block in the eigenbasis of Lbar (SPEC §6) with
+    :func:`scipy.linalg.solve_continuous_lyapunov`: n×n equations only.
+    """
+    n, N = problem.n, problem.N
+    loops = problem.block_closed_loops()
+    blocks = np.array([sla.solve_continuous_lyapunov(Acl.T, -rhs_c * np.eye(n)) for Acl in loops])
+    Pc = assemble_from_eigenbasis(problem.network.eigenvectors, 0.5 * (blocks + blocks.transpose(0, 2, 1)))
+    p0 = sla.solve_continuous_lyapunov(problem.observer_block.T, -rhs_0 * np.eye(n))
+    return Pc, np.kron(np.eye(N), 0.5 * (p0 + p0.T))
+
+
+# -- the per-block SDPs (DPP, compiled once per (n, kind, objective)) ----------
+
+_BLOCK_PROBLEMS = {}
+
+
+def _block_problem(n, kind, objective):
+    """Cached n×n SDP: ``He(P Acl) <= -rhs I`` (+ ``He(P Dc) >= rhs_d I`` for (17))."""
+    key = (n, kind, objective)
+    if key in _BLOCK_PROBLEMS:
+        return _BLOCK_PROBLEMS[key]
+    P = cp.Variable((n, n), symmetric=True)
+    Acl = cp.Parameter((n, n))
+    rhs = cp.Parameter(nonneg=True)
+    g = cp.Parameter(n)
+    PA = P @ Acl
+    cons = [PA + PA.T << -rhs * np.eye(n)]
+    params = {"Acl": Acl, "rhs": rhs, "g": g}
+    if kind == "17":
+        rhs_d = cp.Parameter(nonneg=True)
+        Dc = np.diag(np.arange(n, 0, -1, dtype=float))
+        cons.append(P @ Dc + Dc @ P >> rhs_d * np.eye(n))
+        params["rhs_d"] = rhs_d
+    if objective == "allowable":
+        obj = cp.norm(P @ g, 2)
+    elif objective == "trace":
+        obj = cp.trace(P)
+    else:
+        obj = cp.Constant(0.0)
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    _BLOCK_PROBLEMS[key] = (prob, P, params)
+    return _BLOCK_PROBLEMS[key]
+
+
+def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time_limit):
+    """Solve one block SDP per distinct closed loop; return blocks and SolveInfos."""
+    n = problem.n
+    prob, P, params = _block_problem(n, kind, objective)
+    params["rhs"].value = rhs
+    params["g"].value = problem.G.ravel()
+    if kind == "17":
+        params["rhs_d"].value = rhs_d
+    blocks, infos = [], []
+    for label, Acl in closed_loops:
+        params["Acl"].value = Acl
+        infos.append(solve_sdp(prob, f"{name} {label}", time_limit=time_limit))
+        blocks.append(0.5 * (P.value + P.value.T))
+    return blocks, infos
+
+
+def _eigen_closed_loops(problem):
+    lams = problem.network.eigenvalues
+    reps, which = _unique_blocks(lams)
+    blocks = problem.block_closed_loops()
+    loops = [(f"block {i} (lambda_{i} = {lams[i]:.6g})", blocks[i]) for i in reps]
+    return loops, which
+
+
+def _worst_status(infos):
+    for info in infos:
+        if info.status != "Solved":
+            return info.status
+    return "Solved" if infos else ""
+
+
+# -- (58) ---------------------------------------------------------------------
+
+def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective="allowable",
+                               method="decomposed", time_limit=None):
+    """Pc and P0 from the Lyapunov inequalities (58) with a strictness margin.
+
+    Solves ``c1 He(Pc Ac) <= -(2 + mu) I`` and ``He(P0 A0) <= -(1 + mu) I``
+    (SPEC §3) with Clarabel, or the corresponding Lyapunov equations.
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    c1 : float
+        In (0, 1).
+    margin : float
+        ``mu > 0`` (``>= 0`` for ``method="lyapunov"``; 0 reproduces the
+        paper's equality case, whose b is not a certificate).
+    objective : {"allowable", "trace", "feasibility"}
+    method : {"decomposed", "full", "lyapunov"}
+    time_limit : float, optional
+        Clarabel's time limit per solve, seconds.
+
+    Returns
+    -------
+    SynthesisResult
+
+    Raises
+    ------
+    InfeasibleError, SolverError
+        Carrying Clarabel's status and the name of the failing SDP (block).
+    SolverError
+        Also when the eigenvalue recheck finds the margin not met.
+
+    References
+    ----------
+    Paper, (58); SPEC §3 (strictness) and §6 (decomposition).
+    """
+    c1 = check_c1(c1)
+    mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
+    t0 = time.perf_counter()
+    n, N = problem.n, problem.N
+    U = problem.network.eigenvectors
+    rhs_c, rhs_0 = (2.0 + mu) / c1, 1.0 + mu
+    infos = []
+    if method == "lyapunov":
+        Pc, P0 = lyapunov_equation_pair(problem, rhs_c, rhs_0)
+    elif method == "decomposed":
+        loops, which = _eigen_closed_loops(problem)
+        reps, binfo = _solve_blocks(problem, "58", objective, loops, rhs_c, None, "(58) Pc", time_limit)
+        blocks = np.array([reps[w] for w in which])
+        Pc = assemble_from_eigenbasis(U, blocks)
+        obj0 = "feasibility" if objective == "feasibility" else "trace"
+        p0s, pinfo = _solve_blocks(problem, "58", obj0, [("observer block", problem.observer_block)],
+                                   rhs_0, None, "(58) P0", time_limit)
+        P0 = np.kron(np.eye(N), p0s[0])
+        infos = binfo + pinfo
+    else:
+        Pc, P0, infos = _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit)
+    margins = {
+        "Pc": -lambda_max(c1 * he(Pc @ problem.Ac)) - 2.0,
+        "P0": -lambda_max(he(P0 @ problem.A0)) - 1.0,
+    }
+    _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method)
+    return SynthesisResult(
+        Pc=Pc, P0=P0, inequality="(58)", method=method, objective=objective, margin=mu, c1=c1,
+        objective_value=_objective_value(problem, Pc, objective),
+        objective_value_P0=0.0 if objective == "feasibility" else float(np.trace(P0)),
+        margins=margins, solves=tuple(infos),
+        status="lyapunov" if method == "lyapunov" else _worst_status(infos),
+        wall_time=time.perf_counter() - t0)
+
+
+def _objective_value(problem, Pc, objective):
+    if objective == "allowable":
+        return float(np.linalg.norm(Pc @ problem.Ag))
+    if objective == "trace":
+        return float(np.trace(Pc))
+    return 0.0
+
+
+def _recheck(margins, mu, scales, label, infos, method):
+    for key, achieved in margins.items():
+        if achieved < mu - SDP_FEASIBILITY_RTOL * scales[key]:
+            status = _worst_status(infos) if infos else "lyapunov"
+            raise SolverError(
+                f"{label} {key}: the eigenvalue recheck finds margin {achieved:.6g} < mu = {mu:g} "
+                f"on the {method} solution (Clarabel status {status}); the solve is inaccurate",
+                status=status, problem=f"{label} {key}")
+
+
+def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
+    nN = problem.nN
+    I = np.eye(nN)
+    Pc = cp.Variable((nN, nN), symmetric=True)
+    PA = Pc @ problem.Ac
+    if objective == "allowable":
+        obj = cp.norm(Pc @ problem.Ag[:, ::problem.n], "fro")
+    elif objective == "trace":
+        obj = cp.trace(Pc)
+    else:
+        obj = cp.Constant(0.0)
+    prob_c = cp.Problem(cp.Minimize(obj), [PA + PA.T << -rhs_c * I])
+    info_c = solve_sdp(prob_c, "(58) Pc (full SDP)", time_limit=time_limit)
+    P0 = cp.Variable((nN, nN), symmetric=True)
+    PA0 = P0 @ problem.A0
+    obj0 = cp.Constant(0.0) if objective == "feasibility" else cp.trace(P0)
+    prob_0 = cp.Problem(cp.Minimize(obj0), [PA0 + PA0.T << -rhs_0 * I])
+    info_0 = solve_sdp(prob_0, "(58) P0 (full SDP)", time_limit=time_limit)
+    return 0.5 * (Pc.value + Pc.value.T), 0.5 * (P0.value + P0.value.T), [info_c, info_0]
+
+
+# -- (17) ---------------------------------------------------------------------
+
+def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trace",
+                              method="decomposed", time_limit=None):
+    """Pc from the two-sided inequalities (17) with a strictness margin.
+
+    ``He(Pc Ac) <= -(1 + mu) I`` and ``He(Pc D) >= (1 + mu) I`` (SPEC §3,
+    Theorem 2), as an SDP with Clarabel. ``method="lyapunov"`` solves
+    ``He(Pc Ac) = -q I`` with q the least scaling that also meets the D side.
+
+    Returns
+    -------
+    SynthesisResult
+        With ``P0 = None`` and ``inequality = "(17)"``.
+
+    References
+    ----------
+    Paper, (17).
+    """
+    mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
+    t0 = time.perf_counter()
+    n, N = problem.n, problem.N
+    U = problem.network.eigenvectors
+    rhs = 1.0 + mu
+    infos = []
+    if method == "lyapunov":
+        loops = problem.block_closed_loops()
+        X = np.array([sla.solve_continuous_lyapunov(Acl.T, -np.eye(n)) for Acl in loops])
+        X = 0.5 * (X + X.transpose(0, 2, 1))
+        Dc = problem.Dc
+        # He(q X_i Dc) >= (1 + mu) I needs q >= (1 + mu) / lambda_min(He(X_i Dc)).
+        dmin = min(np.linalg.eigvalsh(he(Xi @ Dc)).min() for Xi in X)
+        if dmin <= 0:
+            raise SolverError("(17): the Lyapunov solution has He(Pc D) not positive definite; "
+                              "use an SDP method", status="lyapunov", problem="(17) Pc")
+        q = max(rhs, rhs / dmin)
+        Pc = assemble_from_eigenbasis(U, q * X)
+    elif method == "decomposed":
+        loops, which = _eigen_closed_loops(problem)
+        reps, infos = _solve_blocks(problem, "17", objective, loops, rhs, rhs, "(17) Pc", time_limit)
+        Pc = assemble_from_eigenbasis(U, np.array([reps[w] for w in which]))
+    else:
+        nN = problem.nN
+        I = np.eye(nN)
+        P = cp.Variable((nN, nN), symmetric=True)
+        PA = P @ problem.Ac
+        obj = {"allowable": lambda: cp.norm(P @ problem.Ag[:, ::n], "fro"),
+               "trace": lambda: cp.trace(P), "feasibility": lambda: cp.Constant(0.0)}[objective]()
+        prob = cp.Problem(cp.Minimize(obj), [PA + PA.T << -rhs * I,
+                                             P @ problem.D + problem.D @ P >> rhs * I])
+        infos = [solve_sdp(prob, "(17) Pc (full SDP)", time_limit=time_limit)]
+        Pc = 0.5 * (P.value + P.value.T)
+    margins = {
+        "Pc": -lambda_max(he(Pc @ problem.Ac)) - 1.0,
+        "D": -lambda_max(-he(Pc @ problem.D)) - 1.0,
+    }
+    _recheck(margins, mu, {"Pc": rhs, "D": rhs}, "(17)", infos, method)
+    return SynthesisResult(
+        Pc=Pc, P0=None, inequality="(17)", method=method, objective=objective, margin=mu, c1=None,
+        objective_value=_objective_value(problem, Pc, objective), objective_value_P0=float("nan"),
+        margins=margins, solves=tuple(infos),
+        status="lyapunov" if method == "lyapunov" else _worst_status(infos),
+        wall_time=time.perf_counter() - t0)

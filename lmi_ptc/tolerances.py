@@ -1,0 +1,54 @@
+"""Every numerical tolerance of lmi_ptc, in one place.
+
+The values are relative unless the name says otherwise. A reader who wants to
+know when a matrix counts as singular, when a certificate counts as holding or
+when a solver answer counts as accurate finds the answer here and nowhere else.
+"""
+
+__all__ = [
+    "CERTIFICATE_RTOL",
+    "DEFINITENESS_RTOL",
+    "RANK_RTOL",
+    "SYMMETRY_RTOL",
+    "HURWITZ_ATOL",
+    "SDP_FEASIBILITY_RTOL",
+    "DEFAULT_MARGIN",
+    "REPRODUCTION_HALF_UNITS",
+]
+
+#: A matrix inequality ``M <= 0`` is certified when
+#: ``lambda_max(M) <= CERTIFICATE_RTOL * scale``, ``scale`` being the largest
+#: Frobenius norm of the terms that make up ``M``. At a pencil threshold the
+#: inequality is met with equality, so the residual is rounding error only.
+CERTIFICATE_RTOL = 1e-9
+
+#: A symmetric matrix is definite when its smallest eigenvalue in magnitude
+#: exceeds ``DEFINITENESS_RTOL * ||M||``; below that it counts as singular.
+DEFINITENESS_RTOL = 1e-10
+
+#: Null space of the semidefinite side of a pencil: eigenvalues (or diagonal
+#: entries) with ``|d| <= RANK_RTOL * max|d|`` are deflated as exact zeros.
+RANK_RTOL = 1e-10
+
+#: ``||M - M'||_F <= SYMMETRY_RTOL * ||M||_F`` for a user matrix to count as symmetric.
+SYMMETRY_RTOL = 1e-10
+
+#: A closed loop is Hurwitz when every eigenvalue has real part below ``-HURWITZ_ATOL``.
+HURWITZ_ATOL = 1e-9
+
+#: Clarabel's answer is rechecked with eigenvalues; a margin constraint
+#: ``... <= -(k + mu) I`` counts as met when the achieved margin is at least
+#: ``mu - SDP_FEASIBILITY_RTOL * (k + mu)``.
+SDP_FEASIBILITY_RTOL = 1e-6
+
+#: Default strictness margin ``mu`` of the Lyapunov inequalities (58) and (17).
+#: (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)`` positive definite; with (58) met
+#: with equality it is singular and no finite b exists. ``mu = 0.1`` keeps that
+#: block's smallest eigenvalue at 0.1, which keeps b moderate, at the price of
+#: scaling Pc up by at most ``(2 + mu) / 2`` (5 %) against the equality case.
+DEFAULT_MARGIN = 0.1
+
+#: A published value counts as reproduced when the recomputed value rounds to
+#: it: ``|recomputed - published| <= REPRODUCTION_HALF_UNITS`` units of the
+#: published value's last digit (0.5 is exact rounding).
+REPRODUCTION_HALF_UNITS = 0.5

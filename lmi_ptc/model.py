@@ -184,6 +184,8 @@ class Network:
     @staticmethod
     def _pinning_vector(N, pinned, pin_weight):
         pinned = np.atleast_1d(np.asarray(pinned))
+        if pinned.size == 0:
+            pinned = pinned.astype(int)
         if pinned.dtype.kind not in "iu" or np.any(pinned < 0) or np.any(pinned >= N):
             raise GraphError(f"pinned must list follower indices in 0..{N - 1}; got {pinned.tolist()}")
         p = np.zeros(N)

@@ -1,0 +1,162 @@
+"""Pencil routines against the roots of det(Q1 - s Q2), including singular Q2."""
+
+import numpy as np
+import pytest
+
+from lmi_ptc import PencilError
+from lmi_ptc.pencil import (inequality_residual, lambda_max, pencil_spectrum, sigma, sigma_max,
+                            sigma_min, threshold)
+from lmi_ptc.tolerances import CERTIFICATE_RTOL
+
+
+def det_roots(Q1, Q2):
+    """Real roots and degree of the polynomial det(Q1 - s Q2), by exact interpolation.
+
+    det(Q1 - s Q2) has degree <= m; it is sampled at m + 1 Chebyshev nodes and
+    the interpolating polynomial's roots are returned.
+    """
+    m = Q1.shape[0]
+    nodes = 3.0 * np.cos(np.pi * (np.arange(m + 1) + 0.5) / (m + 1))
+    vals = [np.linalg.det(Q1 - s * Q2) for s in nodes]
+    coef = np.polynomial.chebyshev.chebfit(nodes / 3.0, vals, m)
+    poly = np.polynomial.Chebyshev(coef, domain=[-3, 3], window=[-1, 1]).convert(kind=np.polynomial.Polynomial)
+    c = poly.coef
+    scale = np.abs(c).max()
+    deg = max(k for k in range(len(c)) if abs(c[k]) > 1e-9 * scale)
+    roots = np.polynomial.Polynomial(c[:deg + 1]).roots()
+    return np.sort(roots.real), deg
+
+
+def _sym(rng, m):
+    X = rng.standard_normal((m, m))
+    return X + X.T
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_definite_pencils_match_det_roots(seed):
+    rng = np.random.default_rng(seed)
+    Q1 = _sym(rng, 4)
+    Y = rng.standard_normal((4, 4))
+    Q2 = Y @ Y.T + np.eye(4)
+    roots, deg = det_roots(Q1, Q2)
+    assert deg == 4
+    np.testing.assert_allclose(sigma(Q1, Q2), roots, rtol=1e-6, atol=1e-8)
+    # Negative definite side: same eigenvalues of s with -Q2 and -s.
+    np.testing.assert_allclose(sigma(Q1, -Q2), np.sort(-roots), rtol=1e-6, atol=1e-8)
+    assert sigma_max(Q1, Q2) == pytest.approx(roots[-1], rel=1e-9)
+    assert sigma_min(Q1, Q2) == pytest.approx(roots[0], rel=1e-9)
+
+
+def test_diagonal_semidefinite_q2_deflates_exactly():
+    Q1 = np.array([[1.0, 2, 0], [2, 3, 1], [0, 1, -2]])
+    Q2 = np.diag([1.0, 2, 0])
+    spec = pencil_spectrum(Q1, Q2)
+    roots, deg = det_roots(Q1, Q2)
+    assert deg == 2 and spec.n_infinite == 1
+    np.testing.assert_allclose(spec.finite, roots, rtol=1e-9)
+    assert spec.null_definite
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_rotated_semidefinite_q2(seed):
+    rng = np.random.default_rng(10 + seed)
+    Y = rng.standard_normal((5, 3))
+    Q2 = Y @ Y.T  # rank 3, not diagonal
+    Q1 = _sym(rng, 5)
+    spec = pencil_spectrum(Q1, Q2)
+    roots, deg = det_roots(Q1, Q2)
+    assert spec.n_infinite == 5 - deg == 2
+    np.testing.assert_allclose(spec.finite, roots, rtol=1e-6, atol=1e-8)
+
+
+def test_index_two_infinite_eigenvalues():
+    # Q1 is singular on null(Q2): one finite eigenvalue and two infinite ones.
+    Q1 = np.array([[1.0, 0, 1], [0, 2, 0], [1, 0, 0]])
+    Q2 = np.diag([1.0, 1, 0])
+    spec = pencil_spectrum(Q1, Q2)
+    roots, deg = det_roots(Q1, Q2)
+    assert deg == 1 and spec.n_infinite == 2
+    np.testing.assert_allclose(spec.finite, roots)
+    assert not spec.null_definite
+
+
+def test_zero_q2_all_infinite():
+    spec = pencil_spectrum(np.diag([1.0, 2.0]), np.zeros((2, 2)))
+    assert spec.finite.size == 0 and spec.n_infinite == 2
+
+
+def test_singular_pencil_raises():
+    with pytest.raises(PencilError, match="singular"):
+        pencil_spectrum(np.diag([1.0, 0.0]), np.diag([1.0, 0.0]))
+    with pytest.raises(PencilError, match="singular"):
+        pencil_spectrum(np.zeros((2, 2)), np.zeros((2, 2)))
+
+
+def test_indefinite_q2_raises():
+    with pytest.raises(PencilError, match="indefinite"):
+        sigma(np.eye(2), np.diag([1.0, -1.0]))
+
+
+def test_bad_input_raises():
+    with pytest.raises(PencilError, match="symmetric"):
+        sigma(np.array([[0.0, 1.0], [0.0, 0.0]]), np.eye(2))
+    with pytest.raises(PencilError, match="shape"):
+        sigma(np.eye(2), np.eye(3))
+    with pytest.raises(PencilError, match="NaN"):
+        sigma(np.array([[np.nan, 0], [0, 1.0]]), np.eye(2))
+
+
+def test_threshold_positive_side_is_least_value():
+    rng = np.random.default_rng(3)
+    Q1 = _sym(rng, 4)
+    Q2 = np.diag([1.0, 2.0, 3.0, 4.0])
+    t = threshold(Q1, Q2)
+    assert t.certified and abs(t.residual) <= CERTIFICATE_RTOL
+    # a little below the threshold the inequality fails: the value is the least one
+    assert inequality_residual(Q1, -(t.value - 1e-3) * Q2) > CERTIFICATE_RTOL
+
+
+def test_threshold_negative_side_is_largest_value():
+    rng = np.random.default_rng(4)
+    Y = rng.standard_normal((3, 3))
+    H = -(Y @ Y.T + np.eye(3))
+    Hbar = np.diag(np.diag(H))
+    t = threshold(H, Hbar)   # (59-A): largest delta with H - delta Hbar <= 0
+    assert t.certified and 0 < t.value <= 1
+    assert inequality_residual(H, -(t.value + 1e-3) * Hbar) > CERTIFICATE_RTOL
+
+
+def test_threshold_singular_side_schur_complement():
+    # the (c) pencil shape: Q2 = blockdiag(M, 0), Q1 = [[0, X'], [X, N]] with N < 0
+    X = np.array([[1.0, 2.0], [0.5, -1.0]])
+    M = np.diag([2.0, 3.0])
+    Nn = -np.diag([1.0, 4.0])
+    Q1 = np.block([[np.zeros((2, 2)), X.T], [X, Nn]])
+    Q2 = np.block([[M, np.zeros((2, 2))], [np.zeros((2, 2)), np.zeros((2, 2))]])
+    t = threshold(Q1, Q2)
+    expected = np.linalg.eigvalsh(np.diag(M.diagonal() ** -0.5) @ (X.T @ np.linalg.solve(-Nn, X))
+                                  @ np.diag(M.diagonal() ** -0.5)).max()
+    assert t.certified and t.n_infinite == 2
+    assert t.value == pytest.approx(expected, rel=1e-12)
+
+
+def test_threshold_without_finite_certificate_is_flagged():
+    Q1 = np.array([[1.0, 2, 0], [2, 3, 1], [0, 1, 2]])  # Q1 > 0 on null(Q2)
+    t = threshold(Q1, np.diag([1.0, 2, 0]))
+    assert not t.certified and "null space" in t.reason
+    assert np.isfinite(t.value)  # the number a generic routine would give, marked
+
+
+def test_q2_scale_treats_cancellation_noise_as_zero():
+    Q1 = np.diag([1.0, 2.0])
+    noise = np.diag([3e-15, -1e-15])
+    with pytest.raises(PencilError):
+        pencil_spectrum(Q1, noise)  # judged against itself, noise is indefinite
+    spec = pencil_spectrum(Q1, noise, q2_scale=2.0)
+    assert spec.n_infinite == 2 and spec.finite.size == 0
+
+
+def test_lambda_max_and_residual():
+    M = np.array([[2.0, 1.0], [1.0, 2.0]])
+    assert lambda_max(M) == pytest.approx(3.0)
+    assert inequality_residual(-np.eye(2), 0.5 * np.eye(2)) == pytest.approx(-0.5 / np.sqrt(2))

@@ -31,9 +31,11 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse.linalg as ssla
 
 from .exceptions import PencilError
-from .tolerances import CERTIFICATE_RTOL, RANK_RTOL, SYMMETRY_RTOL
+from .tolerances import (CERTIFICATE_RTOL, DENSE_EIGEN_MAX_SIZE, LANCZOS_MAX_RESTARTS, LANCZOS_RTOL,
+                         RANK_RTOL, SYMMETRY_RTOL)
 
 __all__ = [
     "PencilSpectrum",
@@ -44,6 +46,7 @@ __all__ = [
     "sigma_min",
     "threshold",
     "lambda_max",
+    "extreme_eigenvalue",
     "inequality_residual",
 ]
 
@@ -128,23 +131,59 @@ def _is_diagonal(Q):
     return np.count_nonzero(Q - np.diag(np.diagonal(Q))) == 0
 
 
+def extreme_eigenvalue(M, which="max"):
+    """Largest (``which="max"``) or smallest eigenvalue of a symmetric matrix.
+
+    Dense LAPACK (``eigh`` with ``subset_by_index``) up to
+    ``DENSE_EIGEN_MAX_SIZE``; beyond, Lanczos (ARPACK ``eigsh``) on the shifted
+    matrix with a seeded random start, falling back to LAPACK if it does not
+    converge (see ``tolerances.LANCZOS_RTOL``).
+    """
+    m = M.shape[0]
+    if m == 0:
+        return -np.inf if which == "max" else np.inf
+    if m > DENSE_EIGEN_MAX_SIZE:
+        shift = np.linalg.norm(M)
+        if shift == 0:
+            return 0.0
+        sign = 1.0 if which == "max" else -1.0
+        op = sign * M + shift * np.eye(m)
+        v0 = np.random.default_rng(0).standard_normal(m)
+        try:
+            w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(m, 40),
+                           maxiter=LANCZOS_MAX_RESTARTS, v0=v0, return_eigenvectors=False)
+            return float(sign * (w[0] - shift))
+        except ssla.ArpackNoConvergence:
+            pass
+    idx = [m - 1, m - 1] if which == "max" else [0, 0]
+    return float(sla.eigh(M, eigvals_only=True, subset_by_index=idx, check_finite=False,
+                          driver="evr")[0])
+
+
 def _extreme_eigh(M, N2=None, which=None, diagonal=False):
     """Eigenvalues of the symmetric-definite pencil (M, N2), N2 > 0; all or one extreme."""
     size = M.shape[0]
     if size == 0:
         return np.empty(0)
-    subset = None
-    if which == "max":
-        subset = [size - 1, size - 1]
-    elif which == "min":
-        subset = [0, 0]
+    if which is None:
+        if N2 is None:
+            return sla.eigh(M, eigvals_only=True, check_finite=False)
+        if diagonal:
+            s = 1.0 / np.sqrt(np.diagonal(N2))
+            return sla.eigh(M * s[:, None] * s[None, :], eigvals_only=True, check_finite=False)
+        return sla.eigh(M, N2, eigvals_only=True, check_finite=False)
+    # One extreme eigenvalue: reduce to a standard symmetric problem.
     if N2 is None:
-        return sla.eigh(M, eigvals_only=True, subset_by_index=subset, check_finite=False)
-    if diagonal:
+        C = M
+    elif diagonal:
         s = 1.0 / np.sqrt(np.diagonal(N2))
-        return sla.eigh(M * s[:, None] * s[None, :], eigvals_only=True,
-                        subset_by_index=subset, check_finite=False)
-    return sla.eigh(M, N2, eigvals_only=True, subset_by_index=subset, check_finite=False)
+        C = M * s[:, None] * s[None, :]
+    else:
+        L = sla.cholesky(N2, lower=True, check_finite=False)
+        C = sla.solve_triangular(L, sla.solve_triangular(L, M, lower=True, check_finite=False).T,
+                                 lower=True, check_finite=False)
+        C = 0.5 * (C + C.T)
+    return np.array([extreme_eigenvalue(C, which)])
 
 
 def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
@@ -269,26 +308,36 @@ def sigma_min(Q1, Q2):
 
 
 def lambda_max(M):
-    """Largest eigenvalue of a symmetric matrix (symmetric solver, only that eigenvalue)."""
+    """Largest eigenvalue of a symmetric matrix (only that eigenvalue is computed)."""
     M = np.asarray(M, dtype=float)
     if M.shape[0] == 0:
         return -np.inf
     if _is_diagonal(M):
         return float(np.diagonal(M).max())
-    return float(sla.eigh(0.5 * (M + M.T), eigvals_only=True,
-                          subset_by_index=[M.shape[0] - 1, M.shape[0] - 1], check_finite=False)[0])
+    return extreme_eigenvalue(0.5 * (M + M.T), "max")
 
 
 def inequality_residual(*terms):
     """Certificate residual of ``sum(terms) <= 0``.
 
-    Returns ``lambda_max(sum(terms)) / scale`` with ``scale`` the largest
-    Frobenius norm of the terms (1 if they are all zero). The inequality is
-    certified when the residual is at most ``CERTIFICATE_RTOL``; a negative
+    The inequality is first equilibrated by the congruence ``E (.) E`` with
+    ``E = diag(d)^{-1/2}``, ``d_i = max_T |T_ii|`` over the terms (1 where all
+    are zero): a congruence keeps the sign of every eigenvalue, so the
+    inequality holds exactly when the equilibrated one does, and its size is
+    then measured where all diagonal entries are of order one (constants here
+    range over twenty orders of magnitude). Returns
+    ``lambda_max(E sum(terms) E) / scale`` with ``scale`` the largest Frobenius
+    norm of the equilibrated terms (1 if they are all zero). The inequality
+    is certified when the residual is at most ``CERTIFICATE_RTOL``; a negative
     residual says it holds strictly, with that relative margin.
     """
-    total = sum(np.asarray(t, dtype=float) for t in terms)
-    scale = max((np.linalg.norm(t) for t in terms), default=0.0)
+    terms = [np.asarray(t, dtype=float) for t in terms]
+    d = np.max([np.abs(np.diagonal(t)) for t in terms], axis=0)
+    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    E = e[:, None] * e[None, :]
+    scaled = [t * E for t in terms]
+    total = sum(scaled)
+    scale = max((np.linalg.norm(t) for t in scaled), default=0.0)
     return lambda_max(total) / (scale if scale > 0 else 1.0)
 
 

@@ -13,6 +13,9 @@ __all__ = [
     "HURWITZ_ATOL",
     "SDP_FEASIBILITY_RTOL",
     "DEFAULT_MARGIN",
+    "LANCZOS_RTOL",
+    "LANCZOS_MAX_RESTARTS",
+    "DENSE_EIGEN_MAX_SIZE",
     "REPRODUCTION_HALF_UNITS",
 ]
 
@@ -40,6 +43,15 @@ HURWITZ_ATOL = 1e-9
 #: ``... <= -(k + mu) I`` counts as met when the achieved margin is at least
 #: ``mu - SDP_FEASIBILITY_RTOL * (k + mu)``.
 SDP_FEASIBILITY_RTOL = 1e-6
+
+#: Extreme eigenvalues of matrices larger than ``DENSE_EIGEN_MAX_SIZE`` come
+#: from Lanczos (ARPACK) on ``M + s I``, ``s = ||M||_F``, converged to
+#: ``LANCZOS_RTOL`` relative to s, i.e. an absolute accuracy of
+#: ``LANCZOS_RTOL * ||M||_F`` — far inside ``CERTIFICATE_RTOL``. Smaller
+#: matrices, and any Lanczos run that does not converge, use dense LAPACK.
+LANCZOS_RTOL = 1e-13
+LANCZOS_MAX_RESTARTS = 200
+DENSE_EIGEN_MAX_SIZE = 600
 
 #: Default strictness margin ``mu`` of the Lyapunov inequalities (58) and (17).
 #: (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)`` positive definite; with (58) met

@@ -20,7 +20,7 @@ import numpy as np
 
 from .exceptions import ModelError, NotCertifiedError, PencilError
 from .model import ConsensusProblem, he
-from .pencil import inequality_residual, threshold
+from .pencil import extreme_eigenvalue, inequality_residual, threshold
 from .synthesis import (SynthesisResult, check_c1, synthesize_output_feedback,
                         synthesize_state_feedback)
 from .tolerances import CERTIFICATE_RTOL, DEFAULT_MARGIN, DEFINITENESS_RTOL, SYMMETRY_RTOL
@@ -234,11 +234,17 @@ def _pencil_or_nan(ledger, name, Q1, Q2, q2_scale=None):
     return result.value, result
 
 
+def _spectral_norm(X):
+    """``||X||_2`` as the square root of the largest eigenvalue of the smaller Gram matrix."""
+    gram = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
+    return float(np.sqrt(max(extreme_eigenvalue(0.5 * (gram + gram.T), "max"), 0.0)))
+
+
 def _sensitivity_bounds(problem, Pc, ledger):
     PcAg = Pc @ problem.Ag[:, ::problem.n]  # the nonzero columns of Pc Ag
     fro = np.linalg.norm(PcAg)
-    spec = np.linalg.norm(PcAg, 2)
-    exact = np.linalg.norm(PcAg * problem.delta_theta[None, :], 2)
+    spec = _spectral_norm(PcAg)
+    exact = _spectral_norm(PcAg * problem.delta_theta[None, :])
     ledger.record("allowable", exact - 1.0,
                   f"||Pc Ag kron(I_dtheta, I_n)||_2 = {exact:.6g} > 1 (delta_theta may be at most "
                   f"{1 / exact if exact > 0 else np.inf:.4g} times the given profile); "

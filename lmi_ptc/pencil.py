@@ -216,6 +216,10 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
     Q1, Q2 = _check_pair(Q1, Q2)
     size = Q1.shape[0]
     diagonal = _is_diagonal(Q2)
+    if not diagonal and which is not None and size > DENSE_EIGEN_MAX_SIZE:
+        fast = _definite_extreme(Q1, Q2, which, q2_scale)
+        if fast is not None:
+            return fast
     if diagonal:
         d = np.diagonal(Q2).copy()
         V = None
@@ -257,7 +261,10 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         w = _extreme_eigh(sign * Q1rr, sign * Q2r, which, diagonal=q2r_diag)
         return PencilSpectrum(np.sort(w), 0, sign, True)
     Q100 = 0.5 * (Q100 + Q100.T)
-    w0, W0 = sla.eigh(Q100, check_finite=False)
+    if _is_diagonal(Q100):
+        w0, W0 = np.diagonal(Q100).copy(), np.eye(k)
+    else:
+        w0, W0 = sla.eigh(Q100, check_finite=False)
     nonsing = np.abs(w0) > RANK_RTOL * max(q1scale, 1e-300)
     null_definite = bool(np.all(nonsing) and np.all(w0 < 0))
     C0 = Q1r0 @ W0
@@ -288,6 +295,29 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
     w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=q2r_diag)
     return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+
+
+def _definite_extreme(Q1, Q2, which, q2_scale):
+    """Large pencil with a clearly definite, non-diagonal Q2: one extreme eigenvalue by
+    Lanczos estimates of Q2's extreme eigenvalues and a Cholesky reduction; None when Q2
+    is not clearly definite (then the exact eigendecomposition path decides)."""
+    d = np.diagonal(Q2)
+    if np.all(d >= 0):
+        sign = 1
+    elif np.all(d <= 0):
+        sign = -1
+    else:
+        raise PencilError("Q2 is indefinite (its diagonal has entries of both signs); "
+                          "the pencil's definite side must be semidefinite of one sign")
+    if which == "threshold":
+        which = "max" if sign > 0 else "min"
+    lmin = extreme_eigenvalue(sign * Q2, "min")
+    lmax = max(extreme_eigenvalue(sign * Q2, "max"), float(q2_scale or 0.0))
+    # A safety factor over RANK_RTOL: near-singular sides take the exact path.
+    if not lmin > 1e3 * RANK_RTOL * lmax:
+        return None
+    w = _extreme_eigh(sign * Q1, sign * Q2, which, diagonal=False)
+    return PencilSpectrum(w, 0, sign, True)
 
 
 def sigma(Q1, Q2):

@@ -160,3 +160,24 @@ def test_lambda_max_and_residual():
     M = np.array([[2.0, 1.0], [1.0, 2.0]])
     assert lambda_max(M) == pytest.approx(3.0)
     assert inequality_residual(-np.eye(2), 0.5 * np.eye(2)) == pytest.approx(-0.5 / np.sqrt(2))
+
+
+def test_large_size_paths_agree_with_dense(monkeypatch):
+    """Lanczos extreme eigenvalues and the Cholesky-reduced pencil path, forced on a small case."""
+    import lmi_ptc.pencil as pencil
+    rng = np.random.default_rng(7)
+    Q1 = _sym(rng, 60)
+    Y = rng.standard_normal((60, 60))
+    Q2 = Y @ Y.T + 0.5 * np.eye(60)
+    dense_max, dense_min = sigma_max(Q1, Q2), sigma_min(Q1, -Q2)
+    dense_res = inequality_residual(Q1, -dense_max * Q2)
+    monkeypatch.setattr(pencil, "DENSE_EIGEN_MAX_SIZE", 10)
+    assert pencil.extreme_eigenvalue(Q1, "max") == pytest.approx(np.linalg.eigvalsh(Q1)[-1], rel=1e-10)
+    assert pencil.extreme_eigenvalue(Q1, "min") == pytest.approx(np.linalg.eigvalsh(Q1)[0], rel=1e-10)
+    assert sigma_max(Q1, Q2) == pytest.approx(dense_max, rel=1e-9)
+    assert sigma_min(Q1, -Q2) == pytest.approx(dense_min, rel=1e-9)
+    t = threshold(Q1, Q2)
+    assert t.certified and t.value == pytest.approx(dense_max, rel=1e-9)
+    assert abs(inequality_residual(Q1, -dense_max * Q2) - dense_res) <= 1e-10
+    with pytest.raises(PencilError, match="indefinite"):
+        sigma_max(Q1, Q2 - np.diag(np.r_[np.zeros(59), 1e3]))

@@ -12,7 +12,7 @@ The modules follow the design pipeline of the paper (Ye, Wen, Song):
 ``exceptions`` the error classes
 """
 
-from .exceptions import (GraphError, InfeasibleError, LmiPtcError, ModelError, NotCertifiedError,
+from .exceptions import (ConfigError, GraphError, InfeasibleError, LmiPtcError, ModelError, NotCertifiedError,
                          NotHurwitzError, PencilError, SensitivityError, SolverError)
 from .model import ConsensusProblem, Network
 from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
@@ -29,5 +29,5 @@ __all__ = [
     "design_output_feedback", "design_state_feedback", "design_practical",
     "pencil",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
-    "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError",
+    "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
 ]

@@ -3,6 +3,12 @@
 ``lmi-ptc paper``
     Prints the reproduction table of the paper's example, then a certified
     Theorem 3 design of the same example with every certificate.
+``lmi-ptc design CONFIG.toml``
+    The design a configuration file asks for (see :mod:`lmi_ptc.config`).
+``lmi-ptc sweep STUDY.toml``
+    A conservatism study: writes the table (CSV, JSON) and figures into ``--out``.
+
+Bad input ends with exit status 2 and a one-line reason on stderr.
 
 The library never prints; this module does.
 """
@@ -13,7 +19,7 @@ import sys
 
 import numpy as np
 
-from .exceptions import LmiPtcError
+from .exceptions import ConfigError, LmiPtcError
 
 __all__ = ["main", "format_table"]
 
@@ -93,12 +99,93 @@ def _cmd_paper(args):
     return 0
 
 
+def _cmd_design(args):
+    from .config import design_from_config, load_config
+    from .design import NotCertifiedError
+    config = load_config(args.config)
+    try:
+        design = design_from_config(config)
+    except NotCertifiedError as exc:
+        if args.json:
+            json.dump({"certified": False, "error": str(exc),
+                       "design": exc.design.to_dict(matrices=False) if exc.design else None},
+                      sys.stdout, indent=2, default=str)
+            print()
+        raise
+    if args.json:
+        json.dump(design.to_dict(matrices=args.matrices), sys.stdout, indent=2, default=str)
+        print()
+        return 0
+    name = type(design).__name__
+    print(f"{name} for {design.problem.N} followers, n = {design.problem.n}, T = {design.problem.T:g}")
+    if hasattr(design, "c"):
+        print(_design_report(design))
+        if hasattr(design, "gamma"):
+            print(f"Theorem 4: b_before = {_fmt(design.b_before)}, b_star = {_fmt(design.b_star)}, "
+                  f"b = {_fmt(design.b)}, gamma = {_fmt(design.gamma)}, kappa_a_min = {_fmt(design.kappa_a_min)}, "
+                  f"omega radius = {_fmt(design.omega_radius)}")
+    else:
+        rows = [[k, _fmt(getattr(design, k)), f"{design.certificates.get(c, float('nan')):.2e}"]
+                for k, c in (("b", "b_state"), ("kappa_2", "kappa_2"), ("kappa_1", "kappa_1"))]
+        print(format_table(["constant", "value", "residual"], rows))
+        print("certified: " + ("yes" if design.certified else "NO"))
+    return 0
+
+
+def _cmd_sweep(args):
+    from pathlib import Path
+    from .config import load_config, problem_from_config
+    from .studies import plot_allowable_vs_n, plot_sweep, sweep
+    config = load_config(args.config)
+    problem = problem_from_config(config)
+    grid = config.get("grid", {})
+    if not grid:
+        raise ConfigError(f"{args.config}: a study needs a [grid] section with at least one axis")
+    opts = config.get("sweep", {})
+    executor = {"serial": "serial", "process": None}.get(opts.get("executor", "process"), "invalid")
+    if executor == "invalid":
+        raise ConfigError(f"[sweep] executor must be 'process' or 'serial'; got {opts.get('executor')!r}")
+    measures = opts.get("measures", ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"])
+    table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
+                  max_workers=opts.get("max_workers"))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "table.csv")
+    table.to_json(out / "table.json")
+    written = [out / "table.csv", out / "table.json"]
+    plots = config.get("plots", {})
+    axes = list(grid)
+    x = plots.get("x", axes[0])
+    for y in ([plots["y"]] if "y" in plots else list(measures)):
+        fig = plot_sweep(table, x, y, hue=plots.get("hue") or None)
+        path = out / f"{y}_vs_{x}.png"
+        fig.savefig(path, dpi=120)
+        written.append(path)
+    if plots.get("allowable_vs_n") and "N" in grid:
+        path = out / "allowable_vs_N.png"
+        plot_allowable_vs_n(table).savefig(path, dpi=120)
+        written.append(path)
+    errors = sum(1 for r in table if r["error"])
+    print(f"{len(table)} configurations, {errors} with errors; wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="lmi-ptc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("paper", help="reproduce the paper's example and print a certified design")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_cmd_paper)
+    p = sub.add_parser("design", help="run the design a configuration file asks for")
+    p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--matrices", action="store_true", help="with --json, include Pc and P0")
+    p.set_defaults(func=_cmd_design)
+    p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
+    p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
+    p.add_argument("--out", default="study-out", help="output folder (default: study-out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 
@@ -108,7 +195,7 @@ def main(argv=None):
     try:
         return args.func(args)
     except LmiPtcError as exc:
-        print(f"lmi-ptc: error: {exc}", file=sys.stderr)
+        print(f"lmi-ptc: error: {type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
         return 2
 
 

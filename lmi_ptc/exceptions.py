@@ -15,6 +15,7 @@ __all__ = [
     "SolverError",
     "InfeasibleError",
     "NotCertifiedError",
+    "ConfigError",
 ]
 
 
@@ -81,3 +82,7 @@ class NotCertifiedError(LmiPtcError, RuntimeError):
         super().__init__(message)
         self.failed = tuple(failed)
         self.design = design
+
+
+class ConfigError(LmiPtcError, ValueError):
+    """A configuration file has an unknown section or key, or a value of the wrong type."""

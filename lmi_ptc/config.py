@@ -1,0 +1,188 @@
+"""Configuration files (TOML) for the command line: problems, designs, studies.
+
+A configuration is a TOML table with these sections (every key is checked;
+an unknown key or a wrong type is a :class:`~lmi_ptc.exceptions.ConfigError`
+naming it)::
+
+    [problem]
+    example = "paper"            # start from the paper's example, then override below
+    n = 2
+    adjacency = [[0, 1], [1, 0]] # with pinning; or lbar = [[...]]
+    pinning = [1, 0]
+    K = [8, 9]
+    G = [2, 2]
+    delta_theta = 0.05           # or one value per follower
+    rho = [1.8, 0.19]
+    T = 2.0
+
+    [design]
+    theorem = 3                  # 2, 3 or 4
+    c1 = 0.9
+    kappa_a = 0.001
+    kappa_0 = 1.0                # Theorem 2
+    t_f = 1.98                   # Theorem 4
+    delta = 0.02                 # Theorem 4
+    margin = 0.1
+    objective = "allowable"
+    method = "decomposed"
+
+    [simulation]
+    t_end = 4.0
+    x0 = [[0, 0], [1, 1], ...]   # leader first; default: the paper's x_k(0) = (k, k)
+    sensitivity = "paper"        # paper | constant | random | adversarial
+
+    [grid]                       # studies: axis = [values]
+    c1 = [0.5, 0.9]
+
+    [sweep]
+    measures = ["c", "b"]
+    executor = "process"         # process | serial
+
+    [plots]
+    x = "c1"
+    y = "b"
+    hue = ""
+    allowable_vs_n = false
+"""
+
+import sys
+
+import numpy as np
+
+from .exceptions import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["load_config", "problem_from_config", "design_from_config", "SECTIONS"]
+
+_NUM = (int, float)
+_LIST = (list,)
+
+#: section -> key -> accepted Python types (after TOML parsing)
+SECTIONS = {
+    "problem": {"example": (str,), "n": (int,), "adjacency": _LIST, "pinning": _LIST + _NUM,
+                "lbar": _LIST, "K": _LIST, "G": _LIST, "delta_theta": _LIST + _NUM,
+                "rho": _LIST + _NUM, "T": _NUM},
+    "design": {"theorem": (int,), "c1": _NUM, "kappa_a": _NUM, "kappa_0": _NUM, "t_f": _NUM,
+               "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,), "strict": (bool,)},
+    "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,), "seed": (int,),
+                   "amplitudes": _LIST},
+    "grid": None,  # checked against lmi_ptc.studies.AXES
+    "sweep": {"measures": _LIST, "executor": (str,), "max_workers": (int,)},
+    "plots": {"x": (str,), "y": (str,), "hue": (str,), "allowable_vs_n": (bool,)},
+}
+
+
+def _check(data, source):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the configuration must be a TOML table")
+    for section, body in data.items():
+        if section not in SECTIONS:
+            raise ConfigError(f"{source}: unknown section or top-level key {section!r}; known sections are {list(SECTIONS)}")
+        if not isinstance(body, dict):
+            raise ConfigError(f"{source}: [{section}] must be a table")
+        spec = SECTIONS[section]
+        if spec is None:
+            from .studies import AXES
+            for key, value in body.items():
+                if key not in AXES:
+                    raise ConfigError(f"{source}: unknown key {key!r} in [grid]; known axes are {list(AXES)}")
+            continue
+        for key, value in body.items():
+            if key not in spec:
+                raise ConfigError(f"{source}: unknown key {key!r} in [{section}]; known keys are {sorted(spec)}")
+            types = spec[key]
+            ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+            if not ok:
+                names = "/".join(t.__name__ for t in types)
+                raise ConfigError(f"{source}: [{section}] {key} must be of type {names}; "
+                                  f"got {type(value).__name__} {value!r}")
+    return data
+
+
+def load_config(path):
+    """Read and check a TOML configuration file; returns a dict."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"configuration file {path!r} not found") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    return _check(data, str(path))
+
+
+def problem_from_config(config):
+    """The ConsensusProblem of a configuration's [problem] section (default: the paper example)."""
+    from .examples import paper_problem
+    from .model import ConsensusProblem, Network
+    p = dict(config.get("problem", {}))
+    example = p.pop("example", "paper" if not p else None)
+    if example not in (None, "paper"):
+        raise ConfigError(f"[problem] example must be 'paper'; got {example!r}")
+    base = paper_problem() if example == "paper" else None
+    if "lbar" in p and ("adjacency" in p or "pinning" in p):
+        raise ConfigError("[problem]: give either lbar or adjacency with pinning, not both")
+    if "lbar" in p:
+        network = Network.from_lbar(p.pop("lbar"))
+    elif "adjacency" in p or "pinning" in p:
+        if "adjacency" not in p or "pinning" not in p:
+            raise ConfigError("[problem]: adjacency and pinning go together")
+        network = Network(p.pop("adjacency"), p.pop("pinning"))
+    elif base is not None:
+        network = base.network
+    else:
+        raise ConfigError("[problem]: give the network as lbar, or adjacency with pinning")
+    if base is None:
+        missing = [k for k in ("n", "K", "G") if k not in p]
+        if missing:
+            raise ConfigError(f"[problem]: missing keys {missing} (or set example = 'paper')")
+        return ConsensusProblem(n=p["n"], network=network, K=p["K"], G=p["G"],
+                                delta_theta=p.get("delta_theta", 0.0), rho=p.get("rho", 0.0),
+                                T=p.get("T", 1.0))
+    fields = {"network": network}
+    if network.N != base.N and "delta_theta" not in p:
+        fields["delta_theta"] = float(np.max(base.delta_theta))
+    if network.N != base.N and "rho" not in p:
+        fields["rho"] = base.rho[0]
+    fields.update(p)
+    return base.replace(**fields)
+
+
+def design_from_config(config, problem=None):
+    """Run the design that a configuration's [design] section asks for."""
+    from .design import design_output_feedback, design_practical, design_state_feedback
+    from .examples import PAPER, paper_initial_state
+    problem = problem if problem is not None else problem_from_config(config)
+    d = dict(config.get("design", {}))
+    theorem = d.pop("theorem", 3)
+    common = {k: d.pop(k) for k in ("margin", "objective", "method", "strict") if k in d}
+    if theorem == 2:
+        allowed = {"kappa_0"}
+        _only(d, allowed, 2)
+        return design_state_feedback(problem, kappa_0=d.get("kappa_0", 1.0), **common)
+    if theorem == 3:
+        _only(d, {"c1", "kappa_a"}, 3)
+        return design_output_feedback(problem, c1=d.get("c1", PAPER["c1"]),
+                                      kappa_a=d.get("kappa_a", PAPER["kappa_a"]), **common)
+    if theorem == 4:
+        _only(d, {"c1", "kappa_a", "t_f", "delta"}, 4)
+        t_f = d.get("t_f", PAPER["t_f"])
+        delta = d.get("delta", PAPER["delta"])
+        x0 = config.get("simulation", {}).get("x0")
+        if x0 is None and problem.N == 4 and problem.n == 2:
+            x0 = paper_initial_state()
+        return design_practical(problem.replace(T=t_f + delta), c1=d.get("c1", PAPER["c1"]),
+                                kappa_a=d.get("kappa_a", PAPER["kappa_a"]), t_f=t_f, delta=delta,
+                                x0=x0, **common)
+    raise ConfigError(f"[design] theorem must be 2, 3 or 4; got {theorem!r}")
+
+
+def _only(d, allowed, theorem):
+    extra = set(d) - allowed
+    if extra:
+        raise ConfigError(f"[design] keys {sorted(extra)} do not apply to Theorem {theorem} "
+                          f"(it takes {sorted(allowed)})")

@@ -1,0 +1,102 @@
+import json
+
+import numpy as np
+import pytest
+
+from lmi_ptc import ModelError
+from lmi_ptc.studies import SweepTable, build_problem, plot_allowable_vs_n, plot_sweep, run_configuration, sweep
+
+
+def test_serial_sweep_rows_keep_configuration(paper):
+    table = sweep(paper, {"c1": [0.5, 0.9], "N": [4, 6]}, ("c", "b", "allowable_frobenius"),
+                  executor="serial", progress=False)
+    assert len(table) == 4
+    rows = list(table)
+    assert [(r["c1"], r["N"]) for r in rows] == [(0.5, 4), (0.5, 6), (0.9, 4), (0.9, 6)]
+    assert all(r["error"] is None and r["c"] > 0 for r in rows)
+    # a row can be rerun alone and gives the same numbers
+    again = run_configuration(paper, {"c1": 0.9, "N": 6}, ("c", "b"))
+    assert again["c"] == pytest.approx(rows[3]["c"], rel=1e-9)
+
+
+def test_paper_row_matches_direct_design(paper, paper_design):
+    row = run_configuration(paper, {"c1": 0.9}, ("c", "b", "allowable_exact"))
+    assert row["c"] == pytest.approx(paper_design.c, rel=1e-9)
+    assert row["allowable_exact"] == pytest.approx(paper_design.delta_theta_scale_exact * 0.09, rel=1e-9)
+
+
+def test_failing_configuration_is_an_error_row(paper):
+    table = sweep(paper, {"c1": [0.9, 1.5]}, ("c",), executor="serial", progress=False)
+    ok, bad = list(table)
+    assert ok["error"] is None
+    assert bad["c"] is None and bad["error"].startswith("ModelError") and "c1" in bad["error"]
+
+
+def test_non_hurwitz_configuration_is_an_error_row(paper):
+    row = run_configuration(paper, {"K": [-1.0, 1.0]}, ("c",))
+    assert row["error"].startswith("NotHurwitzError")
+
+
+def test_process_pool_gives_the_same_rows(paper):
+    grid = [{"c1": 0.7}, {"c1": 0.9, "topology": "ring", "N": 5}, {"c1": 2.0}]
+    serial = sweep(paper, grid, ("c", "b"), executor="serial", progress=False)
+    pooled = sweep(paper, grid, ("c", "b"), max_workers=2, progress=False)
+    for a, b in zip(serial, pooled):
+        assert (a["error"] is None) == (b["error"] is None)
+        if a["error"] is None:
+            # workers run one BLAS thread, this process two: equal to the SDP's accuracy
+            assert a["c"] == pytest.approx(b["c"], rel=1e-6)
+
+
+def test_dask_local_cluster_gives_identical_rows(paper):
+    distributed = pytest.importorskip("dask.distributed")
+    grid = {"c1": [0.6, 0.9]}
+    pooled = sweep(paper, grid, ("c", "b"), max_workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        dask_rows = sweep(paper, grid, ("c", "b"), executor=client, progress=False)
+    assert [r["c"] for r in dask_rows] == pytest.approx([r["c"] for r in pooled], rel=1e-12)
+
+
+def test_build_problem_axes(paper):
+    pb = build_problem(paper, {"N": 7, "topology": "random", "seed": 3, "delta_theta_scale": 0.5})
+    assert pb.N == 7 and np.allclose(pb.delta_theta, 0.045)
+    assert build_problem(paper, {"topology": "star", "N": 5}).network.adjacency[0].sum() == 4
+    with pytest.raises(ModelError, match="unknown sweep axes"):
+        build_problem(paper, {"nope": 1})
+    with pytest.raises(ModelError, match="topology"):
+        build_problem(paper, {"topology": "torus"})
+
+
+def test_unknown_measure_and_axis(paper):
+    with pytest.raises(ModelError, match="unknown measures"):
+        sweep(paper, {"c1": [0.9]}, ("nope",), executor="serial")
+    with pytest.raises(ModelError, match="unknown sweep axes"):
+        sweep(paper, {"colour": [1]}, ("c",), executor="serial")
+
+
+def test_exports(tmp_path, paper):
+    table = sweep(paper, {"c1": [0.6, 0.9]}, ("c", "certified"), executor="serial", progress=False)
+    table.to_csv(tmp_path / "t.csv")
+    text = (tmp_path / "t.csv").read_text().splitlines()
+    assert text[0] == "c1,c,certified,time,error" and len(text) == 3
+    data = json.loads(table.to_json(tmp_path / "t.json"))
+    assert data["rows"][1]["c1"] == 0.9
+    pd = pytest.importorskip("pandas")
+    df = table.to_pandas()
+    assert isinstance(df, pd.DataFrame) and list(df["c1"]) == [0.6, 0.9]
+
+
+def test_plots_without_display(paper):
+    table = sweep(paper, {"N": [3, 4, 6], "c1": [0.9]},
+                  ("allowable_frobenius", "allowable_spectral", "allowable_exact"),
+                  executor="serial", progress=False)
+    fig = plot_sweep(table, "N", "allowable_frobenius", hue="c1")
+    ax = fig.axes[0]
+    assert len(ax.lines) == 1 and list(ax.lines[0].get_xdata()) == [3, 4, 6]
+    # the paper's remark: the bound shrinks as N grows
+    y = ax.lines[0].get_ydata()
+    assert y[0] > y[1] > y[2]
+    fig2 = plot_allowable_vs_n(table)
+    assert len(fig2.axes[0].lines) == 3
+    assert isinstance(table, SweepTable)

@@ -37,7 +37,7 @@ from .exceptions import ModelError, SolverError
 from .model import ConsensusProblem, he
 from .pencil import lambda_max
 from .solver import SolveInfo, solve_sdp
-from .tolerances import DEFAULT_MARGIN, SDP_FEASIBILITY_RTOL
+from .tolerances import BLOCK_RESCALE_MAX, DEFAULT_MARGIN, SDP_FEASIBILITY_RTOL
 
 __all__ = [
     "OBJECTIVES",
@@ -243,10 +243,27 @@ def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time
     if kind == "17":
         params["rhs_d"].value = rhs_d
     blocks, infos = [], []
+    Dc = problem.Dc
     for label, Acl in closed_loops:
         params["Acl"].value = Acl
         infos.append(solve_sdp(prob, f"{name} {label}", time_limit=time_limit))
-        blocks.append(0.5 * (P.value + P.value.T))
+        Pi = 0.5 * (P.value + P.value.T)
+        # The constraints are homogeneous in P: a block that meets its margin only to the
+        # solver's accuracy (large P_i for small eigenvalues of Lbar) is scaled up to meet
+        # it exactly; a scaling beyond BLOCK_RESCALE_MAX means an inaccurate solve.
+        achieved = -np.linalg.eigvalsh(he(Pi @ Acl)).max()
+        alpha = rhs / achieved if achieved > 0 else np.inf
+        if kind == "17":
+            achieved_d = np.linalg.eigvalsh(he(Pi @ Dc)).min()
+            alpha = max(alpha, rhs_d / achieved_d if achieved_d > 0 else np.inf)
+        if alpha > 1.0:
+            if alpha > BLOCK_RESCALE_MAX:
+                raise SolverError(
+                    f"{name} {label}: Clarabel's solution misses the margin by a factor {alpha:.6g} "
+                    f"(status {infos[-1].status}); the block is ill-conditioned", status=infos[-1].status,
+                    problem=f"{name} {label}")
+            Pi = alpha * Pi
+        blocks.append(Pi)
     return blocks, infos
 
 
@@ -327,7 +344,8 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         "Pc": -lambda_max(c1 * he(Pc @ problem.Ac)) - 2.0,
         "P0": -lambda_max(he(P0 @ problem.A0)) - 1.0,
     }
-    _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method)
+    _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method,
+             {"Pc": _roundoff(Pc, problem.Ac, c1), "P0": _roundoff(P0, problem.A0)})
     return SynthesisResult(
         Pc=Pc, P0=P0, inequality="(58)", method=method, objective=objective, margin=mu, c1=c1,
         objective_value=_objective_value(problem, Pc, objective),
@@ -345,14 +363,26 @@ def _objective_value(problem, Pc, objective):
     return 0.0
 
 
-def _recheck(margins, mu, scales, label, infos, method):
+def _roundoff(P, A, weight=1.0):
+    """Floating-point error bound of forming ``weight He(P A)``: ``2 m eps ||P||_F ||A||_F``."""
+    m = P.shape[0]
+    return 2.0 * m * np.finfo(float).eps * weight * np.linalg.norm(P) * np.linalg.norm(A)
+
+
+def _recheck(margins, mu, scales, label, infos, method, roundoff):
+    """Raise unless every rechecked margin meets mu to the SDP's accuracy.
+
+    ``roundoff[key]`` bounds the error of forming the matrix whose eigenvalue
+    gives the margin; it matters when Pc is huge (Lbar nearly singular).
+    """
     for key, achieved in margins.items():
-        if achieved < mu - SDP_FEASIBILITY_RTOL * scales[key]:
+        allowance = SDP_FEASIBILITY_RTOL * scales[key] + roundoff.get(key, 0.0)
+        if achieved < mu - allowance:
             status = _worst_status(infos) if infos else "lyapunov"
             raise SolverError(
                 f"{label} {key}: the eigenvalue recheck finds margin {achieved:.6g} < mu = {mu:g} "
-                f"on the {method} solution (Clarabel status {status}); the solve is inaccurate",
-                status=status, problem=f"{label} {key}")
+                f"(allowance {allowance:.3g}) on the {method} solution (Clarabel status {status}); "
+                "the solve is inaccurate", status=status, problem=f"{label} {key}")
 
 
 def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
@@ -432,7 +462,8 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         "Pc": -lambda_max(he(Pc @ problem.Ac)) - 1.0,
         "D": -lambda_max(-he(Pc @ problem.D)) - 1.0,
     }
-    _recheck(margins, mu, {"Pc": rhs, "D": rhs}, "(17)", infos, method)
+    _recheck(margins, mu, {"Pc": rhs, "D": rhs}, "(17)", infos, method,
+             {"Pc": _roundoff(Pc, problem.Ac), "D": _roundoff(Pc, problem.D)})
     return SynthesisResult(
         Pc=Pc, P0=None, inequality="(17)", method=method, objective=objective, margin=mu, c1=None,
         objective_value=_objective_value(problem, Pc, objective), objective_value_P0=float("nan"),

@@ -12,6 +12,7 @@ __all__ = [
     "SYMMETRY_RTOL",
     "HURWITZ_ATOL",
     "SDP_FEASIBILITY_RTOL",
+    "BLOCK_RESCALE_MAX",
     "DEFAULT_MARGIN",
     "LANCZOS_RTOL",
     "LANCZOS_MAX_RESTARTS",
@@ -43,6 +44,12 @@ HURWITZ_ATOL = 1e-9
 #: ``... <= -(k + mu) I`` counts as met when the achieved margin is at least
 #: ``mu - SDP_FEASIBILITY_RTOL * (k + mu)``.
 SDP_FEASIBILITY_RTOL = 1e-6
+
+#: A decomposed block whose Clarabel solution meets ``He(P_i Acl_i) <= -q I``
+#: only to the solver's accuracy is scaled by ``alpha = q / achieved`` (the
+#: inequality is homogeneous in P) when ``alpha <= BLOCK_RESCALE_MAX``; a larger
+#: factor is reported as an inaccurate solve.
+BLOCK_RESCALE_MAX = 1.0 + 1e-3
 
 #: Extreme eigenvalues of matrices larger than ``DENSE_EIGEN_MAX_SIZE`` come
 #: from Lanczos (ARPACK) on ``M + s I``, ``s = ||M||_F``, converged to

@@ -1,0 +1,43 @@
+"""The tutorial's code blocks and commands run as written."""
+
+import contextlib
+import io
+import os
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from lmi_ptc.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+TUTORIAL = (ROOT / "docs" / "tutorial.md").read_text()
+
+
+def test_tutorial_python_blocks_run():
+    blocks = re.findall(r"```python\n(.*?)```", TUTORIAL, re.S)
+    assert len(blocks) >= 6
+    namespace = {}
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        for block in blocks:
+            exec(compile(block, "docs/tutorial.md", "exec"), namespace)
+    text = out.getvalue()
+    assert "4.4458" in f"{namespace['d'].b_pencil:.4f}"
+    assert namespace["design"].certified and "True" in text
+
+
+def test_tutorial_commands_run(tmp_path):
+    commands = re.findall(r"^\$ lmi-ptc (.*)$", TUTORIAL, re.M)
+    assert len(commands) >= 4
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        for cmd in commands:
+            args = shlex.split(cmd)
+            if "--out" in args:
+                args[args.index("--out") + 1] = str(tmp_path / "study")
+            with contextlib.redirect_stdout(io.StringIO()):
+                assert main(args) == 0, cmd
+    finally:
+        os.chdir(cwd)

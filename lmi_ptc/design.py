@@ -366,7 +366,8 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, margin=DEF
     References
     ----------
     Paper, Theorem 3: (58), (59-A), (Matrix-C), (c), (Matrix-b), (b),
-    (kappa-1), (Matrix-K), (allowable).
+    (kappa-1), (Matrix-K), (allowable) with the exact condition of (49-2),
+    and the decay (dV-final) that they certify.
     """
     if not isinstance(problem, ConsensusProblem):
         raise ModelError(f"problem must be a lmi_ptc.ConsensusProblem; got {type(problem).__name__}")
@@ -574,7 +575,7 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
 
     References
     ----------
-    Paper, Theorem 4: (alpha0-t), (b), (B), (Kp), (omega), (59-1).
+    Paper, Theorem 4: (alpha0-t), (b), (B) with (47-1), (Kp), (omega), (59-1).
     """
     t_f = _check_positive(t_f, "t_f")
     delta = _check_positive(delta, "delta")

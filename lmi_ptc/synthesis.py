@@ -317,7 +317,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
 
     References
     ----------
-    Paper, (58); SPEC §3 (strictness) and §6 (decomposition).
+    Paper, (58); the margin keeps (47) solvable (SPEC §3, strictness); SPEC §6 (decomposition).
     """
     c1 = check_c1(c1)
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))

@@ -150,8 +150,10 @@ def extreme_eigenvalue(M, which="max"):
         op = sign * M + shift * np.eye(m)
         v0 = np.random.default_rng(0).standard_normal(m)
         try:
+            # a restart budget of about the cost of the dense solver
             w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(m, 40),
-                           maxiter=LANCZOS_MAX_RESTARTS, v0=v0, return_eigenvectors=False)
+                           maxiter=max(LANCZOS_MAX_RESTARTS, m // 100), v0=v0,
+                           return_eigenvectors=False)
             return float(sign * (w[0] - shift))
         except ssla.ArpackNoConvergence:
             pass
@@ -298,9 +300,13 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
 
 
 def _definite_extreme(Q1, Q2, which, q2_scale):
-    """Large pencil with a clearly definite, non-diagonal Q2: one extreme eigenvalue by
-    Lanczos estimates of Q2's extreme eigenvalues and a Cholesky reduction; None when Q2
-    is not clearly definite (then the exact eigendecomposition path decides)."""
+    """Large pencil with a clearly definite, non-diagonal Q2: one extreme eigenvalue through
+    the Cholesky factor ``sign Q2 = L L'`` and ``L^-1 (sign Q1) L^-T``; None when Q2 is not
+    clearly definite (then the exact eigendecomposition path decides).
+
+    ``1 / ||L^-1||_F^2 = 1 / trace(Q2^-1)`` is a lower bound on ``lambda_min(sign Q2)``,
+    compared with ``||Q2||_F >= lambda_max``: a conservative test of definiteness.
+    """
     d = np.diagonal(Q2)
     if np.all(d >= 0):
         sign = 1
@@ -311,13 +317,19 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
                           "the pencil's definite side must be semidefinite of one sign")
     if which == "threshold":
         which = "max" if sign > 0 else "min"
-    lmin = extreme_eigenvalue(sign * Q2, "min")
-    lmax = max(extreme_eigenvalue(sign * Q2, "max"), float(q2_scale or 0.0))
-    # A safety factor over RANK_RTOL: near-singular sides take the exact path.
-    if not lmin > 1e3 * RANK_RTOL * lmax:
+    try:
+        L = sla.cholesky(sign * Q2, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
         return None
-    w = _extreme_eigh(sign * Q1, sign * Q2, which, diagonal=False)
-    return PencilSpectrum(w, 0, sign, True)
+    Linv = sla.solve_triangular(L, np.eye(L.shape[0]), lower=True, check_finite=False)
+    lmin_lower = 1.0 / np.linalg.norm(Linv) ** 2
+    lmax_upper = max(np.linalg.norm(Q2), float(q2_scale or 0.0))
+    # A safety factor over RANK_RTOL: near-singular sides take the exact path.
+    if not lmin_lower > 1e3 * RANK_RTOL * lmax_upper:
+        return None
+    C = Linv @ (sign * Q1) @ Linv.T
+    w = extreme_eigenvalue(0.5 * (C + C.T), which)
+    return PencilSpectrum(np.array([w]), 0, sign, True)
 
 
 def sigma(Q1, Q2):

@@ -55,9 +55,11 @@ BLOCK_RESCALE_MAX = 1.0 + 1e-3
 #: from Lanczos (ARPACK) on ``M + s I``, ``s = ||M||_F``, converged to
 #: ``LANCZOS_RTOL`` relative to s, i.e. an absolute accuracy of
 #: ``LANCZOS_RTOL * ||M||_F`` — far inside ``CERTIFICATE_RTOL``. Smaller
-#: matrices, and any Lanczos run that does not converge, use dense LAPACK.
+#: matrices, and any Lanczos run that does not converge within
+#: ``max(LANCZOS_MAX_RESTARTS, m // 100)`` restarts (about the cost of the dense
+#: solver), use dense LAPACK.
 LANCZOS_RTOL = 1e-13
-LANCZOS_MAX_RESTARTS = 200
+LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
 
 #: Default strictness margin ``mu`` of the Lyapunov inequalities (58) and (17).

@@ -6,6 +6,8 @@ The modules follow the design pipeline of the paper (Ye, Wen, Song):
 ``synthesis``  Pc and P0 from the Lyapunov inequalities (58) and (17)
 ``pencil``     symmetric pencils, thresholds and certificates (SPEC §2, §4)
 ``design``     Theorems 2, 3 and 4, every constant with its certificate
+``lmi``        direct LMI feasibility: pencil vs LMI, certified sensitivity (SPEC §5)
+``studies``    conservatism sweeps, tables and plots
 ``examples``   the paper's worked example and its reproduction table
 ``solver``     Clarabel statuses and their mapping
 ``tolerances`` every numerical tolerance
@@ -19,6 +21,8 @@ from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_s
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign, design_output_feedback,
                      design_practical, design_state_feedback)
 from . import pencil
+from .lmi import (certified_delta_theta, compare_pencil_lmi, conservatism_table, constant_theta_limit,
+                  min_b_gevp)
 
 __version__ = "0.1.0"
 
@@ -28,6 +32,7 @@ __all__ = [
     "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
     "design_output_feedback", "design_state_feedback", "design_practical",
     "pencil",
+    "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit", "conservatism_table",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
 ]

@@ -13,6 +13,7 @@ __all__ = [
     "HURWITZ_ATOL",
     "SDP_FEASIBILITY_RTOL",
     "BLOCK_RESCALE_MAX",
+    "LMI_AGREEMENT_RTOL",
     "DEFAULT_MARGIN",
     "LANCZOS_RTOL",
     "LANCZOS_MAX_RESTARTS",
@@ -61,6 +62,12 @@ BLOCK_RESCALE_MAX = 1.0 + 1e-3
 LANCZOS_RTOL = 1e-13
 LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
+
+#: A pencil value and its LMI value (lmi_ptc.lmi, SPEC §5.1) agree when
+#: ``|lmi - pencil| <= LMI_AGREEMENT_RTOL * max(|pencil|, |lmi|)``.
+#: Clarabel's default accuracy (1e-8) on the normalized scalar LMI leaves two
+#: orders of magnitude of headroom.
+LMI_AGREEMENT_RTOL = 1e-6
 
 #: Default strictness margin ``mu`` of the Lyapunov inequalities (58) and (17).
 #: (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)`` positive definite; with (58) met

@@ -136,15 +136,32 @@ def _m_design_time(ctx):
     return ctx["design_time"]
 
 
+#: Per-process cache of the measures that depend on the problem only (not on
+#: the design options): a grid over c1 or the margin computes them once.
+_PROBLEM_CACHE = {}
+
+
+def _problem_key(problem):
+    return json.dumps(problem.to_dict(), sort_keys=True)
+
+
+def _cached(name, problem, compute):
+    key = (name, _problem_key(problem))
+    if key not in _PROBLEM_CACHE:
+        _PROBLEM_CACHE[key] = compute()
+    return _PROBLEM_CACHE[key]
+
+
 def _m_direct_lmi(ctx):
     from .lmi import certified_delta_theta
-    return float(certified_delta_theta(ctx["problem"]).max_delta_theta)
+    pb = ctx["problem"]
+    return _cached("direct_lmi", pb, lambda: float(certified_delta_theta(pb).max_delta_theta))
 
 
 def _m_constant_theta(ctx):
     from .lmi import constant_theta_limit
-    res = constant_theta_limit(ctx["problem"])
-    return float(getattr(res, "max_delta_theta", res))
+    pb = ctx["problem"]
+    return _cached("constant_theta_limit", pb, lambda: float(constant_theta_limit(pb).max_delta_theta))
 
 
 def _m_empirical(ctx):

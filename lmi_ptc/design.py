@@ -112,6 +112,11 @@ def _to_plain(value):
 
 
 class _DesignBase:
+    @property
+    def T(self):
+        """The prescribed time of the design's problem."""
+        return self.problem.T
+
     def to_dict(self, matrices=True):
         """Plain-Python dict of every field (matrices as nested lists unless ``matrices=False``)."""
         out = {}
@@ -218,10 +223,6 @@ class OutputFeedbackDesign(_DesignBase):
     notes: dict = field(default_factory=dict)
     certified: bool = False
     synthesis: SynthesisResult = None
-
-    @property
-    def T(self):
-        return self.problem.T
 
 
 def _pencil_or_nan(ledger, name, Q1, Q2, q2_scale=None):
@@ -416,10 +417,6 @@ class StateFeedbackDesign(_DesignBase):
     notes: dict = field(default_factory=dict)
     certified: bool = False
     synthesis: SynthesisResult = None
-
-    @property
-    def T(self):
-        return self.problem.T
 
 
 def design_state_feedback(problem, *, kappa_0, Pc=None, margin=DEFAULT_MARGIN, objective="trace",

@@ -2,7 +2,9 @@
 
 ``lmi-ptc paper``
     Prints the reproduction table of the paper's example, then a certified
-    Theorem 3 design of the same example with every certificate.
+    Theorem 3 design of the same example with every certificate, then
+    simulates that design on the paper's manipulators (Theorem 3 protocol and
+    the practical protocol of Theorem 4) and saves the figure as PNG.
 ``lmi-ptc design CONFIG.toml``
     The design a configuration file asks for (see :mod:`lmi_ptc.config`).
 ``lmi-ptc sweep STUDY.toml``
@@ -35,6 +37,8 @@ def format_table(header, rows):
 
 
 def _fmt(x):
+    if x is None:
+        return "-"
     if isinstance(x, (bool, np.bool_)):
         return "yes" if x else "NO"
     if isinstance(x, (float, np.floating)):
@@ -96,7 +100,43 @@ def _cmd_paper(args):
     print(f"Certified Theorem 3 design of the example (c1 = {PAPER['c1']}, kappa_a = {PAPER['kappa_a']}, "
           f"T = {problem.T:g}, delta_theta = {problem.delta_theta.tolist()})")
     print(_design_report(design))
+    if not args.no_simulate:
+        print()
+        _simulate_paper(design, args.figure)
     return 0
+
+
+def _simulate_paper(design, figure_path):
+    from pathlib import Path
+    from .design import design_practical
+    from .examples import PAPER, paper_initial_state
+    from .simulate import paper_sensitivity, robot_manipulators, simulate
+    plant, x0 = robot_manipulators(), paper_initial_state()
+    problem = design.problem
+    practical = design_practical(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"], t_f=PAPER["t_f"],
+                                 delta=PAPER["delta"], x0=x0, strict=False)
+    runs = [("Theorem 3 (r = b/(T - t))", simulate(design, plant, x0=x0, theta=paper_sensitivity(),
+                                                   t_end=problem.T)),
+            ("Theorem 4 (saturated gain)", simulate(practical, plant, x0=x0, theta=paper_sensitivity(),
+                                                    t_end=4.0))]
+    rows = []
+    for name, r in runs:
+        check = r.check_lyapunov_decrease()
+        m = r.metrics
+        rows.append([name, f"{r.t[-1]:.6g}", r.stop_reason, _fmt(m.get("tracking_error_at_tf")),
+                     _fmt(m.get("tracking_error_final")), _fmt(m.get("peak_abs_u")),
+                     ("holds" if check.ok else f"FAILS at {check.n_failed} of {check.n_checked} samples")
+                     + ("" if check.design_certified else " (design not certified: no bound claimed)")])
+    print("Closed-loop simulation of the example (paper's manipulators, theta_k = 1 + kappa_k |sin(10 t)|; "
+          "observers start at zero)")
+    print(format_table(["protocol", "stopped at t", "why", "|e(t_f)|", "|e(end)|", "peak |u|",
+                        "dV/dtau bound"], rows))
+    if not practical.certified:
+        print("Theorem 4 design not certified: " + "; ".join(practical.notes.values()))
+    path = Path(figure_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    runs[1][1].plot().savefig(path, dpi=110)
+    print(f"figure: {path.resolve()}")
 
 
 def _cmd_design(args):
@@ -175,6 +215,8 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("paper", help="reproduce the paper's example and print a certified design")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--no-simulate", action="store_true", help="skip the closed-loop simulation")
+    p.add_argument("--figure", default="paper_simulation.png", help="where to save the simulation figure")
     p.set_defaults(func=_cmd_paper)
     p = sub.add_parser("design", help="run the design a configuration file asks for")
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")

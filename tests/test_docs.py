@@ -35,6 +35,8 @@ def test_tutorial_commands_run(tmp_path):
     try:
         for cmd in commands:
             args = shlex.split(cmd)
+            if args[0] == "paper":
+                args += ["--figure", str(tmp_path / "paper.png")]
             if "--out" in args:
                 args[args.index("--out") + 1] = str(tmp_path / "study")
             with contextlib.redirect_stdout(io.StringIO()):

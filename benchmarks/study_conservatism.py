@@ -1,0 +1,95 @@
+"""Worked conservatism study: writes docs/conservatism.md and its figures (docs/figures/).
+
+1. The paper example: every sensitivity bound side by side (lmi_ptc.lmi.conservatism_table).
+2. The paper example over c1 and the synthesis margin: how the design choices move b and the bounds.
+3. Growing N (path and ring, follower 0 pinned): how much each bound shrinks (the paper's remark).
+4. The empirical limit of the paper example under the adversarial sensitivity, next to the certified values.
+
+Usage: python benchmarks/study_conservatism.py
+"""
+
+from datetime import datetime, timezone
+from pathlib import Path
+import platform
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+FIGS = DOCS / "figures"
+BOUNDS = ("allowable_frobenius", "allowable_spectral", "allowable_exact", "direct_lmi", "constant_theta_limit")
+
+
+def _fmt(x):
+    return "-" if x is None else (f"{x:.4g}" if isinstance(x, float) else str(x))
+
+
+def _table(rows, cols):
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def main():
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.lmi import conservatism_table
+    from lmi_ptc.studies import plot_allowable_vs_n, plot_sweep, sweep
+    FIGS.mkdir(parents=True, exist_ok=True)
+    pb = paper_problem()
+    md = [f"# Conservatism of the certificates\n\nProduced by `benchmarks/study_conservatism.py` on "
+          f"{datetime.now(timezone.utc).date()} ({platform.machine()}). All bounds are in terms of "
+          "max_k delta_theta_k.\n"]
+
+    md.append("## 1. The paper example: every bound side by side\n")
+    for label, kw in (("uniform profile", {"profile": [1.0, 1.0, 1.0, 1.0]}),
+                      ("the example's profile (0.08, 0.09, 0.08, 0.09)", {})):
+        rows = conservatism_table(pb, **kw)
+        md.append(f"### {label}\n")
+        md.append(_table([r.to_dict() for r in rows], ["quantity", "kind", "max_delta_theta", "ratio_to_published"])
+                  + "\n")
+
+    md.append("## 2. Design choices on the paper example\n")
+    table = sweep(pb, {"c1": [0.5, 0.7, 0.9], "margin": [0.02, 0.05, 0.1, 0.3, 1.0, 3.0]},
+                  ("b", "c", "kappa_b") + BOUNDS[:3], executor="serial", progress=False)
+    for y in ("b", "allowable_exact"):
+        fig = plot_sweep(table, "margin", y, hue="c1")
+        fig.axes[0].set_xscale("log")
+        fig.savefig(FIGS / f"paper_{y}_vs_margin.png", dpi=120)
+        md.append(f"![{y} against the margin](figures/paper_{y}_vs_margin.png)\n")
+    md.append("The margin mu of (58) trades b against the allowable sensitivity: a small margin leaves "
+              "-Q_b1 nearly singular and b large; a large one scales Pc up and shrinks 1/|Pc Ag|.\n")
+    md.append(_table(list(table), ["c1", "margin", "b", "c", "allowable_frobenius", "allowable_exact"]) + "\n")
+
+    md.append("## 3. Growing N\n")
+    grid = [{"N": N, "topology": topo} for topo in ("path", "ring") for N in (2, 3, 4, 6, 8, 10, 12)]
+    growth = sweep(pb.replace(delta_theta=0.01), grid, BOUNDS, executor="serial", progress=False)
+    for topo in ("path", "ring"):
+        sub = type(growth)(rows=tuple(r for r in growth if r["topology"] == topo), axes=growth.axes,
+                           measures=growth.measures)
+        fig = plot_allowable_vs_n(sub)
+        fig.axes[0].set_title(f"{topo}, follower 0 pinned")
+        fig.savefig(FIGS / f"allowable_vs_N_{topo}.png", dpi=120)
+        md.append(f"![bounds against N, {topo}](figures/allowable_vs_N_{topo}.png)\n")
+        first, last = sub.rows[0], sub.rows[-1]
+        shrink = {b: (first[b] / last[b] if first.get(b) and last.get(b) else None) for b in BOUNDS}
+        md.append(f"{topo}: from N = {first['N']} to N = {last['N']} the bounds shrink by factors "
+                  + ", ".join(f"{b} {_fmt(v)}" for b, v in shrink.items()) + ".\n")
+    md.append(_table(list(growth), ["topology", "N"] + list(BOUNDS) + ["error"]) + "\n")
+
+    try:
+        from lmi_ptc.studies import empirical_delta_theta_limit
+    except ImportError:
+        empirical_delta_theta_limit = None
+    if empirical_delta_theta_limit is not None:
+        from lmi_ptc import design_output_feedback
+        md.append("## 4. Empirical limit of the paper example\n")
+        d = design_output_feedback(pb, c1=0.9, kappa_a=0.001)
+        emp = empirical_delta_theta_limit(d)
+        md.append(f"Under the adversarial sensitivity the closed loop of the certified design still "
+                  f"converges up to max delta_theta = {emp.lower:.4g} and fails from {emp.upper:.4g} on "
+                  f"({emp.criterion}); certified: exact-norm bound {d.delta_theta_scale_exact * 0.09:.4g}, "
+                  f"direct LMI {_fmt(next(r for r in growth if r['N'] == 4)['direct_lmi'])} "
+                  "(for the path of 4 at uniform profile).\n")
+    (DOCS / "conservatism.md").write_text("\n".join(md))
+    print(f"wrote {DOCS / 'conservatism.md'}")
+
+
+if __name__ == "__main__":
+    main()

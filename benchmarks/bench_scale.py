@@ -133,14 +133,13 @@ def _row_symbolic():
 
 
 def _row_simulation(N, graph):
-    try:
-        from lmi_ptc import simulate as sim
-    except ImportError:
-        return None
     from lmi_ptc import design_practical
+    from lmi_ptc.simulate import benchmark_row
     pb = _problem(N, graph)
     d = design_practical(pb, c1=C1, kappa_a=KAPPA_A, t_f=1.98, delta=0.02, strict=False)
-    return sim.benchmark_row(d, t_end=5.0) if hasattr(sim, "benchmark_row") else None
+    row = benchmark_row(d, t_end=5.0)
+    row["graph"] = graph
+    return row
 
 
 def _run(fn, *args):
@@ -151,10 +150,10 @@ def _run(fn, *args):
 
 
 def _md(rows, cols, title):
-    out = [f"### {title}", "", "| " + " | ".join(c for c, _ in cols) + " |",
+    out = [f"### {title}", "", "| " + " | ".join(c for c, _, _ in cols) + " |",
            "|" + "---|" * len(cols)]
     for r in rows:
-        out.append("| " + " | ".join(fmt(r.get(k)) if r.get(k) is not None else "-" for k, fmt in cols) + " |")
+        out.append("| " + " | ".join(fmt(r.get(k)) if r.get(k) is not None else "-" for _, k, fmt in cols) + " |")
     return "\n".join(out) + "\n"
 
 
@@ -200,27 +199,33 @@ def main(argv=None):
           f"c1 = {C1}, kappa_a = {KAPPA_A}, objective 'allowable' (min ||Pc Ag||_F), margin 0.1. "
           "Times are wall-clock seconds of one warm call; peak memory is the max RSS of a fresh process "
           "running that row.\n"]
-    md.append(_md(syn_rows, [("N", str), ("graph", str), ("decomposed (s)", f4), ("objective", f3),
-                             ("full SDP (s)", f4), ("objective", f3), ("full / decomposed", f3),
-                             ("Lyapunov (s)", f4), ("objective", f3), ("peak MB", f3)],
+    md.append(_md(syn_rows, [("N", "N", str), ("graph", "graph", str), ("decomposed (s)", "dec_s", f4),
+                             ("objective", "dec_obj", f3), ("full SDP (s)", "full_s", f4),
+                             ("objective", "full_obj", f3), ("full / decomposed", "speedup", f3),
+                             ("Lyapunov (s)", "lyap_s", f4), ("objective", "lyap_obj", f3),
+                             ("peak MB", "peak_mb", f3)],
                   "Synthesis of (58)"))
     md.append(_md([r for r in rows if r["table"] == "constants"],
-                  [("N", str), ("graph", str), ("constants (s)", f4), ("raw eigh (s)", f4), ("ratio", f3),
-                   ("certified", str), ("peak MB", f3)],
+                  [("N", "N", str), ("graph", "graph", str), ("constants (s)", "time_s", f4),
+                   ("raw eigh (s)", "eigh_floor_s", f4), ("ratio", "ratio", f3), ("certified", "certified", str),
+                   ("peak MB", "peak_mb", f3)],
                   "Pencil constants and certificates (Pc, P0 given) vs one raw eigh of size nN"))
     md.append(_md([r for r in rows if r["table"] == "design"],
-                  [("N", str), ("graph", str), ("design (s)", f4), ("of which synthesis (s)", f4),
-                   ("certified", str), ("failed", lambda x: ", ".join(x) or "-"),
-                   ("1/|Pc Ag|_F", f3), ("peak MB", f3)],
+                  [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
+                   ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),
+                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("1/|Pc Ag|_F", "delta_theta_bound", f3),
+                   ("peak MB", "peak_mb", f3)],
                   "Whole Theorem 3 design (synthesis, every constant, every certificate)"))
     md.append(_md([r for r in rows if r["table"] == "symbolic"],
-                  [("pencil", str), ("symbolic value", lambda x: f"{x:.10g}"), ("toolbox value", lambda x: f"{x:.10g}"),
-                   ("rel. diff", f3), ("symbolic (s)", f4), ("toolbox (s)", lambda x: f"{x:.2e}"),
-                   ("speedup", lambda x: f"{x:.0f}")],
+                  [("pencil", "pencil", str), ("symbolic value", "symbolic_value", lambda x: f"{x:.10g}"),
+                   ("toolbox value", "toolbox_value", lambda x: f"{x:.10g}"), ("rel. diff", "rel_diff", f3),
+                   ("symbolic (s)", "symbolic_s", f4), ("toolbox (s)", "toolbox_s", lambda x: f"{x:.2e}"),
+                   ("speedup", "speedup", lambda x: f"{x:.0f}")],
                   "Paper example: symbolic det(Q1 - s Q2) (sympy) vs the toolbox"))
     sims = [r for r in rows if r["table"] == "simulation"]
     if sims:
-        md.append(_md(sims, [("N", str), ("graph", str), ("t_end", f3), ("time (s)", f4), ("peak MB", f3)],
+        md.append(_md(sims, [("N", "N", str), ("graph", "graph", str), ("t_end", "t_end", f3),
+                             ("time (s)", "time_s", f4), ("peak MB", "peak_mb", f3)],
                       "Simulation, practical protocol"))
     text = "\n".join(md)
     print(text)

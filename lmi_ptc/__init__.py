@@ -22,7 +22,8 @@ from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_s
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign, design_output_feedback,
                      design_practical, design_state_feedback)
 from . import pencil
-from .simulate import SimulationResult, robot_manipulators, simulate
+from . import simulate  # the module; its function is lmi_ptc.simulate.simulate
+from .simulate import SimulationResult, robot_manipulators
 from .lmi import (certified_delta_theta, compare_pencil_lmi, conservatism_table, constant_theta_limit,
                   min_b_gevp)
 

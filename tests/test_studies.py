@@ -100,3 +100,16 @@ def test_plots_without_display(paper):
     fig2 = plot_allowable_vs_n(table)
     assert len(fig2.axes[0].lines) == 3
     assert isinstance(table, SweepTable)
+
+
+def test_empirical_limit_brackets_from_above_the_certified_values(paper_design):
+    from lmi_ptc.lmi import certified_delta_theta
+    from lmi_ptc.studies import empirical_delta_theta_limit
+    emp = empirical_delta_theta_limit(paper_design, rtol=0.5, max_runs=3)
+    assert emp.log[0]["max_delta_theta"] == 0.95 and not emp.log[0]["converged"]
+    assert emp.lower < emp.upper <= 0.95
+    assert any(e["converged"] for e in emp.log)
+    certified_pencil = paper_design.delta_theta_scale_exact * paper_design.problem.delta_theta.max()
+    certified_lmi = certified_delta_theta(paper_design.problem).max_delta_theta
+    assert certified_pencil <= certified_lmi <= emp.upper
+    assert certified_lmi <= emp.lower  # this adversary does not break what the direct LMI certifies

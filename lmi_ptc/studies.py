@@ -224,6 +224,11 @@ def run_configuration(base, config, measures):
     """
     row = {k: _plain(v) for k, v in config.items()}
     t0 = time.perf_counter()
+    # A re-solve of a cached parametrized SDP can differ from a fresh one at the solver's
+    # accuracy (1e-9): start every row fresh so that it does not depend on what ran before
+    # it in this process, and rows are identical on any executor.
+    from .synthesis import clear_cache
+    clear_cache()
     try:
         problem = build_problem(base, config)
         options = dict(DEFAULT_DESIGN)

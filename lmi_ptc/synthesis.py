@@ -206,6 +206,11 @@ def lyapunov_equation_pair(problem, rhs_c, rhs_0):
 _BLOCK_PROBLEMS = {}
 
 
+def clear_cache():
+    """Forget the compiled per-block SDPs (they are compiled again on next use)."""
+    _BLOCK_PROBLEMS.clear()
+
+
 def _block_problem(n, kind, objective):
     """Cached n×n SDP: ``He(P Acl) <= -rhs I`` (+ ``He(P Dc) >= rhs_d I`` for (17))."""
     key = (n, kind, objective)

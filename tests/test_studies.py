@@ -21,8 +21,9 @@ def test_serial_sweep_rows_keep_configuration(paper):
 
 def test_paper_row_matches_direct_design(paper, paper_design):
     row = run_configuration(paper, {"c1": 0.9}, ("c", "b", "allowable_exact"))
-    assert row["c"] == pytest.approx(paper_design.c, rel=1e-9)
-    assert row["allowable_exact"] == pytest.approx(paper_design.delta_theta_scale_exact * 0.09, rel=1e-9)
+    # a fresh compile and a cached re-solve of the block SDPs agree to the solver's accuracy
+    assert row["c"] == pytest.approx(paper_design.c, rel=1e-6)
+    assert row["allowable_exact"] == pytest.approx(paper_design.delta_theta_scale_exact * 0.09, rel=1e-6)
 
 
 def test_failing_configuration_is_an_error_row(paper):

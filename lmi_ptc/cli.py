@@ -7,6 +7,9 @@
     the practical protocol of Theorem 4) and saves the figure as PNG.
 ``lmi-ptc design CONFIG.toml``
     The design a configuration file asks for (see :mod:`lmi_ptc.config`).
+``lmi-ptc simulate CONFIG.toml``
+    The design, then its closed-loop simulation ([simulation]), the Lyapunov
+    check and, with ``--figure``, the plot.
 ``lmi-ptc sweep STUDY.toml``
     A conservatism study: writes the table (CSV, JSON) and figures into ``--out``.
 
@@ -172,6 +175,37 @@ def _cmd_design(args):
     return 0
 
 
+def _cmd_simulate(args):
+    from .config import design_from_config, load_config, simulation_from_config
+    config = load_config(args.config)
+    cfg_design = dict(config.get("design", {}))
+    cfg_design.setdefault("strict", False)  # simulate non-certified designs too, and say so
+    design = design_from_config(dict(config, design=cfg_design))
+    result = simulation_from_config(config, design)
+    check = result.check_lyapunov_decrease()
+    if args.figure:
+        result.plot().savefig(args.figure, dpi=110)
+    if args.json:
+        json.dump({"design_certified": design.certified, "design_failed": list(design.failed),
+                   "stop_reason": result.stop_reason, "t_stop": result.t_stop, "metrics": result.metrics,
+                   "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed, "n_checked": check.n_checked,
+                                      "worst_violation": check.worst_violation}},
+                  sys.stdout, indent=2, default=str)
+        print()
+        return 0
+    m = result.metrics
+    print(f"{type(design).__name__} (certified: {'yes' if design.certified else 'NO: ' + ', '.join(design.failed)}); "
+          f"simulated to t = {result.t_stop:.6g} ({result.stop_reason})")
+    rows = [[k, _fmt(m.get(k))] for k in ("tracking_error_initial", "tracking_error_at_tf", "tracking_error_final",
+                                         "peak_abs_u", "observer_error_final", "omega_radius", "within_omega")]
+    print(format_table(["metric", "value"], rows))
+    print(f"Lyapunov check {check.bound}: " + ("holds" if check.ok else
+          f"FAILS at {check.n_failed} of {check.n_checked} samples (worst at t = {check.worst_time:.6g})"))
+    if args.figure:
+        print(f"figure: {args.figure}")
+    return 0
+
+
 def _cmd_sweep(args):
     from pathlib import Path
     from .config import load_config, problem_from_config
@@ -223,6 +257,11 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--matrices", action="store_true", help="with --json, include Pc and P0")
     p.set_defaults(func=_cmd_design)
+    p = sub.add_parser("simulate", help="design, then simulate the closed loop, from a configuration file")
+    p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--figure", help="save the plot to this PNG file")
+    p.set_defaults(func=_cmd_simulate)
     p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
     p.add_argument("--out", default="study-out", help="output folder (default: study-out)")

@@ -30,6 +30,7 @@ naming it)::
     t_end = 4.0
     x0 = [[0, 0], [1, 1], ...]   # leader first; default: the paper's x_k(0) = (k, k)
     sensitivity = "paper"        # paper | constant | random | adversarial
+    plant = "robot"              # robot (the paper's manipulators, N = 4, n = 2) | linear
 
     [grid]                       # studies: axis = [values]
     c1 = [0.5, 0.9]
@@ -56,7 +57,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["load_config", "problem_from_config", "design_from_config", "SECTIONS"]
+__all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config", "SECTIONS"]
 
 _NUM = (int, float)
 _LIST = (list,)
@@ -69,7 +70,7 @@ SECTIONS = {
     "design": {"theorem": (int,), "c1": _NUM, "kappa_a": _NUM, "kappa_0": _NUM, "t_f": _NUM,
                "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,), "strict": (bool,)},
     "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,), "seed": (int,),
-                   "amplitudes": _LIST},
+                   "amplitudes": _LIST, "plant": (str,)},
     "grid": None,  # checked against lmi_ptc.studies.AXES
     "sweep": {"measures": _LIST, "executor": (str,), "max_workers": (int,)},
     "plots": {"x": (str,), "y": (str,), "hue": (str,), "allowable_vs_n": (bool,)},
@@ -186,3 +187,40 @@ def _only(d, allowed, theorem):
     if extra:
         raise ConfigError(f"[design] keys {sorted(extra)} do not apply to Theorem {theorem} "
                           f"(it takes {sorted(allowed)})")
+
+
+def simulation_from_config(config, design):
+    """Run the closed-loop simulation that a configuration's [simulation] section asks for."""
+    from .examples import PAPER
+    from .simulate import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                           PiecewiseConstantSensitivity, SinusoidalSensitivity, robot_manipulators, simulate)
+    pb = design.problem
+    sim = dict(config.get("simulation", {}))
+    is_paper_size = pb.N == 4 and pb.n == 2
+    plant_name = sim.get("plant", "robot" if is_paper_size else "linear")
+    if plant_name == "robot":
+        if not is_paper_size:
+            raise ConfigError("[simulation] plant = 'robot' is the paper's 4 followers with n = 2; use 'linear'")
+        plant = robot_manipulators()
+    elif plant_name == "linear":
+        plant = IntegratorChain(pb.n, pb.N)
+    else:
+        raise ConfigError(f"[simulation] plant must be 'robot' or 'linear'; got {plant_name!r}")
+    x0 = sim.get("x0")
+    if x0 is None:
+        x0 = np.repeat(np.arange(pb.N + 1, dtype=float)[:, None], pb.n, axis=1)
+    kind = sim.get("sensitivity", "paper")
+    if kind == "paper":
+        amplitudes = sim.get("amplitudes", PAPER["sensitivity_amplitudes"] if is_paper_size else
+                             [0.0] + list(pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1, -1)))
+        theta = SinusoidalSensitivity(amplitudes)
+    elif kind == "constant":
+        theta = ConstantSensitivity(1.0)
+    elif kind == "random":
+        theta = PiecewiseConstantSensitivity(pb.delta_theta, seed=sim.get("seed", 0))
+    elif kind == "adversarial":
+        theta = AdversarialSensitivity()
+    else:
+        raise ConfigError(f"[simulation] sensitivity must be paper, constant, random or adversarial; got {kind!r}")
+    t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
+    return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end)

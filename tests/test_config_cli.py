@@ -77,3 +77,34 @@ def test_sweep_command_writes_table_and_figures(tmp_path, capsys):
     assert (out / "table.csv").exists() and (out / "b_vs_margin.png").stat().st_size > 1000
     data = json.loads((out / "table.json").read_text())
     assert len(data["rows"]) == 9 and all(r["error"] is None for r in data["rows"])
+
+
+def test_simulate_command(tmp_path, capsys):
+    fig = tmp_path / "sim.png"
+    assert main(["simulate", str(EXAMPLES / "paper_simulate.toml"), "--figure", str(fig)]) == 0
+    out = capsys.readouterr().out
+    assert "PracticalDesign" in out and "Lyapunov check" in out and fig.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("kind", ["constant", "random", "adversarial"])
+def test_simulate_json_sensitivity_models(tmp_path, capsys, kind):
+    cfg = _write(tmp_path, f"""
+[problem]
+n = 1
+lbar = [[2.0, -1.0], [-1.0, 1.0]]
+K = [2.0]
+G = [3.0]
+delta_theta = 0.01
+T = 1.0
+[design]
+theorem = 3
+c1 = 0.5
+kappa_a = 0.1
+[simulation]
+sensitivity = "{kind}"
+plant = "linear"
+""")
+    assert main(["simulate", str(cfg), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["stop_reason"] == "prescribed_time"
+    assert data["metrics"]["tracking_error_final"] < 1e-3 * data["metrics"]["tracking_error_initial"]

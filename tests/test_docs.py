@@ -43,3 +43,22 @@ def test_tutorial_commands_run(tmp_path):
                 assert main(args) == 0, cmd
     finally:
         os.chdir(cwd)
+
+
+def test_api_reference_lists_every_public_name():
+    import importlib
+    text = (ROOT / "docs" / "api.md").read_text()
+    for name in ("model", "synthesis", "pencil", "design", "lmi", "simulate", "studies", "examples", "config"):
+        mod = importlib.import_module(f"lmi_ptc.{name}")
+        for public in mod.__all__:
+            assert f"`{public}" in text, f"docs/api.md misses lmi_ptc.{name}.{public}; run docs/make_api.py"
+
+
+def test_reproduction_doc_is_current():
+    from lmi_ptc.examples import reproduce_paper
+    text = (ROOT / "docs" / "reproduction.md").read_text()
+    for r in reproduce_paper():
+        row = re.search(rf"^\| {re.escape(r.quantity)} \| {r.published:g} \| ([^|]+) \| (yes|no) \|$", text, re.M)
+        assert row, f"docs/reproduction.md misses {r.quantity}; run docs/make_reproduction.py"
+        assert float(row.group(1)) == pytest.approx(r.recomputed, rel=1e-4)
+        assert (row.group(2) == "yes") == r.reproduced

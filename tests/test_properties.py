@@ -63,3 +63,16 @@ def test_invariant_under_relabelling(problem, rnd):
     n = problem.n
     perm = np.concatenate([np.arange(k * n, (k + 1) * n) for k in order])
     np.testing.assert_allclose(d2.Pc, d1.Pc[np.ix_(perm, perm)], rtol=1e-7, atol=1e-9 * np.abs(d1.Pc).max())
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problems())
+def test_pencil_values_equal_lmi_values(problem):
+    from lmi_ptc.lmi import compare_pencil_lmi
+    from lmi_ptc.tolerances import LMI_AGREEMENT_RTOL
+    d = design_output_feedback(problem, c1=0.8, kappa_a=0.01, strict=False)
+    rows = compare_pencil_lmi(d)
+    assert {r.constant for r in rows} >= {"c", "b", "kappa_b"}
+    for r in rows:
+        if r.pencil_certified:
+            assert r.certified and r.relative_difference <= LMI_AGREEMENT_RTOL, r.constant

@@ -58,7 +58,8 @@ def main():
     md.append(_table(list(table), ["c1", "margin", "b", "c", "allowable_frobenius", "allowable_exact"]) + "\n")
 
     md.append("## 3. Growing N\n")
-    grid = [{"N": N, "topology": topo} for topo in ("path", "ring") for N in (2, 3, 4, 6, 8, 10, 12)]
+    # the vertex LMI has 2^N vertices: N up to 8 keeps the study to minutes
+    grid = [{"N": N, "topology": topo} for topo in ("path", "ring") for N in (2, 3, 4, 6, 8)]
     growth = sweep(pb.replace(delta_theta=0.01), grid, BOUNDS, executor="serial", progress=False)
     for topo in ("path", "ring"):
         sub = type(growth)(rows=tuple(r for r in growth if r["topology"] == topo), axes=growth.axes,
@@ -81,12 +82,14 @@ def main():
         from lmi_ptc import design_output_feedback
         md.append("## 4. Empirical limit of the paper example\n")
         d = design_output_feedback(pb, c1=0.9, kappa_a=0.001)
-        emp = empirical_delta_theta_limit(d)
-        md.append(f"Under the adversarial sensitivity the closed loop of the certified design still "
-                  f"converges up to max delta_theta = {emp.lower:.4g} and fails from {emp.upper:.4g} on "
-                  f"({emp.criterion}); certified: exact-norm bound {d.delta_theta_scale_exact * 0.09:.4g}, "
-                  f"direct LMI {_fmt(next(r for r in growth if r['N'] == 4)['direct_lmi'])} "
-                  "(for the path of 4 at uniform profile).\n")
+        emp = empirical_delta_theta_limit(d, rtol=0.05)
+        from lmi_ptc.lmi import certified_delta_theta
+        md.append(f"Under the adversarial sensitivity (profile of the example) the closed loop of the "
+                  f"certified design (c1 = 0.9, margin 0.1) still converged at max delta_theta = {emp.lower:.4g} "
+                  f"and failed at {emp.upper:.4g} ({emp.criterion}). Certified for the same profile: "
+                  f"exact-norm pencil bound {d.delta_theta_scale_exact * 0.09:.4g}, direct LMI "
+                  f"{certified_delta_theta(pb).max_delta_theta:.4g}. The certificates are sufficient "
+                  "conditions; the empirical value brackets the design's true limit from above.\n")
     (DOCS / "conservatism.md").write_text("\n".join(md))
     print(f"wrote {DOCS / 'conservatism.md'}")
 

@@ -50,8 +50,9 @@ def main(argv=None):
                 t0 = time.perf_counter()
                 remote = sweep(pb, configs, MEASURES, executor=client, progress=False)
                 t_dask = time.perf_counter() - t0
-            identical = all({k: v for k, v in a.items() if k != "time"} == {k: v for k, v in b.items() if k != "time"}
-                            for a, b in zip(local, remote))
+            timing = {"time", "solver_time", "design_time"}  # wall-clock measures differ by nature
+            identical = all({k: v for k, v in a.items() if k not in timing} ==
+                            {k: v for k, v in b.items() if k not in timing} for a, b in zip(local, remote))
             rows.append({"executor": "Dask LocalCluster (2 workers)", "configurations": len(remote),
                          "time_s": t_dask, "errors": sum(1 for r in remote if r["error"]), "target_s": 60})
     meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),

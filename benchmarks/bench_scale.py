@@ -115,9 +115,12 @@ def _row_symbolic():
     for name, (Q1, Q2, which) in pencils.items():
         t0 = time.perf_counter()
         poly = sp.Poly((sp.Matrix(Q1) - s * sp.Matrix(Q2)).det(method="berkowitz"), s)
-        roots = [complex(r) for r in poly.nroots(n=15)]
-        real = [r.real for r in roots if abs(r.imag) < 1e-6 * max(1.0, abs(r))]
+        roots = [complex(r) for r in poly.nroots(n=15, maxsteps=200)]
+        # A multiple root (delta_Ac = 1 is 8-fold) comes back from the polynomial as a
+        # cluster of complex roots: take real parts, and report the largest imaginary part.
+        real = [r.real for r in roots]
         sym_value = max(real) if which == "max" else min(real)
+        imag = max(abs(r.imag) for r in roots)
         t_sym = time.perf_counter() - t0
         fn = sigma_max if which == "max" else sigma_min
         fn(Q1, Q2)
@@ -127,6 +130,7 @@ def _row_symbolic():
             value = fn(Q1, Q2)
         t_tool = (time.perf_counter() - t0) / reps
         rows.append({"table": "symbolic", "pencil": name, "symbolic_value": sym_value, "toolbox_value": value,
+                     "max_imag_root": imag,
                      "rel_diff": abs(sym_value - value) / abs(value), "symbolic_s": t_sym, "toolbox_s": t_tool,
                      "speedup": t_sym / t_tool, "peak_mb": _peak_mb()})
     return rows

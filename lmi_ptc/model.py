@@ -56,13 +56,16 @@ def chain_of_integrators(n):
     return A, B, C
 
 
-def _as_finite_array(value, name, *, ndim=None):
+def _as_finite_array(value, name, *, ndim=None, shape=None):
+    """A read-only float array, checked numeric, of the given ndim or shape, and finite."""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{name} must be numeric; got {value!r}") from exc
     if ndim is not None and arr.ndim != ndim:
         raise ModelError(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise ModelError(f"{name} must have shape {shape}; got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ModelError(f"{name} must be finite; it contains NaN or inf")
     arr.setflags(write=False)

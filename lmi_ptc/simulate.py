@@ -71,6 +71,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from .exceptions import ModelError, SensitivityError
+from .model import _as_finite_array
 
 __all__ = [
     "LYAPUNOV_RTOL",
@@ -130,15 +131,8 @@ class SimulationWarning(UserWarning):
 
 
 def _finite_array(value, name, shape=None):
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name} must be numeric; got {value!r}") from exc
-    if shape is not None and arr.shape != shape:
-        raise ModelError(f"{name} must have shape {shape}; got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ModelError(f"{name} must be finite; it contains NaN or inf")
-    return arr
+    """A writable copy of :func:`lmi_ptc.model._as_finite_array`'s checked array."""
+    return _as_finite_array(value, name, shape=shape).copy()
 
 
 def _positive_int(value, name, minimum=1):

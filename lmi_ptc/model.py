@@ -443,6 +443,26 @@ class ConsensusProblem:
         A, B, _ = self.agent_matrices
         return np.kron(np.eye(self.N), A) - np.kron(self.network.lbar, B @ self.K)
 
+    def times_Ac(self, P):
+        """``P @ Ac`` without the dense product: ``Ac = kron(I, A) - kron(Lbar, B K)`` (SPEC §2).
+
+        ``A`` is the shift and ``B K = e_n K`` has rank one, so the product costs
+        one sparse ``(nN x N) @ Lbar`` product instead of an ``(nN)^3`` one.
+        """
+        n, N = self.n, self.N
+        P = np.asarray(P, dtype=float)
+        P3 = P.reshape(P.shape[0], N, n)
+        out = np.zeros_like(P3)
+        out[:, :, 1:] = P3[:, :, :-1]                       # P kron(I, A): A shifts columns right
+        lastcol = self._lbar_sparse.T @ P3[:, :, n - 1].T    # (P kron(Lbar, e_n K))[:, (l, c)]
+        out -= lastcol.T[:, :, None] * self.K.ravel()[None, None, :]
+        return out.reshape(P.shape)
+
+    @cached_property
+    def _lbar_sparse(self):
+        import scipy.sparse as sp
+        return sp.csr_matrix(self.network.lbar)
+
     @cached_property
     def A0(self):
         return np.kron(np.eye(self.N), self.observer_block)

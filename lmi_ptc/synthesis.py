@@ -90,6 +90,13 @@ class SynthesisResult:
         or ``"lyapunov"``.
     wall_time : float
         Seconds spent in the synthesis, compilation included.
+    Pc_blocks : (N, n, n) ndarray or None
+        The eigenbasis blocks with ``Pc = W blockdiag(Pc_blocks) W'``,
+        ``W = kron(U, I_n)`` (SPEC §6), kept by the decomposed and Lyapunov
+        methods (None for the full SDP). The designs certify the inequalities
+        that are block diagonal in that basis block by block.
+    P0_block : (n, n) ndarray or None
+        ``p0`` with ``P0 = kron(I_N, p0)`` (None for the full SDP and for (17)).
     """
 
     Pc: np.ndarray
@@ -105,6 +112,8 @@ class SynthesisResult:
     solves: tuple = ()
     status: str = ""
     wall_time: float = 0.0
+    Pc_blocks: np.ndarray = None
+    P0_block: np.ndarray = None
 
     @property
     def solve_time(self):
@@ -122,6 +131,8 @@ class SynthesisResult:
         if matrices:
             d["Pc"] = self.Pc.tolist()
             d["P0"] = None if self.P0 is None else self.P0.tolist()
+            d["Pc_blocks"] = None if self.Pc_blocks is None else self.Pc_blocks.tolist()
+            d["P0_block"] = None if self.P0_block is None else self.P0_block.tolist()
         return d
 
 
@@ -193,12 +204,16 @@ def lyapunov_equation_pair(problem, rhs_c, rhs_0):
     Solved block by block in the eigenbasis of Lbar (SPEC §6) with
     :func:`scipy.linalg.solve_continuous_lyapunov`: n×n equations only.
     """
-    n, N = problem.n, problem.N
+    blocks, p0 = _lyapunov_blocks(problem, rhs_c, rhs_0)
+    return assemble_from_eigenbasis(problem.network.eigenvectors, blocks), np.kron(np.eye(problem.N), p0)
+
+
+def _lyapunov_blocks(problem, rhs_c, rhs_0):
+    n = problem.n
     loops = problem.block_closed_loops()
     blocks = np.array([sla.solve_continuous_lyapunov(Acl.T, -rhs_c * np.eye(n)) for Acl in loops])
-    Pc = assemble_from_eigenbasis(problem.network.eigenvectors, 0.5 * (blocks + blocks.transpose(0, 2, 1)))
     p0 = sla.solve_continuous_lyapunov(problem.observer_block.T, -rhs_0 * np.eye(n))
-    return Pc, np.kron(np.eye(N), 0.5 * (p0 + p0.T))
+    return 0.5 * (blocks + blocks.transpose(0, 2, 1)), 0.5 * (p0 + p0.T)
 
 
 # -- the per-block SDPs (DPP, compiled once per (n, kind, objective)) ----------
@@ -245,14 +260,20 @@ def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time
     prob, P, params = _block_problem(n, kind, objective)
     params["rhs"].value = rhs
     params["g"].value = problem.G.ravel()
-    if kind == "17":
-        params["rhs_d"].value = rhs_d
     blocks, infos = [], []
     Dc = problem.Dc
     for label, Acl in closed_loops:
-        params["Acl"].value = Acl
+        # Time scaling: He(P_s (s Acl)) <= -rhs I with P = s P_s is the same SDP, and
+        # s = |det Acl|^(-1/n) (the eigenvalues' geometric mean) keeps P_s of order one
+        # where Acl is nearly marginal (lambda_i of a long path ~ 1e-6; Clarabel then
+        # reports a feasible block as infeasible without it).
+        det = abs(np.linalg.det(Acl))
+        scale = det ** (-1.0 / n) if det > 0 and np.isfinite(det ** (-1.0 / n)) else 1.0
+        params["Acl"].value = scale * Acl
+        if kind == "17":
+            params["rhs_d"].value = rhs_d / scale
         infos.append(solve_sdp(prob, f"{name} {label}", time_limit=time_limit))
-        Pi = 0.5 * (P.value + P.value.T)
+        Pi = scale * 0.5 * (P.value + P.value.T)
         # The constraints are homogeneous in P: a block that meets its margin only to the
         # solver's accuracy (large P_i for small eigenvalues of Lbar) is scaled up to meet
         # it exactly; a scaling beyond BLOCK_RESCALE_MAX means an inaccurate solve.
@@ -330,23 +351,24 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
     n, N = problem.n, problem.N
     U = problem.network.eigenvectors
     rhs_c, rhs_0 = (2.0 + mu) / c1, 1.0 + mu
-    infos = []
+    infos, blocks, p0 = [], None, None
     if method == "lyapunov":
-        Pc, P0 = lyapunov_equation_pair(problem, rhs_c, rhs_0)
+        blocks, p0 = _lyapunov_blocks(problem, rhs_c, rhs_0)
     elif method == "decomposed":
         loops, which = _eigen_closed_loops(problem)
         reps, binfo = _solve_blocks(problem, "58", objective, loops, rhs_c, None, "(58) Pc", time_limit)
         blocks = np.array([reps[w] for w in which])
-        Pc = assemble_from_eigenbasis(U, blocks)
         obj0 = "feasibility" if objective == "feasibility" else "trace"
         p0s, pinfo = _solve_blocks(problem, "58", obj0, [("observer block", problem.observer_block)],
                                    rhs_0, None, "(58) P0", time_limit)
-        P0 = np.kron(np.eye(N), p0s[0])
+        p0 = p0s[0]
         infos = binfo + pinfo
-    else:
+    if blocks is None:
         Pc, P0, infos = _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit)
+    else:
+        Pc, P0 = assemble_from_eigenbasis(U, blocks), np.kron(np.eye(N), p0)
     margins = {
-        "Pc": -lambda_max(c1 * he(Pc @ problem.Ac)) - 2.0,
+        "Pc": -lambda_max(c1 * he(problem.times_Ac(Pc))) - 2.0,
         "P0": -lambda_max(he(P0 @ problem.A0)) - 1.0,
     }
     _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method,
@@ -357,7 +379,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         objective_value_P0=0.0 if objective == "feasibility" else float(np.trace(P0)),
         margins=margins, solves=tuple(infos),
         status="lyapunov" if method == "lyapunov" else _worst_status(infos),
-        wall_time=time.perf_counter() - t0)
+        wall_time=time.perf_counter() - t0, Pc_blocks=blocks, P0_block=p0)
 
 
 def _objective_value(problem, Pc, objective):
@@ -435,7 +457,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
     n, N = problem.n, problem.N
     U = problem.network.eigenvectors
     rhs = 1.0 + mu
-    infos = []
+    infos, blocks = [], None
     if method == "lyapunov":
         loops = problem.block_closed_loops()
         X = np.array([sla.solve_continuous_lyapunov(Acl.T, -np.eye(n)) for Acl in loops])
@@ -447,11 +469,13 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
             raise SolverError("(17): the Lyapunov solution has He(Pc D) not positive definite; "
                               "use an SDP method", status="lyapunov", problem="(17) Pc")
         q = max(rhs, rhs / dmin)
-        Pc = assemble_from_eigenbasis(U, q * X)
+        blocks = q * X
+        Pc = assemble_from_eigenbasis(U, blocks)
     elif method == "decomposed":
         loops, which = _eigen_closed_loops(problem)
         reps, infos = _solve_blocks(problem, "17", objective, loops, rhs, rhs, "(17) Pc", time_limit)
-        Pc = assemble_from_eigenbasis(U, np.array([reps[w] for w in which]))
+        blocks = np.array([reps[w] for w in which])
+        Pc = assemble_from_eigenbasis(U, blocks)
     else:
         nN = problem.nN
         I = np.eye(nN)
@@ -464,7 +488,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         infos = [solve_sdp(prob, "(17) Pc (full SDP)", time_limit=time_limit)]
         Pc = 0.5 * (P.value + P.value.T)
     margins = {
-        "Pc": -lambda_max(he(Pc @ problem.Ac)) - 1.0,
+        "Pc": -lambda_max(he(problem.times_Ac(Pc))) - 1.0,
         "D": -lambda_max(-he(Pc @ problem.D)) - 1.0,
     }
     _recheck(margins, mu, {"Pc": rhs, "D": rhs}, "(17)", infos, method,
@@ -474,4 +498,4 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         objective_value=_objective_value(problem, Pc, objective), objective_value_P0=float("nan"),
         margins=margins, solves=tuple(infos),
         status="lyapunov" if method == "lyapunov" else _worst_status(infos),
-        wall_time=time.perf_counter() - t0)
+        wall_time=time.perf_counter() - t0, Pc_blocks=blocks)

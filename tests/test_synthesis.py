@@ -115,3 +115,16 @@ def test_solver_time_limit_is_a_solver_error():
     with pytest.raises(SolverError) as err:
         synthesize_output_feedback(pb, c1=0.9, method="full", time_limit=1e-6)
     assert err.value.status == "MaxTime"
+
+
+def test_nearly_marginal_block_is_solved():
+    """lambda(Lbar) = 2.5e-6 (the smallest eigenvalue of a pinned path of 1000): without the time
+    scaling of the block SDP Clarabel reports this feasible block PrimalInfeasible."""
+    pb = ConsensusProblem(2, Network.from_lbar([[2.46494e-6]]), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
+    s = synthesize_output_feedback(pb, c1=0.9)
+    assert s.status == "Solved"
+    assert s.margins["Pc"] >= 0.1 * (1 - 1e-6)
+    lyap = synthesize_output_feedback(pb, c1=0.9, method="lyapunov")
+    # for this block the optimum of min ||P g|| is the Lyapunov solution itself
+    assert s.objective_value == pytest.approx(lyap.objective_value, rel=1e-5)
+    assert s.Pc_blocks.shape == (1, 2, 2) and s.P0_block.shape == (2, 2)

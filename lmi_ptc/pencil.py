@@ -45,6 +45,8 @@ __all__ = [
     "sigma_max",
     "sigma_min",
     "threshold",
+    "block_threshold",
+    "block_inequality_residual",
     "lambda_max",
     "extreme_eigenvalue",
     "inequality_residual",
@@ -421,3 +423,142 @@ def threshold(Q1, Q2, q2_scale=None):
     certified = bool(residual <= CERTIFICATE_RTOL)
     reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
     return PencilThreshold(value, residual, certified, full.n_infinite, reason)
+
+
+# -- block-diagonal pencils (SPEC §6: "block-diagonal pencils split into their blocks") --------
+
+def _check_stack(Q, name, shape=None):
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim != 3 or Q.shape[1] != Q.shape[2]:
+        raise PencilError(f"{name} must be a stack of square blocks, shape (m, k, k); got {Q.shape}")
+    if shape is not None and Q.shape != shape:
+        raise PencilError(f"{name} must have the shape of Q1 {shape}; got {Q.shape}")
+    if not np.all(np.isfinite(Q)):
+        raise PencilError(f"{name} contains NaN or inf")
+    asym = np.linalg.norm(Q - Q.transpose(0, 2, 1), axis=(1, 2))
+    size = np.linalg.norm(Q, axis=(1, 2))
+    if np.any(asym > SYMMETRY_RTOL * np.maximum(size, 1e-300)):
+        i = int(np.argmax(asym / np.maximum(size, 1e-300)))
+        raise PencilError(f"{name} block {i} is not symmetric ({asym[i]:.3g} against {size[i]:.3g})")
+    return 0.5 * (Q + Q.transpose(0, 2, 1))
+
+
+def _block_counts(counts, m):
+    counts = np.ones(m) if counts is None else np.asarray(counts, dtype=float)
+    if counts.shape != (m,) or np.any(counts < 1):
+        raise PencilError(f"counts must hold one multiplicity >= 1 per block ({m}); got {counts!r}")
+    return counts
+
+
+def block_inequality_residual(*terms, counts=None):
+    """:func:`inequality_residual` of ``blockdiag(sum of the terms' blocks) <= 0``, block by block.
+
+    Equilibration by the diagonal acts block by block, so the largest
+    eigenvalue is the largest over the blocks and the scale adds up the
+    blocks' squared Frobenius norms: the value is exactly that of
+    :func:`inequality_residual` on the assembled block-diagonal matrix.
+
+    Parameters
+    ----------
+    *terms : (m, k, k) array_like
+        Stacks of symmetric blocks.
+    counts : (m,) array_like, optional
+        How often each block occurs (``kron(I_N, X)`` is one block with count N).
+    """
+    terms = [np.asarray(t, dtype=float) for t in terms]
+    counts = _block_counts(counts, terms[0].shape[0])
+    d = np.max([np.abs(np.diagonal(t, axis1=1, axis2=2)) for t in terms], axis=0)
+    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    E = e[:, :, None] * e[:, None, :]
+    scaled = [t * E for t in terms]
+    total = sum(scaled)
+    lam = np.linalg.eigvalsh(0.5 * (total + total.transpose(0, 2, 1)))[:, -1].max()
+    scale = max(float(np.sqrt(np.sum(counts * np.sum(t * t, axis=(1, 2))))) for t in scaled)
+    return float(lam / (scale if scale > 0 else 1.0))
+
+
+def block_threshold(Q1, Q2, counts=None, q2_scale=None):
+    """Threshold of the block-diagonal pencil ``blockdiag(Q1_i) - s blockdiag(Q2_i) <= 0``.
+
+    The threshold of a block-diagonal pencil is the extreme one over its
+    blocks, and it exists iff it exists for every block. Blocks whose ``Q2_i``
+    is clearly definite (smallest eigenvalue magnitude above ``1e3 RANK_RTOL``
+    times the largest) are solved together through batched Cholesky factors;
+    the others one by one with the exact deflation of :func:`pencil_spectrum`.
+
+    Parameters
+    ----------
+    Q1, Q2 : (m, k, k) array_like
+        Stacks of symmetric blocks; every ``Q2_i`` semidefinite of one sign.
+    counts : (m,) array_like, optional
+        Multiplicity of each block (see :func:`block_inequality_residual`).
+    q2_scale : float, optional
+        See :func:`pencil_spectrum`.
+
+    Returns
+    -------
+    PencilThreshold
+        Its residual is :func:`block_inequality_residual` of ``Q1 - value Q2``,
+        i.e. that of the assembled block-diagonal inequality.
+    """
+    Q1 = _check_stack(Q1, "Q1")
+    Q2 = _check_stack(Q2, "Q2", Q1.shape)
+    m, k, _ = Q1.shape
+    counts = _block_counts(counts, m)
+    d = np.linalg.eigvalsh(Q2)
+    dscale = np.abs(d).max(axis=1)
+    if q2_scale is not None:
+        dscale = np.maximum(dscale, float(q2_scale))
+    zero = np.abs(d) <= RANK_RTOL * np.maximum(dscale, 1e-300)[:, None]
+    pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
+    if pos.any() and neg.any():
+        raise PencilError(
+            f"Q2 is indefinite (block eigenvalues from {d.min():.3g} to {d.max():.3g}); "
+            "the pencil's definite side must be semidefinite of one sign")
+    sign = -1 if neg.any() else 1
+    clear = np.abs(d).min(axis=1) > 1e3 * RANK_RTOL * dscale
+    values, n_inf, null_definite = [], 0, True
+    if clear.any():
+        L = np.linalg.cholesky(sign * Q2[clear])
+        X = np.linalg.solve(L, sign * Q1[clear])
+        C = np.linalg.solve(L, X.transpose(0, 2, 1))
+        w = np.linalg.eigvalsh(0.5 * (C + C.transpose(0, 2, 1)))
+        values.append(w[:, -1].max() if sign > 0 else w[:, 0].min())
+    for i in np.flatnonzero(~clear):
+        spec = pencil_spectrum(Q1[i], Q2[i], which="max" if sign > 0 else "min", q2_scale=q2_scale)
+        n_inf += int(counts[i]) * spec.n_infinite
+        null_definite = null_definite and spec.null_definite
+        if spec.finite.size:
+            values.append(spec.finite[-1] if sign > 0 else spec.finite[0])
+    if not values:
+        return PencilThreshold(float("nan"), float("nan"), False, n_inf, "the pencil has no finite eigenvalue")
+    value = float(max(values) if sign > 0 else min(values))
+    residual = block_inequality_residual(Q1, -value * Q2, counts=counts)
+    if not null_definite:
+        return PencilThreshold(
+            value, residual, False, n_inf,
+            f"Q1 is not negative definite on the null space of Q2 ({n_inf} infinite eigenvalues): "
+            "no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
+    certified = bool(residual <= CERTIFICATE_RTOL)
+    reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
+    return PencilThreshold(value, residual, certified, n_inf, reason)
+
+
+def largest_eigenvalue_operator(matvec, size):
+    """Largest eigenvalue of a symmetric positive semidefinite operator by Lanczos, or None.
+
+    For the inverses and Gram operators of SPEC §6, whose top eigenvalue is
+    the wanted one and is usually well separated; None when ARPACK does not
+    converge to ``LANCZOS_RTOL`` within its restart budget (the caller then
+    takes a dense route).
+    """
+    if size < 3:
+        return None
+    op = ssla.LinearOperator((size, size), matvec=matvec, dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(size)
+    try:
+        w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(size - 1, 40),
+                       maxiter=max(LANCZOS_MAX_RESTARTS, size // 100), v0=v0, return_eigenvectors=False)
+    except ssla.ArpackNoConvergence:
+        return None
+    return float(w[0])

@@ -181,3 +181,58 @@ def test_large_size_paths_agree_with_dense(monkeypatch):
     assert abs(inequality_residual(Q1, -dense_max * Q2) - dense_res) <= 1e-10
     with pytest.raises(PencilError, match="indefinite"):
         sigma_max(Q1, Q2 - np.diag(np.r_[np.zeros(59), 1e3]))
+
+
+def _blockdiag(stack, counts=None):
+    import scipy.linalg as sla
+    counts = [1] * len(stack) if counts is None else counts
+    return sla.block_diag(*[b for b, k in zip(stack, counts) for _ in range(k)])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_block_threshold_equals_assembled_pencil(seed):
+    from lmi_ptc.pencil import block_inequality_residual, block_threshold
+    rng = np.random.default_rng(seed)
+    k, m = 3, 5
+    Q1 = np.array([_sym(rng, k) for _ in range(m)])
+    Y = rng.standard_normal((m, k, k))
+    Q2 = Y @ Y.transpose(0, 2, 1) + 0.1 * np.eye(k)
+    counts = [1, 3, 1, 2, 1]
+    t = block_threshold(Q1, Q2, counts=counts)
+    full = threshold(_blockdiag(Q1, counts), _blockdiag(Q2, counts))
+    assert t.certified and full.certified
+    assert t.value == pytest.approx(full.value, rel=1e-10)
+    # the block residual is that of the assembled block-diagonal inequality
+    assert block_inequality_residual(Q1, -t.value * Q2, counts=counts) == pytest.approx(
+        inequality_residual(_blockdiag(Q1, counts), -t.value * _blockdiag(Q2, counts)), abs=1e-13)
+    below = block_inequality_residual(Q1, -0.9 * t.value * Q2, counts=counts)
+    assert below > CERTIFICATE_RTOL   # a value below the threshold does not satisfy the inequality
+
+
+def test_block_threshold_deflates_singular_blocks_and_flags():
+    from lmi_ptc.pencil import block_threshold
+    # block 0 definite, block 1 has a singular Q2 with Q1 negative on its null space
+    Q1 = np.array([[[1.0, 0.0], [0.0, 2.0]], [[1.0, 1.0], [1.0, -1.0]]])
+    Q2 = np.array([np.eye(2), np.diag([1.0, 0.0])])
+    t = block_threshold(Q1, Q2)
+    full = threshold(_blockdiag(Q1), _blockdiag(Q2))
+    assert t.certified and t.n_infinite == full.n_infinite == 1
+    assert t.value == pytest.approx(full.value, rel=1e-12)
+    # Q1 positive on the null space of Q2: no finite threshold, flagged
+    bad = block_threshold(np.array([np.eye(2)]), np.array([np.diag([1.0, 0.0])]))
+    assert not bad.certified and "null space" in bad.reason
+    with pytest.raises(PencilError, match="indefinite"):
+        block_threshold(Q1, np.array([np.eye(2), -np.eye(2)]))
+    with pytest.raises(PencilError, match="not symmetric"):
+        block_threshold(np.array([[[0.0, 1.0], [0.0, 0.0]]]), np.array([np.eye(2)]))
+    with pytest.raises(PencilError, match="counts"):
+        block_threshold(Q1, Q2, counts=[1, 0])
+
+
+def test_largest_eigenvalue_operator():
+    from lmi_ptc.pencil import largest_eigenvalue_operator
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((80, 30))
+    lam = largest_eigenvalue_operator(lambda v: X.T @ (X @ v), 30)
+    assert lam == pytest.approx(np.linalg.eigvalsh(X.T @ X)[-1], rel=1e-11)
+    assert largest_eigenvalue_operator(lambda v: v, 2) is None   # too small for Lanczos: caller goes dense

@@ -67,8 +67,9 @@ def _row_constants(N, graph):
     from lmi_ptc import design_output_feedback, synthesize_output_feedback
     pb = _problem(N, graph)
     s = synthesize_output_feedback(pb, c1=C1)
+    design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)  # warm
     t0 = time.perf_counter()
-    d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, Pc=s.Pc, P0=s.P0, strict=False)
+    d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)
     dt = time.perf_counter() - t0
     rng = np.random.default_rng(0)
     X = rng.standard_normal((pb.nN, pb.nN))
@@ -213,7 +214,7 @@ def main(argv=None):
                   [("N", "N", str), ("graph", "graph", str), ("constants (s)", "time_s", f4),
                    ("raw eigh (s)", "eigh_floor_s", f4), ("ratio", "ratio", f3), ("certified", "certified", str),
                    ("peak MB", "peak_mb", f3)],
-                  "Pencil constants and certificates (Pc, P0 given) vs one raw eigh of size nN"))
+                  "Pencil constants and certificates (from a given synthesis) vs one raw eigh of size nN"))
     md.append(_md([r for r in rows if r["table"] == "design"],
                   [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
                    ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),

@@ -17,13 +17,16 @@ from dataclasses import dataclass, field, fields
 import numbers
 
 import numpy as np
+import scipy.linalg as sla
 
 from .exceptions import ModelError, NotCertifiedError, PencilError
 from .model import ConsensusProblem, he
-from .pencil import extreme_eigenvalue, inequality_residual, threshold
+from .pencil import (block_inequality_residual, block_threshold, extreme_eigenvalue,
+                     inequality_residual, largest_eigenvalue_operator, threshold)
 from .synthesis import (SynthesisResult, check_c1, synthesize_output_feedback,
                         synthesize_state_feedback)
-from .tolerances import CERTIFICATE_RTOL, DEFAULT_MARGIN, DEFINITENESS_RTOL, SYMMETRY_RTOL
+from .tolerances import (CERTIFICATE_RTOL, DEFAULT_MARGIN, DEFINITENESS_RTOL, DENSE_EIGEN_MAX_SIZE,
+                         SYMMETRY_RTOL)
 
 __all__ = [
     "CERTIFICATES",
@@ -200,6 +203,12 @@ class OutputFeedbackDesign(_DesignBase):
     certified : bool
     synthesis : SynthesisResult or None
         None when Pc and P0 were given.
+    structure : str
+        ``"eigenbasis"`` when Pc and P0 came with their Laplacian-eigenbasis
+        blocks: (58), (59-A) for P0, (b) and (Matrix-K)'s eps block are then
+        solved and certified block by block (for He(Pc Ac) and (b)'s eta
+        block, with the residual of the block-diagonal form in that basis);
+        ``"dense"`` when every inequality was handled as a full matrix.
     """
 
     problem: ConsensusProblem
@@ -223,11 +232,22 @@ class OutputFeedbackDesign(_DesignBase):
     notes: dict = field(default_factory=dict)
     certified: bool = False
     synthesis: SynthesisResult = None
+    structure: str = "dense"
 
 
 def _pencil_or_nan(ledger, name, Q1, Q2, q2_scale=None):
     try:
         result = threshold(Q1, Q2, q2_scale=q2_scale)
+    except PencilError as exc:
+        ledger.record(name, np.nan, f"pencil not defined: {exc}")
+        return float("nan"), None
+    ledger.record(name, result.residual, result.reason, result.certified)
+    return result.value, result
+
+
+def _block_pencil_or_nan(ledger, name, Q1, Q2, counts=None, q2_scale=None):
+    try:
+        result = block_threshold(Q1, Q2, counts=counts, q2_scale=q2_scale)
     except PencilError as exc:
         ledger.record(name, np.nan, f"pencil not defined: {exc}")
         return float("nan"), None
@@ -241,8 +261,23 @@ def _spectral_norm(X):
     return float(np.sqrt(max(extreme_eigenvalue(0.5 * (gram + gram.T), "max"), 0.0)))
 
 
+def _largest_singular_value(X):
+    """``||X||_2`` by Lanczos on ``X' X`` as an operator, or by LAPACK's SVD: a route
+    independent of the Gram eigenvalue that :func:`_spectral_norm` takes."""
+    if X.shape[1] > DENSE_EIGEN_MAX_SIZE:
+        lam = largest_eigenvalue_operator(lambda v: X.T @ (X @ v), X.shape[1])
+        if lam is not None:
+            return float(np.sqrt(lam))
+    return float(sla.svdvals(X, check_finite=False)[0])
+
+
+def _pc_ag(problem, Pc):
+    """The nonzero columns of ``Pc Ag``: column k is ``Pc[:, block k] G'`` (Ag = kron(I_N, G' e_1'))."""
+    return Pc.reshape(problem.nN, problem.N, problem.n) @ problem.G.ravel()
+
+
 def _sensitivity_bounds(problem, Pc, ledger):
-    PcAg = Pc @ problem.Ag[:, ::problem.n]  # the nonzero columns of Pc Ag
+    PcAg = _pc_ag(problem, Pc)
     fro = np.linalg.norm(PcAg)
     spec = _spectral_norm(PcAg)
     exact = _spectral_norm(PcAg * problem.delta_theta[None, :])
@@ -253,40 +288,121 @@ def _sensitivity_bounds(problem, Pc, ledger):
     return 1.0 / fro, 1.0 / spec, (1.0 / exact if exact > 0 else np.inf), bool(exact - 1.0 <= CERTIFICATE_RTOL)
 
 
-def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger):
-    """Every constant of Theorem 3 for given Pc, P0 (SPEC §3)."""
-    nN = problem.nN
-    I = np.eye(nN)
-    HcA = he(Pc @ problem.Ac)
-    H0A = he(P0 @ problem.A0)
-    ledger.record("lyapunov_Pc", inequality_residual(c1 * HcA, 2.0 * I))
-    ledger.record("lyapunov_P0", inequality_residual(H0A, I))
-    Abar_c = np.diag(np.diag(HcA))
-    Abar_0 = np.diag(np.diag(H0A))
-    # (59-A): largest delta with He(P A) - delta diag{He(P A)} <= 0 (Q2 negative definite).
-    delta_Ac, _ = _pencil_or_nan(ledger, "delta_Ac", HcA, Abar_c)
-    delta_A0, _ = _pencil_or_nan(ledger, "delta_A0", H0A, Abar_0)
+def _he_blocks(X):
+    return X + X.transpose(0, 2, 1)
 
-    # (c) / (Matrix-C) on [|eps|_e; |etahat|_e]; -Q_c1 is singular (its eta block is zero).
-    Peps = Pc @ problem.Ag * np.repeat(1.0 + problem.delta_theta, problem.n)[None, :]
-    absPeps = np.abs(Peps)
-    Z = np.zeros((nN, nN))
-    Q_c1 = np.block([[(1 - c1) * delta_A0 * Abar_0, Z], [Z, Z]])
-    Q_c2 = np.block([[Z, absPeps.T], [absPeps, (1 - c1) * delta_Ac * Abar_c]])
-    if np.isfinite(delta_A0) and np.isfinite(delta_Ac):
-        c, _ = _pencil_or_nan(ledger, "c", Q_c2, -Q_c1)
-    else:
-        c = float("nan")
+
+class _Eigenbasis:
+    """``Pc = W blockdiag(P_i) W'``, ``W = kron(U, I_n)``, and ``P0 = kron(I_N, p0)`` (SPEC §6).
+
+    In this basis ``W' He(Pc Ac) W = blockdiag(He(P_i (A - lambda_i B K)))`` and,
+    since ``W' D W = D``, ``W' He(Pc D) W = blockdiag(He(P_i Dc))``: the
+    inequalities built only from Pc, Ac, D and I split into n×n blocks, those
+    built from P0 into N copies of one block.
+    """
+
+    def __init__(self, problem, Pc_blocks, p0):
+        self.U = problem.network.eigenvectors
+        self.N, self.n = problem.N, problem.n
+        self.Pc_blocks = np.asarray(Pc_blocks, dtype=float)
+        self.p0 = np.asarray(p0, dtype=float)
+        self.HcA_blocks = _he_blocks(self.Pc_blocks @ problem.block_closed_loops())
+        self.H0A_block = he(self.p0 @ problem.observer_block)
+
+    @classmethod
+    def of(cls, problem, synthesis):
+        """The eigenbasis of a synthesis that kept its blocks, else None."""
+        if synthesis is None or synthesis.Pc_blocks is None or synthesis.P0_block is None:
+            return None
+        return cls(problem, synthesis.Pc_blocks, synthesis.P0_block)
+
+
+def _delta_Ac(HcA, ledger):
+    """(59-A) for He(Pc Ac): the pencil ``(He(Pc Ac), diag{He(Pc Ac)})``, scaled by its diagonal."""
+    return _pencil_or_nan(ledger, "delta_Ac", HcA, np.diag(np.diagonal(HcA)))[0]
+
+
+def _c_constant(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1, ledger):
+    """(c) / (Matrix-C): the least c with ``Q_c2 + c Q_c1 <= 0`` (SPEC §3).
+
+    Small pencils go through :func:`threshold` (exact deflation of the singular
+    ``-Q_c1``). Large ones through the Schur complement of the eta block:
+    ``Q_c1`` and the eta block of ``Q_c2`` are diagonal and ``|Peps|_e`` has N
+    nonzero columns, so c is the largest eigenvalue of the N×N Gram matrix of
+    ``Y = (-d_eta)^{-1/2} |Peps|_e (-d_eps)^{-1/2}``. The residual is that of
+    (Matrix-C) itself: equilibrated, its matrix is ``[[-I, Yh'], [Yh, -I]]``
+    with ``Yh = Y / sqrt(c)``, whose largest eigenvalue is ``||Yh||_2 - 1``;
+    ``||Yh||_2`` is computed from Yh by a route independent of the Gram matrix.
+    """
+    nN, n = problem.nN, problem.n
+    if not (np.isfinite(delta_A0) and np.isfinite(delta_Ac)):
         ledger.record("c", np.nan, "delta_Ac or delta_A0 is not defined")
+        return float("nan")
+    absPeps = np.abs(PcAg * (1.0 + problem.delta_theta)[None, :])   # the nonzero columns of |Peps|_e
+    d_eps = (1 - c1) * delta_A0 * diag_H0A
+    d_eta = (1 - c1) * delta_Ac * diag_HcA
+    if 2 * nN > DENSE_EIGEN_MAX_SIZE and np.all(d_eps < 0) and np.all(d_eta < 0):
+        Y = absPeps / np.sqrt(-d_eta)[:, None] / np.sqrt(-d_eps[::n])[None, :]
+        c = extreme_eigenvalue(Y.T @ Y, "max")
+        if c > 0:
+            Yh = Y / np.sqrt(c)
+            scale = np.sqrt(2.0 * np.sum(Yh * Yh) + nN)
+            ledger.record("c", (_largest_singular_value(Yh) - 1.0) / scale)
+            return float(c)
+    Z = np.zeros((nN, nN))
+    full = np.zeros((nN, nN))
+    full[:, ::n] = absPeps
+    Q_c1 = np.block([[np.diag(d_eps), Z], [Z, Z]])
+    Q_c2 = np.block([[Z, full.T], [full, np.diag(d_eta)]])
+    return _pencil_or_nan(ledger, "c", Q_c2, -Q_c1)[0]
+
+
+def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
+    """Every constant of Theorem 3 for given Pc, P0 (SPEC §3).
+
+    With ``basis`` (an :class:`_Eigenbasis` of Pc and P0) the inequalities that
+    are block diagonal in it are solved and certified block by block (their
+    residuals are those of the block-diagonal form); the others use the full
+    matrices, with the structure only where it replaces a dense eigensolver.
+    """
+    nN, n, N = problem.nN, problem.n, problem.N
+    In = np.eye(n)
+    PcAc = problem.times_Ac(Pc)
+    HcA = PcAc + PcAc.T
+    if basis is None:
+        I = np.eye(nN)
+        H0A = he(P0 @ problem.A0)
+        ledger.record("lyapunov_Pc", inequality_residual(c1 * HcA, 2.0 * I))
+        ledger.record("lyapunov_P0", inequality_residual(H0A, I))
+        diag_H0A = np.diagonal(H0A).copy()
+        delta_A0, _ = _pencil_or_nan(ledger, "delta_A0", H0A, np.diag(diag_H0A))
+    else:
+        Hb, h0 = basis.HcA_blocks, basis.H0A_block
+        ledger.record("lyapunov_Pc", block_inequality_residual(c1 * Hb, np.broadcast_to(2.0 * In, Hb.shape)))
+        ledger.record("lyapunov_P0", block_inequality_residual(h0[None], In[None], counts=[N]))
+        diag_H0A = np.tile(np.diagonal(h0), N)
+        delta_A0, _ = _block_pencil_or_nan(ledger, "delta_A0", h0[None], np.diag(np.diag(h0))[None], counts=[N])
+    # (59-A): largest delta with He(P A) - delta diag{He(P A)} <= 0 (Q2 negative definite).
+    delta_Ac = _delta_Ac(HcA, ledger)
+    PcAg = _pc_ag(problem, Pc)
+    c = _c_constant(problem, PcAg, diag_H0A, np.diagonal(HcA), delta_A0, delta_Ac, c1, ledger)
 
     # (b) / (Matrix-b): block diagonal, so one pencil per block; the eps block does not depend on c.
-    D = problem.D
-    Qb1_eps, Qb2_eps = c1 * H0A, he(P0 @ D) + kappa_a * P0
-    Qb1_eta, Qb2_eta = c1 * HcA + 2.0 * I, he(Pc @ D) + kappa_a * Pc
+    Dc = problem.Dc
     try:
-        t_eps = threshold(Qb2_eps, -Qb1_eps)
-        # -Q_b1's eta block is the difference -(c1 He(Pc Ac) + 2 I): judge its null space against 2.
-        t_eta = threshold(Qb2_eta, -Qb1_eta, q2_scale=2.0)
+        if basis is None:
+            D = problem.D
+            Qb1_eps, Qb2_eps = c1 * H0A, he(P0 @ D) + kappa_a * P0
+            Qb1_eta, Qb2_eta = c1 * HcA + 2.0 * I, he(Pc @ D) + kappa_a * Pc
+            t_eps = threshold(Qb2_eps, -Qb1_eps)
+            # -Q_b1's eta block is the difference -(c1 He(Pc Ac) + 2 I): judge its null space against 2.
+            t_eta = threshold(Qb2_eta, -Qb1_eta, q2_scale=2.0)
+        else:
+            p0, Pb = basis.p0, basis.Pc_blocks
+            Qb1_eps, Qb2_eps = c1 * h0[None], (he(p0 @ Dc) + kappa_a * p0)[None]
+            Qb1_eta, Qb2_eta = c1 * Hb + 2.0 * In, _he_blocks(Pb @ Dc) + kappa_a * Pb
+            t_eps = block_threshold(Qb2_eps, -Qb1_eps, counts=[N])
+            t_eta = block_threshold(Qb2_eta, -Qb1_eta, q2_scale=2.0)
     except PencilError as exc:
         b_pencil = b = float("nan")
         ledger.record("b", np.nan, f"pencil not defined: {exc}")
@@ -294,32 +410,17 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger):
         finite = [t.value for t in (t_eps, t_eta) if np.isfinite(t.value)]
         b_pencil = max(finite) if finite else float("nan")
         b = max(b_pencil, problem.T) if finite else float("nan")
-        res_b = (max(inequality_residual(b * Qb1_eps, Qb2_eps), inequality_residual(b * Qb1_eta, Qb2_eta))
-                 if finite else np.nan)
+        if not finite:
+            res_b = np.nan
+        elif basis is None:
+            res_b = max(inequality_residual(b * Qb1_eps, Qb2_eps), inequality_residual(b * Qb1_eta, Qb2_eta))
+        else:
+            res_b = max(block_inequality_residual(b * Qb1_eps, Qb2_eps, counts=[N]),
+                        block_inequality_residual(b * Qb1_eta, Qb2_eta))
         ledger.record("b", res_b, "; ".join(t.reason for t in (t_eps, t_eta) if t.reason),
                       t_eps.certified and t_eta.certified)
 
-    # (kappa-1)
-    absP0, absPc = np.abs(P0), np.abs(Pc)
-    Ar = problem.A_rho
-    P0bar, Pcbar = np.diag(np.diag(P0)), np.diag(np.diag(Pc))
-    Q_ka = -np.block([[P0bar, Z], [Z, Pcbar]])
-    Q_kb = c * np.block([[absP0 @ Ar + Ar.T @ absP0, absP0 @ Ar], [Ar.T @ absP0, Z]]) if np.isfinite(c) else None
-    if Q_kb is not None:
-        kbt, _ = _pencil_or_nan(ledger, "kappa_b_tilde", Q_kb, -Q_ka)
-    else:
-        kbt = float("nan")
-        ledger.record("kappa_b_tilde", np.nan, "c is not defined")
-    if np.isfinite(kbt) and np.isfinite(c):
-        k_eps = threshold(kbt * P0bar, c * P0)
-        k_eta = threshold(kbt * Pcbar, Pc)
-        kb = max(k_eps.value, k_eta.value)
-        res = max(inequality_residual(kbt * P0bar, -kb * c * P0), inequality_residual(kbt * Pcbar, -kb * Pc))
-        ledger.record("kappa_b", res)
-    else:
-        kb = float("nan")
-        ledger.record("kappa_b", np.nan, "kappa_b_tilde is not defined")
-
+    kbt, kb = _kappa_constants(problem, Pc, P0, c, ledger, basis)
     bounds = _sensitivity_bounds(problem, Pc, ledger)
     return dict(delta_Ac=delta_Ac, delta_A0=delta_A0, c=c, b=b, b_pencil=b_pencil,
                 delta_theta_bound=bounds[0], delta_theta_bound_spectral=bounds[1],
@@ -327,7 +428,92 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger):
                 kappa_b_tilde=kbt, kappa_b=kb)
 
 
-def _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit):
+def _kappa_constants(problem, Pc, P0, c, ledger, basis):
+    """(kappa-1): kappa_b_tilde and kappa_b (Matrix-K).
+
+    With P0 = kron(I_N, p0), Q_kb and Q_ka are block diagonal over the agents
+    (blocks [eps_k; eta_k] of size 2n, a permutation), and the eps block of
+    (Matrix-K) is N copies of one n×n pencil. The eta block
+    ``kappa_b_tilde diag{Pc} - kappa_b Pc <= 0`` gives ``kappa_b_tilde
+    lambda_max(S^-1 Pc^-1 S^-1)``, ``S = diag{Pc}^{-1/2}``; large and in the
+    eigenbasis it is computed with the known inverse, and rechecked on Pc.
+    """
+    nN, n, N = problem.nN, problem.n, problem.N
+    if not np.isfinite(c):
+        ledger.record("kappa_b_tilde", np.nan, "c is not defined")
+        ledger.record("kappa_b", np.nan, "kappa_b_tilde is not defined")
+        return float("nan"), float("nan")
+    diag_Pc = np.diagonal(Pc).copy()
+    Pcbar = np.diag(diag_Pc)
+    if basis is None:
+        absP0, Ar, Z = np.abs(P0), problem.A_rho, np.zeros((nN, nN))
+        P0bar = np.diag(np.diag(P0))
+        Q_ka = -np.block([[P0bar, Z], [Z, Pcbar]])
+        Q_kb = c * np.block([[absP0 @ Ar + Ar.T @ absP0, absP0 @ Ar], [Ar.T @ absP0, Z]])
+        kbt, _ = _pencil_or_nan(ledger, "kappa_b_tilde", Q_kb, -Q_ka)
+    else:
+        p0 = basis.p0
+        ap0 = np.abs(p0)[None]
+        Ar = np.tril(np.repeat(problem.rho[:, None, :], n, axis=1))   # A_rho_k[i, j] = rho[k, j], j <= i
+        upper = ap0 @ Ar
+        Q_kb = np.zeros((N, 2 * n, 2 * n))
+        Q_kb[:, :n, :n] = upper + upper.transpose(0, 2, 1)
+        Q_kb[:, :n, n:] = upper
+        Q_kb[:, n:, :n] = upper.transpose(0, 2, 1)
+        side = np.concatenate([np.tile(np.diagonal(p0), (N, 1)), diag_Pc.reshape(N, n)], axis=1)
+        kbt, _ = _block_pencil_or_nan(ledger, "kappa_b_tilde", c * Q_kb, side[:, :, None] * np.eye(2 * n))
+    if not np.isfinite(kbt):
+        ledger.record("kappa_b", np.nan, "kappa_b_tilde is not defined")
+        return kbt, float("nan")
+    k_eta = _kappa_b_eta(Pc, diag_Pc, kbt)
+    if basis is None:
+        P0bar = np.diag(np.diag(P0))
+        kb = max(threshold(kbt * P0bar, c * P0).value, k_eta)
+        res_eps = inequality_residual(kbt * P0bar, -kb * c * P0)
+    else:
+        p0bar = np.diag(np.diag(basis.p0))[None]
+        kb = max(block_threshold(kbt * p0bar, c * basis.p0[None], counts=[N]).value, k_eta)
+        res_eps = block_inequality_residual(kbt * p0bar, -kb * c * basis.p0[None], counts=[N])
+    ledger.record("kappa_b", max(res_eps, inequality_residual(kbt * Pcbar, -kb * Pc)))
+    return kbt, kb
+
+
+def _kappa_b_eta(Pc, diag_Pc, kbt):
+    """Least k with ``kbt diag{Pc} - k Pc <= 0``: ``kbt / lambda_min(S Pc S)``, ``S = diag{Pc}^{-1/2}``
+    (the pencil is definite on both sides, so its eigenvalues are ``kbt`` over those of S Pc S).
+
+    Large Pc: shift-invert at the small end, Lanczos on ``(S Pc S)^{-1}`` through its
+    Cholesky factor (the small end of an ill-conditioned Pc is where plain Lanczos
+    stalls); small Pc, or no convergence: :func:`extreme_eigenvalue`.
+    """
+    if not np.all(diag_Pc > 0):
+        return threshold(kbt * np.diag(diag_Pc), Pc).value   # not definite: let the pencil say why
+    s = 1.0 / np.sqrt(diag_Pc)
+    C = Pc * s[:, None] * s[None, :]
+    m = Pc.shape[0]
+    if m > DENSE_EIGEN_MAX_SIZE:
+        try:
+            factor = sla.cho_factor(C, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            factor = None
+        if factor is not None:
+            lam = largest_eigenvalue_operator(lambda v: sla.cho_solve(factor, v, check_finite=False), m)
+            if lam is not None:
+                return kbt * lam
+    return kbt / extreme_eigenvalue(C, "min")
+
+
+def _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit, synthesis=None):
+    if synthesis is not None:
+        if Pc is not None or P0 is not None:
+            raise ModelError("give either synthesis or Pc and P0, not both")
+        if not isinstance(synthesis, SynthesisResult) or synthesis.inequality != "(58)":
+            raise ModelError("synthesis must be a SynthesisResult of (58) "
+                             "(from lmi_ptc.synthesize_output_feedback)")
+        if synthesis.Pc.shape != (problem.nN, problem.nN):
+            raise ModelError(f"synthesis.Pc has shape {synthesis.Pc.shape}; this problem needs "
+                             f"({problem.nN}, {problem.nN})")
+        return synthesis.Pc, synthesis.P0, synthesis
     if (Pc is None) != (P0 is None):
         raise ModelError("give both Pc and P0, or neither (then they are synthesized from (58))")
     if Pc is None:
@@ -337,8 +523,9 @@ def _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit):
     return _check_given_matrix(Pc, "Pc", problem.nN), _check_given_matrix(P0, "P0", problem.nN), None
 
 
-def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, margin=DEFAULT_MARGIN,
-                           objective="allowable", method="decomposed", strict=True, time_limit=None):
+def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, synthesis=None,
+                           margin=DEFAULT_MARGIN, objective="allowable", method="decomposed",
+                           strict=True, time_limit=None):
     """Theorem 3: observer-based output feedback, prescribed-time exact consensus.
 
     Computes ``delta_Ac, delta_A0`` (59-A), ``c`` (c), ``b`` (b), the three
@@ -355,6 +542,11 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, margin=DEF
     Pc, P0 : (nN, nN) array_like, optional
         Used as given (after checks of shape, symmetry and definiteness; (58)
         is then a certificate). When omitted they are synthesized.
+    synthesis : SynthesisResult, optional
+        A synthesis of (58) to use instead of synthesizing (instead of Pc, P0).
+        When it kept its eigenbasis blocks (decomposed and Lyapunov methods),
+        the inequalities that are block diagonal in that basis are certified
+        block by block (``structure == "eigenbasis"``, SPEC §6).
     margin, objective, method, time_limit
         Passed to :func:`lmi_ptc.synthesis.synthesize_output_feedback`.
     strict : bool
@@ -374,12 +566,14 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, margin=DEF
         raise ModelError(f"problem must be a lmi_ptc.ConsensusProblem; got {type(problem).__name__}")
     c1 = check_c1(c1)
     kappa_a = _check_positive(kappa_a, "kappa_a")
-    Pc, P0, synth = _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit)
+    Pc, P0, synth = _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit, synthesis)
+    basis = _Eigenbasis.of(problem, synth)
     ledger = _Ledger()
-    consts = _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger)
+    consts = _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis)
     design = OutputFeedbackDesign(problem=problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0, **consts,
                                   certificates=dict(ledger.residuals), failed=ledger.failed,
-                                  notes=dict(ledger.notes), certified=not ledger.failed, synthesis=synth)
+                                  notes=dict(ledger.notes), certified=not ledger.failed, synthesis=synth,
+                                  structure="dense" if basis is None else "eigenbasis")
     return _finish(design, ledger, strict, "the Theorem 3 design")
 
 
@@ -547,8 +741,8 @@ def initial_lyapunov_value(design, x0, xhat0=None):
 
 
 def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V0=None, Pc=None,
-                     P0=None, margin=DEFAULT_MARGIN, objective="allowable", method="decomposed",
-                     strict=True, time_limit=None):
+                     P0=None, synthesis=None, margin=DEFAULT_MARGIN, objective="allowable",
+                     method="decomposed", strict=True, time_limit=None):
     """Theorem 4: practical prescribed-time consensus with the saturated gain (alpha0-t).
 
     ``b`` must satisfy (b) before ``t_f`` and (B) after it; the design takes
@@ -559,7 +753,7 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
     ----------
     problem : ConsensusProblem
         Its ``T`` must equal ``t_f + delta``.
-    c1, kappa_a, Pc, P0, margin, objective, method, strict, time_limit
+    c1, kappa_a, Pc, P0, synthesis, margin, objective, method, strict, time_limit
         As for :func:`design_output_feedback`.
     t_f, delta : float
         > 0.
@@ -580,25 +774,46 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
         raise ModelError(f"problem must be a lmi_ptc.ConsensusProblem; got {type(problem).__name__}")
     if abs(problem.T - (t_f + delta)) > 1e-12 * max(1.0, problem.T):
         raise ModelError(f"problem.T = {problem.T:g} must equal t_f + delta = {t_f + delta:g} (Theorem 4)")
-    base = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0, margin=margin,
-                                  objective=objective, method=method, strict=False, time_limit=time_limit)
+    base = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0, synthesis=synthesis,
+                                  margin=margin, objective=objective, method=method, strict=False,
+                                  time_limit=time_limit)
     ledger = _Ledger(base.certificates, base.notes)
     Pc, P0, c, T = base.Pc, base.P0, base.c, problem.T
-    I = np.eye(problem.nN)
-    Qb1_eps, Qb1_eta = c1 * he(P0 @ problem.A0), c1 * he(Pc @ problem.Ac) + 2.0 * I
+    basis = _Eigenbasis.of(problem, base.synthesis)
+    # (eps, eta) blocks of Q_b1, of (b)'s Q_b2 and of (B)'s Q_b2*
+    if basis is None:
+        I = np.eye(problem.nN)
+        Qb1 = (c1 * he(P0 @ problem.A0), c1 * he(problem.times_Ac(Pc)) + 2.0 * I)
+        Qb2 = (he(P0 @ problem.D) + kappa_a * P0, he(Pc @ problem.D) + kappa_a * Pc)
+        Qb2_star = (kappa_a * P0, kappa_a * Pc)
+
+        def stage_threshold(k, Q2s):
+            return threshold(Q2s[k], -Qb1[k], q2_scale=2.0 if k else None)
+
+        def residual_at(b, Q2s):
+            return max(inequality_residual(b * Qb1[k], Q2s[k]) for k in (0, 1))
+    else:
+        p0, Pb, Dc, In = basis.p0, basis.Pc_blocks, problem.Dc, np.eye(problem.n)
+        Qb1 = (c1 * basis.H0A_block[None], c1 * basis.HcA_blocks + 2.0 * In)
+        Qb2 = ((he(p0 @ Dc) + kappa_a * p0)[None], _he_blocks(Pb @ Dc) + kappa_a * Pb)
+        Qb2_star = (kappa_a * p0[None], kappa_a * Pb)
+        counts = ([problem.N], None)
+
+        def stage_threshold(k, Q2s):
+            return block_threshold(Q2s[k], -Qb1[k], counts=counts[k], q2_scale=2.0 if k else None)
+
+        def residual_at(b, Q2s):
+            return max(block_inequality_residual(b * Qb1[k], Q2s[k], counts=counts[k]) for k in (0, 1))
     b_star = float("nan")
     if np.isfinite(c):
-        ts = [threshold(base.kappa_a * P0, -Qb1_eps), threshold(base.kappa_a * Pc, -Qb1_eta, q2_scale=2.0)]
-        vals = [t.value for t in ts if np.isfinite(t.value)]
+        vals = [t.value for t in (stage_threshold(0, Qb2_star), stage_threshold(1, Qb2_star))
+                if np.isfinite(t.value)]
         b_star = max(max(vals), T) if vals else float("nan")
     b = max(base.b, b_star) if np.isfinite(base.b) and np.isfinite(b_star) else float("nan")
     if np.isfinite(b):
         # b only grows from each stage's threshold, and Q_b1 <= 0, so both inequalities hold at b.
-        ledger.record("b", max(inequality_residual(b * Qb1_eps, he(P0 @ problem.D) + kappa_a * P0),
-                               inequality_residual(b * Qb1_eta, he(Pc @ problem.D) + kappa_a * Pc)),
-                      base.notes.get("b", ""), "b" not in base.notes)
-        ledger.record("b_star", max(inequality_residual(b * Qb1_eps, kappa_a * P0),
-                                    inequality_residual(b * Qb1_eta, kappa_a * Pc)))
+        ledger.record("b", residual_at(b, Qb2), base.notes.get("b", ""), "b" not in base.notes)
+        ledger.record("b_star", residual_at(b, Qb2_star))
     else:
         ledger.record("b_star", np.nan, "(B) is not defined")
     kappa_a_min = base.kappa_b * T
@@ -614,7 +829,10 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
         V0 = _check_positive(V0, "V0")
     radius = None
     if V0 is not None and np.isfinite(b) and gamma > 0:
-        lmin = min(np.linalg.eigvalsh(Pc)[0], c * np.linalg.eigvalsh(P0)[0])
+        if basis is None:
+            lmin = min(np.linalg.eigvalsh(Pc)[0], c * np.linalg.eigvalsh(P0)[0])
+        else:   # W is orthogonal: the eigenvalues of Pc are those of its blocks
+            lmin = min(np.linalg.eigvalsh(basis.Pc_blocks).min(), c * np.linalg.eigvalsh(basis.p0)[0])
         radius = float(2 * delta * np.sqrt(V0) * (delta / T) ** (gamma / 2) / (b * np.sqrt(lmin)))
     for name, value in dict(t_f=t_f, delta=delta, b_before=base.b, b_star=b_star, gamma=gamma,
                             kappa_a_min=kappa_a_min, V0=V0, omega_radius=radius,

@@ -246,3 +246,88 @@ def test_theorem4_bad_times(paper, kw, match):
 def test_initial_lyapunov_value_shape_checked(paper_design):
     with pytest.raises(ModelError, match="x0 must have shape"):
         initial_lyapunov_value(paper_design, np.zeros((4, 2)))
+
+
+_CONSTANTS = ("delta_Ac", "delta_A0", "c", "b", "b_pencil", "kappa_b_tilde", "kappa_b", "delta_theta_bound",
+              "delta_theta_bound_spectral", "delta_theta_scale_exact")
+
+
+def _structured_and_dense(problem, **kw):
+    d = design_output_feedback(problem, c1=0.9, kappa_a=0.5, strict=False, **kw)
+    e = design_output_feedback(problem, c1=0.9, kappa_a=0.5, Pc=d.Pc, P0=d.P0, strict=False)
+    return d, e
+
+
+@pytest.mark.parametrize("n, graph, N", [(1, "ring", 5), (2, "path", 6), (3, "star", 4), (2, "complete", 5)])
+def test_eigenbasis_constants_equal_dense(n, graph, N):
+    """The block-by-block certificates (SPEC §6) against every inequality as a full matrix."""
+    K = [[2.0], [8.0, 9.0], [6.0, 11.0, 6.0]][n - 1]
+    G = [[3.0], [2.0, 2.0], [6.0, 11.0, 6.0]][n - 1]
+    pb = ConsensusProblem(n, getattr(Network, graph)(N, pinned=(0,)), K, G, 1e-4, [0.5] * n, 2.0)
+    for method in ("decomposed", "lyapunov"):
+        d, e = _structured_and_dense(pb, method=method)
+        assert (d.structure, e.structure) == ("eigenbasis", "dense")
+        assert d.certified and e.certified, (d.notes, e.notes)
+        for name in _CONSTANTS:
+            assert getattr(d, name) == pytest.approx(getattr(e, name), rel=1e-9), name
+        assert set(d.certificates) == set(e.certificates)
+
+
+def test_large_size_routes_agree_with_dense(monkeypatch):
+    """The routes taken above DENSE_EIGEN_MAX_SIZE (Schur/Gram for (c), shift-invert Lanczos for
+    kappa_b, Lanczos extreme eigenvalues), forced on a small problem."""
+    import lmi_ptc.design as design
+    import lmi_ptc.pencil as pencil
+    pb = ConsensusProblem(2, Network.ring(12, pinned=(0, 5)), [8.0, 9.0], [2.0, 2.0], 0.01, [1.8, 0.19], 2.0)
+    small = design_output_feedback(pb, c1=0.9, kappa_a=0.5, strict=False)
+    monkeypatch.setattr(design, "DENSE_EIGEN_MAX_SIZE", 8)
+    monkeypatch.setattr(pencil, "DENSE_EIGEN_MAX_SIZE", 8)
+    large = design_output_feedback(pb, c1=0.9, kappa_a=0.5, synthesis=small.synthesis, strict=False)
+    assert large.certified, large.notes
+    for name in _CONSTANTS:
+        assert getattr(large, name) == pytest.approx(getattr(small, name), rel=1e-9), name
+
+
+def test_c_certificate_fails_below_the_value(paper_design):
+    """The (Matrix-C) residual from the Schur form is the full matrix's, not a restatement of c."""
+    from lmi_ptc.design import _Ledger, _c_constant, _pc_ag
+    import lmi_ptc.design as design
+    pb, d = paper_design.problem, paper_design
+    HcA, H0A = he(d.Pc @ pb.Ac), he(d.P0 @ pb.A0)
+    args = (pb, _pc_ag(pb, d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0, d.delta_Ac, d.c1)
+    ledger = _Ledger()
+    old = design.DENSE_EIGEN_MAX_SIZE
+    try:
+        design.DENSE_EIGEN_MAX_SIZE = 4
+        c = _c_constant(*args, ledger)
+    finally:
+        design.DENSE_EIGEN_MAX_SIZE = old
+    assert c == pytest.approx(d.c, rel=1e-10) and ledger.failed == ()
+    nN = pb.nN
+    Z = np.zeros((nN, nN))
+    absPeps = np.abs(d.Pc @ pb.Ag * np.repeat(1 + pb.delta_theta, pb.n)[None, :])
+    Q_c1 = np.block([[(1 - d.c1) * d.delta_A0 * np.diag(np.diag(H0A)), Z], [Z, Z]])
+    Q_c2 = np.block([[Z, absPeps.T], [absPeps, (1 - d.c1) * d.delta_Ac * np.diag(np.diag(HcA))]])
+    assert abs(ledger.residuals["c"] - inequality_residual(Q_c2, c * Q_c1)) <= 1e-12
+    assert inequality_residual(Q_c2, 0.99 * c * Q_c1) > CERTIFICATE_RTOL
+
+
+def test_synthesis_argument(paper_design, paper):
+    again = design_output_feedback(paper, c1=0.9, kappa_a=0.001, synthesis=paper_design.synthesis)
+    assert again.c == paper_design.c and again.structure == "eigenbasis"
+    with pytest.raises(ModelError, match="not both"):
+        design_output_feedback(paper, c1=0.9, kappa_a=0.001, synthesis=paper_design.synthesis,
+                               Pc=paper_design.Pc, P0=paper_design.P0)
+    with pytest.raises(ModelError, match="SynthesisResult of \\(58\\)"):
+        design_output_feedback(paper, c1=0.9, kappa_a=0.001, synthesis="not a synthesis")
+
+
+def test_theorem4_eigenbasis_equals_dense():
+    pb = ConsensusProblem(2, Network.path(6, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 1e-4, [0.5, 0.1], 2.0)
+    x0 = np.arange(14.0).reshape(7, 2)
+    d = design_practical(pb, c1=0.9, kappa_a=1e7, t_f=1.98, delta=0.02, x0=x0, strict=False)
+    e = design_practical(pb, c1=0.9, kappa_a=1e7, t_f=1.98, delta=0.02, x0=x0, Pc=d.Pc, P0=d.P0, strict=False)
+    assert (d.structure, e.structure) == ("eigenbasis", "dense")
+    assert d.certified and e.certified, (d.notes, e.notes)
+    for name in ("b", "b_before", "b_star", "gamma", "omega_radius", "V0"):
+        assert getattr(d, name) == pytest.approx(getattr(e, name), rel=1e-9), name

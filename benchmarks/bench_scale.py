@@ -95,7 +95,13 @@ def _row_design(N, graph):
             "delta_theta_bound": d.delta_theta_bound, "peak_mb": _peak_mb()}
 
 
-def _row_symbolic():
+SYMBOLIC_PENCILS = ("delta_Ac (59-A)", "delta_A0 (59-A)", "b, eps block (b)", "b, eta block (b)")
+
+
+def _row_symbolic(name):
+    """One pencil of the paper example the paper's way: ``det(Q1 - s Q2)`` symbolically (sympy,
+    exact rationals: the binary values of the floats) and its real roots (``real_roots``, exact
+    isolation, so the 8-fold root delta = 1 of a Lyapunov design stays real), against the toolbox."""
     import sympy as sp
     from lmi_ptc import design_output_feedback
     from lmi_ptc.examples import paper_problem
@@ -105,36 +111,29 @@ def _row_symbolic():
     d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A)
     HcA, H0A = he(d.Pc @ pb.Ac), he(d.P0 @ pb.A0)
     I = np.eye(pb.nN)
-    pencils = {
+    Q1, Q2, which = {
         "delta_Ac (59-A)": (HcA, np.diag(np.diag(HcA)), "min"),
         "delta_A0 (59-A)": (H0A, np.diag(np.diag(H0A)), "min"),
         "b, eps block (b)": (he(d.P0 @ pb.D) + KAPPA_A * d.P0, -C1 * H0A, "max"),
         "b, eta block (b)": (he(d.Pc @ pb.D) + KAPPA_A * d.Pc, -(C1 * HcA + 2 * I), "max"),
-    }
-    rows = []
+    }[name]
     s = sp.symbols("s")
-    for name, (Q1, Q2, which) in pencils.items():
-        t0 = time.perf_counter()
-        poly = sp.Poly((sp.Matrix(Q1) - s * sp.Matrix(Q2)).det(method="berkowitz"), s)
-        roots = [complex(r) for r in poly.nroots(n=15, maxsteps=200)]
-        # A multiple root (delta_Ac = 1 is 8-fold) comes back from the polynomial as a
-        # cluster of complex roots: take real parts, and report the largest imaginary part.
-        real = [r.real for r in roots]
-        sym_value = max(real) if which == "max" else min(real)
-        imag = max(abs(r.imag) for r in roots)
-        t_sym = time.perf_counter() - t0
-        fn = sigma_max if which == "max" else sigma_min
-        fn(Q1, Q2)
-        t0 = time.perf_counter()
-        reps = 200
-        for _ in range(reps):
-            value = fn(Q1, Q2)
-        t_tool = (time.perf_counter() - t0) / reps
-        rows.append({"table": "symbolic", "pencil": name, "symbolic_value": sym_value, "toolbox_value": value,
-                     "max_imag_root": imag,
-                     "rel_diff": abs(sym_value - value) / abs(value), "symbolic_s": t_sym, "toolbox_s": t_tool,
-                     "speedup": t_sym / t_tool, "peak_mb": _peak_mb()})
-    return rows
+    m = Q1.shape[0]
+    t0 = time.perf_counter()
+    M = sp.Matrix(m, m, lambda i, j: sp.Rational(Q1[i, j]) - s * sp.Rational(Q2[i, j]))
+    roots = [float(r.evalf(20)) for r in sp.real_roots(sp.Poly(M.det(method="berkowitz"), s))]
+    sym_value = max(roots) if which == "max" else min(roots)
+    t_sym = time.perf_counter() - t0
+    fn = sigma_max if which == "max" else sigma_min
+    fn(Q1, Q2)
+    reps = 200
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        value = fn(Q1, Q2)
+    t_tool = (time.perf_counter() - t0) / reps
+    return {"table": "symbolic", "pencil": name, "symbolic_value": sym_value, "toolbox_value": value,
+            "n_real_roots": len(roots), "rel_diff": abs(sym_value - value) / abs(value), "symbolic_s": t_sym,
+            "toolbox_s": t_tool, "speedup": t_sym / t_tool, "peak_mb": _peak_mb()}
 
 
 def _row_simulation(N, graph):
@@ -143,15 +142,49 @@ def _row_simulation(N, graph):
     pb = _problem(N, graph)
     d = design_practical(pb, c1=C1, kappa_a=KAPPA_A, t_f=1.98, delta=0.02, strict=False)
     row = benchmark_row(d, t_end=5.0)
-    row["graph"] = graph
+    row.update(graph=graph, b=d.b)
     return row
 
 
-def _run(fn, *args):
-    """Run one row in a fresh process so that its peak memory is its own."""
+def _child(conn, fn, args):
+    try:
+        conn.send(("ok", fn(*args)))
+    except Exception as exc:  # the row records the failure; the suite goes on
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    conn.close()
+
+
+def _run(fn, *args, timeout=None, key=None):
+    """Run one row in a fresh process, so that its peak memory is its own; a row that fails or
+    exceeds ``timeout`` seconds comes back as ``{"error": ...}`` with its key fields."""
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
-        return ex.submit(fn, *args).result()
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, fn, args))
+    t0 = time.perf_counter()
+    proc.start()
+    child.close()
+    result = None
+    if parent.poll(timeout):
+        try:
+            result = parent.recv()
+        except EOFError:
+            result = None
+    proc.join(5)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()
+    elapsed = time.perf_counter() - t0
+    if result is None:
+        why = f"no result within {timeout:g} s" if timeout and elapsed >= timeout else "the row's process died"
+        return {**(key or {}), "error": why, "time_s": elapsed}
+    status, value = result
+    if status == "error":
+        return {**(key or {}), "error": value, "time_s": elapsed}
+    return value
+
+
+def _key(row):
+    return (row.get("table"), row.get("N"), row.get("graph"), row.get("method"), row.get("pencil"))
 
 
 def _md(rows, cols, title):
@@ -162,26 +195,103 @@ def _md(rows, cols, title):
     return "\n".join(out) + "\n"
 
 
+def _targets(rows):
+    """The issue's targets against the measured rows (missing rows say so)."""
+    def find(**kw):
+        for r in rows:
+            if all(r.get(k) == v for k, v in kw.items()):
+                return r
+        return {}
+
+    out = ["### Targets", "", "| target | measured | met |", "|---|---|---|"]
+    for graph in ("ring", "path"):
+        r = find(table="design", N=1000, graph=graph)
+        if r and "error" not in r:
+            out.append(f"| N = 1000 {graph}: full design <= 30 s and 4 GB | {r['time_s']:.1f} s, "
+                       f"{r['peak_mb'] / 1024:.2f} GB | {r['time_s'] <= 30 and r['peak_mb'] <= 4096} |")
+        elif r:
+            out.append(f"| N = 1000 {graph}: full design <= 30 s and 4 GB | {r['error']} | False |")
+    for graph in ("path", "ring"):
+        dec, full = find(table="synthesis", N=40, graph=graph, method="decomposed"), \
+            find(table="synthesis", N=40, graph=graph, method="full")
+        if dec and full and "error" not in dec and "error" not in full:
+            sp = full["time_s"] / dec["time_s"]
+            rel = abs(full["objective_value"] - dec["objective_value"]) / dec["objective_value"]
+            out.append(f"| N = 40 {graph}: decomposed >= 100x faster than the full SDP, equal objective | "
+                       f"{sp:.0f}x, objective rel. diff {rel:.1e} | {sp >= 100 and rel <= 1e-6} |")
+    for r in rows:
+        if r.get("table") == "constants" and r.get("N", 0) >= 100 and "error" not in r:
+            out.append(f"| N = {r['N']} {r['graph']}: constants within 3x of one raw eigh | "
+                       f"{r['ratio']:.1f}x ({r['time_s']:.3f} s vs {r['eigh_floor_s']:.4f} s) | {r['ratio'] <= 3} |")
+    sym = [r for r in rows if r.get("table") == "symbolic" and "error" not in r]
+    for r in rows:
+        if r.get("table") == "symbolic" and "error" in r:
+            out.append(f"| paper example, {r['pencil']}: symbolic det | {r['error']} (toolbox: milliseconds) | "
+                       "symbolic did not finish |")
+    if sym:
+        worst = min(r["speedup"] for r in sym)
+        diff = max(r["rel_diff"] for r in sym)
+        out.append(f"| paper example: >= 1000x faster than symbolic det, same values | least speedup {worst:.0f}x, "
+                   f"largest rel. diff {diff:.1e} | {worst >= 1000 and diff <= 1e-6} |")
+    for graph in ("ring", "path"):
+        r = find(table="simulation", N=1000, graph=graph)
+        if r:
+            measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else f", b = {r['b']:.3g}")
+            out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s: <= 60 s | {measured} | "
+                       f"{'error' not in r and r['time_s'] <= 60} |")
+    return "\n".join(out) + "\n"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=int, default=max(NS))
     parser.add_argument("--graphs", default="path,ring")
+    parser.add_argument("--row-timeout", type=float, default=900.0,
+                        help="seconds after which a row is recorded as not finished")
+    parser.add_argument("--sim-timeout", type=float, default=300.0, help="the same for simulation rows")
+    parser.add_argument("--symbolic-timeout", type=float, default=120.0, help="the same for each symbolic pencil")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the rows already in benchmarks/results/scale_rows.jsonl")
     args = parser.parse_args(argv)
     ns = [N for N in NS if N <= args.max_n]
     graphs = args.graphs.split(",")
+    RESULTS.mkdir(exist_ok=True)
+    journal = RESULTS / "scale_rows.jsonl"
+    done = {}
+    if args.resume and journal.exists():
+        for line in journal.read_text().splitlines():
+            row = json.loads(line)
+            done[_key(row)] = row
+    elif journal.exists():
+        journal.unlink()
     rows = []
+
+    def run(fn, *fargs, key, timeout):
+        k = _key(key)
+        if k in done:
+            rows.append(done[k])
+            return
+        row = _run(fn, *fargs, timeout=timeout, key=key)
+        rows.append(row)
+        with journal.open("a") as fh:
+            fh.write(json.dumps(row, default=str) + "\n")
+        print(f"  {k}: {row.get('time_s', float('nan')):.3g} s" + (f" -- {row['error']}" if "error" in row else ""),
+              flush=True)
+
     for graph in graphs:
         for N in ns:
             for method in ("decomposed", "full", "lyapunov"):
                 if method == "full" and N > FULL_SDP_MAX_N:
                     continue
-                rows.append(_run(_row_synthesis, N, graph, method))
-            rows.append(_run(_row_constants, N, graph))
-            rows.append(_run(_row_design, N, graph))
-            sim = _run(_row_simulation, N, graph)
-            if sim is not None:
-                rows.append(sim)
-    rows.extend(_run(_row_symbolic))
+                run(_row_synthesis, N, graph, method, timeout=args.row_timeout,
+                    key={"table": "synthesis", "N": N, "graph": graph, "method": method})
+            run(_row_constants, N, graph, timeout=args.row_timeout,
+                key={"table": "constants", "N": N, "graph": graph})
+            run(_row_design, N, graph, timeout=args.row_timeout, key={"table": "design", "N": N, "graph": graph})
+            run(_row_simulation, N, graph, timeout=args.sim_timeout,
+                key={"table": "simulation", "N": N, "graph": graph})
+    for name in SYMBOLIC_PENCILS:
+        run(_row_symbolic, name, timeout=args.symbolic_timeout, key={"table": "symbolic", "pencil": name})
     f3 = lambda x: f"{x:.3g}"
     f4 = lambda x: f"{x:.4f}"
     meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -192,13 +302,19 @@ def main(argv=None):
     syn_rows = []
     for graph in graphs:
         for N in ns:
-            dec, full, lyap = (by.get((N, graph, m)) for m in ("decomposed", "full", "lyapunov"))
-            syn_rows.append({"N": N, "graph": graph, "dec_s": dec["time_s"], "dec_obj": dec["objective_value"],
-                             "full_s": full["time_s"] if full else None,
-                             "full_obj": full["objective_value"] if full else None,
-                             "speedup": full["time_s"] / dec["time_s"] if full else None,
-                             "lyap_s": lyap["time_s"], "lyap_obj": lyap["objective_value"],
-                             "peak_mb": max(r["peak_mb"] for r in (dec, full, lyap) if r)})
+            dec, full, lyap = (by.get((N, graph, m), {}) for m in ("decomposed", "full", "lyapunov"))
+            ok = lambda r: "error" not in r and r
+            syn_rows.append({
+                "N": N, "graph": graph, "dec_s": dec.get("time_s") if ok(dec) else None,
+                "dec_obj": dec.get("objective_value"), "full_s": full.get("time_s") if ok(full) else None,
+                "full_obj": full.get("objective_value"),
+                "speedup": full["time_s"] / dec["time_s"] if ok(full) and ok(dec) else None,
+                "obj_rel_diff": (abs(full["objective_value"] - dec["objective_value"]) / dec["objective_value"]
+                                 if ok(full) and ok(dec) else None),
+                "lyap_s": lyap.get("time_s") if ok(lyap) else None, "lyap_obj": lyap.get("objective_value"),
+                "peak_mb": max([r["peak_mb"] for r in (dec, full, lyap) if ok(r)] or [float("nan")]),
+                "error": "; ".join(f"{m}: {r['error']}" for m, r in zip(("decomposed", "full", "lyapunov"),
+                                                                      (dec, full, lyap)) if "error" in r) or None})
     md = [f"# lmi_ptc benchmarks\n\n{meta['date']}; {meta['machine']}; Python {meta['python']}, "
           f"numpy {meta['numpy']}. Problems: n = 2, K = [8, 9], G = [2, 2], follower 0 pinned, "
           f"c1 = {C1}, kappa_a = {KAPPA_A}, objective 'allowable' (min ||Pc Ag||_F), margin 0.1. "
@@ -207,31 +323,37 @@ def main(argv=None):
     md.append(_md(syn_rows, [("N", "N", str), ("graph", "graph", str), ("decomposed (s)", "dec_s", f4),
                              ("objective", "dec_obj", f3), ("full SDP (s)", "full_s", f4),
                              ("objective", "full_obj", f3), ("full / decomposed", "speedup", f3),
+                             ("objective rel. diff", "obj_rel_diff", f3),
                              ("Lyapunov (s)", "lyap_s", f4), ("objective", "lyap_obj", f3),
-                             ("peak MB", "peak_mb", f3)],
+                             ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Synthesis of (58)"))
     md.append(_md([r for r in rows if r["table"] == "constants"],
                   [("N", "N", str), ("graph", "graph", str), ("constants (s)", "time_s", f4),
-                   ("raw eigh (s)", "eigh_floor_s", f4), ("ratio", "ratio", f3), ("certified", "certified", str),
-                   ("peak MB", "peak_mb", f3)],
+                   ("raw eigh (s)", "eigh_floor_s", f4), ("ratio", "ratio", f3),
+                   ("failed", "failed", lambda x: ", ".join(x) or "-"),
+                   ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Pencil constants and certificates (from a given synthesis) vs one raw eigh of size nN"))
     md.append(_md([r for r in rows if r["table"] == "design"],
                   [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
                    ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),
-                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("1/|Pc Ag|_F", "delta_theta_bound", f3),
-                   ("peak MB", "peak_mb", f3)],
+                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("max residual", "max_residual", f3),
+                   ("1/|Pc Ag|_F", "delta_theta_bound", f3),
+                   ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Whole Theorem 3 design (synthesis, every constant, every certificate)"))
     md.append(_md([r for r in rows if r["table"] == "symbolic"],
                   [("pencil", "pencil", str), ("symbolic value", "symbolic_value", lambda x: f"{x:.10g}"),
+                   ("real roots", "n_real_roots", str),
                    ("toolbox value", "toolbox_value", lambda x: f"{x:.10g}"), ("rel. diff", "rel_diff", f3),
                    ("symbolic (s)", "symbolic_s", f4), ("toolbox (s)", "toolbox_s", lambda x: f"{x:.2e}"),
-                   ("speedup", "speedup", lambda x: f"{x:.0f}")],
+                   ("speedup", "speedup", lambda x: f"{x:.0f}"), ("not finished", "error", str)],
                   "Paper example: symbolic det(Q1 - s Q2) (sympy) vs the toolbox"))
     sims = [r for r in rows if r["table"] == "simulation"]
     if sims:
         md.append(_md(sims, [("N", "N", str), ("graph", "graph", str), ("t_end", "t_end", f3),
-                             ("time (s)", "time_s", f4), ("peak MB", "peak_mb", f3)],
+                             ("time (s)", "time_s", f4), ("b", "b", f3), ("integrator", "method", str),
+                             ("f evals", "nfev", str), ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                       "Simulation, practical protocol"))
+    md.insert(1, _targets(rows))
     text = "\n".join(md)
     print(text)
     RESULTS.mkdir(exist_ok=True)

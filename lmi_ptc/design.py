@@ -7,6 +7,18 @@ inequality; the design records that inequality's residual
 ``CERTIFICATE_RTOL`` (non-strict inequalities) or below ``-CERTIFICATE_RTOL``
 (the strict ones, marked in :data:`CERTIFICATES`).
 
+When Pc and P0 come from a synthesis that kept their Laplacian-eigenbasis
+blocks (the default decomposed method), the inequalities that are block
+diagonal (in that basis or per agent) are solved and certified block by block
+(SPEC §6): (58), (59-A) for P0, (b), (B), kappa_b_tilde and the eps block of
+(Matrix-K). For those built from P0 alone, or per agent, the block residual is
+exactly that of the full matrix; for (58)'s Pc part and (b)'s eta block it is
+the residual of the block-diagonal form ``W' M W`` (W orthogonal, so the same
+eigenvalues, equilibrated in that basis). (59-A) for Pc, (c) and the eta block
+of (Matrix-K) involve ``diag{}`` or ``|.|_e`` and are always checked on the full
+matrices; large ones take the Schur/Gram form of (Matrix-C) and shift-invert
+Lanczos for kappa_b (``structure`` says which path a design took).
+
 With ``strict=True`` (default) a certificate that fails raises
 :class:`~lmi_ptc.exceptions.NotCertifiedError` naming the inequality and the
 remedy; with ``strict=False`` the design comes back with ``certified=False``,

@@ -35,7 +35,7 @@ import scipy.sparse.linalg as ssla
 
 from .exceptions import PencilError
 from .tolerances import (CERTIFICATE_RTOL, DENSE_EIGEN_MAX_SIZE, LANCZOS_MAX_RESTARTS, LANCZOS_RTOL,
-                         RANK_RTOL, SYMMETRY_RTOL)
+                         RANK_RTOL, SMALL_EIGEN_SIZE, SYMMETRY_RTOL)
 
 __all__ = [
     "PencilSpectrum",
@@ -159,6 +159,9 @@ def extreme_eigenvalue(M, which="max"):
             return float(sign * (w[0] - shift))
         except ssla.ArpackNoConvergence:
             pass
+    if m <= SMALL_EIGEN_SIZE:
+        w = np.linalg.eigvalsh(M)
+        return float(w[-1] if which == "max" else w[0])
     idx = [m - 1, m - 1] if which == "max" else [0, 0]
     return float(sla.eigh(M, eigvals_only=True, subset_by_index=idx, check_finite=False,
                           driver="evr")[0])
@@ -227,6 +230,8 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
     if diagonal:
         d = np.diagonal(Q2).copy()
         V = None
+    elif size <= SMALL_EIGEN_SIZE:
+        d, V = np.linalg.eigh(Q2)
     else:
         d, V = sla.eigh(Q2, check_finite=False)
     dscale = np.abs(d).max() if size else 0.0

@@ -18,6 +18,7 @@ __all__ = [
     "LANCZOS_RTOL",
     "LANCZOS_MAX_RESTARTS",
     "DENSE_EIGEN_MAX_SIZE",
+    "SMALL_EIGEN_SIZE",
     "REPRODUCTION_HALF_UNITS",
 ]
 
@@ -62,6 +63,10 @@ BLOCK_RESCALE_MAX = 1.0 + 1e-3
 LANCZOS_RTOL = 1e-13
 LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
+#: Up to this size dense symmetric eigenproblems go through numpy's LAPACK
+#: wrapper (syevd, all eigenvalues), whose call overhead is a fifth of scipy's
+#: subset drivers; the paper example's pencils are 8x8.
+SMALL_EIGEN_SIZE = 64
 
 #: A pencil value and its LMI value (lmi_ptc.lmi, SPEC §5.1) agree when
 #: ``|lmi - pencil| <= LMI_AGREEMENT_RTOL * max(|pencil|, |lmi|)``.

@@ -62,21 +62,28 @@ def _row_synthesis(N, graph, method):
             "peak_mb": _peak_mb()}
 
 
+def _best_of(fn, repeats=3):
+    """(least wall time over ``repeats`` calls, last result): timeit's rule, robust to BLAS
+    thread wake-ups on a shared machine."""
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def _row_constants(N, graph):
     import scipy.linalg as sla
     from lmi_ptc import design_output_feedback, synthesize_output_feedback
     pb = _problem(N, graph)
     s = synthesize_output_feedback(pb, c1=C1)
     design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)  # warm
-    t0 = time.perf_counter()
-    d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)
-    dt = time.perf_counter() - t0
+    dt, d = _best_of(lambda: design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False))
     rng = np.random.default_rng(0)
     X = rng.standard_normal((pb.nN, pb.nN))
     M = X + X.T
-    t0 = time.perf_counter()
-    sla.eigh(M, eigvals_only=True)
-    floor = time.perf_counter() - t0
+    floor, _ = _best_of(lambda: sla.eigh(M, eigvals_only=True))
     return {"table": "constants", "N": N, "graph": graph, "time_s": dt, "eigh_floor_s": floor,
             "ratio": dt / floor, "certified": d.certified, "failed": list(d.failed), "c": d.c, "b": d.b,
             "peak_mb": _peak_mb()}
@@ -318,7 +325,7 @@ def main(argv=None):
     md = [f"# lmi_ptc benchmarks\n\n{meta['date']}; {meta['machine']}; Python {meta['python']}, "
           f"numpy {meta['numpy']}. Problems: n = 2, K = [8, 9], G = [2, 2], follower 0 pinned, "
           f"c1 = {C1}, kappa_a = {KAPPA_A}, objective 'allowable' (min ||Pc Ag||_F), margin 0.1. "
-          "Times are wall-clock seconds of one warm call; peak memory is the max RSS of a fresh process "
+          "Times are wall-clock seconds of one warm call (constants and the eigh floor: the least of three calls); peak memory is the max RSS of a fresh process "
           "running that row.\n"]
     md.append(_md(syn_rows, [("N", "N", str), ("graph", "graph", str), ("decomposed (s)", "dec_s", f4),
                              ("objective", "dec_obj", f3), ("full SDP (s)", "full_s", f4),

@@ -337,11 +337,12 @@ def _delta_Ac(HcA, ledger):
 def _c_constant(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1, ledger):
     """(c) / (Matrix-C): the least c with ``Q_c2 + c Q_c1 <= 0`` (SPEC §3).
 
-    Small pencils go through :func:`threshold` (exact deflation of the singular
-    ``-Q_c1``). Large ones through the Schur complement of the eta block:
-    ``Q_c1`` and the eta block of ``Q_c2`` are diagonal and ``|Peps|_e`` has N
-    nonzero columns, so c is the largest eigenvalue of the N×N Gram matrix of
-    ``Y = (-d_eta)^{-1/2} |Peps|_e (-d_eps)^{-1/2}``. The residual is that of
+    Through the Schur complement of the eta block (the exact deflation of the
+    singular ``-Q_c1``): ``Q_c1`` and the eta block of ``Q_c2`` are diagonal and
+    ``|Peps|_e`` has N nonzero columns, so c is the largest eigenvalue of the
+    N×N Gram matrix of ``Y = (-d_eta)^{-1/2} |Peps|_e (-d_eps)^{-1/2}``
+    (when a diagonal is not negative, the 2nN pencil goes to :func:`threshold`,
+    which says why no threshold exists). The residual is that of
     (Matrix-C) itself: equilibrated, its matrix is ``[[-I, Yh'], [Yh, -I]]``
     with ``Yh = Y / sqrt(c)``, whose largest eigenvalue is ``||Yh||_2 - 1``;
     ``||Yh||_2`` is computed from Yh by a route independent of the Gram matrix.
@@ -353,7 +354,7 @@ def _c_constant(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1, ledge
     absPeps = np.abs(PcAg * (1.0 + problem.delta_theta)[None, :])   # the nonzero columns of |Peps|_e
     d_eps = (1 - c1) * delta_A0 * diag_H0A
     d_eta = (1 - c1) * delta_Ac * diag_HcA
-    if 2 * nN > DENSE_EIGEN_MAX_SIZE and np.all(d_eps < 0) and np.all(d_eta < 0):
+    if np.all(d_eps < 0) and np.all(d_eta < 0):
         Y = absPeps / np.sqrt(-d_eta)[:, None] / np.sqrt(-d_eps[::n])[None, :]
         c = extreme_eigenvalue(Y.T @ Y, "max")
         if c > 0:

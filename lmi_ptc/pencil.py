@@ -164,7 +164,7 @@ def extreme_eigenvalue(M, which="max"):
         return float(w[-1] if which == "max" else w[0])
     idx = [m - 1, m - 1] if which == "max" else [0, 0]
     return float(sla.eigh(M, eigvals_only=True, subset_by_index=idx, check_finite=False,
-                          driver="evr")[0])
+                          driver="evx")[0])
 
 
 def _extreme_eigh(M, N2=None, which=None, diagonal=False):

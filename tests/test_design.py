@@ -291,17 +291,12 @@ def test_large_size_routes_agree_with_dense(monkeypatch):
 def test_c_certificate_fails_below_the_value(paper_design):
     """The (Matrix-C) residual from the Schur form is the full matrix's, not a restatement of c."""
     from lmi_ptc.design import _Ledger, _c_constant, _pc_ag
-    import lmi_ptc.design as design
+    from lmi_ptc.pencil import threshold
     pb, d = paper_design.problem, paper_design
     HcA, H0A = he(d.Pc @ pb.Ac), he(d.P0 @ pb.A0)
     args = (pb, _pc_ag(pb, d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0, d.delta_Ac, d.c1)
     ledger = _Ledger()
-    old = design.DENSE_EIGEN_MAX_SIZE
-    try:
-        design.DENSE_EIGEN_MAX_SIZE = 4
-        c = _c_constant(*args, ledger)
-    finally:
-        design.DENSE_EIGEN_MAX_SIZE = old
+    c = _c_constant(*args, ledger)
     assert c == pytest.approx(d.c, rel=1e-10) and ledger.failed == ()
     nN = pb.nN
     Z = np.zeros((nN, nN))
@@ -310,6 +305,8 @@ def test_c_certificate_fails_below_the_value(paper_design):
     Q_c2 = np.block([[Z, absPeps.T], [absPeps, (1 - d.c1) * d.delta_Ac * np.diag(np.diag(HcA))]])
     assert abs(ledger.residuals["c"] - inequality_residual(Q_c2, c * Q_c1)) <= 1e-12
     assert inequality_residual(Q_c2, 0.99 * c * Q_c1) > CERTIFICATE_RTOL
+    # the 2nN pencil with its singular side deflated by the general routine gives the same c
+    assert threshold(Q_c2, -Q_c1).value == pytest.approx(c, rel=1e-10)
 
 
 def test_synthesis_argument(paper_design, paper):

@@ -129,6 +129,31 @@ def _check_pair(Q1, Q2):
     return Q1, Q2
 
 
+def _q2_sign(d, dscale, what):
+    """Which eigenvalues d of Q2 are exact zeros (``|d| <= RANK_RTOL dscale``) and the sign of
+    the rest; PencilError when both signs occur. ``dscale`` broadcasts against d."""
+    zero = (np.abs(d) <= RANK_RTOL * np.maximum(dscale, 1e-300)) | (dscale <= 0)
+    pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
+    if pos.any() and neg.any():
+        raise PencilError(
+            f"Q2 is indefinite ({what} from {d.min():.3g} to {d.max():.3g}); "
+            "the pencil's definite side must be semidefinite of one sign")
+    return zero, (-1 if neg.any() else 1)
+
+
+def _certify(value, residual, n_infinite, null_definite):
+    """The PencilThreshold of a value and its residual: certified iff a finite threshold exists
+    (Q1 negative definite on the null space of Q2) and the residual is at most CERTIFICATE_RTOL."""
+    if not null_definite:
+        return PencilThreshold(
+            value, residual, False, n_infinite,
+            f"Q1 is not negative definite on the null space of Q2 ({n_infinite} infinite "
+            "eigenvalues): no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
+    certified = bool(residual <= CERTIFICATE_RTOL)
+    reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
+    return PencilThreshold(value, residual, certified, n_infinite, reason)
+
+
 def _is_diagonal(Q):
     return np.count_nonzero(Q - np.diag(np.diagonal(Q))) == 0
 
@@ -238,13 +263,7 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
     if q2_scale is not None:
         dscale = max(dscale, float(q2_scale))
     q1scale = np.linalg.norm(Q1)
-    zero = np.abs(d) <= RANK_RTOL * max(dscale, 1e-300) if dscale > 0 else np.ones(size, bool)
-    pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
-    if pos.any() and neg.any():
-        raise PencilError(
-            f"Q2 is indefinite (eigenvalues from {d.min():.3g} to {d.max():.3g}); "
-            "the pencil's definite side must be semidefinite of one sign")
-    sign = -1 if neg.any() else 1
+    zero, sign = _q2_sign(d, np.float64(dscale), "eigenvalues")
     if which == "threshold":
         which = "max" if sign > 0 else "min"
     rng = ~zero
@@ -420,14 +439,7 @@ def threshold(Q1, Q2, q2_scale=None):
                                "the pencil has no finite eigenvalue")
     value = float(w[-1] if sign > 0 else w[0])
     residual = float(inequality_residual(Q1a, -value * Q2a))
-    if not full.null_definite:
-        return PencilThreshold(
-            value, residual, False, full.n_infinite,
-            f"Q1 is not negative definite on the null space of Q2 ({full.n_infinite} infinite "
-            "eigenvalues): no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
-    certified = bool(residual <= CERTIFICATE_RTOL)
-    reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
-    return PencilThreshold(value, residual, certified, full.n_infinite, reason)
+    return _certify(value, residual, full.n_infinite, full.null_definite)
 
 
 # -- block-diagonal pencils (SPEC §6: "block-diagonal pencils split into their blocks") --------
@@ -514,13 +526,7 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
     dscale = np.abs(d).max(axis=1)
     if q2_scale is not None:
         dscale = np.maximum(dscale, float(q2_scale))
-    zero = np.abs(d) <= RANK_RTOL * np.maximum(dscale, 1e-300)[:, None]
-    pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
-    if pos.any() and neg.any():
-        raise PencilError(
-            f"Q2 is indefinite (block eigenvalues from {d.min():.3g} to {d.max():.3g}); "
-            "the pencil's definite side must be semidefinite of one sign")
-    sign = -1 if neg.any() else 1
+    zero, sign = _q2_sign(d, dscale[:, None], "block eigenvalues")
     clear = np.abs(d).min(axis=1) > 1e3 * RANK_RTOL * dscale
     values, n_inf, null_definite = [], 0, True
     if clear.any():
@@ -538,15 +544,7 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
     if not values:
         return PencilThreshold(float("nan"), float("nan"), False, n_inf, "the pencil has no finite eigenvalue")
     value = float(max(values) if sign > 0 else min(values))
-    residual = block_inequality_residual(Q1, -value * Q2, counts=counts)
-    if not null_definite:
-        return PencilThreshold(
-            value, residual, False, n_inf,
-            f"Q1 is not negative definite on the null space of Q2 ({n_inf} infinite eigenvalues): "
-            "no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
-    certified = bool(residual <= CERTIFICATE_RTOL)
-    reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
-    return PencilThreshold(value, residual, certified, n_inf, reason)
+    return _certify(value, block_inequality_residual(Q1, -value * Q2, counts=counts), n_inf, null_definite)
 
 
 def largest_eigenvalue_operator(matvec, size):

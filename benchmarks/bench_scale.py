@@ -202,6 +202,27 @@ def _md(rows, cols, title):
     return "\n".join(out) + "\n"
 
 
+NOTES = """### Reading the tables
+
+* **Why the constants cost several eigh floors.** Each constant that involves ``diag{}`` or
+  ``|.|_e`` needs its own extreme eigenvalue of an nN-sized matrix, and each certificate an
+  independent recheck of its inequality: (59-A) for Pc (value and residual), the eta block of
+  (Matrix-K) (value by shift-invert Lanczos, residual dense) and the Gram matrices of (c) and
+  (allowable). Four nN-sized eigenvalue problems are the least that keeps every residual an
+  independent recheck; everything block diagonal in the Laplacian eigenbasis (SPEC §6) costs
+  O(N n^3). Below N ~ 300 the remaining time is call overhead, not linear algebra.
+* **Why the 1000-follower simulations are slow.** The pinned ring and path of 1000 have
+  lambda_min(Lbar) ~ 1e-5 to 1e-6, so (b) gives b ~ 3e9 (ring) and more (path). The closed loop in
+  original coordinates then has lightly damped modes (damping ratio ~ sqrt(lambda_i)) at
+  frequencies ~ b sqrt(lambda_i) / T that the stiff integrator must resolve: LSODA takes about
+  1.3e5 steps (ring) at 0.5 ms each. The time grows with b, not with N: the 300-path (b = 4.3e8)
+  takes about 25 s.
+* **Symbolic determinants.** The P0 pencils of the example are kron(I_4, p0)-structured, so their
+  8x8 determinant has many exact zeros and sympy finishes in about 0.15 s; the Pc pencils are dense
+  and the eta block of (b) does not finish within the time limit.
+"""
+
+
 def _targets(rows):
     """The issue's targets against the measured rows (missing rows say so)."""
     def find(**kw):
@@ -235,10 +256,19 @@ def _targets(rows):
         if r.get("table") == "symbolic" and "error" in r:
             out.append(f"| paper example, {r['pencil']}: symbolic det | {r['error']} (toolbox: milliseconds) | "
                        "symbolic did not finish |")
+    all_sym = [r for r in rows if r.get("table") == "symbolic"]
+    if sym and len(all_sym) == len(SYMBOLIC_PENCILS):
+        t_sym = sum(r["symbolic_s"] if "error" not in r else r["time_s"] for r in all_sym)
+        t_tool = sum(r["toolbox_s"] for r in sym) * len(all_sym) / len(sym)
+        bound = ">= " if len(sym) < len(all_sym) else ""
+        out.append(f"| paper example, the {len(all_sym)} pencils together: >= 1000x faster than symbolic det | "
+                   f"{bound}{t_sym / t_tool:.0f}x ({bound}{t_sym:.0f} s vs {t_tool * 1e3:.2f} ms; unfinished "
+                   f"symbolic pencils counted at their time limit) | {t_sym / t_tool >= 1000} |")
     if sym:
         worst = min(r["speedup"] for r in sym)
         diff = max(r["rel_diff"] for r in sym)
-        out.append(f"| paper example: >= 1000x faster than symbolic det, same values | least speedup {worst:.0f}x, "
+        out.append(f"| paper example, each finished pencil: >= 1000x faster than symbolic det, same values | "
+                   f"least speedup {worst:.0f}x, "
                    f"largest rel. diff {diff:.1e} | {worst >= 1000 and diff <= 1e-6} |")
     for graph in ("ring", "path"):
         r = find(table="simulation", N=1000, graph=graph)
@@ -361,6 +391,7 @@ def main(argv=None):
                              ("f evals", "nfev", str), ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                       "Simulation, practical protocol"))
     md.insert(1, _targets(rows))
+    md.append(NOTES)
     text = "\n".join(md)
     print(text)
     RESULTS.mkdir(exist_ok=True)

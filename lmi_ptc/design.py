@@ -487,7 +487,9 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
         p0bar = np.diag(np.diag(basis.p0))[None]
         kb = max(block_threshold(kbt * p0bar, c * basis.p0[None], counts=[N]).value, k_eta)
         res_eps = block_inequality_residual(kbt * p0bar, -kb * c * basis.p0[None], counts=[N])
-    ledger.record("kappa_b", max(res_eps, inequality_residual(kbt * Pcbar, -kb * Pc)))
+    # Equilibrated, the eta block is (kbt / kb) I - S Pc S: its top end is the clustered small end
+    # of S Pc S, where Lanczos stalls, so its recheck goes straight to dense LAPACK.
+    ledger.record("kappa_b", max(res_eps, inequality_residual(kbt * Pcbar, -kb * Pc, dense=True)))
     return kbt, kb
 
 

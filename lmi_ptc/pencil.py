@@ -158,18 +158,19 @@ def _is_diagonal(Q):
     return np.count_nonzero(Q - np.diag(np.diagonal(Q))) == 0
 
 
-def extreme_eigenvalue(M, which="max"):
+def extreme_eigenvalue(M, which="max", dense=False):
     """Largest (``which="max"``) or smallest eigenvalue of a symmetric matrix.
 
     Dense LAPACK (``eigh`` with ``subset_by_index``) up to
     ``DENSE_EIGEN_MAX_SIZE``; beyond, Lanczos (ARPACK ``eigsh``) on the shifted
     matrix with a seeded random start, falling back to LAPACK if it does not
-    converge (see ``tolerances.LANCZOS_RTOL``).
+    converge (see ``tolerances.LANCZOS_RTOL``). ``dense=True`` skips Lanczos, for
+    callers who know the wanted end is clustered (where Lanczos would only stall).
     """
     m = M.shape[0]
     if m == 0:
         return -np.inf if which == "max" else np.inf
-    if m > DENSE_EIGEN_MAX_SIZE:
+    if m > DENSE_EIGEN_MAX_SIZE and not dense:
         shift = np.linalg.norm(M)
         if shift == 0:
             return 0.0
@@ -375,17 +376,17 @@ def sigma_min(Q1, Q2):
     return float(w[0]) if w.size else float("nan")
 
 
-def lambda_max(M):
+def lambda_max(M, dense=False):
     """Largest eigenvalue of a symmetric matrix (only that eigenvalue is computed)."""
     M = np.asarray(M, dtype=float)
     if M.shape[0] == 0:
         return -np.inf
     if _is_diagonal(M):
         return float(np.diagonal(M).max())
-    return extreme_eigenvalue(0.5 * (M + M.T), "max")
+    return extreme_eigenvalue(0.5 * (M + M.T), "max", dense=dense)
 
 
-def inequality_residual(*terms):
+def inequality_residual(*terms, dense=False):
     """Certificate residual of ``sum(terms) <= 0``.
 
     The inequality is first equilibrated by the congruence ``E (.) E`` with
@@ -406,7 +407,7 @@ def inequality_residual(*terms):
     scaled = [t * E for t in terms]
     total = sum(scaled)
     scale = max((np.linalg.norm(t) for t in scaled), default=0.0)
-    return lambda_max(total) / (scale if scale > 0 else 1.0)
+    return lambda_max(total, dense=dense) / (scale if scale > 0 else 1.0)
 
 
 def threshold(Q1, Q2, q2_scale=None):

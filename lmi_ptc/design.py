@@ -323,10 +323,26 @@ class _Eigenbasis:
 
     @classmethod
     def of(cls, problem, synthesis):
-        """The eigenbasis of a synthesis that kept its blocks, else None."""
+        """The eigenbasis of a synthesis that kept its blocks, else None.
+
+        The blocks are used only if they reproduce the synthesis' own Pc and P0 in
+        *this* problem's eigenbasis (checked on random probes), so that a synthesis
+        of another network of the same size falls back to the dense certificates.
+        """
         if synthesis is None or synthesis.Pc_blocks is None or synthesis.P0_block is None:
             return None
-        return cls(problem, synthesis.Pc_blocks, synthesis.P0_block)
+        U, N, n = problem.network.eigenvectors, problem.N, problem.n
+        blocks, p0 = np.asarray(synthesis.Pc_blocks), np.asarray(synthesis.P0_block)
+        if blocks.shape != (N, n, n) or p0.shape != (n, n):
+            return None
+        V = np.random.default_rng(0).standard_normal((N, n, 2))
+        Pc_V = np.einsum("ki,iaj->kaj", U, np.einsum("iab,ibj->iaj", blocks, np.einsum("ki,kbj->ibj", U, V)))
+        P0_V = np.einsum("ab,kbj->kaj", p0, V)
+        for M, MV in ((synthesis.Pc, Pc_V), (synthesis.P0, P0_V)):
+            if np.linalg.norm(M @ V.reshape(N * n, 2) - MV.reshape(N * n, 2)) > \
+                    SYMMETRY_RTOL * np.linalg.norm(M) * np.linalg.norm(V):
+                return None
+        return cls(problem, blocks, p0)
 
 
 def _delta_Ac(HcA, ledger):
@@ -448,8 +464,8 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
     (blocks [eps_k; eta_k] of size 2n, a permutation), and the eps block of
     (Matrix-K) is N copies of one n×n pencil. The eta block
     ``kappa_b_tilde diag{Pc} - kappa_b Pc <= 0`` gives ``kappa_b_tilde
-    lambda_max(S^-1 Pc^-1 S^-1)``, ``S = diag{Pc}^{-1/2}``; large and in the
-    eigenbasis it is computed with the known inverse, and rechecked on Pc.
+    lambda_max(S^-1 Pc^-1 S^-1)``, ``S = diag{Pc}^{-1/2}`` (:func:`_kappa_b_eta`),
+    rechecked on Pc.
     """
     nN, n, N = problem.nN, problem.n, problem.N
     if not np.isfinite(c):

@@ -328,3 +328,17 @@ def test_theorem4_eigenbasis_equals_dense():
     assert d.certified and e.certified, (d.notes, e.notes)
     for name in ("b", "b_before", "b_star", "gamma", "omega_radius", "V0"):
         assert getattr(d, name) == pytest.approx(getattr(e, name), rel=1e-9), name
+
+
+def test_synthesis_of_another_network_falls_back_to_dense():
+    """Eigenbasis blocks are used only in the eigenbasis they belong to."""
+    args = dict(K=[8.0, 9.0], G=[2.0, 2.0], delta_theta=1e-4, rho=[0.5, 0.1], T=2.0)
+    path = ConsensusProblem(2, Network.path(5, pinned=(0,)), **args)
+    ring = ConsensusProblem(2, Network.ring(5, pinned=(0,)), **args)
+    from lmi_ptc import synthesize_output_feedback
+    s_ring = synthesize_output_feedback(ring, c1=0.9)
+    d = design_output_feedback(path, c1=0.9, kappa_a=0.5, synthesis=s_ring, strict=False)
+    e = design_output_feedback(path, c1=0.9, kappa_a=0.5, Pc=s_ring.Pc, P0=s_ring.P0, strict=False)
+    assert d.structure == "dense" and d.certificates == e.certificates
+    own = design_output_feedback(ring, c1=0.9, kappa_a=0.5, synthesis=s_ring, strict=False)
+    assert own.structure == "eigenbasis"

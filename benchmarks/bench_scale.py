@@ -98,7 +98,7 @@ def _row_design(N, graph):
     dt = time.perf_counter() - t0
     return {"table": "design", "N": N, "graph": graph, "time_s": dt, "synthesis_s": d.synthesis.wall_time,
             "certified": d.certified, "failed": list(d.failed),
-            "max_residual": max(v for v in d.certificates.values() if np.isfinite(v)),
+            "max_residual": max(v for k, v in d.certificates.items() if k not in d.failed),
             "delta_theta_bound": d.delta_theta_bound, "peak_mb": _peak_mb()}
 
 
@@ -217,6 +217,9 @@ NOTES = """### Reading the tables
   frequencies ~ b sqrt(lambda_i) / T that the stiff integrator must resolve: LSODA takes about
   1.3e5 steps (ring) at 0.5 ms each. The time grows with b, not with N: the 300-path (b = 4.3e8)
   takes about 25 s.
+* **"allowable" fails from N ~ 20 on.** These problems keep delta_theta = 1e-3 while the paper's
+  bound 1/|Pc Ag| shrinks with lambda_min(Lbar) (column 1/|Pc Ag|_F): the design reports the
+  violation, as it should; every other certificate holds (largest residual in the column before).
 * **Symbolic determinants.** The P0 pencils of the example are kron(I_4, p0)-structured, so their
   8x8 determinant has many exact zeros and sympy finishes in about 0.15 s; the Pc pencils are dense
   and the eta block of (b) does not finish within the time limit.
@@ -373,7 +376,7 @@ def main(argv=None):
     md.append(_md([r for r in rows if r["table"] == "design"],
                   [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
                    ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),
-                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("max residual", "max_residual", f3),
+                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("max residual of the others", "max_residual", f3),
                    ("1/|Pc Ag|_F", "delta_theta_bound", f3),
                    ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Whole Theorem 3 design (synthesis, every constant, every certificate)"))

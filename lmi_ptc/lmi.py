@@ -78,7 +78,7 @@ import scipy.linalg as sla
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
                      design_output_feedback)
 from .exceptions import ModelError, NotCertifiedError, PencilError
-from .model import ConsensusProblem, he
+from .model import ConsensusProblem, _per_follower, he
 from .pencil import inequality_residual, threshold
 from .solver import ACCEPTED, FAILED, INFEASIBLE, solve_sdp
 from .synthesis import check_c1, lyapunov_equation_pair
@@ -211,33 +211,18 @@ def _resolve_profile(problem, profile):
         if profile != "uniform":
             raise ModelError(f"profile must be None, 'uniform' or an array of shape ({N},); got {profile!r}")
         return np.ones(N), "uniform profile of ones"
-    try:
-        d = np.array(profile, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"profile must be numeric with shape ({N},)") from exc
-    if d.ndim == 0:
-        d = np.full(N, float(d))
-    if d.shape != (N,):
-        raise ModelError(f"profile must have shape ({N},), one value per follower; got {d.shape}")
-    if not np.all(np.isfinite(d)) or np.any(d < 0) or not np.any(d > 0):
-        raise ModelError(f"profile must be finite, >= 0 and not all zero; got {d.tolist()}")
+    d = _per_follower(profile, "profile", N)
+    if np.any(d < 0) or not np.any(d > 0):
+        raise ModelError(f"profile must be >= 0 and not all zero; got {d.tolist()}")
     return d, "given profile"
 
 
 def _resolve_sensitivity(problem, delta_theta):
     """An explicit delta_theta (default the problem's), checked to lie in [0, 1)."""
-    N = problem.N
     if delta_theta is None:
         return np.array(problem.delta_theta, dtype=float)
-    try:
-        d = np.array(delta_theta, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"delta_theta must be numeric with shape ({N},)") from exc
-    if d.ndim == 0:
-        d = np.full(N, float(d))
-    if d.shape != (N,):
-        raise ModelError(f"delta_theta must be a scalar or have shape ({N},); got {d.shape}")
-    if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d >= 1):
+    d = _per_follower(delta_theta, "delta_theta", problem.N)
+    if np.any(d < 0) or np.any(d >= 1):
         raise ModelError(f"delta_theta must lie in [0, 1) for every follower; got {d.tolist()}")
     return d
 

@@ -72,6 +72,16 @@ def _as_finite_array(value, name, *, ndim=None, shape=None):
     return arr
 
 
+def _per_follower(value, name, N):
+    """A finite float array of shape (N,), one value per follower; a scalar is broadcast."""
+    arr = np.array(_as_finite_array(value, name), dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(N, float(arr))
+    if arr.shape != (N,):
+        raise ModelError(f"{name} must be a scalar or have shape ({N},), one value per follower; got {arr.shape}")
+    return arr
+
+
 def _as_positive_int(value, name):
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ModelError(f"{name} must be an integer >= 1; got {value!r}")
@@ -348,11 +358,7 @@ class ConsensusProblem:
         N = self.network.N
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
-        dth = _as_finite_array(self.delta_theta, "delta_theta")
-        if dth.ndim == 0:
-            dth = np.full(N, float(dth))
-        if dth.shape != (N,):
-            raise ModelError(f"delta_theta must be a scalar or have shape ({N},), one value per follower; got {dth.shape}")
+        dth = _per_follower(self.delta_theta, "delta_theta", N)
         bad = np.flatnonzero((dth < 0) | (dth >= 1))
         if bad.size:
             k = int(bad[0])

@@ -7,18 +7,13 @@ Prints a table and saves benchmarks/results/design.{json,md}.
 """
 
 import argparse
-import json
-import platform
 import time
-from datetime import datetime, timezone
-from pathlib import Path
 
 import numpy as np
 
+from _results import run_meta, save
 from lmi_ptc import design_output_feedback
 from lmi_ptc.examples import PAPER, paper_problem
-
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def _time(fn, repeat):
@@ -44,9 +39,7 @@ def main(argv=None):
         rows.append({"case": f"paper example, Theorem 3, method={method}", "median_s": median, "best_s": best,
                      "target_s": 0.2 if method == "decomposed" else None, "certified": d.certified,
                      "b": d.b, "c": d.c})
-    meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {platform.processor() or platform.platform()}",
-            "python": platform.python_version()}
+    meta = run_meta()
     lines = [f"# Design timing ({meta['date']}, {meta['machine']}, Python {meta['python']})", "",
              "| case | median (s) | best (s) | target (s) | certified |", "|---|---|---|---|---|"]
     for r in rows:
@@ -54,9 +47,7 @@ def main(argv=None):
                      f"{r['target_s'] if r['target_s'] else '-'} | {r['certified']} |")
     table = "\n".join(lines)
     print(table)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "design.md").write_text(table + "\n")
-    (RESULTS / "design.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    save("design", table, meta, rows)
     return 0
 
 

@@ -21,19 +21,17 @@ Prints Markdown tables and saves ``benchmarks/results/scale.{json,md}`` and ``do
 """
 
 import argparse
-import concurrent.futures as cf
 import json
 import multiprocessing as mp
-import platform
 import resource
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from _results import RESULTS, run_meta, save
+
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results"
 DOCS = HERE.parent / "docs"
 NS = (4, 10, 20, 40, 100, 300, 1000)
 FULL_SDP_MAX_N = 40
@@ -334,9 +332,7 @@ def main(argv=None):
         run(_row_symbolic, name, timeout=args.symbolic_timeout, key={"table": "symbolic", "pencil": name})
     f3 = lambda x: f"{x:.3g}"
     f4 = lambda x: f"{x:.4f}"
-    meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {mp.cpu_count()} cores, {platform.platform()}",
-            "python": platform.python_version(), "numpy": np.__version__}
+    meta = run_meta()
     syn = [r for r in rows if r["table"] == "synthesis"]
     by = {(r["N"], r["graph"], r["method"]): r for r in syn}
     syn_rows = []
@@ -398,8 +394,7 @@ def main(argv=None):
     text = "\n".join(md)
     print(text)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scale.md").write_text(text)
-    (RESULTS / "scale.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2, default=str))
+    save("scale", text, meta, rows)
     DOCS.mkdir(exist_ok=True)
     (DOCS / "benchmarks.md").write_text(text)
     return 0

@@ -24,19 +24,17 @@ Prints a Markdown table and saves ``benchmarks/results/simulate.{json,md}``.
 """
 
 import argparse
-import json
 import multiprocessing as mp
-import platform
 import resource
 import statistics
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from _results import run_meta, save
+
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results"
 C1, KAPPA_A, T_F, DELTA = 0.9, 0.001, 1.98, 0.02
 
 
@@ -161,7 +159,7 @@ def markdown(rows, meta):
             ("meets_target", "meets"), ("method", "integrator"), ("n_steps", "steps"), ("nfev", "f evals"),
             ("n_samples", "samples"), ("design_s", "design (s)"), ("tracking_error_final", "final error"),
             ("peak_abs_u", "peak |u|"), ("peak_rss_mb", "peak MB")]
-    out = [f"# lmi_ptc.simulate benchmarks", "",
+    out = ["# lmi_ptc.simulate benchmarks", "",
            f"{meta['date']}; {meta['machine']}; Python {meta['python']}, numpy {meta['numpy']}, "
            f"scipy {meta['scipy']}. Times are wall-clock seconds of `simulate` (best of the repeats; the "
            f"design is timed separately). Robot manipulators, leader at rest at the origin, "
@@ -182,21 +180,15 @@ def main(argv=None):
     parser.add_argument("--skip-ring", action="store_true", help="only the paper cases")
     parser.add_argument("--repeat", type=int, default=3, help="repeats of the paper cases (best is reported)")
     args = parser.parse_args(argv)
-    import scipy
-
     rows = _in_fresh_process(_paper_rows, args.repeat)
     if not args.skip_ring:
         rows.append(_in_fresh_process(_ring_row, 200, 5.0, 20.0))
     if args.stretch:
         rows.append(_in_fresh_process(_ring_row, 1000, 5.0, 60.0))
-    meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {mp.cpu_count()} cores, {platform.platform()}",
-            "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__}
+    meta = run_meta()
     text = markdown(rows, meta)
     print(text)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "simulate.md").write_text(text)
-    (RESULTS / "simulate.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2, default=str))
+    save("simulate", text, meta, rows)
     missed = [r["case"] for r in rows if r["meets_target"] is False]
     if missed:
         print("targets missed: " + ", ".join(missed))

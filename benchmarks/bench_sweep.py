@@ -8,13 +8,10 @@ Saves benchmarks/results/sweep.{json,md}.
 """
 
 import argparse
-import json
-import platform
 import time
-from datetime import datetime, timezone
-from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from _results import run_meta, save
+
 MEASURES = ("c", "b", "kappa_b", "certified", "allowable_frobenius", "allowable_spectral",
             "allowable_exact", "direct_lmi", "constant_theta_limit", "solver_time")
 #: 5 x 10 x 2 x 2 = 200 configurations
@@ -55,9 +52,7 @@ def main(argv=None):
                             {k: v for k, v in b.items() if k not in timing} for a, b in zip(local, remote))
             rows.append({"executor": "Dask LocalCluster (2 workers)", "configurations": len(remote),
                          "time_s": t_dask, "errors": sum(1 for r in remote if r["error"]), "target_s": 60})
-    meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {platform.platform()}", "python": platform.python_version(),
-            "measures": list(MEASURES), "rows_identical_local_vs_dask": identical}
+    meta = run_meta(measures=list(MEASURES), rows_identical_local_vs_dask=identical)
     lines = [f"# Sweep throughput ({meta['date']}, {meta['machine']})", "",
              f"Measures: {', '.join(MEASURES)}. Rows identical local vs Dask: {identical}.", "",
              "| executor | configurations | time (s) | errors | target (s) |", "|---|---|---|---|---|"]
@@ -65,9 +60,7 @@ def main(argv=None):
               for r in rows]
     text = "\n".join(lines)
     print(text)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "sweep.md").write_text(text + "\n")
-    (RESULTS / "sweep.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    save("sweep", text, meta, rows)
     return 0
 
 

@@ -476,7 +476,7 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
     Pcbar = np.diag(diag_Pc)
     if basis is None:
         absP0, Ar, Z = np.abs(P0), problem.A_rho, np.zeros((nN, nN))
-        P0bar = np.diag(np.diag(P0))
+        P0bar = np.diag(np.diag(P0))   # also the eps side of (Matrix-K) below
         Q_ka = -np.block([[P0bar, Z], [Z, Pcbar]])
         Q_kb = c * np.block([[absP0 @ Ar + Ar.T @ absP0, absP0 @ Ar], [Ar.T @ absP0, Z]])
         kbt, _ = _pencil_or_nan(ledger, "kappa_b_tilde", Q_kb, -Q_ka)
@@ -496,7 +496,6 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
         return kbt, float("nan")
     k_eta = _kappa_b_eta(Pc, diag_Pc, kbt)
     if basis is None:
-        P0bar = np.diag(np.diag(P0))
         kb = max(threshold(kbt * P0bar, c * P0).value, k_eta)
         res_eps = inequality_residual(kbt * P0bar, -kb * c * P0)
     else:

@@ -175,16 +175,10 @@ def extreme_eigenvalue(M, which="max", dense=False):
         if shift == 0:
             return 0.0
         sign = 1.0 if which == "max" else -1.0
-        op = sign * M + shift * np.eye(m)
-        v0 = np.random.default_rng(0).standard_normal(m)
-        try:
-            # a restart budget of about the cost of the dense solver
-            w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(m, 40),
-                           maxiter=max(LANCZOS_MAX_RESTARTS, m // 100), v0=v0,
-                           return_eigenvectors=False)
-            return float(sign * (w[0] - shift))
-        except ssla.ArpackNoConvergence:
-            pass
+        # sign M + shift I is positive semidefinite (shift >= ||M||_2), applied without forming it
+        top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, m)
+        if top is not None:
+            return float(sign * (top - shift))
     if m <= SMALL_EIGEN_SIZE:
         w = np.linalg.eigvalsh(M)
         return float(w[-1] if which == "max" else w[0])
@@ -561,6 +555,7 @@ def largest_eigenvalue_operator(matvec, size):
     op = ssla.LinearOperator((size, size), matvec=matvec, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(size)
     try:
+        # a restart budget of about the cost of the dense solver
         w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(size - 1, 40),
                        maxiter=max(LANCZOS_MAX_RESTARTS, size // 100), v0=v0, return_eigenvectors=False)
     except ssla.ArpackNoConvergence:

@@ -830,7 +830,7 @@ class _ClosedLoop:
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
         lam = r ** self.pw
-        n, na = self.n, self.na
+        na = self.na
         v = np.empty(self._nvals)
         sl = self._slices
         if "shift_x" in sl:

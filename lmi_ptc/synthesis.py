@@ -348,7 +348,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
     c1 = check_c1(c1)
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
     t0 = time.perf_counter()
-    n, N = problem.n, problem.N
+    N = problem.N
     U = problem.network.eigenvectors
     rhs_c, rhs_0 = (2.0 + mu) / c1, 1.0 + mu
     infos, blocks, p0 = [], None, None
@@ -454,7 +454,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
     """
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
     t0 = time.perf_counter()
-    n, N = problem.n, problem.N
+    n = problem.n
     U = problem.network.eigenvectors
     rhs = 1.0 + mu
     infos, blocks = [], None

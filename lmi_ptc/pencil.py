@@ -120,13 +120,21 @@ def _check_pair(Q1, Q2):
     if Q2.shape != Q1.shape:
         raise PencilError(f"Q2 must have the shape of Q1 {Q1.shape}; got {Q2.shape}")
     for name, Q in (("Q1", Q1), ("Q2", Q2)):
-        if not np.all(np.isfinite(Q)):
+        scale = _frobenius(Q)
+        # NaN and inf reach the norm; a finite matrix whose norm overflows is still checked
+        if not np.isfinite(scale) and not np.all(np.isfinite(Q)):
             raise PencilError(f"{name} contains NaN or inf")
-        scale = np.linalg.norm(Q)
-        if np.linalg.norm(Q - Q.T) > SYMMETRY_RTOL * max(scale, 1e-300):
+        asym = _frobenius(Q - Q.T)
+        if asym > SYMMETRY_RTOL * max(scale, 1e-300):
             raise PencilError(f"{name} must be symmetric; ||{name} - {name}'||_F = "
-                              f"{np.linalg.norm(Q - Q.T):.3g} against ||{name}||_F = {scale:.3g}")
+                              f"{asym:.3g} against ||{name}||_F = {scale:.3g}")
     return Q1, Q2
+
+
+def _frobenius(Q):
+    """``||Q||_F`` (np.linalg.norm without its wrapper's overhead, which dominates at 8x8)."""
+    q = Q.ravel()
+    return float(np.sqrt(q @ q))
 
 
 def _q2_sign(d, dscale, what):
@@ -155,7 +163,8 @@ def _certify(value, residual, n_infinite, null_definite):
 
 
 def _is_diagonal(Q):
-    return np.count_nonzero(Q - np.diag(np.diagonal(Q))) == 0
+    # one pass over Q, no copy: every nonzero lies on the diagonal
+    return np.count_nonzero(Q) == np.count_nonzero(np.diagonal(Q))
 
 
 def extreme_eigenvalue(M, which="max", dense=False):
@@ -242,6 +251,10 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
     """
     Q1, Q2 = _check_pair(Q1, Q2)
     size = Q1.shape[0]
+    if 0 < size <= SMALL_EIGEN_SIZE:
+        fast = _small_definite(Q1, Q2, which, q2_scale)
+        if fast is not None:
+            return fast
     diagonal = _is_diagonal(Q2)
     if not diagonal and which is not None and size > DENSE_EIGEN_MAX_SIZE:
         fast = _definite_extreme(Q1, Q2, which, q2_scale)
@@ -318,6 +331,30 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
     w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=q2r_diag)
     return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+
+
+def _small_definite(Q1, Q2, which, q2_scale):
+    """Small pencil whose Q2 is definite: ``Q2 = V diag(d) V'`` and the congruence with
+    ``S = V |d|^-1/2`` turns ``(sign Q1, sign Q2)`` into the standard problem ``S' (sign Q1) S``,
+    whose eigenvalues are those of the pencil (numpy's LAPACK wrapper: the paper's 8x8 pencils
+    cost two small eigendecompositions). None when Q2 has a null space (the deflating path
+    then decides)."""
+    d, V = np.linalg.eigh(Q2)
+    lo, hi = float(d[0]), float(d[-1])
+    tol = RANK_RTOL * max(-lo, hi, float(q2_scale or 0.0))
+    if lo > tol:
+        sign = 1
+    elif hi < -tol:
+        sign = -1
+    else:  # a null space or both signs: _q2_sign and the deflation decide
+        return None
+    S = V / np.sqrt(sign * d)
+    w = np.linalg.eigvalsh(S.T @ (sign * Q1) @ S)  # reads one triangle: symmetric by construction
+    if which == "threshold":
+        which = "max" if sign > 0 else "min"
+    if which is not None:
+        w = w[-1:] if which == "max" else w[:1]
+    return PencilSpectrum(w, 0, sign, True)
 
 
 def _definite_extreme(Q1, Q2, which, q2_scale):

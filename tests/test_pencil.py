@@ -183,6 +183,34 @@ def test_large_size_paths_agree_with_dense(monkeypatch):
         sigma_max(Q1, Q2 - np.diag(np.r_[np.zeros(59), 1e3]))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_small_definite_path_equals_general_path(seed, monkeypatch):
+    """Below SMALL_EIGEN_SIZE a definite Q2 goes through one eigendecomposition of Q2 and a
+    congruence; with that path switched off the deflating path must give the same spectrum."""
+    import lmi_ptc.pencil as pencil
+    rng = np.random.default_rng(seed)
+    Q1 = _sym(rng, 12)
+    Y = rng.standard_normal((12, 12))
+    cases = [Y @ Y.T + 0.1 * np.eye(12), -(Y @ Y.T + 0.1 * np.eye(12)), np.diag(rng.uniform(0.5, 2.0, 12))]
+    fast = [(pencil_spectrum(Q1, Q2), pencil_spectrum(Q1, Q2, which="threshold")) for Q2 in cases]
+    monkeypatch.setattr(pencil, "SMALL_EIGEN_SIZE", 0)
+    for (all_fast, thr_fast), Q2 in zip(fast, cases):
+        ref = pencil_spectrum(Q1, Q2)
+        assert all_fast.q2_sign == ref.q2_sign and all_fast.n_infinite == 0 and all_fast.null_definite
+        np.testing.assert_allclose(all_fast.finite, ref.finite, rtol=1e-9, atol=1e-12)
+        expected = ref.finite[-1] if ref.q2_sign > 0 else ref.finite[0]
+        assert thr_fast.finite.size == 1 and thr_fast.finite[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_small_path_leaves_singular_and_indefinite_sides_to_the_deflation():
+    Q1 = np.diag([-1.0, 2.0, -3.0])
+    spec = pencil_spectrum(Q1, np.diag([1.0, 1e-14, 2.0]))  # a null direction: deflated, not inverted
+    assert spec.n_infinite == 1 and spec.null_definite is False
+    np.testing.assert_allclose(spec.finite, [-1.5, -1.0])
+    with pytest.raises(PencilError, match="indefinite"):
+        pencil_spectrum(Q1, np.diag([1.0, -1.0, 2.0]))
+
+
 def _blockdiag(stack, counts=None):
     import scipy.linalg as sla
     counts = [1] * len(stack) if counts is None else counts

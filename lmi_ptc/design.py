@@ -19,6 +19,13 @@ of (Matrix-K) involve ``diag{}`` or ``|.|_e`` and are always checked on the full
 matrices; large ones take the Schur/Gram form of (Matrix-C) and shift-invert
 Lanczos for kappa_b (``structure`` says which path a design took).
 
+Residuals of thresholds larger than ``SMALL_EIGEN_SIZE`` whose largest
+eigenvalue Lanczos does not give cheaply (the eta block of (Matrix-K), and any
+threshold up to ``DENSE_EIGEN_MAX_SIZE``) are rigorous upper bounds from one
+Cholesky factorization (:func:`lmi_ptc.pencil.threshold_residual`), of the
+order of ``4 nN u`` (about 1e-13 at nN = 600) instead of an exact value of the
+order of 1e-17; a violated inequality still reports its exact residual.
+
 With ``strict=True`` (default) a certificate that fails raises
 :class:`~lmi_ptc.exceptions.NotCertifiedError` naming the inequality and the
 remedy; with ``strict=False`` the design comes back with ``certified=False``,
@@ -34,7 +41,7 @@ import scipy.linalg as sla
 from .exceptions import ModelError, NotCertifiedError, PencilError
 from .model import ConsensusProblem, he
 from .pencil import (block_inequality_residual, block_threshold, extreme_eigenvalue,
-                     inequality_residual, largest_eigenvalue_operator, threshold)
+                     inequality_residual, largest_eigenvalue_operator, threshold, threshold_residual)
 from .synthesis import (SynthesisResult, check_c1, synthesize_output_feedback,
                         synthesize_state_feedback)
 from .tolerances import (CERTIFICATE_RTOL, DEFAULT_MARGIN, DEFINITENESS_RTOL, DENSE_EIGEN_MAX_SIZE,
@@ -267,9 +274,11 @@ def _block_pencil_or_nan(ledger, name, Q1, Q2, counts=None, q2_scale=None):
     return result.value, result
 
 
-def _spectral_norm(X):
-    """``||X||_2`` as the square root of the largest eigenvalue of the smaller Gram matrix."""
-    gram = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
+def _spectral_norm(X=None, gram=None):
+    """``||X||_2`` as the square root of the largest eigenvalue of the smaller Gram matrix
+    (or of ``gram``, when the caller has it)."""
+    if gram is None:
+        gram = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
     return float(np.sqrt(max(extreme_eigenvalue(0.5 * (gram + gram.T), "max"), 0.0)))
 
 
@@ -291,8 +300,10 @@ def _pc_ag(problem, Pc):
 def _sensitivity_bounds(problem, Pc, ledger):
     PcAg = _pc_ag(problem, Pc)
     fro = np.linalg.norm(PcAg)
-    spec = _spectral_norm(PcAg)
-    exact = _spectral_norm(PcAg * problem.delta_theta[None, :])
+    gram = PcAg.T @ PcAg   # N x N: Pc Ag has N nonzero columns and nN rows
+    dtheta = problem.delta_theta
+    spec = _spectral_norm(gram=gram)
+    exact = _spectral_norm(gram=gram * dtheta[:, None] * dtheta[None, :])   # of Pc Ag kron(I_dtheta, I_n)
     ledger.record("allowable", exact - 1.0,
                   f"||Pc Ag kron(I_dtheta, I_n)||_2 = {exact:.6g} > 1 (delta_theta may be at most "
                   f"{1 / exact if exact > 0 else np.inf:.4g} times the given profile); "
@@ -494,7 +505,7 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
     if not np.isfinite(kbt):
         ledger.record("kappa_b", np.nan, "kappa_b_tilde is not defined")
         return kbt, float("nan")
-    k_eta = _kappa_b_eta(Pc, diag_Pc, kbt)
+    k_eta = _kappa_b_eta(Pc, diag_Pc, kbt, basis)
     if basis is None:
         kb = max(threshold(kbt * P0bar, c * P0).value, k_eta)
         res_eps = inequality_residual(kbt * P0bar, -kb * c * P0)
@@ -503,34 +514,45 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
         kb = max(block_threshold(kbt * p0bar, c * basis.p0[None], counts=[N]).value, k_eta)
         res_eps = block_inequality_residual(kbt * p0bar, -kb * c * basis.p0[None], counts=[N])
     # Equilibrated, the eta block is (kbt / kb) I - S Pc S: its top end is the clustered small end
-    # of S Pc S, where Lanczos stalls, so its recheck goes straight to dense LAPACK.
-    ledger.record("kappa_b", max(res_eps, inequality_residual(kbt * Pcbar, -kb * Pc, dense=True)))
+    # of S Pc S, where Lanczos stalls, so its recheck is the Cholesky bound (or dense LAPACK).
+    ledger.record("kappa_b", max(res_eps, threshold_residual(kbt * Pcbar, -kb * Pc, lanczos=False)))
     return kbt, kb
 
 
-def _kappa_b_eta(Pc, diag_Pc, kbt):
+def _kappa_b_eta(Pc, diag_Pc, kbt, basis=None):
     """Least k with ``kbt diag{Pc} - k Pc <= 0``: ``kbt / lambda_min(S Pc S)``, ``S = diag{Pc}^{-1/2}``
     (the pencil is definite on both sides, so its eigenvalues are ``kbt`` over those of S Pc S).
 
-    Large Pc: shift-invert at the small end, Lanczos on ``(S Pc S)^{-1}`` through its
-    Cholesky factor (the small end of an ill-conditioned Pc is where plain Lanczos
-    stalls); small Pc, or no convergence: :func:`extreme_eigenvalue`.
+    Large Pc: shift-invert at the small end (where plain Lanczos on an ill-conditioned
+    Pc stalls), Lanczos on ``(S Pc S)^{-1} = S^-1 W blockdiag(P_i^-1) W' S^-1`` when the
+    eigenbasis is known (two products with U per step), else through the Cholesky factor
+    of S Pc S; small Pc, or no convergence: :func:`extreme_eigenvalue`. The value is
+    rechecked on the assembled Pc by the caller.
     """
     if not np.all(diag_Pc > 0):
         return threshold(kbt * np.diag(diag_Pc), Pc).value   # not definite: let the pencil say why
     s = 1.0 / np.sqrt(diag_Pc)
-    C = Pc * s[:, None] * s[None, :]
     m = Pc.shape[0]
     if m > DENSE_EIGEN_MAX_SIZE:
-        try:
-            factor = sla.cho_factor(C, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
-            factor = None
-        if factor is not None:
-            lam = largest_eigenvalue_operator(lambda v: sla.cho_solve(factor, v, check_finite=False), m)
-            if lam is not None:
-                return kbt * lam
-    return kbt / extreme_eigenvalue(C, "min")
+        lam = None
+        if basis is not None:
+            inv_blocks = np.linalg.inv(basis.Pc_blocks)
+            U, N, n, root = basis.U, basis.N, basis.n, np.sqrt(diag_Pc)
+
+            def apply_inverse(v):
+                y = U.T @ (v * root).reshape(N, n)                       # W' S^-1 v
+                return (U @ np.einsum("iab,ib->ia", inv_blocks, y)).ravel() * root
+            lam = largest_eigenvalue_operator(apply_inverse, m)
+        else:
+            try:
+                factor = sla.cho_factor(Pc * s[:, None] * s[None, :], lower=True, check_finite=False)
+            except np.linalg.LinAlgError:
+                factor = None
+            if factor is not None:
+                lam = largest_eigenvalue_operator(lambda v: sla.cho_solve(factor, v, check_finite=False), m)
+        if lam is not None:
+            return kbt * lam
+    return kbt / extreme_eigenvalue(Pc * s[:, None] * s[None, :], "min")
 
 
 def _lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit, synthesis=None):

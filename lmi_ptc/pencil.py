@@ -50,6 +50,8 @@ __all__ = [
     "lambda_max",
     "extreme_eigenvalue",
     "inequality_residual",
+    "threshold_residual",
+    "largest_eigenvalue_operator",
 ]
 
 
@@ -180,20 +182,26 @@ def extreme_eigenvalue(M, which="max", dense=False):
     if m == 0:
         return -np.inf if which == "max" else np.inf
     if m > DENSE_EIGEN_MAX_SIZE and not dense:
-        shift = np.linalg.norm(M)
-        if shift == 0:
-            return 0.0
-        sign = 1.0 if which == "max" else -1.0
-        # sign M + shift I is positive semidefinite (shift >= ||M||_2), applied without forming it
-        top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, m)
-        if top is not None:
-            return float(sign * (top - shift))
+        value = _lanczos_extreme(M, which)
+        if value is not None:
+            return value
     if m <= SMALL_EIGEN_SIZE:
         w = np.linalg.eigvalsh(M)
         return float(w[-1] if which == "max" else w[0])
     idx = [m - 1, m - 1] if which == "max" else [0, 0]
     return float(sla.eigh(M, eigvals_only=True, subset_by_index=idx, check_finite=False,
                           driver="evx")[0])
+
+
+def _lanczos_extreme(M, which):
+    """Extreme eigenvalue of a symmetric M by Lanczos, or None when it does not converge."""
+    shift = _frobenius(M)
+    if shift == 0:
+        return 0.0
+    sign = 1.0 if which == "max" else -1.0
+    # sign M + shift I is positive semidefinite (shift >= ||M||_2), applied without forming it
+    top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, M.shape[0])
+    return None if top is None else float(sign * (top - shift))
 
 
 def _extreme_eigh(M, N2=None, which=None, diagonal=False):
@@ -417,6 +425,17 @@ def lambda_max(M, dense=False):
     return extreme_eigenvalue(0.5 * (M + M.T), "max", dense=dense)
 
 
+def _equilibrated(terms):
+    """``(E sum(terms) E, scale)`` of :func:`inequality_residual`."""
+    terms = [np.asarray(t, dtype=float) for t in terms]
+    d = np.max([np.abs(np.diagonal(t)) for t in terms], axis=0)
+    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    scaled = [t * e[:, None] * e[None, :] for t in terms]
+    total = sum(scaled)
+    scale = max((_frobenius(t) for t in scaled), default=0.0)
+    return total, (scale if scale > 0 else 1.0)
+
+
 def inequality_residual(*terms, dense=False):
     """Certificate residual of ``sum(terms) <= 0``.
 
@@ -431,14 +450,63 @@ def inequality_residual(*terms, dense=False):
     is certified when the residual is at most ``CERTIFICATE_RTOL``; a negative
     residual says it holds strictly, with that relative margin.
     """
-    terms = [np.asarray(t, dtype=float) for t in terms]
-    d = np.max([np.abs(np.diagonal(t)) for t in terms], axis=0)
-    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    E = e[:, None] * e[None, :]
-    scaled = [t * E for t in terms]
-    total = sum(scaled)
-    scale = max((np.linalg.norm(t) for t in scaled), default=0.0)
-    return lambda_max(total, dense=dense) / (scale if scale > 0 else 1.0)
+    total, scale = _equilibrated(terms)
+    return lambda_max(total, dense=dense) / scale
+
+
+def threshold_residual(*terms, lanczos=True):
+    """:func:`inequality_residual` of an inequality met with equality (a pencil threshold), or a
+    rigorous upper bound on it where that is cheaper than the largest eigenvalue.
+
+    At a threshold the exact residual is rounding error; what the certificate needs is that it
+    does not exceed ``CERTIFICATE_RTOL``. Up to ``SMALL_EIGEN_SIZE``, and above
+    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``), the largest eigenvalue is
+    computed; otherwise one Cholesky factorization gives an upper bound (:func:`_cholesky_bound`,
+    a third to a tenth of a dense eigenvalue's cost). When that factorization fails, the exact
+    residual is computed densely, so a violated inequality still reports its size.
+    """
+    total, scale = _equilibrated(terms)
+    m = total.shape[0]
+    if m <= SMALL_EIGEN_SIZE or _is_diagonal(total):
+        return lambda_max(total) / scale
+    if lanczos and m > DENSE_EIGEN_MAX_SIZE:
+        top = _lanczos_extreme(total, "max")
+        if top is not None:
+            return top / scale
+    bound = _cholesky_bound(total, scale)
+    if bound is not None:
+        return bound / scale
+    return lambda_max(total, dense=True) / scale
+
+
+def _cholesky_bound(T, scale):
+    """An upper bound on ``lambda_max(T)`` (T symmetric) from the Cholesky factorization of
+    ``A = -T + eps I``, or None when it breaks down.
+
+    If Cholesky runs to completion on A in floating point, ``R'R = A + dA`` with
+    ``|dA| <= gamma_{m+1} |R'| |R|``, ``gamma_k = k u / (1 - k u)`` (Higham, *Accuracy and
+    Stability of Numerical Algorithms*, Thm 10.3; definiteness is not assumed, only
+    completion), so ``||dA||_2 <= gamma ||R||_F^2 <= gamma trace(A) / (1 - gamma)``;
+    ``A + dA >= 0`` then gives ``lambda_max(T) <= eps + gamma trace(A) / (1 - gamma)`` (plus
+    the rounding of eps onto the diagonal). ``gamma_{2(m+1)}`` is used, a factor two of
+    headroom for LAPACK's blocked factorization.
+    ``eps = gamma max(scale, sum|T_ii|)``, ``scale`` the size of the terms T was summed from
+    (its entries carry their rounding), is of the size of the rounding that a threshold
+    computed in floating point leaves in ``lambda_max(T)``.
+    """
+    m = T.shape[0]
+    u = np.finfo(float).eps / 2
+    gamma = 2 * (m + 1) * u / (1 - 2 * (m + 1) * u)
+    eps = gamma * max(scale, float(np.abs(np.diagonal(T)).sum()))
+    A = -T
+    A[np.diag_indices(m)] += eps
+    trace = float(np.trace(A))
+    rounding = u * float(np.abs(np.diagonal(A)).max())
+    # A is symmetric: its transpose is the Fortran-ordered array LAPACK factors in place
+    _, info = sla.lapack.dpotrf(A.T, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
+        return None
+    return eps + gamma * trace / (1 - gamma) + rounding
 
 
 def threshold(Q1, Q2, q2_scale=None):
@@ -460,7 +528,8 @@ def threshold(Q1, Q2, q2_scale=None):
     PencilThreshold
         ``certified`` is False, with the reason, when ``Q1`` is not negative
         definite on the null space of ``Q2`` (then no finite s works), or when
-        the rechecked residual exceeds ``CERTIFICATE_RTOL``.
+        the rechecked residual (:func:`threshold_residual` of
+        ``Q1 - value Q2 <= 0``) exceeds ``CERTIFICATE_RTOL``.
     """
     Q1a, Q2a = _check_pair(Q1, Q2)
     full = pencil_spectrum(Q1a, Q2a, which="threshold", q2_scale=q2_scale)
@@ -470,7 +539,7 @@ def threshold(Q1, Q2, q2_scale=None):
         return PencilThreshold(float("nan"), float("nan"), False, full.n_infinite,
                                "the pencil has no finite eigenvalue")
     value = float(w[-1] if sign > 0 else w[0])
-    residual = float(inequality_residual(Q1a, -value * Q2a))
+    residual = float(threshold_residual(Q1a, -value * Q2a))
     return _certify(value, residual, full.n_infinite, full.null_definite)
 
 

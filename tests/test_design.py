@@ -275,17 +275,24 @@ def test_eigenbasis_constants_equal_dense(n, graph, N):
 
 def test_large_size_routes_agree_with_dense(monkeypatch):
     """The routes taken above DENSE_EIGEN_MAX_SIZE (Schur/Gram for (c), shift-invert Lanczos for
-    kappa_b, Lanczos extreme eigenvalues), forced on a small problem."""
+    kappa_b through the eigenbasis blocks or through a Cholesky factor, Lanczos extreme
+    eigenvalues) and the Cholesky residual bounds above SMALL_EIGEN_SIZE, forced on a small problem."""
     import lmi_ptc.design as design
     import lmi_ptc.pencil as pencil
     pb = ConsensusProblem(2, Network.ring(12, pinned=(0, 5)), [8.0, 9.0], [2.0, 2.0], 0.01, [1.8, 0.19], 2.0)
     small = design_output_feedback(pb, c1=0.9, kappa_a=0.5, strict=False)
     monkeypatch.setattr(design, "DENSE_EIGEN_MAX_SIZE", 8)
     monkeypatch.setattr(pencil, "DENSE_EIGEN_MAX_SIZE", 8)
-    large = design_output_feedback(pb, c1=0.9, kappa_a=0.5, synthesis=small.synthesis, strict=False)
-    assert large.certified, large.notes
-    for name in _CONSTANTS:
-        assert getattr(large, name) == pytest.approx(getattr(small, name), rel=1e-9), name
+    monkeypatch.setattr(pencil, "SMALL_EIGEN_SIZE", 4)
+    blocks = design_output_feedback(pb, c1=0.9, kappa_a=0.5, synthesis=small.synthesis, strict=False)
+    dense = design_output_feedback(pb, c1=0.9, kappa_a=0.5, Pc=small.Pc, P0=small.P0, strict=False)
+    assert (blocks.structure, dense.structure) == ("eigenbasis", "dense")
+    for large in (blocks, dense):
+        assert large.certified, large.notes
+        for name in _CONSTANTS:
+            assert getattr(large, name) == pytest.approx(getattr(small, name), rel=1e-9), name
+        # kappa_b's eta block is rechecked by the Cholesky bound: never below the exact residual
+        assert small.certificates["kappa_b"] - 1e-14 <= large.certificates["kappa_b"] <= 1e-12
 
 
 def test_c_certificate_fails_below_the_value(paper_design):

@@ -211,6 +211,30 @@ def test_small_path_leaves_singular_and_indefinite_sides_to_the_deflation():
         pencil_spectrum(Q1, np.diag([1.0, -1.0, 2.0]))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_threshold_residual_bound_covers_the_exact_residual(seed, monkeypatch):
+    """Above SMALL_EIGEN_SIZE a threshold's residual may be the Cholesky bound: never below the
+    exact residual, of the order of rounding at the threshold, and the exact positive value
+    (the factorization fails) when the inequality is violated."""
+    import lmi_ptc.pencil as pencil
+    from lmi_ptc.pencil import threshold_residual
+    rng = np.random.default_rng(seed)
+    m = 40
+    Q1 = _sym(rng, m)
+    Y = rng.standard_normal((m, m))
+    Q2 = Y @ Y.T + 0.1 * np.eye(m)
+    value = sigma_max(Q1, Q2)
+    exact = inequality_residual(Q1, -value * Q2)
+    monkeypatch.setattr(pencil, "SMALL_EIGEN_SIZE", 4)
+    bound = threshold_residual(Q1, -value * Q2)
+    assert exact <= bound <= 1e-12
+    assert threshold(Q1, Q2).certified and threshold(Q1, Q2).residual == pytest.approx(bound)
+    low = 0.999 * value if value > 0 else 1.001 * value
+    violated = threshold_residual(Q1, -low * Q2)
+    assert violated == pytest.approx(inequality_residual(Q1, -low * Q2), rel=1e-9)
+    assert violated > CERTIFICATE_RTOL
+
+
 def _blockdiag(stack, counts=None):
     import scipy.linalg as sla
     counts = [1] * len(stack) if counts is None else counts

@@ -45,7 +45,7 @@ from .pencil import (block_inequality_residual, block_threshold, extreme_eigenva
 from .synthesis import (SynthesisResult, check_c1, synthesize_output_feedback,
                         synthesize_state_feedback)
 from .tolerances import (CERTIFICATE_RTOL, DEFAULT_MARGIN, DEFINITENESS_RTOL, DENSE_EIGEN_MAX_SIZE,
-                         SYMMETRY_RTOL)
+                         SMALL_EIGEN_SIZE, SYMMETRY_RTOL)
 
 __all__ = [
     "CERTIFICATES",
@@ -285,7 +285,7 @@ def _spectral_norm(X=None, gram=None):
 def _largest_singular_value(X):
     """``||X||_2`` by Lanczos on ``X' X`` as an operator, or by LAPACK's SVD: a route
     independent of the Gram eigenvalue that :func:`_spectral_norm` takes."""
-    if X.shape[1] > DENSE_EIGEN_MAX_SIZE:
+    if X.shape[1] > SMALL_EIGEN_SIZE:
         lam = largest_eigenvalue_operator(lambda v: X.T @ (X @ v), X.shape[1])
         if lam is not None:
             return float(np.sqrt(lam))

@@ -189,7 +189,9 @@ def _run(fn, *args, timeout=None, key=None):
 
 
 def _key(row):
-    return (row.get("table"), row.get("N"), row.get("graph"), row.get("method"), row.get("pencil"))
+    # "method" names the synthesis method; a simulation row's "method" is its integrator, not a key
+    method = row.get("method") if row.get("table") == "synthesis" else None
+    return (row.get("table"), row.get("N"), row.get("graph"), method, row.get("pencil"))
 
 
 def _md(rows, cols, title):
@@ -202,19 +204,31 @@ def _md(rows, cols, title):
 
 NOTES = """### Reading the tables
 
-* **Why the constants cost several eigh floors.** Each constant that involves ``diag{}`` or
-  ``|.|_e`` needs its own extreme eigenvalue of an nN-sized matrix, and each certificate an
-  independent recheck of its inequality: (59-A) for Pc (value and residual), the eta block of
-  (Matrix-K) (value by shift-invert Lanczos, residual dense) and the Gram matrices of (c) and
-  (allowable). Four nN-sized eigenvalue problems are the least that keeps every residual an
-  independent recheck; everything block diagonal in the Laplacian eigenbasis (SPEC §6) costs
-  O(N n^3). Below N ~ 300 the remaining time is call overhead, not linear algebra.
-* **Why the 1000-follower simulations are slow.** The pinned ring and path of 1000 have
-  lambda_min(Lbar) ~ 1e-5 to 1e-6, so (b) gives b ~ 3e9 (ring) and more (path). The closed loop in
-  original coordinates then has lightly damped modes (damping ratio ~ sqrt(lambda_i)) at
-  frequencies ~ b sqrt(lambda_i) / T that the stiff integrator must resolve: LSODA takes about
-  1.3e5 steps (ring) at 0.5 ms each. The time grows with b, not with N: the 300-path (b = 4.3e8)
-  takes about 25 s.
+* **What the constants cost.** Each constant that involves ``diag{}`` or ``|.|_e`` needs its own
+  extreme eigenvalue of an nN-sized matrix, and each certificate an independent recheck of its
+  inequality. Everything block diagonal in the Laplacian eigenbasis (SPEC §6) costs O(N n^3). Above
+  nN = 600, (59-A) for Pc (value and residual) goes by Lanczos, kappa_b's value by Lanczos on
+  (S Pc S)^-1 applied through the eigenbasis blocks (two products with U per step), and the
+  residuals that Lanczos cannot give cheaply (the eta block of (Matrix-K), every dense threshold
+  from nN = 65 to 600) by a rigorous upper bound from one Cholesky factorization
+  (``pencil.threshold_residual``; about 4 nN u, 1e-13 to 1e-12 here, against 1e-9 to certify).
+  At N = 1000 that is about two eigh floors. Below N ~ 300 the fixed costs dominate: about fifteen
+  certified constants, a dense nN-sized eigenvalue for delta_Ac and kappa_b, and BLAS threads (next).
+* **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
+  its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
+  each other, and a 600 x 600 Frobenius norm right after a LAPACK call can take 2 ms instead of
+  40 us. With ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin; set before Python starts) the N = 100
+  constants took 18 ms instead of 48 ms and the N = 300 ones 0.12 s instead of 0.23 s, the raw eigh
+  floor unchanged. The tables use the default environment.
+* **Why the 1000-follower simulations are slow.** With K = [8, 9] the consensus mode of an
+  eigenvalue lambda_i of Lbar has damping ratio 1.59 sqrt(lambda_i); the pinned ring and path of 1000
+  have lambda_min(Lbar) = 9.8e-6 and 2.5e-6, so their slowest modes ring for about
+  2 / sqrt(lambda_min) = 640 and 1270 cycles before they decay to atol, and every cycle must be
+  resolved (the fast observer and consensus modes, at rates up to 35 b / delta, make the loop stiff).
+  LSODA takes about 2e5 steps (ring); per step, the banded LU and solves of 4004 states cost about
+  0.3 ms in per-column BLAS calls and the right-hand side and Jacobian about 0.1 ms. The count
+  follows lambda_min, not b. Also tried: VODE (BDF, banded, reuses its Jacobian) 105 s (ring) and
+  338 s (path); LSODA with the BDF order capped at 2 or 3 and scipy's Radau and BDF were slower.
 * **"allowable" fails from N ~ 20 on.** These problems keep delta_theta = 1e-3 while the paper's
   bound 1/|Pc Ag| shrinks with lambda_min(Lbar) (column 1/|Pc Ag|_F): the design reports the
   violation, as it should; every other certificate holds (largest residual in the column before).

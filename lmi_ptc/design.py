@@ -292,13 +292,8 @@ def _largest_singular_value(X):
     return float(sla.svdvals(X, check_finite=False)[0])
 
 
-def _pc_ag(problem, Pc):
-    """The nonzero columns of ``Pc Ag``: column k is ``Pc[:, block k] G'`` (Ag = kron(I_N, G' e_1'))."""
-    return Pc.reshape(problem.nN, problem.N, problem.n) @ problem.G.ravel()
-
-
 def _sensitivity_bounds(problem, Pc, ledger):
-    PcAg = _pc_ag(problem, Pc)
+    PcAg = problem.times_Ag_columns(Pc)
     fro = np.linalg.norm(PcAg)
     gram = PcAg.T @ PcAg   # N x N: Pc Ag has N nonzero columns and nN rows
     dtheta = problem.delta_theta
@@ -424,7 +419,7 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
         delta_A0, _ = _block_pencil_or_nan(ledger, "delta_A0", h0[None], np.diag(np.diag(h0))[None], counts=[N])
     # (59-A): largest delta with He(P A) - delta diag{He(P A)} <= 0 (Q2 negative definite).
     delta_Ac = _delta_Ac(HcA, ledger)
-    PcAg = _pc_ag(problem, Pc)
+    PcAg = problem.times_Ag_columns(Pc)
     c = _c_constant(problem, PcAg, diag_H0A, np.diagonal(HcA), delta_A0, delta_Ac, c1, ledger)
 
     # (b) / (Matrix-b): block diagonal, so one pencil per block; the eps block does not depend on c.

@@ -477,6 +477,12 @@ class ConsensusProblem:
     def D(self):
         return np.kron(np.eye(self.N), self.Dc)
 
+    def times_Ag_columns(self, P):
+        """The N nonzero columns of ``P @ Ag``: column k is ``P[:, block k] G'``
+        (``Ag = kron(I_N, G' e_1')``, SPEC §2), without the dense product."""
+        P = np.asarray(P, dtype=float)
+        return P.reshape(P.shape[0], self.N, self.n) @ self.G.ravel()
+
     @cached_property
     def Ag(self):
         block = np.zeros((self.n, self.n))

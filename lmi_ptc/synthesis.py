@@ -369,7 +369,8 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         Pc, P0 = assemble_from_eigenbasis(U, blocks), np.kron(np.eye(N), p0)
     margins = {
         "Pc": -lambda_max(c1 * he(problem.times_Ac(Pc))) - 2.0,
-        "P0": -lambda_max(he(P0 @ problem.A0)) - 1.0,
+        # P0 = kron(I_N, p0) here gives He(P0 A0) = kron(I_N, He(p0 (A - G'C))): the same eigenvalues
+        "P0": -lambda_max(he((P0 @ problem.A0) if p0 is None else (p0 @ problem.observer_block))) - 1.0,
     }
     _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method,
              {"Pc": _roundoff(Pc, problem.Ac, c1), "P0": _roundoff(P0, problem.A0)})
@@ -384,7 +385,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
 
 def _objective_value(problem, Pc, objective):
     if objective == "allowable":
-        return float(np.linalg.norm(Pc @ problem.Ag))
+        return float(np.linalg.norm(problem.times_Ag_columns(Pc)))   # the other columns of Pc Ag are zero
     if objective == "trace":
         return float(np.trace(Pc))
     return 0.0

@@ -297,11 +297,11 @@ def test_large_size_routes_agree_with_dense(monkeypatch):
 
 def test_c_certificate_fails_below_the_value(paper_design):
     """The (Matrix-C) residual from the Schur form is the full matrix's, not a restatement of c."""
-    from lmi_ptc.design import _Ledger, _c_constant, _pc_ag
+    from lmi_ptc.design import _Ledger, _c_constant
     from lmi_ptc.pencil import threshold
     pb, d = paper_design.problem, paper_design
     HcA, H0A = he(d.Pc @ pb.Ac), he(d.P0 @ pb.A0)
-    args = (pb, _pc_ag(pb, d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0, d.delta_Ac, d.c1)
+    args = (pb, pb.times_Ag_columns(d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0, d.delta_Ac, d.c1)
     ledger = _Ledger()
     c = _c_constant(*args, ledger)
     assert c == pytest.approx(d.c, rel=1e-10) and ledger.failed == ()

@@ -202,3 +202,13 @@ def test_times_ac_is_the_product(n):
                           [1.0] * n, 2.0)
     P = np.random.default_rng(n).standard_normal((pb.nN, pb.nN))
     assert np.allclose(pb.times_Ac(P), P @ pb.Ac, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_times_ag_columns_are_the_nonzero_columns_of_the_product(n):
+    pb = ConsensusProblem(n, Network.ring(7, pinned=(0, 2)), np.arange(2.0, n + 2), [2.0, 1.5, 1.2][:n], 1e-3,
+                          [1.0] * n, 2.0)
+    P = np.random.default_rng(n).standard_normal((pb.nN, pb.nN))
+    full = P @ pb.Ag
+    np.testing.assert_allclose(pb.times_Ag_columns(P), full[:, ::n], rtol=0, atol=1e-12)
+    assert not np.any(np.delete(full, np.s_[::n], axis=1))

@@ -147,6 +147,17 @@ def _positive_real(value, name):
     return float(value)
 
 
+def _state_atol(value, n):
+    """atol of :func:`simulate`: a positive float, or an (n,) array of positive per-state values."""
+    if np.ndim(value) == 0:
+        return _positive_real(value, "atol")
+    a = _finite_array(value, "atol")
+    if a.shape != (n,) or np.any(a <= 0):
+        raise ModelError(f"atol must be a positive number or {n} positive numbers (one per state of an agent); "
+                         f"got {value!r}")
+    return a
+
+
 def _readonly(a):
     if isinstance(a, np.ndarray):
         a.setflags(write=False)
@@ -1419,8 +1430,17 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         reverse Cuthill-McKee band is at most 96 wide, else BDF with the analytic
         sparse Jacobian. "BDF" and "Radau" (:mod:`scipy.integrate` solvers)
         always use the sparse Jacobian. ``info["method"]`` says what was used.
-    rtol, atol : float
-        Integration tolerances (on the original states x, xhat).
+    rtol : float
+        Relative tolerance (on the original states x, xhat).
+    atol : float or (n,) array_like
+        Absolute tolerance: one value for every state, or ``atol[j]`` for the
+        j-th state of every agent (``x_{k,j}`` and ``xhat_{k,j}``). The states
+        of a chain have different units: in the transient ``x_{k,j+1} ~ r
+        x_{k,j}``, so one value keeps resolving the velocities of modes whose
+        positions are already far below atol. ``atol = a * (b / T) **
+        np.arange(n)`` asks for the same positional accuracy a of every state
+        (``docs/benchmarks.md``: about half the steps for 1000 followers, at
+        about twice the global position error of ``atol = a``).
     max_step : float
         Largest step in the integration variable (tau for Theorems 2, 3; t for 4).
     max_steps : int
@@ -1481,7 +1501,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     if method not in _METHODS:
         raise ModelError(f"method must be one of {_METHODS}; got {method!r}")
     rtol = _positive_real(rtol, "rtol")
-    atol = _positive_real(atol, "atol")
+    atol = _state_atol(atol, n)
     n_points = _positive_int(n_points, "n_points", minimum=2)
     max_steps = _positive_int(max_steps, "max_steps")
 
@@ -1567,6 +1587,11 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     else:
         fun, jac, extra = loop.rhs, (loop.jac_dense if method == "LSODA" else loop.jac), {}
         method_label = method + (" (dense Jacobian)" if method == "LSODA" else " (sparse Jacobian)")
+    if np.ndim(atol):
+        atol_z = atol[np.arange(loop.size) % n]   # z = [x; xhat], agent-major, n states an agent
+        atol_z = atol_z if perm is None else atol_z[perm]
+    else:
+        atol_z = atol
     S_out, Z_out, nlu, n_steps = [], [], 0, 0
     for s0, s1 in zip(s_bounds[:-1], s_bounds[1:]):
         if s1 <= s0:
@@ -1578,10 +1603,10 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             out = None
             if method == "LSODA":
                 out = _integrate_segment_odeint(fun, s0, s1, y0, seg, jac, (lb, ub) if perm is not None else None,
-                                                rtol, atol, max_step, max_steps - n_steps)
+                                                rtol, atol_z, max_step, max_steps - n_steps)
             if out is None:
                 out = _integrate_segment(_SOLVERS[method], fun, s0, s1, y0, seg, jac,
-                                         dict(rtol=rtol, atol=atol, max_step=max_step, **extra), max_steps - n_steps)
+                                         dict(rtol=rtol, atol=atol_z, max_step=max_step, **extra), max_steps - n_steps)
         seg_s, seg_y, status, s_last, solver_msg, steps, seg_nlu = out
         n_steps += steps
         nlu += seg_nlu
@@ -1684,7 +1709,8 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             if metrics["tracking_error_at_tf"] is not None:
                 metrics["within_omega"] = bool(metrics["tracking_error_at_tf"] <= metrics["omega_radius_run"])
 
-    info = {"method": method_label, "t_end": t_end, "rtol": rtol, "atol": atol, "axis": gain.axis,
+    info = {"method": method_label, "t_end": t_end, "rtol": rtol,
+            "atol": atol.tolist() if np.ndim(atol) else atol, "axis": gain.axis,
             "nfev": loop.nfev, "n_steps": n_steps,
             "njev": loop.njev, "nlu": nlu, "n_restarts": len(restarts), "wall_time": _time.perf_counter() - wall0,
             "b": b, "kappa_decay": ka, "kappa_growth": kb, "bound_label": bound_label,

@@ -590,3 +590,45 @@ def test_benchmark_row(d4):
     assert row["table"] == "simulation" and row["N"] == 4 and row["stop_reason"] == "t_end"
     assert row["time_s"] > 0 and row["peak_mb"] > 0
     assert row["tracking_error_final"] < row["tracking_error_initial"]
+
+
+def test_per_state_atol_on_the_banded_path(monkeypatch):
+    """atol per state of an agent: equal values reproduce the scalar run exactly; the rate-scaled
+    tolerance (same positional accuracy for every state) stays close to it. 20 followers: the
+    banded (reverse Cuthill-McKee) LSODA path, whose states are permuted."""
+    pb = ConsensusProblem(2, Network.ring(20, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
+    d = design_practical(pb, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
+    plant = IntegratorChain(2, 20)
+    x0 = np.zeros((21, 2))
+    x0[1:] = np.random.default_rng(3).uniform(-1.0, 1.0, size=(20, 2))
+    t_eval = np.linspace(0.0, 0.5, 26)
+    run = lambda atol: simulate(d, plant, x0=x0, t_end=0.5, t_eval=t_eval, atol=atol, lyapunov=False)
+    scalar, equal = run(1e-9), run([1e-9, 1e-9])
+    assert scalar.info["method"].startswith("LSODA (banded")
+    np.testing.assert_array_equal(equal.x, scalar.x)
+    assert equal.info["atol"] == [1e-9, 1e-9]
+    import lmi_ptc.simulate as simulate_module
+    seen = {}
+    ordering, odeint = simulate_module._ClosedLoop.banded_ordering, simulate_module.odeint
+
+    def spy_ordering(loop):
+        seen["perm"] = ordering(loop)[0]
+        return ordering(loop)
+
+    def spy_odeint(*args, **kwargs):
+        seen["atol"] = np.broadcast_to(kwargs["atol"], args[1].shape).copy()
+        return odeint(*args, **kwargs)
+    monkeypatch.setattr(simulate_module._ClosedLoop, "banded_ordering", spy_ordering)
+    monkeypatch.setattr(simulate_module, "odeint", spy_odeint)
+    per_state = 1e-9 * (d.b / pb.T) ** np.arange(2)
+    scaled = run(per_state)
+    assert scaled.success
+    # each permuted state gets the tolerance of its own component (z = [x; xhat], agent-major)
+    np.testing.assert_array_equal(seen["atol"], per_state[seen["perm"] % 2])
+    np.testing.assert_allclose(scaled.x[:, :, 0], scalar.x[:, :, 0], rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("atol", [[1e-9], [1e-9, 0.0], [1e-9, np.nan], np.ones((2, 2)), "1e-9", 0.0])
+def test_bad_atol(d4, robot, atol):
+    with pytest.raises(ModelError, match="atol"):
+        simulate(d4, robot, x0=X0, t_end=0.1, atol=atol)

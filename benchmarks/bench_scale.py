@@ -35,6 +35,7 @@ HERE = Path(__file__).resolve().parent
 DOCS = HERE.parent / "docs"
 NS = (4, 10, 20, 40, 100, 300, 1000)
 FULL_SDP_MAX_N = 40
+ACCURACY_NS = (10, 100)   # simulation accuracy against a tight reference run (seconds at N = 100)
 C1, KAPPA_A = 0.9, 0.001
 
 
@@ -141,13 +142,50 @@ def _row_symbolic(name):
             "toolbox_s": t_tool, "speedup": t_sym / t_tool, "peak_mb": _peak_mb()}
 
 
-def _row_simulation(N, graph):
+ATOL = 1e-9   # simulate's default absolute tolerance
+
+
+def _atol(mode, d):
+    """"uniform": ATOL on every state; "rate-scaled": ATOL (b / T)^(j - 1) on the j-th state of every
+    agent, the same positional accuracy for every state (x_{k,j+1} ~ r x_{k,j} in the transient)."""
+    return ATOL if mode == "uniform" else ATOL * (d.b / d.problem.T) ** np.arange(d.problem.n)
+
+
+def _practical(N, graph):
     from lmi_ptc import design_practical
+    return design_practical(_problem(N, graph), c1=C1, kappa_a=KAPPA_A, t_f=1.98, delta=0.02, strict=False)
+
+
+def _row_simulation(N, graph, atol_mode="uniform"):
     from lmi_ptc.simulate import benchmark_row
-    pb = _problem(N, graph)
-    d = design_practical(pb, c1=C1, kappa_a=KAPPA_A, t_f=1.98, delta=0.02, strict=False)
-    row = benchmark_row(d, t_end=5.0)
-    row.update(graph=graph, b=d.b)
+    d = _practical(N, graph)
+    row = benchmark_row(d, t_end=5.0, atol=_atol(atol_mode, d))
+    row.update(graph=graph, b=d.b, atol_mode=atol_mode)
+    return row
+
+
+def _row_accuracy(N, graph):
+    """Both tolerances against a reference run (rtol 1e-10, atol 1e-15) of the same problem:
+    the largest error over the samples and followers, positions and velocities."""
+    from lmi_ptc.simulate import IntegratorChain, SinusoidalSensitivity, simulate
+    d = _practical(N, graph)
+    x0 = np.zeros((N + 1, 2))
+    x0[1:] = np.random.default_rng(0).uniform(-1.0, 1.0, size=(N, 2))
+    signs = np.where(np.arange(N) % 2 == 0, 1.0, -1.0)
+    theta = SinusoidalSensitivity(np.concatenate([[0.0], 0.5 * d.problem.delta_theta * signs]), frequency=10.0)
+    t_eval = np.concatenate([np.geomspace(1e-6, 0.05, 60), np.linspace(0.1, 5.0, 20)])
+    run = lambda rtol, atol: simulate(d, IntegratorChain(2, N), x0=x0, theta=theta, t_end=5.0, t_eval=t_eval,
+                                      rtol=rtol, atol=atol, lyapunov=False)
+    ref = run(1e-10, 1e-15)
+    row = {"table": "accuracy", "N": N, "graph": graph, "b": d.b,
+           "x1_scale": float(np.abs(ref.x[:, 1:, 0]).max()), "x2_scale": float(np.abs(ref.x[:, 1:, 1]).max())}
+    for mode in ("uniform", "rate-scaled"):
+        t0 = time.perf_counter()
+        r = run(1e-6, _atol(mode, d))
+        row[f"{mode}_s"] = time.perf_counter() - t0
+        row[f"{mode}_x1_err"] = float(np.abs(r.x[:, 1:, 0] - ref.x[:, 1:, 0]).max())
+        row[f"{mode}_x2_err"] = float(np.abs(r.x[:, 1:, 1] - ref.x[:, 1:, 1]).max())
+    row["peak_mb"] = _peak_mb()
     return row
 
 
@@ -191,6 +229,8 @@ def _run(fn, *args, timeout=None, key=None):
 def _key(row):
     # "method" names the synthesis method; a simulation row's "method" is its integrator, not a key
     method = row.get("method") if row.get("table") == "synthesis" else None
+    if row.get("table") == "simulation":
+        method = row.get("atol_mode") or "uniform"
     return (row.get("table"), row.get("N"), row.get("graph"), method, row.get("pencil"))
 
 
@@ -229,6 +269,13 @@ NOTES = """### Reading the tables
   0.3 ms in per-column BLAS calls and the right-hand side and Jacobian about 0.1 ms. The count
   follows lambda_min, not b. Also tried: VODE (BDF, banded, reuses its Jacobian) 105 s (ring) and
   338 s (path); LSODA with the BDF order capped at 2 or 3 and scipy's Radau and BDF were slower.
+* **Rate-scaled atol.** The states of a chain have different units: in the transient
+  x_{k,2} ~ r x_{k,1}, so one atol on every state keeps the integrator resolving the velocities of
+  modes whose positions are already far below atol. atol = 1e-9 (b/T)^(j-1) on the j-th state asks
+  for the same positional accuracy of every state; the accuracy table compares both tolerances with
+  a reference run: the rate-scaled runs' position errors are 1.1 to 2 times the uniform ones, at
+  roughly half the steps (the 1000-ring in 54 s instead of 147 s). It is an option of
+  ``simulate(atol=...)``, not its default; the targets table lists both.
 * **"allowable" fails from N ~ 20 on.** These problems keep delta_theta = 1e-3 while the paper's
   bound 1/|Pc Ag| shrinks with lambda_min(Lbar) (column 1/|Pc Ag|_F): the design reports the
   violation, as it should; every other certificate holds (largest residual in the column before).
@@ -286,11 +333,13 @@ def _targets(rows):
                    f"least speedup {worst:.0f}x, "
                    f"largest rel. diff {diff:.1e} | {worst >= 1000 and diff <= 1e-6} |")
     for graph in ("ring", "path"):
-        r = find(table="simulation", N=1000, graph=graph)
-        if r:
-            measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else f", b = {r['b']:.3g}")
-            out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s: <= 60 s | {measured} | "
-                       f"{'error' not in r and r['time_s'] <= 60} |")
+        for mode in ("uniform", "rate-scaled"):
+            r = next((x for x in rows if x.get("table") == "simulation" and x.get("N") == 1000
+                      and x.get("graph") == graph and (x.get("atol_mode") or "uniform") == mode), None)
+            if r:
+                measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else f", b = {r['b']:.3g}")
+                out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s, {mode} atol: "
+                           f"<= 60 s | {measured} | {'error' not in r and r['time_s'] <= 60} |")
     return "\n".join(out) + "\n"
 
 
@@ -340,10 +389,17 @@ def main(argv=None):
             run(_row_constants, N, graph, timeout=args.row_timeout,
                 key={"table": "constants", "N": N, "graph": graph})
             run(_row_design, N, graph, timeout=args.row_timeout, key={"table": "design", "N": N, "graph": graph})
-            run(_row_simulation, N, graph, timeout=args.sim_timeout,
-                key={"table": "simulation", "N": N, "graph": graph})
+            for mode in ("uniform", "rate-scaled"):
+                run(_row_simulation, N, graph, mode, timeout=args.sim_timeout,
+                    key={"table": "simulation", "N": N, "graph": graph, "atol_mode": mode})
+            if N in ACCURACY_NS:
+                run(_row_accuracy, N, graph, timeout=args.sim_timeout,
+                    key={"table": "accuracy", "N": N, "graph": graph})
     for name in SYMBOLIC_PENCILS:
         run(_row_symbolic, name, timeout=args.symbolic_timeout, key={"table": "symbolic", "pencil": name})
+    for r in rows:
+        if r["table"] == "simulation":
+            r.setdefault("atol_mode", "uniform")   # rows journaled before the rate-scaled ones
     f3 = lambda x: f"{x:.3g}"
     f4 = lambda x: f"{x:.4f}"
     meta = run_meta()
@@ -399,10 +455,24 @@ def main(argv=None):
                   "Paper example: symbolic det(Q1 - s Q2) (sympy) vs the toolbox"))
     sims = [r for r in rows if r["table"] == "simulation"]
     if sims:
-        md.append(_md(sims, [("N", "N", str), ("graph", "graph", str), ("t_end", "t_end", f3),
+        md.append(_md(sims, [("N", "N", str), ("graph", "graph", str), ("atol", "atol_mode", str),
+                             ("t_end", "t_end", f3),
                              ("time (s)", "time_s", f4), ("b", "b", f3), ("integrator", "method", str),
                              ("f evals", "nfev", str), ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
-                      "Simulation, practical protocol"))
+                      f"Simulation, practical protocol (rtol 1e-6; atol {ATOL:g} on every state, or rate-scaled: "
+                      f"{ATOL:g} (b/T)^(j-1) on the j-th state of every agent)"))
+    acc = [r for r in rows if r["table"] == "accuracy"]
+    if acc:
+        f2 = lambda x: f"{x:.2e}"
+        md.append(_md(acc, [("N", "N", str), ("graph", "graph", str), ("b", "b", f3),
+                            ("max abs x_k1", "x1_scale", f2), ("max abs x_k2", "x2_scale", f2),
+                            ("uniform: x_k1 error", "uniform_x1_err", f2),
+                            ("uniform: x_k2 error", "uniform_x2_err", f2), ("uniform (s)", "uniform_s", f4),
+                            ("rate-scaled: x_k1 error", "rate-scaled_x1_err", f2),
+                            ("rate-scaled: x_k2 error", "rate-scaled_x2_err", f2),
+                            ("rate-scaled (s)", "rate-scaled_s", f4), ("not finished", "error", str)],
+                      "Simulation accuracy: largest error over samples and followers against a reference run "
+                      "(rtol 1e-10, atol 1e-15)"))
     md.insert(1, _targets(rows))
     md.append(NOTES)
     text = "\n".join(md)

@@ -256,10 +256,12 @@ NOTES = """### Reading the tables
   certified constants, a dense nN-sized eigenvalue for delta_Ac and kappa_b, and BLAS threads (next).
 * **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
   its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
-  each other, and a 600 x 600 Frobenius norm right after a LAPACK call can take 2 ms instead of
-  40 us. With ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin; set before Python starts) the N = 100
-  constants took 18 ms instead of 48 ms and the N = 300 ones 0.12 s instead of 0.23 s, the raw eigh
-  floor unchanged. The tables use the default environment.
+  each other, and a 600 x 600 Frobenius norm right after a scipy LAPACK call can take 2 ms instead
+  of 40 us. The dense eigenvalues and Cholesky factorizations of the certificates therefore go
+  through numpy (as fast as scipy's drivers here): the N = 100 constants take 23 ms instead of
+  48 ms, the N = 300 ones 0.17 s instead of 0.28 s. ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin,
+  set before Python starts) removes the rest of the contention. The tables use the default
+  environment.
 * **Why the 1000-follower simulations are slow.** With K = [8, 9] the consensus mode of an
   eigenvalue lambda_i of Lbar has damping ratio 1.59 sqrt(lambda_i); the pinned ring and path of 1000
   have lambda_min(Lbar) = 9.8e-6 and 2.5e-6, so their slowest modes ring for about

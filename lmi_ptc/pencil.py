@@ -172,11 +172,14 @@ def _is_diagonal(Q):
 def extreme_eigenvalue(M, which="max", dense=False):
     """Largest (``which="max"``) or smallest eigenvalue of a symmetric matrix.
 
-    Dense LAPACK (``eigh`` with ``subset_by_index``) up to
-    ``DENSE_EIGEN_MAX_SIZE``; beyond, Lanczos (ARPACK ``eigsh``) on the shifted
-    matrix with a seeded random start, falling back to LAPACK if it does not
-    converge (see ``tolerances.LANCZOS_RTOL``). ``dense=True`` skips Lanczos, for
-    callers who know the wanted end is clustered (where Lanczos would only stall).
+    Dense LAPACK up to ``DENSE_EIGEN_MAX_SIZE``: all eigenvalues through numpy
+    (syevd; measured as fast as scipy's one-eigenvalue ``evx`` from 200 to 2000,
+    whose tridiagonal reduction costs the same, and it keeps the dense work in
+    numpy's OpenBLAS, see ``docs/benchmarks.md`` on the two thread pools); beyond,
+    Lanczos (ARPACK ``eigsh``) on the shifted matrix with a seeded random start,
+    falling back to LAPACK if it does not converge (see ``tolerances.LANCZOS_RTOL``).
+    ``dense=True`` skips Lanczos, for callers who know the wanted end is clustered
+    (where Lanczos would only stall).
     """
     m = M.shape[0]
     if m == 0:
@@ -185,12 +188,8 @@ def extreme_eigenvalue(M, which="max", dense=False):
         value = _lanczos_extreme(M, which)
         if value is not None:
             return value
-    if m <= SMALL_EIGEN_SIZE:
-        w = np.linalg.eigvalsh(M)
-        return float(w[-1] if which == "max" else w[0])
-    idx = [m - 1, m - 1] if which == "max" else [0, 0]
-    return float(sla.eigh(M, eigvals_only=True, subset_by_index=idx, check_finite=False,
-                          driver="evx")[0])
+    w = np.linalg.eigvalsh(M)
+    return float(w[-1] if which == "max" else w[0])
 
 
 def _lanczos_extreme(M, which):
@@ -502,9 +501,9 @@ def _cholesky_bound(T, scale):
     A[np.diag_indices(m)] += eps
     trace = float(np.trace(A))
     rounding = u * float(np.abs(np.diagonal(A)).max())
-    # A is symmetric: its transpose is the Fortran-ordered array LAPACK factors in place
-    _, info = sla.lapack.dpotrf(A.T, lower=1, clean=0, overwrite_a=1)
-    if info != 0:
+    try:
+        np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
         return None
     return eps + gamma * trace / (1 - gamma) + rounding
 

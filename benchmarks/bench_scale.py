@@ -256,8 +256,7 @@ NOTES = """### Reading the tables
   certified constants, a dense nN-sized eigenvalue for delta_Ac and kappa_b, and BLAS threads (next).
 * **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
   its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
-  each other, and a 600 x 600 Frobenius norm right after a scipy LAPACK call can take 2 ms instead
-  of 40 us. The dense eigenvalues and Cholesky factorizations of the certificates therefore go
+  each other: a 200 x 200 Frobenius norm right after a scipy eigh took 2.3 ms instead of 10 us. The dense eigenvalues and Cholesky factorizations of the certificates therefore go
   through numpy (as fast as scipy's drivers here): the N = 100 constants take 23 ms instead of
   48 ms, the N = 300 ones 0.17 s instead of 0.28 s. ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin,
   set before Python starts) removes the rest of the contention. The tables use the default

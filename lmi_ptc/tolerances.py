@@ -63,9 +63,10 @@ BLOCK_RESCALE_MAX = 1.0 + 1e-3
 LANCZOS_RTOL = 1e-13
 LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
-#: Up to this size dense symmetric eigenproblems go through numpy's LAPACK
-#: wrapper (syevd, all eigenvalues), whose call overhead is a fifth of scipy's
-#: subset drivers; the paper example's pencils are 8x8.
+#: Up to this size a definite pencil is reduced by one eigendecomposition of its
+#: definite side, threshold residuals are exact largest eigenvalues (above it
+#: they may be Cholesky upper bounds, ``pencil.threshold_residual``) and
+#: spectral norms come from an SVD; the paper example's pencils are 8x8.
 SMALL_EIGEN_SIZE = 64
 
 #: A pencil value and its LMI value (lmi_ptc.lmi, SPEC §5.1) agree when

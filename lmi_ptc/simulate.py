@@ -1440,7 +1440,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         positions are already far below atol. ``atol = a * (b / T) **
         np.arange(n)`` asks for the same positional accuracy a of every state
         (``docs/benchmarks.md``: about half the steps for 1000 followers, at
-        about twice the global position error of ``atol = a``).
+        1.1 to 2 times the global position error of ``atol = a``).
     max_step : float
         Largest step in the integration variable (tau for Theorems 2, 3; t for 4).
     max_steps : int

@@ -36,7 +36,7 @@ import scipy.linalg as sla
 from .exceptions import ModelError, SolverError
 from .model import ConsensusProblem, he
 from .pencil import lambda_max
-from .solver import SolveInfo, solve_sdp
+from .solver import solve_sdp
 from .tolerances import BLOCK_RESCALE_MAX, DEFAULT_MARGIN, SDP_FEASIBILITY_RTOL
 
 __all__ = [
@@ -83,7 +83,7 @@ class SynthesisResult:
         for (58) and ``-lambda_max(He(Pc Ac)) - 1`` for (17); ``"P0"`` is
         ``-lambda_max(He(P0 A0)) - 1``; ``"D"`` (17 only) is
         ``lambda_min(He(Pc D)) - 1``.
-    solves : tuple of SolveInfo
+    solves : tuple of lmi_ptc.solver.SolveInfo
         Every Clarabel solve (one per distinct eigenvalue block when decomposed).
     status : str
         Clarabel's worst status over ``solves`` (``"Solved"`` when all are),

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import lmi_ptc
-from lmi_ptc import (ConfigError, ConsensusProblem, GraphError, InfeasibleError, ModelError, Network,
+from lmi_ptc import (ConsensusProblem, GraphError, InfeasibleError, ModelError, Network,
                      NotCertifiedError, NotHurwitzError, PencilError, SensitivityError, SolverError)
 from lmi_ptc.cli import main
 from lmi_ptc.examples import paper_initial_state, paper_problem

@@ -274,17 +274,14 @@ def _block_pencil_or_nan(ledger, name, Q1, Q2, counts=None, q2_scale=None):
     return result.value, result
 
 
-def _spectral_norm(X=None, gram=None):
-    """``||X||_2`` as the square root of the largest eigenvalue of the smaller Gram matrix
-    (or of ``gram``, when the caller has it)."""
-    if gram is None:
-        gram = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
+def _norm_from_gram(gram):
+    """``||X||_2`` from the Gram matrix ``X' X``: the square root of its largest eigenvalue."""
     return float(np.sqrt(max(extreme_eigenvalue(0.5 * (gram + gram.T), "max"), 0.0)))
 
 
 def _largest_singular_value(X):
     """``||X||_2`` by Lanczos on ``X' X`` as an operator, or by LAPACK's SVD: a route
-    independent of the Gram eigenvalue that :func:`_spectral_norm` takes."""
+    independent of the Gram eigenvalue that :func:`_norm_from_gram` takes."""
     if X.shape[1] > SMALL_EIGEN_SIZE:
         lam = largest_eigenvalue_operator(lambda v: X.T @ (X @ v), X.shape[1])
         if lam is not None:
@@ -297,8 +294,8 @@ def _sensitivity_bounds(problem, Pc, ledger):
     fro = np.linalg.norm(PcAg)
     gram = PcAg.T @ PcAg   # N x N: Pc Ag has N nonzero columns and nN rows
     dtheta = problem.delta_theta
-    spec = _spectral_norm(gram=gram)
-    exact = _spectral_norm(gram=gram * dtheta[:, None] * dtheta[None, :])   # of Pc Ag kron(I_dtheta, I_n)
+    spec = _norm_from_gram(gram)
+    exact = _norm_from_gram(gram * dtheta[:, None] * dtheta[None, :])   # of Pc Ag kron(I_dtheta, I_n)
     ledger.record("allowable", exact - 1.0,
                   f"||Pc Ag kron(I_dtheta, I_n)||_2 = {exact:.6g} > 1 (delta_theta may be at most "
                   f"{1 / exact if exact > 0 else np.inf:.4g} times the given profile); "
@@ -349,6 +346,47 @@ class _Eigenbasis:
                     SYMMETRY_RTOL * np.linalg.norm(M) * np.linalg.norm(V):
                 return None
         return cls(problem, blocks, p0)
+
+
+class _MatrixB:
+    """The diagonal blocks (eps, eta) of (Matrix-b): ``Q_b1``, and ``Q_b2`` of (b) and ``Q_b2*``
+    of (B), as full matrices or, with an eigenbasis, as stacks of blocks (SPEC §6), with their
+    thresholds and residuals in that form."""
+
+    def __init__(self, problem, Pc, P0, c1, kappa_a, basis, HcA, H0A):
+        """``HcA``, ``H0A``: He(Pc Ac) and He(P0 A0), needed (and computed by the caller) only
+        without a basis."""
+        if basis is None:
+            D = problem.D
+            self.P = (P0, Pc)
+            self.Qb1 = (c1 * H0A, c1 * HcA + 2.0 * np.eye(problem.nN))
+            self.Qb2 = (he(P0 @ D) + kappa_a * P0, he(Pc @ D) + kappa_a * Pc)
+            self.counts = None
+        else:
+            p0, Pb, Dc = basis.p0, basis.Pc_blocks, problem.Dc
+            self.P = (p0[None], Pb)
+            self.Qb1 = (c1 * basis.H0A_block[None], c1 * basis.HcA_blocks + 2.0 * np.eye(problem.n))
+            self.Qb2 = ((he(p0 @ Dc) + kappa_a * p0)[None], _he_blocks(Pb @ Dc) + kappa_a * Pb)
+            self.counts = ([problem.N], None)
+        self.kappa_a = kappa_a
+
+    @property
+    def Qb2_star(self):
+        return tuple(self.kappa_a * P for P in self.P)
+
+    def threshold(self, k, Q2s):
+        """Threshold of block k (0: eps, 1: eta) of ``b Q_b1 + Q2s <= 0``."""
+        # -Q_b1's eta block is the difference -(c1 He(Pc Ac) + 2 I): judge its null space against 2.
+        q2_scale = 2.0 if k else None
+        if self.counts is None:
+            return threshold(Q2s[k], -self.Qb1[k], q2_scale=q2_scale)
+        return block_threshold(Q2s[k], -self.Qb1[k], counts=self.counts[k], q2_scale=q2_scale)
+
+    def residual(self, b, Q2s):
+        """The larger residual of the two blocks of ``b Q_b1 + Q2s <= 0``."""
+        if self.counts is None:
+            return max(inequality_residual(b * self.Qb1[k], Q2s[k]) for k in (0, 1))
+        return max(block_inequality_residual(b * self.Qb1[k], Q2s[k], counts=self.counts[k]) for k in (0, 1))
 
 
 def _delta_Ac(HcA, ledger):
@@ -412,7 +450,7 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
         diag_H0A = np.diagonal(H0A).copy()
         delta_A0, _ = _pencil_or_nan(ledger, "delta_A0", H0A, np.diag(diag_H0A))
     else:
-        Hb, h0 = basis.HcA_blocks, basis.H0A_block
+        Hb, h0, H0A = basis.HcA_blocks, basis.H0A_block, None
         ledger.record("lyapunov_Pc", block_inequality_residual(c1 * Hb, np.broadcast_to(2.0 * In, Hb.shape)))
         ledger.record("lyapunov_P0", block_inequality_residual(h0[None], In[None], counts=[N]))
         diag_H0A = np.tile(np.diagonal(h0), N)
@@ -423,21 +461,9 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
     c = _c_constant(problem, PcAg, diag_H0A, np.diagonal(HcA), delta_A0, delta_Ac, c1, ledger)
 
     # (b) / (Matrix-b): block diagonal, so one pencil per block; the eps block does not depend on c.
-    Dc = problem.Dc
     try:
-        if basis is None:
-            D = problem.D
-            Qb1_eps, Qb2_eps = c1 * H0A, he(P0 @ D) + kappa_a * P0
-            Qb1_eta, Qb2_eta = c1 * HcA + 2.0 * I, he(Pc @ D) + kappa_a * Pc
-            t_eps = threshold(Qb2_eps, -Qb1_eps)
-            # -Q_b1's eta block is the difference -(c1 He(Pc Ac) + 2 I): judge its null space against 2.
-            t_eta = threshold(Qb2_eta, -Qb1_eta, q2_scale=2.0)
-        else:
-            p0, Pb = basis.p0, basis.Pc_blocks
-            Qb1_eps, Qb2_eps = c1 * h0[None], (he(p0 @ Dc) + kappa_a * p0)[None]
-            Qb1_eta, Qb2_eta = c1 * Hb + 2.0 * In, _he_blocks(Pb @ Dc) + kappa_a * Pb
-            t_eps = block_threshold(Qb2_eps, -Qb1_eps, counts=[N])
-            t_eta = block_threshold(Qb2_eta, -Qb1_eta, q2_scale=2.0)
+        mb = _MatrixB(problem, Pc, P0, c1, kappa_a, basis, HcA, H0A)
+        t_eps, t_eta = mb.threshold(0, mb.Qb2), mb.threshold(1, mb.Qb2)
     except PencilError as exc:
         b_pencil = b = float("nan")
         ledger.record("b", np.nan, f"pencil not defined: {exc}")
@@ -445,13 +471,7 @@ def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
         finite = [t.value for t in (t_eps, t_eta) if np.isfinite(t.value)]
         b_pencil = max(finite) if finite else float("nan")
         b = max(b_pencil, problem.T) if finite else float("nan")
-        if not finite:
-            res_b = np.nan
-        elif basis is None:
-            res_b = max(inequality_residual(b * Qb1_eps, Qb2_eps), inequality_residual(b * Qb1_eta, Qb2_eta))
-        else:
-            res_b = max(block_inequality_residual(b * Qb1_eps, Qb2_eps, counts=[N]),
-                        block_inequality_residual(b * Qb1_eta, Qb2_eta))
+        res_b = mb.residual(b, mb.Qb2) if finite else np.nan
         ledger.record("b", res_b, "; ".join(t.reason for t in (t_eps, t_eta) if t.reason),
                       t_eps.certified and t_eta.certified)
 
@@ -827,40 +847,19 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
     ledger = _Ledger(base.certificates, base.notes)
     Pc, P0, c, T = base.Pc, base.P0, base.c, problem.T
     basis = _Eigenbasis.of(problem, base.synthesis)
-    # (eps, eta) blocks of Q_b1, of (b)'s Q_b2 and of (B)'s Q_b2*
-    if basis is None:
-        I = np.eye(problem.nN)
-        Qb1 = (c1 * he(P0 @ problem.A0), c1 * he(problem.times_Ac(Pc)) + 2.0 * I)
-        Qb2 = (he(P0 @ problem.D) + kappa_a * P0, he(Pc @ problem.D) + kappa_a * Pc)
-        Qb2_star = (kappa_a * P0, kappa_a * Pc)
-
-        def stage_threshold(k, Q2s):
-            return threshold(Q2s[k], -Qb1[k], q2_scale=2.0 if k else None)
-
-        def residual_at(b, Q2s):
-            return max(inequality_residual(b * Qb1[k], Q2s[k]) for k in (0, 1))
-    else:
-        p0, Pb, Dc, In = basis.p0, basis.Pc_blocks, problem.Dc, np.eye(problem.n)
-        Qb1 = (c1 * basis.H0A_block[None], c1 * basis.HcA_blocks + 2.0 * In)
-        Qb2 = ((he(p0 @ Dc) + kappa_a * p0)[None], _he_blocks(Pb @ Dc) + kappa_a * Pb)
-        Qb2_star = (kappa_a * p0[None], kappa_a * Pb)
-        counts = ([problem.N], None)
-
-        def stage_threshold(k, Q2s):
-            return block_threshold(Q2s[k], -Qb1[k], counts=counts[k], q2_scale=2.0 if k else None)
-
-        def residual_at(b, Q2s):
-            return max(block_inequality_residual(b * Qb1[k], Q2s[k], counts=counts[k]) for k in (0, 1))
+    dense = basis is None
+    mb = _MatrixB(problem, Pc, P0, c1, base.kappa_a, basis, he(problem.times_Ac(Pc)) if dense else None,
+                  he(P0 @ problem.A0) if dense else None)
     b_star = float("nan")
     if np.isfinite(c):
-        vals = [t.value for t in (stage_threshold(0, Qb2_star), stage_threshold(1, Qb2_star))
+        vals = [t.value for t in (mb.threshold(0, mb.Qb2_star), mb.threshold(1, mb.Qb2_star))
                 if np.isfinite(t.value)]
         b_star = max(max(vals), T) if vals else float("nan")
     b = max(base.b, b_star) if np.isfinite(base.b) and np.isfinite(b_star) else float("nan")
     if np.isfinite(b):
         # b only grows from each stage's threshold, and Q_b1 <= 0, so both inequalities hold at b.
-        ledger.record("b", residual_at(b, Qb2), base.notes.get("b", ""), "b" not in base.notes)
-        ledger.record("b_star", residual_at(b, Qb2_star))
+        ledger.record("b", mb.residual(b, mb.Qb2), base.notes.get("b", ""), "b" not in base.notes)
+        ledger.record("b_star", mb.residual(b, mb.Qb2_star))
     else:
         ledger.record("b_star", np.nan, "(B) is not defined")
     kappa_a_min = base.kappa_b * T

@@ -167,14 +167,11 @@ def _row_simulation(N, graph, atol_mode="uniform"):
 def _row_accuracy(N, graph):
     """Both tolerances against a reference run (rtol 1e-10, atol 1e-15) of the same problem:
     the largest error over the samples and followers, positions and velocities."""
-    from lmi_ptc.simulate import IntegratorChain, SinusoidalSensitivity, simulate
+    from lmi_ptc.simulate import benchmark_inputs, simulate
     d = _practical(N, graph)
-    x0 = np.zeros((N + 1, 2))
-    x0[1:] = np.random.default_rng(0).uniform(-1.0, 1.0, size=(N, 2))
-    signs = np.where(np.arange(N) % 2 == 0, 1.0, -1.0)
-    theta = SinusoidalSensitivity(np.concatenate([[0.0], 0.5 * d.problem.delta_theta * signs]), frequency=10.0)
+    plant, x0, theta = benchmark_inputs(d)   # those of the simulation rows
     t_eval = np.concatenate([np.geomspace(1e-6, 0.05, 60), np.linspace(0.1, 5.0, 20)])
-    run = lambda rtol, atol: simulate(d, IntegratorChain(2, N), x0=x0, theta=theta, t_end=5.0, t_eval=t_eval,
+    run = lambda rtol, atol: simulate(d, plant, x0=x0, theta=theta, t_end=5.0, t_eval=t_eval,
                                       rtol=rtol, atol=atol, lyapunov=False)
     ref = run(1e-10, 1e-15)
     row = {"table": "accuracy", "N": N, "graph": graph, "b": d.b,

@@ -90,6 +90,7 @@ __all__ = [
     "LyapunovCheck",
     "SimulationResult",
     "simulate",
+    "benchmark_inputs",
     "benchmark_row",
 ]
 
@@ -1727,14 +1728,34 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
                             success=success, metrics=metrics, info=info)
 
 
+def benchmark_inputs(design, seed=0):
+    """The benchmark runs' plant, initial state and sensitivity for a design's problem.
+
+    A linear plant (:class:`IntegratorChain` without F), the leader at rest at
+    the origin, followers' initial states uniform in [-1, 1] (seeded),
+    ``theta_k = 1 + kappa_k |sin(10 t)|`` with ``|kappa_k| = delta_theta_k / 2``
+    of alternating signs.
+
+    Returns
+    -------
+    plant : IntegratorChain
+    x0 : (N + 1, n) ndarray
+    theta : SinusoidalSensitivity
+    """
+    pb = design.problem
+    N, n = pb.N, pb.n
+    x0 = np.zeros((N + 1, n))
+    x0[1:] = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(N, n))
+    signs = np.where(np.arange(N) % 2 == 0, 1.0, -1.0)
+    theta = SinusoidalSensitivity(np.concatenate([[0.0], 0.5 * pb.delta_theta * signs]), frequency=10.0)
+    return IntegratorChain(n, N), x0, theta
+
+
 def benchmark_row(design, *, t_end=5.0, plant=None, x0=None, theta=None, seed=0, **kwargs):
     """Time one :func:`simulate` run, for benchmark tables (``benchmarks/bench_simulate.py``,
     ``benchmarks/bench_scale.py``).
 
-    Defaults: a linear plant (:class:`IntegratorChain` without F), the leader at
-    rest at the origin, followers' initial states uniform in [-1, 1] (seeded),
-    ``theta_k = 1 + kappa_k |sin(10 t)|`` with ``|kappa_k| = delta_theta_k / 2``
-    of alternating signs.
+    Defaults for plant, x0 and theta: :func:`benchmark_inputs` (with ``seed``).
 
     Returns
     -------
@@ -1747,15 +1768,10 @@ def benchmark_row(design, *, t_end=5.0, plant=None, x0=None, theta=None, seed=0,
 
     pb = design.problem
     N, n = pb.N, pb.n
-    if plant is None:
-        plant = IntegratorChain(n, N)
-    if x0 is None:
-        rng = np.random.default_rng(seed)
-        x0 = np.zeros((N + 1, n))
-        x0[1:] = rng.uniform(-1.0, 1.0, size=(N, n))
-    if theta is None:
-        signs = np.where(np.arange(N) % 2 == 0, 1.0, -1.0)
-        theta = SinusoidalSensitivity(np.concatenate([[0.0], 0.5 * pb.delta_theta * signs]), frequency=10.0)
+    default_plant, default_x0, default_theta = benchmark_inputs(design, seed)
+    plant = default_plant if plant is None else plant
+    x0 = default_x0 if x0 is None else x0
+    theta = default_theta if theta is None else theta
     t0 = _time.perf_counter()
     res = simulate(design, plant, x0=x0, theta=theta, t_end=t_end, **kwargs)
     dt = _time.perf_counter() - t0

@@ -21,8 +21,8 @@ from lmi_ptc.exceptions import ModelError, SensitivityError
 from lmi_ptc.examples import PAPER, paper_initial_state, paper_problem
 from lmi_ptc.simulate import (DEFAULT_T_MARGIN, LYAPUNOV_RTOL, AdversarialSensitivity, ConstantSensitivity,
                               IntegratorChain, LyapunovCheck, PiecewiseConstantSensitivity, SimulationResult,
-                              SimulationWarning, SinusoidalSensitivity, benchmark_row, paper_sensitivity,
-                              robot_manipulators, simulate)
+                              SimulationWarning, SinusoidalSensitivity, benchmark_inputs, benchmark_row,
+                              paper_sensitivity, robot_manipulators, simulate)
 
 X0 = paper_initial_state()
 
@@ -632,3 +632,13 @@ def test_per_state_atol_on_the_banded_path(monkeypatch):
 def test_bad_atol(d4, robot, atol):
     with pytest.raises(ModelError, match="atol"):
         simulate(d4, robot, x0=X0, t_end=0.1, atol=atol)
+
+
+def test_benchmark_inputs(d4):
+    plant, x0, theta = benchmark_inputs(d4, seed=1)
+    N, n = d4.problem.N, d4.problem.n
+    assert plant.is_linear and x0.shape == (N + 1, n)
+    assert np.all(x0[0] == 0) and np.all(np.abs(x0[1:]) <= 1) and np.any(x0[1:] != 0)
+    np.testing.assert_array_equal(benchmark_inputs(d4, seed=1)[1], x0)
+    dev = np.abs(np.array([theta.values(t, N) for t in np.linspace(0, 1, 50)]) - 1.0)
+    assert np.all(dev[:, 0] == 0) and np.all(dev[:, 1:] <= d4.problem.delta_theta + 1e-15)

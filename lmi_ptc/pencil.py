@@ -424,13 +424,19 @@ def lambda_max(M, dense=False):
     return extreme_eigenvalue(0.5 * (M + M.T), "max", dense=dense)
 
 
+def _equilibrate(terms):
+    """The terms after the congruence ``E (.) E`` of :func:`inequality_residual`, and their sum;
+    matrices or stacks of blocks (the last two axes), each block equilibrated by its own diagonal."""
+    terms = [np.asarray(t, dtype=float) for t in terms]
+    d = np.max([np.abs(np.diagonal(t, axis1=-2, axis2=-1)) for t in terms], axis=0)
+    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    scaled = [t * e[..., :, None] * e[..., None, :] for t in terms]
+    return scaled, sum(scaled)
+
+
 def _equilibrated(terms):
     """``(E sum(terms) E, scale)`` of :func:`inequality_residual`."""
-    terms = [np.asarray(t, dtype=float) for t in terms]
-    d = np.max([np.abs(np.diagonal(t)) for t in terms], axis=0)
-    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    scaled = [t * e[:, None] * e[None, :] for t in terms]
-    total = sum(scaled)
+    scaled, total = _equilibrate(terms)
     scale = max((_frobenius(t) for t in scaled), default=0.0)
     return total, (scale if scale > 0 else 1.0)
 
@@ -582,13 +588,8 @@ def block_inequality_residual(*terms, counts=None):
     counts : (m,) array_like, optional
         How often each block occurs (``kron(I_N, X)`` is one block with count N).
     """
-    terms = [np.asarray(t, dtype=float) for t in terms]
-    counts = _block_counts(counts, terms[0].shape[0])
-    d = np.max([np.abs(np.diagonal(t, axis1=1, axis2=2)) for t in terms], axis=0)
-    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    E = e[:, :, None] * e[:, None, :]
-    scaled = [t * E for t in terms]
-    total = sum(scaled)
+    scaled, total = _equilibrate(terms)
+    counts = _block_counts(counts, total.shape[0])
     lam = np.linalg.eigvalsh(0.5 * (total + total.transpose(0, 2, 1)))[:, -1].max()
     scale = max(float(np.sqrt(np.sum(counts * np.sum(t * t, axis=(1, 2))))) for t in scaled)
     return float(lam / (scale if scale > 0 else 1.0))

@@ -332,8 +332,7 @@ def _targets(rows):
                    f"largest rel. diff {diff:.1e} | {worst >= 1000 and diff <= 1e-6} |")
     for graph in ("ring", "path"):
         for mode in ("uniform", "rate-scaled"):
-            r = next((x for x in rows if x.get("table") == "simulation" and x.get("N") == 1000
-                      and x.get("graph") == graph and (x.get("atol_mode") or "uniform") == mode), None)
+            r = find(table="simulation", N=1000, graph=graph, atol_mode=mode)
             if r:
                 measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else f", b = {r['b']:.3g}")
                 out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s, {mode} atol: "

@@ -142,13 +142,20 @@ def _row_symbolic(name):
             "toolbox_s": t_tool, "speedup": t_sym / t_tool, "peak_mb": _peak_mb()}
 
 
-ATOL = 1e-9   # simulate's default absolute tolerance
+def _default_atol():
+    """simulate's default absolute tolerance (read from its signature, not copied)."""
+    import inspect
+    from lmi_ptc.simulate import simulate
+    return inspect.signature(simulate).parameters["atol"].default
 
 
 def _atol(mode, d):
-    """"uniform": ATOL on every state; "rate-scaled": ATOL (b / T)^(j - 1) on the j-th state of every
-    agent, the same positional accuracy for every state (x_{k,j+1} ~ r x_{k,j} in the transient)."""
-    return ATOL if mode == "uniform" else ATOL * (d.b / d.problem.T) ** np.arange(d.problem.n)
+    """simulate's atol keyword for a tolerance mode: "uniform", its default on every state;
+    "rate-scaled", the default times (b / T)^(j - 1) on the j-th state of every agent, the same
+    positional accuracy for every state (x_{k,j+1} ~ r x_{k,j} in the transient)."""
+    if mode == "uniform":
+        return {}
+    return {"atol": _default_atol() * (d.b / d.problem.T) ** np.arange(d.problem.n)}
 
 
 def _practical(N, graph):
@@ -159,7 +166,7 @@ def _practical(N, graph):
 def _row_simulation(N, graph, atol_mode="uniform"):
     from lmi_ptc.simulate import benchmark_row
     d = _practical(N, graph)
-    row = benchmark_row(d, t_end=5.0, atol=_atol(atol_mode, d))
+    row = benchmark_row(d, t_end=5.0, **_atol(atol_mode, d))
     row.update(graph=graph, b=d.b, atol_mode=atol_mode)
     return row
 
@@ -171,14 +178,14 @@ def _row_accuracy(N, graph):
     d = _practical(N, graph)
     plant, x0, theta = benchmark_inputs(d)   # those of the simulation rows
     t_eval = np.concatenate([np.geomspace(1e-6, 0.05, 60), np.linspace(0.1, 5.0, 20)])
-    run = lambda rtol, atol: simulate(d, plant, x0=x0, theta=theta, t_end=5.0, t_eval=t_eval,
-                                      rtol=rtol, atol=atol, lyapunov=False)
-    ref = run(1e-10, 1e-15)
+    run = lambda **tolerances: simulate(d, plant, x0=x0, theta=theta, t_end=5.0, t_eval=t_eval, lyapunov=False,
+                                        **tolerances)
+    ref = run(rtol=1e-10, atol=1e-15)
     row = {"table": "accuracy", "N": N, "graph": graph, "b": d.b,
            "x1_scale": float(np.abs(ref.x[:, 1:, 0]).max()), "x2_scale": float(np.abs(ref.x[:, 1:, 1]).max())}
     for mode in ("uniform", "rate-scaled"):
         t0 = time.perf_counter()
-        r = run(1e-6, _atol(mode, d))
+        r = run(**_atol(mode, d))   # simulate's default rtol (1e-6)
         row[f"{mode}_s"] = time.perf_counter() - t0
         row[f"{mode}_x1_err"] = float(np.abs(r.x[:, 1:, 0] - ref.x[:, 1:, 0]).max())
         row[f"{mode}_x2_err"] = float(np.abs(r.x[:, 1:, 1] - ref.x[:, 1:, 1]).max())
@@ -456,8 +463,8 @@ def main(argv=None):
                              ("t_end", "t_end", f3),
                              ("time (s)", "time_s", f4), ("b", "b", f3), ("integrator", "method", str),
                              ("f evals", "nfev", str), ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
-                      f"Simulation, practical protocol (rtol 1e-6; atol {ATOL:g} on every state, or rate-scaled: "
-                      f"{ATOL:g} (b/T)^(j-1) on the j-th state of every agent)"))
+                      f"Simulation, practical protocol (rtol 1e-6; atol {_default_atol():g} on every state, or "
+                      f"rate-scaled: {_default_atol():g} (b/T)^(j-1) on the j-th state of every agent)"))
     acc = [r for r in rows if r["table"] == "accuracy"]
     if acc:
         f2 = lambda x: f"{x:.2e}"

@@ -28,10 +28,10 @@ Integration is stiff (the observer and consensus rates are ``~ r``, up to
 (:func:`scipy.integrate.odeint`) with the analytic Jacobian, dense for small
 systems and banded (agents in reverse Cuthill-McKee order, each agent's
 ``x_k, xhat_k`` together) for large ones whose graph allows a narrow band;
-otherwise scipy's BDF with the analytic sparse (CSC) Jacobian. Radau and BDF
-can be chosen explicitly. Every step is checked for divergence on the
-step-by-step path; a failed LSODA segment is repeated step by step so that
-the failure is located.
+otherwise scipy's BDF with the analytic sparse (CSC) Jacobian. Radau, BDF and
+SUNDIALS CVODE (the optional package scikit-sundae) can be chosen explicitly.
+Every step is checked for divergence on the step-by-step path; a failed LSODA
+or CVODE segment is repeated step by step so that the failure is located.
 
 Findings the simulation exposes (tests in ``tests/test_simulate.py``)
 ---------------------------------------------------------------------
@@ -59,7 +59,9 @@ Paper equations (model), (alpha-t), (time-transformation), (u_k_1), (observer),
 (omega), (59-1), (model-robot).
 """
 
+import contextlib
 from dataclasses import dataclass, field, fields
+import io
 import numbers
 import time as _time
 import warnings
@@ -117,14 +119,24 @@ DIVERGENCE_LIMIT = 1e100
 #: Slack of the sensitivity bound check ``|theta_k - 1| <= delta_theta_k``.
 SENSITIVITY_ATOL = 1e-12
 
-_METHODS = ("auto", "Radau", "BDF", "LSODA")
-#: "auto" and LSODA use a dense Jacobian up to this many states ...
+_METHODS = ("auto", "Radau", "BDF", "LSODA", "CVODE")
+#: "auto", LSODA and CVODE use a dense Jacobian up to this many states ...
 _DENSE_MAX = 64
 #: ... and above it a banded one (reverse Cuthill-McKee agent ordering) when its
-#: total bandwidth is at most this; otherwise "auto" picks BDF with the sparse Jacobian.
+#: total bandwidth is at most this; otherwise "auto" picks BDF with the sparse Jacobian
+#: and CVODE its sparse (SuperLU_MT) solver.
 _BAND_MAX = 96
+#: scikit-sundae hands CVODE's band Jacobian over as a dense (size x size) array;
+#: above this many states CVODE uses its sparse solver instead (memory).
+_CVODE_BAND_MAX_SIZE = 8192
 #: ODEPACK right-hand-side calls at one t before the run counts as stalled.
 _STALL_CALLS = 200
+#: The same for CVODE, whose Newton iterations make at most about 7 calls at one t
+#: (3 per attempt, one retry with a fresh Jacobian) ...
+_CVODE_STALL_CALLS = 20
+#: ... and a CVODE step shorter than this times |t| counts as stalled too (CVODE
+#: cuts a step by at most 10x per retry, so this is reached before t + h == t).
+_CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
 
 
 class SimulationWarning(UserWarning):
@@ -658,6 +670,37 @@ class _Gain:
         return before + np.maximum(t - self.t_f, 0.0) / self.delta
 
 
+class _Layout:
+    """Views of a closed-loop state vector as (N + 1, n) arrays of x and xhat.
+
+    ``order is None``: z = [x; xhat], agent-major, leader first. Otherwise
+    agent ``order[p]`` sits at position p and each agent's x_k, xhat_k are
+    together (:meth:`_ClosedLoop.banded_ordering`); ``lfull`` is then the
+    leader-extended Laplacian in that order.
+    """
+
+    def __init__(self, na, n, observer, order, lfull):
+        self.na, self.n, self.observer, self.order, self.lfull = na, n, observer, order, lfull
+        if order is not None:
+            self.inverse = np.empty_like(order)
+            self.inverse[order] = np.arange(order.size)
+
+    def views(self, z):
+        na, n = self.na, self.n
+        if self.order is None:
+            X = z[:na * n].reshape(na, n)
+            return X, (z[na * n:].reshape(na, n) if self.observer else X)
+        V = z.reshape(na, 2 if self.observer else 1, n)
+        return V[:, 0], (V[:, 1] if self.observer else V[:, 0])
+
+    def to_agents(self, A):
+        """Rows in this layout's agent order -> agents 0..N (leader first)."""
+        return A if self.order is None else A[self.inverse]
+
+    def from_agents(self, A):
+        return A if self.order is None else A[self.order]
+
+
 class _ClosedLoop:
     """Right-hand side and sparse Jacobian of the real closed loop in (x, xhat)."""
 
@@ -675,10 +718,13 @@ class _ClosedLoop:
         self.lbar = sp.csr_matrix(np.asarray(pb.network.lbar, dtype=float))
         self._lbar_dense = np.asarray(pb.network.lbar, dtype=float) if N <= 64 else None
         self._mK = -self.K
-        lext = np.zeros((N, N + 1))
-        lext[:, 0] = -np.asarray(pb.network.pinning, dtype=float)
-        lext[:, 1:] = np.asarray(pb.network.lbar, dtype=float)
-        self._lext = lext if N <= 64 else sp.csr_matrix(lext)
+        # u_all = Lfull @ w over agents 0..N: row 0 (the leader, u_0 = 0) is zero, rows 1..N are
+        # Lext = [-p | Lbar]; dense for small N, CSR above
+        lfull = np.zeros((N + 1, N + 1))
+        lfull[1:, 0] = -np.asarray(pb.network.pinning, dtype=float)
+        lfull[1:, 1:] = np.asarray(pb.network.lbar, dtype=float)
+        self._lfull = lfull if N <= 64 else sp.csr_matrix(lfull)
+        self._layouts = {}
         self.pinning = np.asarray(pb.network.pinning, dtype=float)
         self.dev = dev
         self.adversarial = bool(getattr(model, "state_dependent", False)) and self.observer
@@ -751,34 +797,73 @@ class _ClosedLoop:
         return Xd, Xhd, u, th
 
     def rhs(self, s, z):
-        """``dz/ds`` for solve_ivp; a single-sample fast path of :meth:`evaluate`."""
+        """``dz/ds`` for the integrators (z = [x; xhat], agent-major, leader first)."""
+        out = np.empty(self.size)
+        self.rhs_into(s, z, out)
+        return out
+
+    def rhs_into(self, s, z, out, layout="agents"):
+        """``dz/ds`` written into ``out``: a single-sample fast path of :meth:`evaluate`.
+
+        ``layout`` says how z is ordered: ``"agents"`` (z = [x; xhat], each
+        agent-major, leader first) or ``"banded"`` (the permutation of
+        :meth:`banded_ordering`: agents in reverse Cuthill-McKee order, each
+        agent's ``x_k, xhat_k`` together). The arithmetic goes state component
+        by component over all agents (vectors of length N + 1, not N + 1 rows of
+        length n, which numpy runs slowly).
+        """
         self.nfev += 1
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
-        n, na, m = self.n, self.na, self.na * self.n
-        X = z[:m].reshape(na, n)
-        Xh = z[m:].reshape(na, n) if self.observer else X
+        n = self.n
+        lay = self._layout(layout)
+        X, Xh = lay.views(z)
+        O, Oh = lay.views(out)
         # (u_k_1) / (32): u_k = -K Lambda_r (sum_j a_kj (xhat_k - xhat_j) + p_k (xhat_k - xhat_0))
-        #               = (Lext @ (Xh @ (-K Lambda_r)))_k,  Lext = [-p | Lbar]
-        u = self._lext @ (Xh @ (self._mK * r ** self.pw))
-        out = np.empty((2 if self.observer else 1, na, n))
-        O = out[0]
+        #               = (Lfull @ (Xh @ (-K Lambda_r)))_k,  u_0 = 0
+        u = lay.lfull @ (Xh @ (self._mK * r ** self.pw))
         if self.plant.F is None:
             O[:, :-1] = X[:, 1:]
-            O[:, -1] = 0.0
+            O[:, -1] = u
         else:
-            O[...] = self.plant.nonlinearity(t, X)
+            F = self.plant.nonlinearity(t, lay.to_agents(X))
+            O[...] = lay.from_agents(F)
             O[:, :-1] += X[:, 1:]
-        O[1:, -1] += u
+            O[:, -1] += u
         if self.observer:
-            Oh = out[1]
-            th = self.theta_batch(np.array([t]), (r ** self.pw)[None], X[None], Xh[None])[0] \
-                if self.adversarial else self.model.values(t, self.N)
-            np.multiply.outer(th * X[:, 0] - Xh[:, 0], (r ** self.pw_obs) * self.G, out=Oh)
-            Oh[:, :-1] += Xh[:, 1:]
-            Oh[1:, -1] += u
-        out *= sigma
-        return out.ravel()
+            if self.adversarial:
+                th = self.theta_batch(np.array([t]), (r ** self.pw)[None], lay.to_agents(X)[None],
+                                      lay.to_agents(Xh)[None])[0]
+            else:
+                th = self.model.values(t, self.N)
+            th = lay.from_agents(th)
+            # (observer): r^{n+1} Lambda_r^{-1} G' (theta_k x_{k,1} - xhat_{k,1})
+            innovation = th * X[:, 0] - Xh[:, 0]
+            ell = (r ** self.pw_obs) * self.G
+            for j in range(n - 1):
+                np.multiply(innovation, ell[j], out=Oh[:, j])
+                Oh[:, j] += Xh[:, j + 1]
+            np.multiply(innovation, ell[-1], out=Oh[:, -1])
+            Oh[:, -1] += u
+        if sigma != 1.0:
+            out *= sigma
+        return out
+
+    def _layout(self, name):
+        lay = self._layouts.get(name)
+        if lay is None:
+            if name == "agents":
+                lay = _Layout(self.na, self.n, self.observer, None, self._lfull)
+            elif name == "banded":
+                if not hasattr(self, "_perm"):
+                    self.banded_ordering()
+                order = self._perm[:: (2 if self.observer else 1) * self.n] // self.n
+                L = self._lfull[order][:, order]
+                lay = _Layout(self.na, self.n, self.observer, order, L)
+            else:
+                raise ValueError(f"unknown layout {name!r}")
+            self._layouts[name] = lay
+        return lay
 
     # -- Jacobian -------------------------------------------------------
     def _build_template(self):
@@ -890,9 +975,9 @@ class _ClosedLoop:
         return perm, lband, uband
 
     def rhs_permuted(self, s, zp):
-        z = np.empty_like(zp)
-        z[self._perm] = zp
-        return self.rhs(s, z)[self._perm]
+        out = np.empty(self.size)
+        self.rhs_into(s, zp, out, layout="banded")
+        return out
 
     def jac_banded(self, s, zp):
         z = np.empty_like(zp)
@@ -1002,7 +1087,9 @@ class SimulationResult:
         ``V0``, ``V_final``, ``t_f``, ``T``, ``omega_radius`` (the design's),
         ``omega_radius_run`` ((omega) with this run's V(0)), ``within_omega``.
     info : dict
-        Solver, tolerances, counts (nfev, njev, nlu), wall time, design constants.
+        Solver, tolerances, counts (nfev, njev, nlu; n_steps, None when CVODE
+        integrated a segment: scikit-sundae does not expose its count), wall
+        time, design constants.
     """
 
     protocol: str
@@ -1295,7 +1382,7 @@ def _integrate_segment_odeint(fun, s0, s1, y0, samples, jac, band, rtol, atol, m
             state["same"] = 0
         state["s"] = s
         f = fun(s, y)
-        if not np.all(np.isfinite(f)):
+        if not np.isfinite(f.sum()):   # a finite f whose sum overflows only sends the segment step by step
             raise FloatingPointError("non-finite right-hand side")
         return f
 
@@ -1311,6 +1398,90 @@ def _integrate_segment_odeint(fun, s0, s1, y0, samples, jac, band, rtol, atol, m
         return None
     steps = int(info["nst"][-1]) if len(info.get("nst", [])) else 0
     return pts[1:], y[1:], "finished", float(s1), "", steps, 0
+
+
+def _import_cvode():
+    try:
+        from sksundae.cvode import CVODE
+    except ImportError as exc:
+        raise ModelError("method='CVODE' needs the optional package scikit-sundae (SUNDIALS CVODE): "
+                         "pip install 'lmi_ptc[sundials]'") from exc
+    return CVODE
+
+
+def _integrate_segment_cvode(loop, layout, s0, s1, y0, samples, linsolver, rtol, atol, max_step, max_steps):
+    """The CVODE path: SUNDIALS CVODE (BDF, orders 1-5, via scikit-sundae) over the whole segment.
+
+    ``linsolver`` is ``("dense", None)``, ``("band", (lband, uband))`` (z in the
+    banded layout) or ``("sparse", None)`` (CSC pattern of the Jacobian). The
+    right-hand side writes into CVODE's own vector; the Jacobian's nonzeros go
+    into the template scikit-sundae provides. Returns (the tuple of
+    :func:`_integrate_segment` (steps: None, CVODE's count is not exposed), "")
+    or, when CVODE did not finish cleanly, (None, what CVODE said): the caller
+    then repeats the segment step by step, which locates a failure or
+    divergence exactly.
+    """
+    CVODE = _import_cvode()
+    kind, band = linsolver
+    if kind == "band":
+        lband, uband, brow, bcol = loop._band
+        rows = brow - uband + bcol                  # back from band storage to (row, column)
+
+        def jacfn(s, zp, _f, JJ):
+            z = np.empty_like(zp)
+            z[loop._perm] = zp
+            JJ[rows, bcol] = loop.jac_data(s, z)
+        options = dict(linsolver="band", lband=band[0], uband=band[1])
+    elif kind == "sparse":
+        def jacfn(s, z, _f, JJ):
+            JJ[:] = loop.jac_data(s, z)
+        pattern = sp.csc_matrix((np.ones(loop._indices.size), loop._indices, loop._indptr),
+                                shape=(loop.size, loop.size))
+        options = dict(linsolver="sparse", sparsity=pattern, nthreads=1)
+    else:
+        def jacfn(s, z, _f, JJ):
+            JJ[loop._urow, loop._ucol] = loop.jac_data(s, z)
+        options = dict(linsolver="dense")
+
+    state = {"s": None, "same": 0}
+
+    def rhsfn(s, z, out):
+        # As for ODEPACK: stop a stalling or overflowing run so that the step-by-step path reports
+        # it. A step within _CVODE_STEP_RESOLUTION of |s| stops it before t + h == t, where
+        # SUNDIALS would log warnings to stderr. (A floor on the step, CVODE's min_step, would do
+        # the same but changed CVODE's step sequence: 1.6 times the steps on 1000 followers.)
+        last = state["s"]
+        if s == last:
+            state["same"] += 1
+            if state["same"] > _CVODE_STALL_CALLS:
+                raise FloatingPointError("step size below the resolution of t")
+        else:
+            if last is not None and abs(s - last) < _CVODE_STEP_RESOLUTION * abs(s):
+                raise FloatingPointError(f"step size {abs(s - last):.3g} at the resolution of t = {s:.17g}")
+            state["s"], state["same"] = s, 0
+        loop.rhs_into(s, z, out, layout)
+        if not np.isfinite(out.sum()):
+            raise FloatingPointError("non-finite right-hand side")
+
+    if np.isfinite(max_step):
+        options["max_step"] = float(max_step)
+    with warnings.catch_warnings():
+        # scikit-sundae notes that our jacfn replaces its own sparse approximation
+        warnings.simplefilter("ignore")
+        solver = CVODE(rhsfn, jacfn=jacfn, rtol=rtol, atol=atol, max_num_steps=int(max_steps), **options)
+        log = io.StringIO()   # scikit-sundae prints SUNDIALS' error messages
+        try:
+            with contextlib.redirect_stdout(log):
+                res = solver.solve(np.concatenate([[s0], samples]), np.ascontiguousarray(y0, dtype=float))
+        except Exception as exc:  # a callback failed (overflow in a diverging run): redo step by step
+            return None, f"{type(exc).__name__}: {exc}"
+    y = np.asarray(res.y, dtype=float)
+    if not res.success or y.shape[0] != samples.size + 1 or not np.all(np.isfinite(y)) \
+            or np.max(np.abs(y)) > DIVERGENCE_LIMIT:
+        if res.success:
+            return None, f"a state became non-finite or exceeded {DIVERGENCE_LIMIT:.0e}"
+        return None, " ".join(log.getvalue().split()) or str(res.message)
+    return (samples, y[1:], "finished", float(s1), "", None, 0), ""
 
 
 def _integrate_segment(cls, fun, s0, s1, y0, samples, jac, options, max_steps):
@@ -1425,12 +1596,18 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         are always samples. Metrics such as ``peak_abs_u`` are over the samples.
     t_eval : array_like, optional
         Explicit sample times in [0, t_stop] instead of the default grid.
-    method : {"auto", "LSODA", "BDF", "Radau"}
+    method : {"auto", "LSODA", "BDF", "Radau", "CVODE"}
         Stiff integrator. "auto": LSODA (ODEPACK, via :func:`scipy.integrate.odeint`)
         with the analytic Jacobian, dense up to 64 states, banded above when the
         reverse Cuthill-McKee band is at most 96 wide, else BDF with the analytic
         sparse Jacobian. "BDF" and "Radau" (:mod:`scipy.integrate` solvers)
-        always use the sparse Jacobian. ``info["method"]`` says what was used.
+        always use the sparse Jacobian. "CVODE": SUNDIALS CVODE (BDF, orders
+        1 to 5) with the same Jacobian forms (sparse, SuperLU_MT, where LSODA
+        would not band); it needs the optional package scikit-sundae
+        (``pip install 'lmi_ptc[sundials]'``) and is about twice as fast as
+        LSODA for a thousand followers (``docs/benchmarks.md``); a segment it
+        does not finish is repeated step by step with scipy's LSODA (banded) or
+        BDF. ``info["method"]`` says what was used.
     rtol : float
         Relative tolerance (on the original states x, xhat).
     atol : float or (n,) array_like
@@ -1446,8 +1623,8 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         Largest step in the integration variable (tau for Theorems 2, 3; t for 4).
     max_steps : int
         Stop (``stop_reason = "max_steps"``) after this many steps (on the
-        ODEPACK path: per interval between samples; a segment that exceeds it
-        is repeated step by step, where the limit is global).
+        ODEPACK and CVODE paths: per interval between samples; a segment that
+        exceeds it is repeated step by step, where the limit is global).
     enforce_bounds : bool
         True (default): a follower's theta outside ``[1 - dtheta_k, 1 + dtheta_k]``
         (the design's ``problem.delta_theta``), on the model's declared range
@@ -1574,26 +1751,41 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
 
     # -- integrator and Jacobian form
     perm = None
-    if method in ("auto", "LSODA") and loop.size > _DENSE_MAX:
+    cvode_solver = None
+    if method == "CVODE":
+        _import_cvode()
+    if method in ("auto", "LSODA", "CVODE") and loop.size > _DENSE_MAX:
         perm_, lb, ub = loop.banded_ordering()
-        if lb + ub + 1 <= _BAND_MAX:
-            perm, method = perm_, "LSODA"
+        if lb + ub + 1 <= _BAND_MAX and (method != "CVODE" or loop.size <= _CVODE_BAND_MAX_SIZE):
+            perm = perm_
+            method = "LSODA" if method == "auto" else method
         elif method == "auto":
             method = "BDF"
+        elif method == "CVODE":
+            cvode_solver = ("sparse", None)
     elif method == "auto":
         method = "LSODA"
     if perm is not None:
+        # the step-by-step fallback of CVODE is scipy's LSODA on the same banded system
         fun, jac, extra = loop.rhs_permuted, loop.jac_banded, dict(lband=lb, uband=ub)
-        method_label = f"LSODA (banded Jacobian, lband={lb}, uband={ub}, reverse Cuthill-McKee order)"
+        method_label = (f"{method} ({'SUNDIALS via scikit-sundae; ' if method == 'CVODE' else ''}banded Jacobian, "
+                        f"lband={lb}, uband={ub}, reverse Cuthill-McKee order)")
+        cvode_solver = ("band", (lb, ub))
+    elif method == "CVODE":
+        cvode_solver = cvode_solver or ("dense", None)
+        fun, jac, extra = loop.rhs, loop.jac, {}    # fallback: scipy's BDF with the sparse Jacobian
+        method_label = f"CVODE (SUNDIALS via scikit-sundae; {cvode_solver[0]} Jacobian)"
     else:
         fun, jac, extra = loop.rhs, (loop.jac_dense if method == "LSODA" else loop.jac), {}
         method_label = method + (" (dense Jacobian)" if method == "LSODA" else " (sparse Jacobian)")
+    fallback = method if method != "CVODE" else ("LSODA" if perm is not None else "BDF")
     if np.ndim(atol):
         atol_z = atol[np.arange(loop.size) % n]   # z = [x; xhat], agent-major, n states an agent
         atol_z = atol_z if perm is None else atol_z[perm]
     else:
         atol_z = atol
     S_out, Z_out, nlu, n_steps = [], [], 0, 0
+    cvode_said = ""
     for s0, s1 in zip(s_bounds[:-1], s_bounds[1:]):
         if s1 <= s0:
             continue
@@ -1602,14 +1794,19 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         y0 = z if perm is None else z[perm]
         with np.errstate(over="ignore", invalid="ignore"):
             out = None
+            budget = max_steps - (n_steps or 0)
             if method == "LSODA":
                 out = _integrate_segment_odeint(fun, s0, s1, y0, seg, jac, (lb, ub) if perm is not None else None,
-                                                rtol, atol_z, max_step, max_steps - n_steps)
+                                                rtol, atol_z, max_step, budget)
+            elif method == "CVODE":
+                out, cvode_said = _integrate_segment_cvode(loop, "banded" if perm is not None else "agents", s0, s1,
+                                                           y0, seg, cvode_solver, rtol, atol_z, max_step, budget)
             if out is None:
-                out = _integrate_segment(_SOLVERS[method], fun, s0, s1, y0, seg, jac,
-                                         dict(rtol=rtol, atol=atol_z, max_step=max_step, **extra), max_steps - n_steps)
+                out = _integrate_segment(_SOLVERS[fallback], fun, s0, s1, y0, seg, jac,
+                                         dict(rtol=rtol, atol=atol_z, max_step=max_step,
+                                              **(extra if fallback == "LSODA" else {})), budget)
         seg_s, seg_y, status, s_last, solver_msg, steps, seg_nlu = out
-        n_steps += steps
+        n_steps = None if steps is None or n_steps is None else n_steps + steps
         nlu += seg_nlu
         if perm is not None and seg_y.size:
             y = np.empty_like(seg_y)
@@ -1624,7 +1821,9 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             break
         if status == "failed":
             reason = "solver_failure"
-            msg = f"{method} failed at t = {gain.t_of(s_last):.6g}: {solver_msg}"
+            msg = (f"{method} failed at t = {gain.t_of(s_last):.6g}: {solver_msg}" if fallback == method else
+                   f"{method} did not finish the segment (in {gain.axis}: {cvode_said}); repeated step by step with scipy's "
+                   f"{fallback}, which failed at t = {gain.t_of(s_last):.6g}: {solver_msg}")
             break
         if status == "max_steps":
             reason = "max_steps"

@@ -173,13 +173,22 @@ def test_state_feedback_consensus_and_lyapunov(d2, robot):
     assert chk.worst_violation <= LYAPUNOV_RTOL
 
 
+def _methods():
+    """The integrators to compare: CVODE only where its optional package is installed."""
+    import importlib.util
+    return ("Radau", "BDF", "LSODA") + (("CVODE",) if importlib.util.find_spec("sksundae") else ())
+
+
 def test_methods_agree(d4, robot):
     ts = np.array([0.0, 0.02, 0.05, 0.1])
     runs = {m: simulate(d4, robot, x0=X0, theta=paper_sensitivity(), t_end=0.1, t_eval=ts, method=m,
-                        rtol=1e-8, atol=1e-10) for m in ("Radau", "BDF", "LSODA")}
+                        rtol=1e-8, atol=1e-10) for m in _methods()}
     ref = runs["Radau"]
     assert ref.info["method"].startswith("Radau (sparse")
     assert runs["LSODA"].info["method"].startswith("LSODA (dense")
+    if "CVODE" in runs:
+        assert runs["CVODE"].info["method"].startswith("CVODE (SUNDIALS via scikit-sundae; dense")
+        assert runs["CVODE"].info["n_steps"] is None and runs["CVODE"].info["nfev"] > 0
     for m, r in runs.items():
         np.testing.assert_allclose(r.t, ts, atol=1e-15)
         np.testing.assert_allclose(r.x[1], ref.x[1], rtol=1e-4, atol=1e-6 * np.abs(ref.x[1]).max())
@@ -272,6 +281,43 @@ def test_jacobian_matches_finite_differences(d3, robot):
         Jfd = np.column_stack([(loop.rhs(s, z + h * e) - f0) / h for e in np.eye(loop.size)])
         np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-5 * np.abs(J).max())
         np.testing.assert_allclose(loop.jac_dense(s, z), J)
+
+
+def _loop_cases(d2, d3, d3_large_dtheta, robot, linear4):
+    from lmi_ptc.simulate import _ClosedLoop, _Gain
+
+    ring70 = ConsensusProblem(2, Network.ring(70, pinned=(0, 35)), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
+    d70 = design_practical(ring70, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
+    wavy = IntegratorChain(2, 70, F=lambda t, X: np.column_stack([np.sin(X[:, 1]), np.tanh(X[:, 0]) + t]))
+    theta70 = SinusoidalSensitivity(np.concatenate([[0.0], 4e-4 * np.ones(70)]), frequency=3.0)
+    return {
+        "Theorem 3, robots, paper sensitivity (tau axis)":
+            _ClosedLoop(d3, robot, paper_sensitivity(), "output_feedback", _Gain(d3.b, 2.0), None),
+        "state feedback, robots": _ClosedLoop(d2, robot, paper_sensitivity(), "state", _Gain(d2.b, 2.0), None),
+        "adversarial sensitivity": _ClosedLoop(d3_large_dtheta, linear4, AdversarialSensitivity(), "output_feedback",
+                                               _Gain(d3_large_dtheta.b, 2.0),
+                                               AdversarialSensitivity().deviation(4, d3_large_dtheta.problem.delta_theta)),
+        "70 followers (sparse Laplacian), nonlinear, t axis":
+            _ClosedLoop(d70, wavy, theta70, "practical", _Gain(d70.b, 2.0, t_f=1.98, delta=0.02), None),
+    }
+
+
+def test_rhs_matches_evaluate_in_both_layouts(d2, d3, d3_large_dtheta, robot, linear4):
+    """The single-sample right-hand side (component by component, in the agent-major and the banded
+    layout) against the batched :meth:`evaluate` that the post-processing uses."""
+    for name, loop in _loop_cases(d2, d3, d3_large_dtheta, robot, linear4).items():
+        rng = np.random.default_rng(7)
+        z = rng.normal(size=loop.size)
+        for s in (0.0, 0.3, 1.99):
+            f = loop.rhs(s, z)
+            t, alpha, _, sigma = loop.gain.at(s)
+            X, Xh = loop.split(z)
+            Xd, Xhd, _, _ = loop.evaluate(np.array([t]), np.array([alpha]), X[None], Xh[None])
+            ref = sigma * (np.concatenate([Xd[0].ravel(), Xhd[0].ravel()]) if loop.observer else Xd[0].ravel())
+            np.testing.assert_allclose(f, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=name)
+            perm = loop.banded_ordering()[0]
+            np.testing.assert_allclose(loop.rhs_permuted(s, z[perm]), f[perm], rtol=1e-12,
+                                       atol=1e-12 * np.abs(ref).max(), err_msg=name)
 
 
 # -- the Lyapunov check ----------------------------------------------------------------------
@@ -528,14 +574,17 @@ def test_state_feedback_ignores_theta_with_warning(d2, robot):
     assert r.theta[5] == pytest.approx(paper_sensitivity().values(r.t[5], 4))
 
 
-def test_divergence_is_reported(d2):
+@pytest.mark.parametrize("method", _methods()[2:])
+def test_divergence_is_reported(d2, method):
     blow = IntegratorChain(2, 4, F=lambda t, X: np.column_stack([X[:, 0] ** 3, np.zeros(5)]))
     x0 = X0 * 5
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = simulate(d2, blow, x0=x0, t_end=1.0, n_points=51)
+        r = simulate(d2, blow, x0=x0, t_end=1.0, n_points=51, method=method)
     assert not r.success and r.stop_reason in ("diverged", "solver_failure")
     assert r.t_stop < 1.0 and r.stop_message
+    if method == "CVODE":   # the failed CVODE segment was repeated step by step, and that is said
+        assert r.stop_reason == "diverged" or "repeated step by step with scipy's BDF" in r.stop_message
 
 
 # -- the result object --------------------------------------------------------------------------
@@ -626,6 +675,44 @@ def test_per_state_atol_on_the_banded_path(monkeypatch):
     # each permuted state gets the tolerance of its own component (z = [x; xhat], agent-major)
     np.testing.assert_array_equal(seen["atol"], per_state[seen["perm"] % 2])
     np.testing.assert_allclose(scaled.x[:, :, 0], scalar.x[:, :, 0], rtol=0, atol=1e-5)
+
+
+def test_cvode_banded_and_sparse_agree_with_lsoda(monkeypatch):
+    """CVODE on the banded layout (20 followers, 84 states) and, with the band disallowed, on its
+    sparse solver: the same trajectory as banded LSODA, per-state atol mapped through the permutation."""
+    pytest.importorskip("sksundae")
+    import lmi_ptc.simulate as simulate_module
+    pb = ConsensusProblem(2, Network.ring(20, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
+    d = design_practical(pb, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
+    plant, x0, theta = benchmark_inputs(d)
+    t_eval = np.linspace(0.0, 2.5, 26)
+    atol = 1e-10 * (d.b / pb.T) ** np.arange(2)
+    run = lambda method: simulate(d, plant, x0=x0, theta=theta, t_end=2.5, t_eval=t_eval, method=method,
+                                  rtol=1e-8, atol=atol, lyapunov=False)
+    ref, banded = run("LSODA"), run("CVODE")
+    monkeypatch.setattr(simulate_module, "_CVODE_BAND_MAX_SIZE", 10)
+    sparse = run("CVODE")
+    assert banded.info["method"].startswith("CVODE (SUNDIALS via scikit-sundae; banded")
+    assert sparse.info["method"] == "CVODE (SUNDIALS via scikit-sundae; sparse Jacobian)"
+    scale = np.abs(ref.x).max(axis=0)
+    for r in (banded, sparse):
+        assert r.success and r.stop_reason == "t_end"
+        np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=1e-5 * scale.max())
+        np.testing.assert_allclose(r.x[:, :, 0], ref.x[:, :, 0], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(r.xhat[:, :, 0], ref.xhat[:, :, 0], rtol=0, atol=1e-6)
+
+
+def test_cvode_without_its_package(monkeypatch, d4, robot):
+    import builtins
+    real_import = builtins.__import__
+
+    def no_sksundae(name, *args, **kwargs):
+        if name.startswith("sksundae"):
+            raise ImportError("No module named 'sksundae'")
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", no_sksundae)
+    with pytest.raises(ModelError, match=r"scikit-sundae.*lmi_ptc\[sundials\]"):
+        simulate(d4, robot, x0=X0, t_end=0.1, method="CVODE")
 
 
 @pytest.mark.parametrize("atol", [[1e-9], [1e-9, 0.0], [1e-9, np.nan], np.ones((2, 2)), "1e-9", 0.0])

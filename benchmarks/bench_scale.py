@@ -9,7 +9,9 @@ Tables over N (n = 2, path and ring graphs, follower 0 pinned):
 * the whole design (synthesis, every constant, every certificate);
 * the paper's way of computing sigma — symbolic ``solve(det(Q1 - s Q2))`` (sympy) — against the
   toolbox on the paper example;
-* simulation time against N (when ``lmi_ptc.simulate`` is available);
+* simulation time against N, with the default integrator (ODEPACK's LSODA) and, when the optional
+  scikit-sundae is installed (``bench`` extra), SUNDIALS CVODE, and their accuracy against a
+  tight reference run;
 * peak memory (max RSS) of each row, each row run in a fresh process.
 
 Usage::
@@ -163,17 +165,24 @@ def _practical(N, graph):
     return design_practical(_problem(N, graph), c1=C1, kappa_a=KAPPA_A, t_f=1.98, delta=0.02, strict=False)
 
 
-def _row_simulation(N, graph, atol_mode="uniform"):
+def _integrators():
+    """simulate's default method, and CVODE where its optional package is installed."""
+    import importlib.util
+    return ("auto",) + (("CVODE",) if importlib.util.find_spec("sksundae") else ())
+
+
+def _row_simulation(N, graph, atol_mode="uniform", integrator="auto"):
     from lmi_ptc.simulate import benchmark_row
     d = _practical(N, graph)
-    row = benchmark_row(d, t_end=5.0, **_atol(atol_mode, d))
-    row.update(graph=graph, b=d.b, atol_mode=atol_mode)
+    row = benchmark_row(d, t_end=5.0, method=integrator, **_atol(atol_mode, d))
+    row.update(graph=graph, b=d.b, atol_mode=atol_mode, integrator=integrator)
     return row
 
 
 def _row_accuracy(N, graph):
-    """Both tolerances against a reference run (rtol 1e-10, atol 1e-15) of the same problem:
-    the largest error over the samples and followers, positions and velocities."""
+    """Both tolerances (and CVODE with the rate-scaled one, when installed) against a reference run
+    (LSODA, rtol 1e-10, atol 1e-15) of the same problem: the largest error over the samples and
+    followers, positions and velocities."""
     from lmi_ptc.simulate import benchmark_inputs, simulate
     d = _practical(N, graph)
     plant, x0, theta = benchmark_inputs(d)   # those of the simulation rows
@@ -183,12 +192,15 @@ def _row_accuracy(N, graph):
     ref = run(rtol=1e-10, atol=1e-15)
     row = {"table": "accuracy", "N": N, "graph": graph, "b": d.b,
            "x1_scale": float(np.abs(ref.x[:, 1:, 0]).max()), "x2_scale": float(np.abs(ref.x[:, 1:, 1]).max())}
-    for mode in ("uniform", "rate-scaled"):
+    runs = [("uniform", "uniform", "auto"), ("rate-scaled", "rate-scaled", "auto")]
+    if "CVODE" in _integrators():
+        runs.append(("cvode", "rate-scaled", "CVODE"))
+    for name, mode, integrator in runs:
         t0 = time.perf_counter()
-        r = run(**_atol(mode, d))   # simulate's default rtol (1e-6)
-        row[f"{mode}_s"] = time.perf_counter() - t0
-        row[f"{mode}_x1_err"] = float(np.abs(r.x[:, 1:, 0] - ref.x[:, 1:, 0]).max())
-        row[f"{mode}_x2_err"] = float(np.abs(r.x[:, 1:, 1] - ref.x[:, 1:, 1]).max())
+        r = run(method=integrator, **_atol(mode, d))   # simulate's default rtol (1e-6)
+        row[f"{name}_s"] = time.perf_counter() - t0
+        row[f"{name}_x1_err"] = float(np.abs(r.x[:, 1:, 0] - ref.x[:, 1:, 0]).max())
+        row[f"{name}_x2_err"] = float(np.abs(r.x[:, 1:, 1] - ref.x[:, 1:, 1]).max())
     row["peak_mb"] = _peak_mb()
     return row
 
@@ -234,7 +246,7 @@ def _key(row):
     # "method" names the synthesis method; a simulation row's "method" is its integrator, not a key
     method = row.get("method") if row.get("table") == "synthesis" else None
     if row.get("table") == "simulation":
-        method = row.get("atol_mode") or "uniform"
+        method = (row.get("atol_mode") or "uniform", row.get("integrator") or "auto")
     return (row.get("table"), row.get("N"), row.get("graph"), method, row.get("pencil"))
 
 
@@ -270,16 +282,30 @@ NOTES = """### Reading the tables
   have lambda_min(Lbar) = 9.8e-6 and 2.5e-6, so their slowest modes ring for about
   2 / sqrt(lambda_min) = 640 and 1270 cycles before they decay to atol, and every cycle must be
   resolved (the fast observer and consensus modes, at rates up to 35 b / delta, make the loop stiff).
-  LSODA takes about 2e5 steps (ring); per step, the banded LU and solves of 4004 states cost about
-  0.3 ms in per-column BLAS calls and the right-hand side and Jacobian about 0.1 ms. The count
-  follows lambda_min, not b. Also tried: VODE (BDF, banded, reuses its Jacobian) 105 s (ring) and
-  338 s (path); LSODA with the BDF order capped at 2 or 3 and scipy's Radau and BDF were slower.
+  Nearly all of it happens in the first 1e-4 s, where the rates are ~ b/T (a run of the path to
+  t = 1e-4 costs as much as one to 5 s). LSODA takes about 2e5 steps (ring); per step, ODEPACK's
+  banded LU and solves of 4004 states cost about 0.3 ms in per-column BLAS calls (LAPACK's dgbtrs
+  makes a dswap and a dger call for every column), the right-hand side about 70 us (it was 100 us
+  before it went component by component over all agents). The count follows lambda_min, not b.
+* **CVODE.** ``simulate(method="CVODE")`` (SUNDIALS, the optional package scikit-sundae; ``bench``
+  and ``sundials`` extras) runs the same banded systems with SUNDIALS' own band solver in C: 1.25 to
+  1.8 times as fast as LSODA at N = 1000 (the ring with the rate-scaled atol in 41 s instead of
+  51 s, the path in 90 s instead of 144 s), with position errors of the same size (accuracy table:
+  3.1e-7 to 1.0e-6 against the reference run; LSODA's rate-scaled runs 1.5e-7 to 1.5e-6). It needs
+  as many right-hand-side calls (3.3e5 on the path) but spends 0.27 to 0.31 ms per call in all
+  instead of LSODA's 0.43 to 0.54 ms: about a quarter in the Python right-hand side, a quarter in
+  its band solves, the rest in Jacobian updates and vector operations. So the path stays above
+  60 s; the next step would be a compiled right-hand side and Jacobian. Also tried:
+  CVODE's LAPACK band and its sparse (SuperLU_MT) solvers (1.5 times slower on the path's first
+  1e-5 s); a floor on CVODE's step (min_step, to catch stalls) made it take 1.6 times the steps;
+  VODE (BDF, banded, reuses its Jacobian) 105 s (ring) and 338 s (path) with the uniform atol;
+  LSODA with the BDF order capped at 2 or 3 and scipy's Radau and BDF were slower.
 * **Rate-scaled atol.** The states of a chain have different units: in the transient
   x_{k,2} ~ r x_{k,1}, so one atol on every state keeps the integrator resolving the velocities of
   modes whose positions are already far below atol. atol = 1e-9 (b/T)^(j-1) on the j-th state asks
   for the same positional accuracy of every state; the accuracy table compares both tolerances with
   a reference run: the rate-scaled runs' position errors are 1.1 to 2 times the uniform ones, at
-  roughly half the steps (the 1000-ring in 54 s instead of 147 s). It is an option of
+  roughly half the steps (the 1000-ring in 51 s instead of 135 s). It is an option of
   ``simulate(atol=...)``, not its default; the targets table lists both.
 * **"allowable" fails from N ~ 20 on.** These problems keep delta_theta = 1e-3 while the paper's
   bound 1/|Pc Ag| shrinks with lambda_min(Lbar) (column 1/|Pc Ag|_F): the design reports the
@@ -338,12 +364,14 @@ def _targets(rows):
                    f"least speedup {worst:.0f}x, "
                    f"largest rel. diff {diff:.1e} | {worst >= 1000 and diff <= 1e-6} |")
     for graph in ("ring", "path"):
-        for mode in ("uniform", "rate-scaled"):
-            r = find(table="simulation", N=1000, graph=graph, atol_mode=mode)
-            if r:
-                measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else f", b = {r['b']:.3g}")
-                out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s, {mode} atol: "
-                           f"<= 60 s | {measured} | {'error' not in r and r['time_s'] <= 60} |")
+        for integrator in _integrators():
+            for mode in ("uniform", "rate-scaled"):
+                r = find(table="simulation", N=1000, graph=graph, atol_mode=mode, integrator=integrator)
+                if r:
+                    measured = f"{r['time_s']:.1f} s" + (f" ({r['error']})" if "error" in r else "")
+                    label = "LSODA" if integrator == "auto" else integrator
+                    out.append(f"| simulation, 1000 followers ({graph}), practical protocol, 0-5 s, {label}, "
+                               f"{mode} atol: <= 60 s | {measured} | {'error' not in r and r['time_s'] <= 60} |")
     return "\n".join(out) + "\n"
 
 
@@ -393,9 +421,11 @@ def main(argv=None):
             run(_row_constants, N, graph, timeout=args.row_timeout,
                 key={"table": "constants", "N": N, "graph": graph})
             run(_row_design, N, graph, timeout=args.row_timeout, key={"table": "design", "N": N, "graph": graph})
-            for mode in ("uniform", "rate-scaled"):
-                run(_row_simulation, N, graph, mode, timeout=args.sim_timeout,
-                    key={"table": "simulation", "N": N, "graph": graph, "atol_mode": mode})
+            for integrator in _integrators():
+                for mode in ("uniform", "rate-scaled"):
+                    run(_row_simulation, N, graph, mode, integrator, timeout=args.sim_timeout,
+                        key={"table": "simulation", "N": N, "graph": graph, "atol_mode": mode,
+                             "integrator": integrator})
             if N in ACCURACY_NS:
                 run(_row_accuracy, N, graph, timeout=args.sim_timeout,
                     key={"table": "accuracy", "N": N, "graph": graph})
@@ -404,6 +434,7 @@ def main(argv=None):
     for r in rows:
         if r["table"] == "simulation":
             r.setdefault("atol_mode", "uniform")   # rows journaled before the rate-scaled ones
+            r.setdefault("integrator", "auto")     # ... and before CVODE
     f3 = lambda x: f"{x:.3g}"
     f4 = lambda x: f"{x:.4f}"
     meta = run_meta()
@@ -474,7 +505,10 @@ def main(argv=None):
                             ("uniform: x_k2 error", "uniform_x2_err", f2), ("uniform (s)", "uniform_s", f4),
                             ("rate-scaled: x_k1 error", "rate-scaled_x1_err", f2),
                             ("rate-scaled: x_k2 error", "rate-scaled_x2_err", f2),
-                            ("rate-scaled (s)", "rate-scaled_s", f4), ("not finished", "error", str)],
+                            ("rate-scaled (s)", "rate-scaled_s", f4),
+                            ("CVODE rate-scaled: x_k1 error", "cvode_x1_err", f2),
+                            ("CVODE rate-scaled: x_k2 error", "cvode_x2_err", f2),
+                            ("CVODE rate-scaled (s)", "cvode_s", f4), ("not finished", "error", str)],
                       "Simulation accuracy: largest error over samples and followers against a reference run "
                       "(rtol 1e-10, atol 1e-15)"))
     md.insert(1, _targets(rows))

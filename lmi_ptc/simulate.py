@@ -1604,8 +1604,8 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         always use the sparse Jacobian. "CVODE": SUNDIALS CVODE (BDF, orders
         1 to 5) with the same Jacobian forms (sparse, SuperLU_MT, where LSODA
         would not band); it needs the optional package scikit-sundae
-        (``pip install 'lmi_ptc[sundials]'``) and is about twice as fast as
-        LSODA for a thousand followers (``docs/benchmarks.md``); a segment it
+        (``pip install 'lmi_ptc[sundials]'``) and is 1.25 to 1.8 times as fast
+        as LSODA for a thousand followers (``docs/benchmarks.md``); a segment it
         does not finish is repeated step by step with scipy's LSODA (banded) or
         BDF. ``info["method"]`` says what was used.
     rtol : float
@@ -1822,8 +1822,8 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         if status == "failed":
             reason = "solver_failure"
             msg = (f"{method} failed at t = {gain.t_of(s_last):.6g}: {solver_msg}" if fallback == method else
-                   f"{method} did not finish the segment (in {gain.axis}: {cvode_said}); repeated step by step with scipy's "
-                   f"{fallback}, which failed at t = {gain.t_of(s_last):.6g}: {solver_msg}")
+                   f"{method} did not finish the segment (in {gain.axis}: {cvode_said}); repeated step by step "
+                   f"with scipy's {fallback}, which failed at t = {gain.t_of(s_last):.6g}: {solver_msg}")
             break
         if status == "max_steps":
             reason = "max_steps"

@@ -294,9 +294,9 @@ def _loop_cases(d2, d3, d3_large_dtheta, robot, linear4):
         "Theorem 3, robots, paper sensitivity (tau axis)":
             _ClosedLoop(d3, robot, paper_sensitivity(), "output_feedback", _Gain(d3.b, 2.0), None),
         "state feedback, robots": _ClosedLoop(d2, robot, paper_sensitivity(), "state", _Gain(d2.b, 2.0), None),
-        "adversarial sensitivity": _ClosedLoop(d3_large_dtheta, linear4, AdversarialSensitivity(), "output_feedback",
-                                               _Gain(d3_large_dtheta.b, 2.0),
-                                               AdversarialSensitivity().deviation(4, d3_large_dtheta.problem.delta_theta)),
+        "adversarial sensitivity": _ClosedLoop(
+            d3_large_dtheta, linear4, AdversarialSensitivity(), "output_feedback", _Gain(d3_large_dtheta.b, 2.0),
+            AdversarialSensitivity().deviation(4, d3_large_dtheta.problem.delta_theta)),
         "70 followers (sparse Laplacian), nonlinear, t axis":
             _ClosedLoop(d70, wavy, theta70, "practical", _Gain(d70.b, 2.0, t_f=1.98, delta=0.02), None),
     }

@@ -979,12 +979,16 @@ class _ClosedLoop:
         self.rhs_into(s, zp, out, layout="banded")
         return out
 
-    def jac_banded(self, s, zp):
+    def jac_data_banded(self, s, zp):
+        """:meth:`jac_data` at a state in the banded layout."""
         z = np.empty_like(zp)
         z[self._perm] = zp
+        return self.jac_data(s, z)
+
+    def jac_banded(self, s, zp):
         lband, uband, brow, bcol = self._band
         out = np.zeros((lband + uband + 1, self.size))
-        out[brow, bcol] = self.jac_data(s, z)
+        out[brow, bcol] = self.jac_data_banded(s, zp)
         return out
 
 
@@ -1369,22 +1373,12 @@ def _integrate_segment_odeint(fun, s0, s1, y0, samples, jac, band, rtol, atol, m
     """
     pts = np.concatenate([[s0], samples])
     kw = dict(ml=band[0], mu=band[1]) if band is not None else {}
-    state = {"s": None, "same": 0}
+    # ODEPACK goes on (with warnings) when t + h == t: calls within 4 ulp of the last count as one t
+    guard = _RunGuard(_STALL_CALLS, same_rtol=4 * np.finfo(float).eps)
 
     def guarded(s, y):
-        # ODEPACK goes on (with warnings) when t + h == t; stop it so that the
-        # step-by-step path can report the failure instead of spinning.
-        if state["s"] is not None and abs(s - state["s"]) <= 4 * np.finfo(float).eps * max(abs(s), 1e-300):
-            state["same"] += 1
-            if state["same"] > _STALL_CALLS:
-                raise FloatingPointError("step size below the resolution of t")
-        else:
-            state["same"] = 0
-        state["s"] = s
-        f = fun(s, y)
-        if not np.isfinite(f.sum()):   # a finite f whose sum overflows only sends the segment step by step
-            raise FloatingPointError("non-finite right-hand side")
-        return f
+        guard.before(s)
+        return guard.after(fun(s, y))
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -1400,6 +1394,38 @@ def _integrate_segment_odeint(fun, s0, s1, y0, samples, jac, band, rtol, atol, m
     return pts[1:], y[1:], "finished", float(s1), "", steps, 0
 
 
+class _RunGuard:
+    """Stops a compiled integrator's run with FloatingPointError (its caller then repeats the
+    segment step by step, which reports the failure) when it stalls at one t or its right-hand
+    side is not finite.
+
+    ``before(s)`` on each call: calls within ``same_rtol |s|`` of the previous one count as the
+    same t, and more than ``max_same`` of them in a row are a stall; a step that is not the same
+    t but shorter than ``resolution |s|`` is one too. ``after(f)`` checks f and returns it.
+    """
+
+    def __init__(self, max_same, same_rtol=0.0, resolution=0.0):
+        self.max_same, self.same_rtol, self.resolution = max_same, same_rtol, resolution
+        self.last, self.same = None, 0
+
+    def before(self, s):
+        last, self.last = self.last, s
+        if last is not None and abs(s - last) <= self.same_rtol * max(abs(s), 1e-300):
+            self.same += 1
+            if self.same > self.max_same:
+                raise FloatingPointError("step size below the resolution of t")
+            return
+        self.same = 0
+        if last is not None and abs(s - last) < self.resolution * abs(s):
+            raise FloatingPointError(f"step size {abs(s - last):.3g} at the resolution of t = {s:.17g}")
+
+    @staticmethod
+    def after(f):
+        if not np.isfinite(f.sum()):   # a finite f whose sum overflows only sends the segment step by step
+            raise FloatingPointError("non-finite right-hand side")
+        return f
+
+
 def _import_cvode():
     try:
         from sksundae.cvode import CVODE
@@ -1409,11 +1435,11 @@ def _import_cvode():
     return CVODE
 
 
-def _integrate_segment_cvode(loop, layout, s0, s1, y0, samples, linsolver, rtol, atol, max_step, max_steps):
+def _integrate_segment_cvode(loop, s0, s1, y0, samples, linsolver, rtol, atol, max_step, max_steps):
     """The CVODE path: SUNDIALS CVODE (BDF, orders 1-5, via scikit-sundae) over the whole segment.
 
-    ``linsolver`` is ``("dense", None)``, ``("band", (lband, uband))`` (z in the
-    banded layout) or ``("sparse", None)`` (CSC pattern of the Jacobian). The
+    ``linsolver`` is ``"dense"``, ``"band"`` (z in the banded layout of
+    :meth:`_ClosedLoop.banded_ordering`) or ``"sparse"`` (CSC pattern of the Jacobian). The
     right-hand side writes into CVODE's own vector; the Jacobian's nonzeros go
     into the template scikit-sundae provides. Returns (the tuple of
     :func:`_integrate_segment` (steps: None, CVODE's count is not exposed), "")
@@ -1422,16 +1448,14 @@ def _integrate_segment_cvode(loop, layout, s0, s1, y0, samples, linsolver, rtol,
     divergence exactly.
     """
     CVODE = _import_cvode()
-    kind, band = linsolver
+    kind = linsolver
     if kind == "band":
         lband, uband, brow, bcol = loop._band
         rows = brow - uband + bcol                  # back from band storage to (row, column)
 
         def jacfn(s, zp, _f, JJ):
-            z = np.empty_like(zp)
-            z[loop._perm] = zp
-            JJ[rows, bcol] = loop.jac_data(s, z)
-        options = dict(linsolver="band", lband=band[0], uband=band[1])
+            JJ[rows, bcol] = loop.jac_data_banded(s, zp)
+        options = dict(linsolver="band", lband=lband, uband=uband)
     elif kind == "sparse":
         def jacfn(s, z, _f, JJ):
             JJ[:] = loop.jac_data(s, z)
@@ -1443,25 +1467,15 @@ def _integrate_segment_cvode(loop, layout, s0, s1, y0, samples, linsolver, rtol,
             JJ[loop._urow, loop._ucol] = loop.jac_data(s, z)
         options = dict(linsolver="dense")
 
-    state = {"s": None, "same": 0}
+    # As for ODEPACK; a step within _CVODE_STEP_RESOLUTION of |s| stops the run before t + h == t,
+    # where SUNDIALS would log warnings to stderr. (A floor on the step, CVODE's min_step, would do
+    # the same but changed CVODE's step sequence: 1.6 times the steps on 1000 followers.)
+    guard = _RunGuard(_CVODE_STALL_CALLS, resolution=_CVODE_STEP_RESOLUTION)
+    layout = "banded" if kind == "band" else "agents"
 
     def rhsfn(s, z, out):
-        # As for ODEPACK: stop a stalling or overflowing run so that the step-by-step path reports
-        # it. A step within _CVODE_STEP_RESOLUTION of |s| stops it before t + h == t, where
-        # SUNDIALS would log warnings to stderr. (A floor on the step, CVODE's min_step, would do
-        # the same but changed CVODE's step sequence: 1.6 times the steps on 1000 followers.)
-        last = state["s"]
-        if s == last:
-            state["same"] += 1
-            if state["same"] > _CVODE_STALL_CALLS:
-                raise FloatingPointError("step size below the resolution of t")
-        else:
-            if last is not None and abs(s - last) < _CVODE_STEP_RESOLUTION * abs(s):
-                raise FloatingPointError(f"step size {abs(s - last):.3g} at the resolution of t = {s:.17g}")
-            state["s"], state["same"] = s, 0
-        loop.rhs_into(s, z, out, layout)
-        if not np.isfinite(out.sum()):
-            raise FloatingPointError("non-finite right-hand side")
+        guard.before(s)
+        guard.after(loop.rhs_into(s, z, out, layout))
 
     if np.isfinite(max_step):
         options["max_step"] = float(max_step)
@@ -1751,7 +1765,6 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
 
     # -- integrator and Jacobian form
     perm = None
-    cvode_solver = None
     if method == "CVODE":
         _import_cvode()
     if method in ("auto", "LSODA", "CVODE") and loop.size > _DENSE_MAX:
@@ -1761,20 +1774,17 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             method = "LSODA" if method == "auto" else method
         elif method == "auto":
             method = "BDF"
-        elif method == "CVODE":
-            cvode_solver = ("sparse", None)
     elif method == "auto":
         method = "LSODA"
+    cvode_solver = "band" if perm is not None else "dense" if loop.size <= _DENSE_MAX else "sparse"
     if perm is not None:
         # the step-by-step fallback of CVODE is scipy's LSODA on the same banded system
         fun, jac, extra = loop.rhs_permuted, loop.jac_banded, dict(lband=lb, uband=ub)
         method_label = (f"{method} ({'SUNDIALS via scikit-sundae; ' if method == 'CVODE' else ''}banded Jacobian, "
                         f"lband={lb}, uband={ub}, reverse Cuthill-McKee order)")
-        cvode_solver = ("band", (lb, ub))
     elif method == "CVODE":
-        cvode_solver = cvode_solver or ("dense", None)
         fun, jac, extra = loop.rhs, loop.jac, {}    # fallback: scipy's BDF with the sparse Jacobian
-        method_label = f"CVODE (SUNDIALS via scikit-sundae; {cvode_solver[0]} Jacobian)"
+        method_label = f"CVODE (SUNDIALS via scikit-sundae; {cvode_solver} Jacobian)"
     else:
         fun, jac, extra = loop.rhs, (loop.jac_dense if method == "LSODA" else loop.jac), {}
         method_label = method + (" (dense Jacobian)" if method == "LSODA" else " (sparse Jacobian)")
@@ -1799,8 +1809,8 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
                 out = _integrate_segment_odeint(fun, s0, s1, y0, seg, jac, (lb, ub) if perm is not None else None,
                                                 rtol, atol_z, max_step, budget)
             elif method == "CVODE":
-                out, cvode_said = _integrate_segment_cvode(loop, "banded" if perm is not None else "agents", s0, s1,
-                                                           y0, seg, cvode_solver, rtol, atol_z, max_step, budget)
+                out, cvode_said = _integrate_segment_cvode(loop, s0, s1, y0, seg, cvode_solver, rtol, atol_z,
+                                                           max_step, budget)
             if out is None:
                 out = _integrate_segment(_SOLVERS[fallback], fun, s0, s1, y0, seg, jac,
                                          dict(rtol=rtol, atol=atol_z, max_step=max_step,

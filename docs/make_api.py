@@ -33,6 +33,9 @@ def render():
                 kind = "class" if inspect.isclass(obj) else "function"
                 lines += [f"### `{public}{_signature(obj)}` ({kind})", "", "```text",
                           inspect.cleandoc(obj.__doc__ or "(no docstring)"), "```", ""]
+            elif isinstance(obj, dict) and any(callable(v) for v in obj.values()):
+                # the functions' reprs carry memory addresses: name the keys, so the file is reproducible
+                lines += [f"### `{public}`: dict of functions, keys `{tuple(obj)}`"[:300], ""]
             else:
                 lines += [f"### `{public}` = `{obj!r}`"[:300], ""]
     return "\n".join(lines) + "\n"

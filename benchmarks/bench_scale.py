@@ -515,7 +515,6 @@ def main(argv=None):
     md.append(NOTES)
     text = "\n".join(md)
     print(text)
-    RESULTS.mkdir(exist_ok=True)
     save("scale", text, meta, rows)
     DOCS.mkdir(exist_ok=True)
     (DOCS / "benchmarks.md").write_text(text)

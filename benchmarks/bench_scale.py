@@ -37,6 +37,7 @@ HERE = Path(__file__).resolve().parent
 DOCS = HERE.parent / "docs"
 NS = (4, 10, 20, 40, 100, 300, 1000)
 FULL_SDP_MAX_N = 40
+PENCILS_MIN_N = 100       # the target "pencil constants within 3x of one raw eigh at N >= 100"
 ACCURACY_NS = (10, 100)   # simulation accuracy against a tight reference run (seconds at N = 100)
 C1, KAPPA_A = 0.9, 0.001
 
@@ -87,6 +88,62 @@ def _row_constants(N, graph):
     floor, _ = _best_of(lambda: sla.eigh(M, eigvals_only=True))
     return {"table": "constants", "N": N, "graph": graph, "time_s": dt, "eigh_floor_s": floor,
             "ratio": dt / floor, "certified": d.certified, "failed": list(d.failed), "c": d.c, "b": d.b,
+            "peak_mb": _peak_mb()}
+
+
+PENCILS = ("(59-A) delta_Ac", "(Matrix-C) c", "(Matrix-b) eta block", "(Matrix-K) eta block")
+
+
+def _design_pencils(pb, d):
+    """The dense pencils of a Theorem 3 design as full matrices, (name, Q1, Q2, q2_scale, the
+    design's value of that constant or None): what a user would hand to ``threshold``."""
+    from lmi_ptc.model import he
+    nN, n = pb.nN, pb.n
+    HcA, H0A = he(pb.times_Ac(d.Pc)), he(d.P0 @ pb.A0)
+    # (Matrix-C) as in SPEC §3: Q_c1 = blockdiag((1 - c1) delta_A0 diag{H0A}, 0), Q_c2 = [[0, |Peps|_e'], [., d_eta]]
+    abs_peps = np.zeros((nN, nN))
+    abs_peps[:, ::n] = np.abs(pb.times_Ag_columns(d.Pc) * (1.0 + pb.delta_theta)[None, :])
+    Z = np.zeros((nN, nN))
+    Qc1 = np.block([[np.diag((1 - C1) * d.delta_A0 * np.diagonal(H0A)), Z], [Z, Z]])
+    Qc2 = np.block([[Z, abs_peps.T], [abs_peps, np.diag((1 - C1) * d.delta_Ac * np.diagonal(HcA))]])
+    return [(PENCILS[0], HcA, np.diag(np.diagonal(HcA)), None, d.delta_Ac),
+            (PENCILS[1], Qc2, -Qc1, None, d.c),
+            (PENCILS[2], he(d.Pc @ pb.D) + KAPPA_A * d.Pc, -(C1 * HcA + 2.0 * np.eye(nN)), 2.0, None),
+            (PENCILS[3], d.kappa_b_tilde * np.diag(np.diagonal(d.Pc)), d.Pc, None, None)]
+
+
+def _row_pencils(N, graph):
+    """Each dense pencil of the design, as full matrices, through the public ``threshold`` (value
+    and certificate) against one raw eigh of the pencil's own size."""
+    import scipy.linalg as sla
+    from lmi_ptc import design_output_feedback, synthesize_output_feedback
+    from lmi_ptc.pencil import threshold
+    pb = _problem(N, graph)
+    d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=synthesize_output_feedback(pb, c1=C1),
+                               strict=False)
+    pencils = _design_pencils(pb, d)
+    # Both sides timed after an idle pause: numpy's and scipy's OpenBLAS pools each keep spinning
+    # for a while after a call and slow the other's next calls (see the notes).
+    time.sleep(0.5)
+    out = []
+    for name, Q1, Q2, q2_scale, design_value in pencils:
+        fn = lambda: threshold(Q1, Q2, q2_scale=q2_scale)
+        fn()
+        dt, t = _best_of(fn)
+        out.append({"pencil": name, "size": Q1.shape[0], "time_s": dt, "value": t.value, "residual": t.residual,
+                    "certified": t.certified,
+                    "design_rel_diff": (abs(t.value - design_value) / abs(design_value)
+                                        if design_value else None)})
+    time.sleep(0.5)
+    rng = np.random.default_rng(0)
+    floors = {}
+    for m in sorted({r["size"] for r in out}):
+        X = rng.standard_normal((m, m))
+        M = X + X.T
+        floors[m] = _best_of(lambda: sla.eigh(M, eigvals_only=True))[0]
+    for r in out:
+        r.update(eigh_floor_s=floors[r["size"]], ratio=r["time_s"] / floors[r["size"]])
+    return {"table": "pencils", "N": N, "graph": graph, "pencils": out, "time_s": sum(r["time_s"] for r in out),
             "peak_mb": _peak_mb()}
 
 
@@ -342,8 +399,16 @@ def _targets(rows):
                        f"{sp:.0f}x, objective rel. diff {rel:.1e} | {sp >= 100 and rel <= 1e-6} |")
     for r in rows:
         if r.get("table") == "constants" and r.get("N", 0) >= 100 and "error" not in r:
-            out.append(f"| N = {r['N']} {r['graph']}: constants within 3x of one raw eigh | "
+            out.append(f"| N = {r['N']} {r['graph']}: all constants and certificates of Theorem 3 together within "
+                       f"3x of one raw eigh of size nN | "
                        f"{r['ratio']:.1f}x ({r['time_s']:.3f} s vs {r['eigh_floor_s']:.4f} s) | {r['ratio'] <= 3} |")
+    for r in rows:
+        if r.get("table") == "pencils" and "error" not in r:
+            worst = max(r["pencils"], key=lambda p: p["ratio"])
+            others = max([p["ratio"] for p in r["pencils"] if p is not worst] or [float("nan")])
+            out.append(f"| N = {r['N']} {r['graph']}: each dense pencil of the design (threshold, value and "
+                       f"certificate) within 3x of one raw eigh of its size | worst {worst['pencil']} "
+                       f"{worst['ratio']:.1f}x, the others at most {others:.1f}x | {worst['ratio'] <= 3} |")
     sym = [r for r in rows if r.get("table") == "symbolic" and "error" not in r]
     for r in rows:
         if r.get("table") == "symbolic" and "error" in r:
@@ -421,6 +486,8 @@ def main(argv=None):
             run(_row_constants, N, graph, timeout=args.row_timeout,
                 key={"table": "constants", "N": N, "graph": graph})
             run(_row_design, N, graph, timeout=args.row_timeout, key={"table": "design", "N": N, "graph": graph})
+            if N >= PENCILS_MIN_N:
+                run(_row_pencils, N, graph, timeout=args.row_timeout, key={"table": "pencils", "N": N, "graph": graph})
             for integrator in _integrators():
                 for mode in ("uniform", "rate-scaled"):
                     run(_row_simulation, N, graph, mode, integrator, timeout=args.sim_timeout,
@@ -474,6 +541,15 @@ def main(argv=None):
                    ("failed", "failed", lambda x: ", ".join(x) or "-"),
                    ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Pencil constants and certificates (from a given synthesis) vs one raw eigh of size nN"))
+    pencil_rows = [dict(p, N=r["N"], graph=r["graph"]) for r in rows if r["table"] == "pencils" and "error" not in r
+                   for p in r["pencils"]] + [r for r in rows if r["table"] == "pencils" and "error" in r]
+    md.append(_md(pencil_rows,
+                  [("N", "N", str), ("graph", "graph", str), ("pencil", "pencil", str), ("size", "size", str),
+                   ("threshold (s)", "time_s", f4), ("raw eigh (s)", "eigh_floor_s", f4), ("ratio", "ratio", f3),
+                   ("residual", "residual", f3), ("certified", "certified", str),
+                   ("rel. diff to the design", "design_rel_diff", f3), ("not finished", "error", str)],
+                  "Each dense pencil of the design, as full matrices, through the public threshold "
+                  "(value and certificate) vs one raw eigh of its size"))
     md.append(_md([r for r in rows if r["table"] == "design"],
                   [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
                    ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),

@@ -6,7 +6,9 @@
 and singular. The routines here use symmetric solvers only:
 
 * ``Q2`` definite: ``scipy.linalg.eigh(Q1, Q2)``; when ``Q2`` is diagonal the
-  pencil is scaled to a standard symmetric problem.
+  pencil is scaled to a standard symmetric problem, and for one extreme
+  eigenvalue (a threshold) of a larger pencil it is reduced through the
+  Cholesky factor of ``Q2``.
 * ``Q2`` semidefinite and singular: its null space is deflated exactly. In a
   basis ``[range, null]`` of Q2 the part of ``Q1`` on the null space is
   eliminated by its Schur complement where it is nonsingular; where it is
@@ -256,24 +258,27 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         ``Q2`` indefinite or zero-and-``Q1``-singular, non-symmetric input, or a
         singular pencil (``det(Q1 - s Q2)`` identically zero).
     """
-    Q1, Q2 = _check_pair(Q1, Q2)
+    return _spectrum(*_check_pair(Q1, Q2), which, q2_scale)
+
+
+def _spectrum(Q1, Q2, which, q2_scale):
+    """:func:`pencil_spectrum` of a pair already checked by :func:`_check_pair`."""
     size = Q1.shape[0]
     if 0 < size <= SMALL_EIGEN_SIZE:
         fast = _small_definite(Q1, Q2, which, q2_scale)
         if fast is not None:
             return fast
     diagonal = _is_diagonal(Q2)
-    if not diagonal and which is not None and size > DENSE_EIGEN_MAX_SIZE:
+    if not diagonal and which is not None and size > SMALL_EIGEN_SIZE:
+        # one extreme value: a Cholesky reduction costs a fraction of eigh(Q2) with vectors
         fast = _definite_extreme(Q1, Q2, which, q2_scale)
         if fast is not None:
             return fast
     if diagonal:
         d = np.diagonal(Q2).copy()
         V = None
-    elif size <= SMALL_EIGEN_SIZE:
+    else:   # numpy's LAPACK, as the eigenvalues below (extreme_eigenvalue: two thread pools)
         d, V = np.linalg.eigh(Q2)
-    else:
-        d, V = sla.eigh(Q2, check_finite=False)
     dscale = np.abs(d).max() if size else 0.0
     if q2_scale is not None:
         dscale = max(dscale, float(q2_scale))
@@ -282,7 +287,9 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
     if which == "threshold":
         which = "max" if sign > 0 else "min"
     rng = ~zero
-    if V is None:
+    if V is None and not zero.any():
+        Q1rr, Q1r0, Q100, Q2r, q2r_diag = Q1, Q1[:, :0], Q1[:0, :0], np.diag(d), True   # nothing to deflate
+    elif V is None:
         R_idx, Z_idx = np.flatnonzero(rng), np.flatnonzero(zero)
         Q1rr = Q1[np.ix_(R_idx, R_idx)]
         Q1r0 = Q1[np.ix_(R_idx, Z_idx)]
@@ -365,12 +372,16 @@ def _small_definite(Q1, Q2, which, q2_scale):
 
 
 def _definite_extreme(Q1, Q2, which, q2_scale):
-    """Large pencil with a clearly definite, non-diagonal Q2: one extreme eigenvalue through
-    the Cholesky factor ``sign Q2 = L L'`` and ``L^-1 (sign Q1) L^-T``; None when Q2 is not
-    clearly definite (then the exact eigendecomposition path decides).
+    """Pencil with a clearly definite, non-diagonal Q2: one extreme eigenvalue through
+    the Cholesky factor ``sign Q2 = L L'`` and ``C = L^-1 (sign Q1) L^-T``, about a third
+    of the cost of the eigendecomposition of Q2 that the exact path needs; None when Q2
+    is not clearly definite (then the exact path decides).
 
     ``1 / ||L^-1||_F^2 = 1 / trace(Q2^-1)`` is a lower bound on ``lambda_min(sign Q2)``,
-    compared with ``||Q2||_F >= lambda_max``: a conservative test of definiteness.
+    compared with ``||Q2||_F >= lambda_max``: a conservative test of definiteness. It must
+    exceed ``10 RANK_RTOL`` times the upper bound, so that no eigenvalue that the exact path
+    would deflate as zero (``|d| <= RANK_RTOL max|d|``, computed to about ``m u max|d|``)
+    takes this route; the bounds themselves are conservative by up to ``m^1.5``.
     """
     d = np.diagonal(Q2)
     if np.all(d >= 0):
@@ -383,18 +394,36 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     if which == "threshold":
         which = "max" if sign > 0 else "min"
     try:
-        L = sla.cholesky(sign * Q2, lower=True, check_finite=False)
+        L = np.linalg.cholesky(sign * Q2)
     except np.linalg.LinAlgError:
         return None
-    Linv = sla.solve_triangular(L, np.eye(L.shape[0]), lower=True, check_finite=False)
-    lmin_lower = 1.0 / np.linalg.norm(Linv) ** 2
-    lmax_upper = max(np.linalg.norm(Q2), float(q2_scale or 0.0))
-    # A safety factor over RANK_RTOL: near-singular sides take the exact path.
-    if not lmin_lower > 1e3 * RANK_RTOL * lmax_upper:
+    # numpy's LAPACK throughout, no scipy call in between (extreme_eigenvalue: two thread pools)
+    Linv = _tril_inverse(L)
+    lmin_lower = 1.0 / _frobenius(Linv) ** 2
+    lmax_upper = max(_frobenius(Q2), float(q2_scale or 0.0))
+    if not lmin_lower > 10.0 * RANK_RTOL * lmax_upper:   # near-singular sides take the exact path
         return None
     C = Linv @ (sign * Q1) @ Linv.T
-    w = extreme_eigenvalue(0.5 * (C + C.T), which)
+    C = 0.5 * (C + C.T)
+    w = extreme_eigenvalue(C, which)
     return PencilSpectrum(np.array([w]), 0, sign, True)
+
+
+def _tril_inverse(L, base=128):
+    """Inverse of a nonsingular lower-triangular L by 2x2 blocks,
+    ``[[A, 0], [B, C]]^-1 = [[A^-1, 0], [-C^-1 B A^-1, C^-1]]``: products instead of numpy's
+    LU-based ``inv`` (numpy has no triangular solver; scipy's would run in the other BLAS pool),
+    a third of its time from m = 600."""
+    m = L.shape[0]
+    if m <= base:
+        return np.linalg.inv(L)
+    k = m // 2
+    A_inv, C_inv = _tril_inverse(L[:k, :k], base), _tril_inverse(L[k:, k:], base)
+    out = np.zeros_like(L)
+    out[:k, :k] = A_inv
+    out[k:, k:] = C_inv
+    out[k:, :k] = -(C_inv @ L[k:, :k]) @ A_inv
+    return out
 
 
 def sigma(Q1, Q2):
@@ -537,7 +566,7 @@ def threshold(Q1, Q2, q2_scale=None):
         ``Q1 - value Q2 <= 0``) exceeds ``CERTIFICATE_RTOL``.
     """
     Q1a, Q2a = _check_pair(Q1, Q2)
-    full = pencil_spectrum(Q1a, Q2a, which="threshold", q2_scale=q2_scale)
+    full = _spectrum(Q1a, Q2a, "threshold", q2_scale)
     sign = full.q2_sign
     w = full.finite
     if w.size == 0:

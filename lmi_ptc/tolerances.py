@@ -64,7 +64,8 @@ LANCZOS_RTOL = 1e-13
 LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
 #: Up to this size a definite pencil is reduced by one eigendecomposition of its
-#: definite side, threshold residuals are exact largest eigenvalues (above it
+#: definite side (above it, for one extreme eigenvalue of a clearly definite
+#: non-diagonal side, by its Cholesky factor), threshold residuals are exact largest eigenvalues (above it
 #: they may be Cholesky upper bounds, ``pencil.threshold_residual``) and the
 #: norm in the (c) residual comes from an SVD (above it, from Lanczos); the
 #: paper example's pencils are 8x8.

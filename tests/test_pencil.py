@@ -183,6 +183,32 @@ def test_large_size_paths_agree_with_dense(monkeypatch):
         sigma_max(Q1, Q2 - np.diag(np.r_[np.zeros(59), 1e3]))
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypatch):
+    """Above SMALL_EIGEN_SIZE one extreme eigenvalue of a pencil with a clearly definite,
+    non-diagonal Q2 comes from the Cholesky reduction; the full spectrum (which=None) still
+    comes from the eigendecomposition of Q2. A nearly singular Q2 is left to the deflation."""
+    import lmi_ptc.pencil as pencil
+    taken = []
+    route = pencil._definite_extreme
+    monkeypatch.setattr(pencil, "_definite_extreme", lambda *a: taken.append(route(*a)) or taken[-1])
+    rng = np.random.default_rng(11)
+    m = 80
+    Q1 = _sym(rng, m)
+    Y = rng.standard_normal((m, m))
+    Q2 = sign * (Y @ Y.T + 0.1 * np.eye(m))
+    full = pencil_spectrum(Q1, Q2).finite
+    expected = full[-1] if sign > 0 else full[0]
+    assert pencil_spectrum(Q1, Q2, which="threshold").finite[0] == pytest.approx(expected, rel=1e-9)
+    t = threshold(Q1, Q2)
+    assert t.certified and t.value == pytest.approx(expected, rel=1e-9)
+    assert len(taken) == 2 and all(r is not None for r in taken)
+    V = np.linalg.qr(Y)[0]
+    d = np.r_[1e-15, rng.uniform(1.0, 2.0, m - 1)]   # one (rotated) null direction of Q2
+    spec = pencil_spectrum(Q1, sign * (V * d) @ V.T, which="threshold")
+    assert spec.n_infinite == 1 and taken[-1] is None
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_small_definite_path_equals_general_path(seed, monkeypatch):
     """Below SMALL_EIGEN_SIZE a definite Q2 goes through one eigendecomposition of Q2 and a

@@ -117,6 +117,7 @@ def _row_pencils(N, graph):
     and certificate) against one raw eigh of the pencil's own size."""
     import scipy.linalg as sla
     from lmi_ptc import design_output_feedback, synthesize_output_feedback
+    from lmi_ptc.exceptions import PencilError
     from lmi_ptc.pencil import threshold
     pb = _problem(N, graph)
     d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=synthesize_output_feedback(pb, c1=C1),
@@ -128,12 +129,16 @@ def _row_pencils(N, graph):
     out = []
     for name, Q1, Q2, q2_scale, design_value in pencils:
         fn = lambda: threshold(Q1, Q2, q2_scale=q2_scale)
-        fn()
+        row = {"pencil": name, "size": Q1.shape[0]}
+        try:
+            fn()
+        except PencilError as exc:   # recorded, not hidden: the public routine refused this pencil
+            out.append(dict(row, error=f"PencilError: {exc}"))
+            continue
         dt, t = _best_of(fn)
-        out.append({"pencil": name, "size": Q1.shape[0], "time_s": dt, "value": t.value, "residual": t.residual,
-                    "certified": t.certified,
-                    "design_rel_diff": (abs(t.value - design_value) / abs(design_value)
-                                        if design_value else None)})
+        out.append(dict(row, time_s=dt, value=t.value, residual=t.residual, certified=t.certified,
+                        design_rel_diff=(abs(t.value - design_value) / abs(design_value)
+                                         if design_value else None)))
     time.sleep(0.5)
     rng = np.random.default_rng(0)
     floors = {}
@@ -142,9 +147,11 @@ def _row_pencils(N, graph):
         M = X + X.T
         floors[m] = _best_of(lambda: sla.eigh(M, eigvals_only=True))[0]
     for r in out:
-        r.update(eigh_floor_s=floors[r["size"]], ratio=r["time_s"] / floors[r["size"]])
-    return {"table": "pencils", "N": N, "graph": graph, "pencils": out, "time_s": sum(r["time_s"] for r in out),
-            "peak_mb": _peak_mb()}
+        r["eigh_floor_s"] = floors[r["size"]]
+        if "time_s" in r:
+            r["ratio"] = r["time_s"] / floors[r["size"]]
+    return {"table": "pencils", "N": N, "graph": graph, "pencils": out,
+            "time_s": sum(r.get("time_s", 0.0) for r in out), "peak_mb": _peak_mb()}
 
 
 def _row_design(N, graph):
@@ -404,11 +411,11 @@ def _targets(rows):
                        f"{r['ratio']:.1f}x ({r['time_s']:.3f} s vs {r['eigh_floor_s']:.4f} s) | {r['ratio'] <= 3} |")
     for r in rows:
         if r.get("table") == "pencils" and "error" not in r:
-            worst = max(r["pencils"], key=lambda p: p["ratio"])
-            others = max([p["ratio"] for p in r["pencils"] if p is not worst] or [float("nan")])
-            out.append(f"| N = {r['N']} {r['graph']}: each dense pencil of the design (threshold, value and "
-                       f"certificate) within 3x of one raw eigh of its size | worst {worst['pencil']} "
-                       f"{worst['ratio']:.1f}x, the others at most {others:.1f}x | {worst['ratio'] <= 3} |")
+            said = "; ".join(f"{p['pencil']} {p['ratio']:.1f}x" + ("" if p["certified"] else " (not certified)")
+                             if "ratio" in p else f"{p['pencil']}: refused" for p in r["pencils"])
+            met = all(p.get("ratio", np.inf) <= 3 and p["certified"] for p in r["pencils"])
+            out.append(f"| N = {r['N']} {r['graph']}: each dense pencil of the design, as full matrices through "
+                       f"threshold, certified within 3x of one raw eigh of its size | {said} | {met} |")
     sym = [r for r in rows if r.get("table") == "symbolic" and "error" not in r]
     for r in rows:
         if r.get("table") == "symbolic" and "error" in r:

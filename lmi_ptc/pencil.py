@@ -16,6 +16,10 @@ and singular. The routines here use symmetric solvers only:
   infinite eigenvalues of index two). No infinite or NaN value is ever
   produced and then filtered.
 
+Numerical null spaces are judged relative to the pencil as given
+(``tolerances.RANK_RTOL``); ``equilibrate=True`` judges them on the pencil
+congruent to it by its diagonal, for rows in different units.
+
 A *threshold* is the extreme s for which ``Q1 - s Q2 <= 0``: the largest
 finite eigenvalue when ``Q2 >= 0`` (Lemma part 1), the smallest when
 ``Q2 <= 0`` (Lemma part 2). It exists if and only if ``Q1`` is negative
@@ -231,7 +235,7 @@ def _extreme_eigh(M, N2=None, which=None, diagonal=False):
     return np.array([extreme_eigenvalue(C, which)])
 
 
-def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
+def pencil_spectrum(Q1, Q2, which=None, q2_scale=None, equilibrate=False):
     """Finite generalized eigenvalues of the symmetric pencil ``Q1 - s Q2``.
 
     Parameters
@@ -247,6 +251,15 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         Pass the size of the terms Q2 is made of when Q2 is a difference that
         may cancel, e.g. ``-(c1 He(Pc Ac) + 2 I)``: otherwise rounding noise
         would count as a (tiny) definite matrix.
+    equilibrate : bool
+        First apply the congruence ``E (.) E``, ``E = diag(e)``, ``e_i =
+        |Q2_ii|^-1/2`` (``|Q1_ii|^-1/2`` where ``Q2_ii = 0``, 1 where both are
+        zero), which keeps every eigenvalue: the null space of Q2 is then judged
+        on ``E Q2 E`` (and ``q2_scale`` in its units, times the largest ``e_i^2``
+        over the rows where ``Q2_ii != 0``). For pencils whose rows have different
+        units, e.g. a Pc whose eigenvalues span more than ``1 / RANK_RTOL`` while
+        ``S Pc S``, ``S = diag{Pc}^-1/2``, does not: unscaled, its small
+        eigenvalues would count as zeros. Default False (Q2 as given).
 
     Returns
     -------
@@ -258,11 +271,23 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None):
         ``Q2`` indefinite or zero-and-``Q1``-singular, non-symmetric input, or a
         singular pencil (``det(Q1 - s Q2)`` identically zero).
     """
-    return _spectrum(*_check_pair(Q1, Q2), which, q2_scale)
+    return _spectrum(*_check_pair(Q1, Q2), which, q2_scale, equilibrate)
 
 
-def _spectrum(Q1, Q2, which, q2_scale):
+def _equilibrated_pair(Q1, Q2, q2_scale):
+    """``(E Q1 E, E Q2 E, q2_scale)`` of ``pencil_spectrum(..., equilibrate=True)``."""
+    d1, d2 = np.abs(np.diagonal(Q1)), np.abs(np.diagonal(Q2))
+    d = np.where(d2 > 0, d2, d1)
+    e = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    if q2_scale is not None and np.any(d2 > 0):
+        q2_scale = float(q2_scale) * float(np.max(e[d2 > 0]) ** 2)
+    return Q1 * e[:, None] * e[None, :], Q2 * e[:, None] * e[None, :], q2_scale
+
+
+def _spectrum(Q1, Q2, which, q2_scale, equilibrate=False):
     """:func:`pencil_spectrum` of a pair already checked by :func:`_check_pair`."""
+    if equilibrate:
+        Q1, Q2, q2_scale = _equilibrated_pair(Q1, Q2, q2_scale)
     size = Q1.shape[0]
     if 0 < size <= SMALL_EIGEN_SIZE:
         fast = _small_definite(Q1, Q2, which, q2_scale)
@@ -543,7 +568,7 @@ def _cholesky_bound(T, scale):
     return eps + gamma * trace / (1 - gamma) + rounding
 
 
-def threshold(Q1, Q2, q2_scale=None):
+def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
     """Threshold of ``Q1 - s Q2 <= 0`` with its certificate.
 
     For ``Q2 >= 0`` the least such s (``sigma_max``), for ``Q2 <= 0`` the
@@ -556,6 +581,9 @@ def threshold(Q1, Q2, q2_scale=None):
         Symmetric; ``Q2`` semidefinite of one sign.
     q2_scale : float, optional
         See :func:`pencil_spectrum`.
+    equilibrate : bool
+        See :func:`pencil_spectrum`. The residual is that of the given
+        inequality either way.
 
     Returns
     -------
@@ -566,7 +594,7 @@ def threshold(Q1, Q2, q2_scale=None):
         ``Q1 - value Q2 <= 0``) exceeds ``CERTIFICATE_RTOL``.
     """
     Q1a, Q2a = _check_pair(Q1, Q2)
-    full = _spectrum(Q1a, Q2a, "threshold", q2_scale)
+    full = _spectrum(Q1a, Q2a, "threshold", q2_scale, equilibrate)
     sign = full.q2_sign
     w = full.finite
     if w.size == 0:

@@ -209,6 +209,42 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     assert spec.n_infinite == 1 and taken[-1] is None
 
 
+@pytest.mark.parametrize("m", [6, 120])
+def test_equilibrate_undoes_badly_scaled_rows(m):
+    """A congruence by a diagonal keeps every eigenvalue: with rows scaled over fourteen decades
+    the given Q2's small eigenvalues count as zeros (the pencil is refused as singular), while
+    equilibrate=True recovers the spectrum and the certified threshold of the unscaled pencil."""
+    rng = np.random.default_rng(3)
+    Y = rng.standard_normal((m, m))
+    M2 = Y @ Y.T / m + 0.5 * np.eye(m)
+    M1 = _sym(rng, m)
+    E = np.logspace(-7, 7, m)
+    Q1, Q2 = E[:, None] * M1 * E[None, :], E[:, None] * M2 * E[None, :]
+    with pytest.raises(PencilError, match="singular"):
+        threshold(Q1, Q2)
+    ref = threshold(M1, M2)
+    t = threshold(Q1, Q2, equilibrate=True)
+    assert t.certified and t.n_infinite == 0 and t.value == pytest.approx(ref.value, rel=1e-9)
+    spec = pencil_spectrum(Q1, Q2, equilibrate=True)
+    np.testing.assert_allclose(spec.finite, pencil_spectrum(M1, M2).finite, rtol=1e-8, atol=1e-10)
+
+
+def test_equilibrate_keeps_exact_null_spaces_and_q2_scale():
+    """A singular side keeps its exact null space (rows with Q2_ii = 0 are scaled by Q1_ii), and
+    q2_scale still turns cancellation noise into zeros after the scaling."""
+    rng = np.random.default_rng(5)
+    k = 5
+    F = rng.uniform(0.5, 2.0, (k, k))
+    Q1 = np.block([[np.zeros((k, k)), F.T], [F, -np.diag(rng.uniform(1.0, 2.0, k))]])
+    Q2 = np.block([[np.diag(rng.uniform(1.0, 3.0, k)), np.zeros((k, k))], [np.zeros((k, k)), np.zeros((k, k))]])
+    plain, scaled = threshold(Q1, Q2), threshold(Q1, Q2, equilibrate=True)
+    assert plain.certified and scaled.certified and scaled.n_infinite == plain.n_infinite == k
+    assert scaled.value == pytest.approx(plain.value, rel=1e-10)
+    noise = np.diag([3e-15, -1e-15])
+    spec = pencil_spectrum(np.diag([1.0, 2.0]), noise, q2_scale=2.0, equilibrate=True)
+    assert spec.n_infinite == 2 and spec.finite.size == 0
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_small_definite_path_equals_general_path(seed, monkeypatch):
     """Below SMALL_EIGEN_SIZE a definite Q2 goes through one eigendecomposition of Q2 and a

@@ -64,6 +64,12 @@ def _row_synthesis(N, graph, method):
             "peak_mb": _peak_mb()}
 
 
+#: Timed sections (constants, pencils, the eigh floor) begin after this idle pause: numpy's and
+#: scipy's OpenBLAS pools each keep spinning for a while after a call and slow the other's next
+#: calls (see the notes); without it a floor measured right after numpy work came out 13x too slow.
+_IDLE_S = 0.5
+
+
 def _best_of(fn, repeats=3):
     """(least wall time over ``repeats`` calls, last result): timeit's rule, robust to BLAS
     thread wake-ups on a shared machine."""
@@ -81,10 +87,12 @@ def _row_constants(N, graph):
     pb = _problem(N, graph)
     s = synthesize_output_feedback(pb, c1=C1)
     design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)  # warm
+    time.sleep(_IDLE_S)
     dt, d = _best_of(lambda: design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False))
     rng = np.random.default_rng(0)
     X = rng.standard_normal((pb.nN, pb.nN))
     M = X + X.T
+    time.sleep(_IDLE_S)
     floor, _ = _best_of(lambda: sla.eigh(M, eigvals_only=True))
     return {"table": "constants", "N": N, "graph": graph, "time_s": dt, "eigh_floor_s": floor,
             "ratio": dt / floor, "certified": d.certified, "failed": list(d.failed), "c": d.c, "b": d.b,
@@ -123,9 +131,7 @@ def _row_pencils(N, graph):
     d = design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=synthesize_output_feedback(pb, c1=C1),
                                strict=False)
     pencils = _design_pencils(pb, d)
-    # Both sides timed after an idle pause: numpy's and scipy's OpenBLAS pools each keep spinning
-    # for a while after a call and slow the other's next calls (see the notes).
-    time.sleep(0.5)
+    time.sleep(_IDLE_S)
     out = []
     for name, Q1, Q2, q2_scale, design_value in pencils:
         fn = lambda: threshold(Q1, Q2, q2_scale=q2_scale)
@@ -139,7 +145,7 @@ def _row_pencils(N, graph):
         out.append(dict(row, time_s=dt, value=t.value, residual=t.residual, certified=t.certified,
                         design_rel_diff=(abs(t.value - design_value) / abs(design_value)
                                          if design_value else None)))
-    time.sleep(0.5)
+    time.sleep(_IDLE_S)
     rng = np.random.default_rng(0)
     floors = {}
     for m in sorted({r["size"] for r in out}):
@@ -332,15 +338,37 @@ NOTES = """### Reading the tables
   residuals that Lanczos cannot give cheaply (the eta block of (Matrix-K), every dense threshold
   from nN = 65 to 600) by a rigorous upper bound from one Cholesky factorization
   (``pencil.threshold_residual``; about 4 nN u, 1e-13 to 1e-12 here, against 1e-9 to certify).
-  At N = 1000 that is about two eigh floors. Below N ~ 300 the fixed costs dominate: about fifteen
-  certified constants, a dense nN-sized eigenvalue for delta_Ac and kappa_b, and BLAS threads (next).
+  At N = 1000 that is about two eigh floors. At N = 100 and 300 the LAPACK calls alone take three:
+  delta_Ac (59-A) and the eta block of (Matrix-K) (kappa_b_tilde / lambda_min(S Pc S)) are not
+  block diagonal in any known basis, so each needs a dense nN-sized eigenvalue and a Cholesky
+  recheck, and c and the allowable error three N-sized eigenvalues; those seven calls, timed alone
+  on random matrices of the same sizes, take 3.0 floors at N = 100 and 3.1 at N = 300, before the
+  other certified constants (block by block, about fifteen in all) and the Python around them. So
+  the aggregate target cannot be met below N ~ 1000 without dropping a certificate.
+* **Each pencil on its own.** The pencils table hands the design's four dense pencils, assembled as
+  full matrices, to the public ``threshold`` (value and certificate): what a user holding these
+  matrices would get. (59-A) (a diagonal side: one scaled eigenvalue problem, Lanczos above
+  nN = 600) and (Matrix-C) (size 2nN, its singular side deflated exactly through the Schur
+  complement of the eta block) take 0.4 to 1.5 floors of their size. The eta blocks of (Matrix-b)
+  and (Matrix-K) have a definite, non-diagonal side, whose one extreme eigenvalue comes through its
+  Cholesky factor (2.2 to 2.9 floors) when the side is clearly definite. (Matrix-K)'s side is Pc,
+  whose eigenvalues span 8e6 (N = 100), 7e8 (N = 300) and 8e10 (N = 1000): from N = 300 the exact
+  path decides (an eigendecomposition of Pc, 4.8 to 7.4 floors), and on the 1000-path Pc's smallest
+  eigenvalues are below ``RANK_RTOL`` times its largest, so they count as a null space on which Q1
+  is not negative definite: not certified. The (Matrix-C) pencil of the 1000-path is refused as
+  singular: the diagonal of its eta block (0.23) is below ``RANK_RTOL ||Q1||_F`` (0.76, from the
+  |Peps|_e block). ``threshold(..., equilibrate=True)`` (null spaces judged after the diagonal
+  congruence) changes neither: S Pc S spans 1.6e11 at N = 1000. The design solves neither pencil
+  this way: kappa_b's eta block is kappa_b_tilde / lambda_min(S Pc S) and c the largest eigenvalue
+  of an N x N Gram matrix (SPEC §3), both certified in the constants table.
 * **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
   its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
   each other: a 200 x 200 Frobenius norm right after a scipy eigh took 2.3 ms instead of 10 us. The dense eigenvalues and Cholesky factorizations of the certificates therefore go
   through numpy (as fast as scipy's drivers here): the N = 100 constants take 23 ms instead of
   48 ms, the N = 300 ones 0.17 s instead of 0.28 s. ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin,
   set before Python starts) removes the rest of the contention. The tables use the default
-  environment.
+  environment, and the constants, the pencils and the eigh floors are each timed after a 0.5 s idle
+  pause (a floor timed right after the constants came out at 36 ms instead of 2.8 ms at N = 100).
 * **Why the 1000-follower simulations are slow.** With K = [8, 9] the consensus mode of an
   eigenvalue lambda_i of Lbar has damping ratio 1.59 sqrt(lambda_i); the pinned ring and path of 1000
   have lambda_min(Lbar) = 9.8e-6 and 2.5e-6, so their slowest modes ring for about
@@ -357,9 +385,15 @@ NOTES = """### Reading the tables
   51 s, the path in 90 s instead of 144 s), with position errors of the same size (accuracy table:
   3.1e-7 to 1.0e-6 against the reference run; LSODA's rate-scaled runs 1.5e-7 to 1.5e-6). It needs
   as many right-hand-side calls (3.3e5 on the path) but spends 0.27 to 0.31 ms per call in all
-  instead of LSODA's 0.43 to 0.54 ms: about a quarter in the Python right-hand side, a quarter in
-  its band solves, the rest in Jacobian updates and vector operations. So the path stays above
-  60 s; the next step would be a compiled right-hand side and Jacobian. Also tried:
+  instead of LSODA's 0.43 to 0.54 ms. Timed inside a CVODE run of the path (to t = 5e-6, 3.7e4
+  calls), the right-hand side takes 82 us of the 322 us per call; the rest is CVODE's own work (its
+  band solves alone are a quarter of the samples of a profile), vector operations and the Python
+  callback. A right-hand side that cost nothing would still leave about 240 us x 3.3e5 calls =
+  80 s: no right-hand side, compiled or not, brings the path under 60 s with this integrator. Fewer
+  steps do not come cheaply either: on the 300-path, CVODE's 4.6e4 calls fall only to 3.3e4 and
+  3.1e4 at rtol 1e-5 and 1e-4; capping its BDF order at 4 saves 8 % on the 1000-path (at 2 and 3
+  the 300-path takes 2 and 16 times the calls); scipy's Radau (A-stable, order 5) makes 7.0e4 calls
+  and takes 3.7 times CVODE's time at N = 300. Also tried:
   CVODE's LAPACK band and its sparse (SuperLU_MT) solvers (1.5 times slower on the path's first
   1e-5 s); a floor on CVODE's step (min_step, to catch stalls) made it take 1.6 times the steps;
   VODE (BDF, banded, reuses its Jacobian) 105 s (ring) and 338 s (path) with the uniform atol;

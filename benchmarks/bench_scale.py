@@ -363,9 +363,11 @@ NOTES = """### Reading the tables
   of an N x N Gram matrix (SPEC §3), both certified in the constants table.
 * **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
   its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
-  each other: a 200 x 200 Frobenius norm right after a scipy eigh took 2.3 ms instead of 10 us. The dense eigenvalues and Cholesky factorizations of the certificates therefore go
-  through numpy (as fast as scipy's drivers here): the N = 100 constants take 23 ms instead of
-  48 ms, the N = 300 ones 0.17 s instead of 0.28 s. ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin,
+  each other: a 200 x 200 Frobenius norm right after a scipy eigh took 2.3 ms instead of 10 us.
+  The dense eigenvalues and Cholesky factorizations of the certificates, and the pencils' own
+  reductions, therefore go through numpy: the N = 100 constants take 23 ms instead of 48 ms, the
+  N = 300 ones 0.17 s instead of 0.28 s (taking the one-eigenvalue driver and Cholesky from scipy
+  instead, faster on their own, made them 52 ms and 0.29 s). ``OPENBLAS_THREAD_TIMEOUT=4`` (short spin,
   set before Python starts) removes the rest of the contention. The tables use the default
   environment, and the constants, the pencils and the eigh floors are each timed after a 0.5 s idle
   pause (a floor timed right after the constants came out at 36 ms instead of 2.8 ms at N = 100).
@@ -567,8 +569,8 @@ def main(argv=None):
     md = [f"# lmi_ptc benchmarks\n\n{meta['date']}; {meta['machine']}; Python {meta['python']}, "
           f"numpy {meta['numpy']}. Problems: n = 2, K = [8, 9], G = [2, 2], follower 0 pinned, "
           f"c1 = {C1}, kappa_a = {KAPPA_A}, objective 'allowable' (min ||Pc Ag||_F), margin 0.1. "
-          "Times are wall-clock seconds of one warm call (constants and the eigh floor: the least of three calls); peak memory is the max RSS of a fresh process "
-          "running that row.\n"]
+          "Times are wall-clock seconds of one warm call (constants, pencils and the eigh floors: the least of "
+          "three calls, after an idle pause); peak memory is the max RSS of a fresh process running that row.\n"]
     md.append(_md(syn_rows, [("N", "N", str), ("graph", "graph", str), ("decomposed (s)", "dec_s", f4),
                              ("objective", "dec_obj", f3), ("full SDP (s)", "full_s", f4),
                              ("objective", "full_obj", f3), ("full / decomposed", "speedup", f3),
@@ -594,7 +596,8 @@ def main(argv=None):
     md.append(_md([r for r in rows if r["table"] == "design"],
                   [("N", "N", str), ("graph", "graph", str), ("design (s)", "time_s", f4),
                    ("of which synthesis (s)", "synthesis_s", f4), ("certified", "certified", str),
-                   ("failed", "failed", lambda x: ", ".join(x) or "-"), ("max residual of the others", "max_residual", f3),
+                   ("failed", "failed", lambda x: ", ".join(x) or "-"),
+                   ("max residual of the others", "max_residual", f3),
                    ("1/|Pc Ag|_F", "delta_theta_bound", f3),
                    ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                   "Whole Theorem 3 design (synthesis, every constant, every certificate)"))

@@ -257,9 +257,9 @@ def pencil_spectrum(Q1, Q2, which=None, q2_scale=None, equilibrate=False):
         zero), which keeps every eigenvalue: the null space of Q2 is then judged
         on ``E Q2 E`` (and ``q2_scale`` in its units, times the largest ``e_i^2``
         over the rows where ``Q2_ii != 0``). For pencils whose rows have different
-        units, e.g. a Pc whose eigenvalues span more than ``1 / RANK_RTOL`` while
-        ``S Pc S``, ``S = diag{Pc}^-1/2``, does not: unscaled, its small
-        eigenvalues would count as zeros. Default False (Q2 as given).
+        units (states of different orders of magnitude), where the small
+        eigenvalues of an unscaled Q2 would count as zeros. Default False (Q2 as
+        given).
 
     Returns
     -------

@@ -65,10 +65,10 @@ LANCZOS_MAX_RESTARTS = 10
 DENSE_EIGEN_MAX_SIZE = 600
 #: Up to this size a definite pencil is reduced by one eigendecomposition of its
 #: definite side (above it, for one extreme eigenvalue of a clearly definite
-#: non-diagonal side, by its Cholesky factor), threshold residuals are exact largest eigenvalues (above it
-#: they may be Cholesky upper bounds, ``pencil.threshold_residual``) and the
-#: norm in the (c) residual comes from an SVD (above it, from Lanczos); the
-#: paper example's pencils are 8x8.
+#: non-diagonal side, by its Cholesky factor), threshold residuals are exact
+#: largest eigenvalues (above it they may be Cholesky upper bounds,
+#: ``pencil.threshold_residual``) and the norm in the (c) residual comes from an
+#: SVD (above it, from Lanczos); the paper example's pencils are 8x8.
 SMALL_EIGEN_SIZE = 64
 
 #: A pencil value and its LMI value (lmi_ptc.lmi, SPEC §5.1) agree when

@@ -352,15 +352,12 @@ def _spectrum(Q1, Q2, which, q2_scale, equilibrate=False):
         # Q1 singular on null(Q2): the coupling Cs pairs each such direction with a
         # range direction (index-two infinite eigenvalues); a rank-deficient Cs leaves
         # a common null vector of Q1 and Q2, i.e. a singular pencil.
+        tol = RANK_RTOL * max(q1scale, 1e-300)
         if Cs.shape[0] < m:
-            raise PencilError(
-                "the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, "
-                "so det(Q1 - s Q2) is identically zero")
+            raise PencilError(_singular_pencil(m, tol))
         U, sv, _ = sla.svd(Cs, full_matrices=True)
-        if sv.min(initial=np.inf) <= RANK_RTOL * max(q1scale, 1e-300):
-            raise PencilError(
-                "the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, "
-                "so det(Q1 - s Q2) is identically zero")
+        if sv.min(initial=np.inf) <= tol:
+            raise PencilError(_singular_pencil(m, tol))
         P = U[:, m:]
         S = P.T @ S @ P
         Q2r = P.T @ Q2r @ P
@@ -370,6 +367,13 @@ def _spectrum(Q1, Q2, which, q2_scale, equilibrate=False):
         return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
     w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=q2r_diag)
     return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+
+
+def _singular_pencil(m, tol):
+    return (f"the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, so det(Q1 - s Q2) is "
+            f"identically zero (numerically: Q1 on the null space of Q2 has {m} eigenvalues within "
+            f"RANK_RTOL ||Q1||_F = {tol:.3g} of zero, and their coupling to the range of Q2 has rank "
+            f"below {m})")
 
 
 def _small_definite(Q1, Q2, which, q2_scale):
@@ -402,11 +406,13 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     of the cost of the eigendecomposition of Q2 that the exact path needs; None when Q2
     is not clearly definite (then the exact path decides).
 
-    ``1 / ||L^-1||_F^2 = 1 / trace(Q2^-1)`` is a lower bound on ``lambda_min(sign Q2)``,
-    compared with ``||Q2||_F >= lambda_max``: a conservative test of definiteness. It must
-    exceed ``10 RANK_RTOL`` times the upper bound, so that no eigenvalue that the exact path
-    would deflate as zero (``|d| <= RANK_RTOL max|d|``, computed to about ``m u max|d|``)
-    takes this route; the bounds themselves are conservative by up to ``m^1.5``.
+    ``lambda_min(sign Q2)`` must exceed ``10 RANK_RTOL`` times ``||Q2||_F >= lambda_max``, so
+    that no eigenvalue that the exact path would deflate as zero (``|d| <= RANK_RTOL max|d|``,
+    computed to about ``m u max|d|``) takes this route. First by ``1 / ||L^-1||_F^2 =
+    1 / trace(Q2^-1)``, a lower bound that is free here but conservative by up to a factor m;
+    failing that, by a second Cholesky factorization, of ``sign Q2 - sigma I`` with sigma a
+    little above the floor, whose completion bounds ``lambda_min`` from below to within
+    rounding (:func:`_cholesky_bound`).
     """
     d = np.diagonal(Q2)
     if np.all(d >= 0):
@@ -424,11 +430,18 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
         return None
     # numpy's LAPACK throughout, no scipy call in between (extreme_eigenvalue: two thread pools)
     Linv = _tril_inverse(L)
-    lmin_lower = 1.0 / _frobenius(Linv) ** 2
     lmax_upper = max(_frobenius(Q2), float(q2_scale or 0.0))
-    if not lmin_lower > 10.0 * RANK_RTOL * lmax_upper:   # near-singular sides take the exact path
-        return None
-    C = Linv @ (sign * Q1) @ Linv.T
+    floor = 10.0 * RANK_RTOL * lmax_upper
+    if not 1.0 / _frobenius(Linv) ** 2 > floor:
+        # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the factorization completes
+        sigma = 1.25 * floor
+        bound = _cholesky_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
+        if bound is None or not sigma - bound > floor:   # near-singular sides take the exact path
+            return None
+    if _is_diagonal(Q1):
+        C = (Linv * (sign * np.diagonal(Q1))) @ Linv.T
+    else:
+        C = Linv @ (sign * Q1) @ Linv.T
     C = 0.5 * (C + C.T)
     w = extreme_eigenvalue(C, which)
     return PencilSpectrum(np.array([w]), 0, sign, True)

@@ -209,6 +209,27 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     assert spec.n_infinite == 1 and taken[-1] is None
 
 
+@pytest.mark.parametrize("small, route", [(1e-8, True), (5e-9, False)])
+def test_cholesky_route_tight_definiteness_test(small, route, monkeypatch):
+    """Half of Q2's eigenvalues at ``small``: the free trace bound cannot tell Q2 from singular, a
+    shifted Cholesky factorization can when lambda_min clears 10 RANK_RTOL ||Q2||_F (6.3e-9 here)
+    with margin; otherwise the exact path decides (it deflates nothing: small >> RANK_RTOL)."""
+    import lmi_ptc.pencil as pencil
+    taken = []
+    route_fn = pencil._definite_extreme
+    monkeypatch.setattr(pencil, "_definite_extreme", lambda *a: taken.append(route_fn(*a)) or taken[-1])
+    rng = np.random.default_rng(13)
+    m = 80
+    V = np.linalg.qr(rng.standard_normal((m, m)))[0]
+    Q2 = (V * np.r_[np.full(40, small), np.ones(40)]) @ V.T
+    Q2 = 0.5 * (Q2 + Q2.T)
+    Q1 = _sym(rng, m)
+    expected = pencil_spectrum(Q1, Q2).finite[-1]
+    t = threshold(Q1, Q2)
+    assert (taken[-1] is not None) == route
+    assert t.certified and t.n_infinite == 0 and t.value == pytest.approx(expected, rel=1e-6)
+
+
 @pytest.mark.parametrize("m", [6, 120])
 def test_equilibrate_undoes_badly_scaled_rows(m):
     """A congruence by a diagonal keeps every eigenvalue: with rows scaled over fourteen decades

@@ -406,9 +406,9 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     of the cost of the eigendecomposition of Q2 that the exact path needs; None when Q2
     is not clearly definite (then the exact path decides).
 
-    ``lambda_min(sign Q2)`` must exceed ``10 RANK_RTOL`` times ``||Q2||_F >= lambda_max``, so
+    ``lambda_min(sign Q2)`` must exceed ``1.2 RANK_RTOL`` times ``||Q2||_F >= lambda_max``, so
     that no eigenvalue that the exact path would deflate as zero (``|d| <= RANK_RTOL max|d|``,
-    computed to about ``m u max|d|``) takes this route. First by ``1 / ||L^-1||_F^2 =
+    d computed to about ``m u max|d|``, far inside the 20 % margin) takes this route. First by ``1 / ||L^-1||_F^2 =
     1 / trace(Q2^-1)``, a lower bound that is free here but conservative by up to a factor m;
     failing that, by a second Cholesky factorization, of ``sign Q2 - sigma I`` with sigma a
     little above the floor, whose completion bounds ``lambda_min`` from below to within
@@ -431,10 +431,10 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     # numpy's LAPACK throughout, no scipy call in between (extreme_eigenvalue: two thread pools)
     Linv = _tril_inverse(L)
     lmax_upper = max(_frobenius(Q2), float(q2_scale or 0.0))
-    floor = 10.0 * RANK_RTOL * lmax_upper
+    floor = 1.2 * RANK_RTOL * lmax_upper
     if not 1.0 / _frobenius(Linv) ** 2 > floor:
         # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the factorization completes
-        sigma = 1.25 * floor
+        sigma = 1.25 * floor   # the bound below is ~ 2 m u trace(Q2), well inside sigma - floor
         bound = _cholesky_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
         if bound is None or not sigma - bound > floor:   # near-singular sides take the exact path
             return None

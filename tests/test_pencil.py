@@ -209,11 +209,11 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     assert spec.n_infinite == 1 and taken[-1] is None
 
 
-@pytest.mark.parametrize("small, route", [(1e-8, True), (5e-9, False)])
+@pytest.mark.parametrize("small, route", [(1e-9, True), (8e-10, False)])
 def test_cholesky_route_tight_definiteness_test(small, route, monkeypatch):
     """Half of Q2's eigenvalues at ``small``: the free trace bound cannot tell Q2 from singular, a
-    shifted Cholesky factorization can when lambda_min clears 10 RANK_RTOL ||Q2||_F (6.3e-9 here)
-    with margin; otherwise the exact path decides (it deflates nothing: small >> RANK_RTOL)."""
+    shifted Cholesky factorization can when lambda_min clears 1.25 x 1.2 RANK_RTOL ||Q2||_F
+    (9.5e-10 here); otherwise the exact path decides (it deflates nothing: small > RANK_RTOL)."""
     import lmi_ptc.pencil as pencil
     taken = []
     route_fn = pencil._definite_extreme

@@ -351,16 +351,18 @@ NOTES = """### Reading the tables
   nN = 600) and (Matrix-C) (size 2nN, its singular side deflated exactly through the Schur
   complement of the eta block) take 0.4 to 1.5 floors of their size. The eta blocks of (Matrix-b)
   and (Matrix-K) have a definite, non-diagonal side, whose one extreme eigenvalue comes through its
-  Cholesky factor (2.2 to 2.9 floors) when the side is clearly definite. (Matrix-K)'s side is Pc,
-  whose eigenvalues span 8e6 (N = 100), 7e8 (N = 300) and 8e10 (N = 1000): from N = 300 the exact
-  path decides (an eigendecomposition of Pc, 4.8 to 7.4 floors), and on the 1000-path Pc's smallest
-  eigenvalues are below ``RANK_RTOL`` times its largest, so they count as a null space on which Q1
-  is not negative definite: not certified. The (Matrix-C) pencil of the 1000-path is refused as
-  singular: the diagonal of its eta block (0.23) is below ``RANK_RTOL ||Q1||_F`` (0.76, from the
-  |Peps|_e block). ``threshold(..., equilibrate=True)`` (null spaces judged after the diagonal
-  congruence) changes neither: S Pc S spans 1.6e11 at N = 1000. The design solves neither pencil
-  this way: kappa_b's eta block is kappa_b_tilde / lambda_min(S Pc S) and c the largest eigenvalue
-  of an N x N Gram matrix (SPEC §3), both certified in the constants table.
+  Cholesky factor when the side is clearly definite (lambda_min above 1.2 RANK_RTOL ||Q2||_F, shown
+  by a second, shifted Cholesky factorization where the free trace bound is too weak): 2.2 to 2.9
+  floors up to N = 300, 2.3 and 3.7 at N = 1000 (two Lanczos runs on the reduced matrix there).
+  (Matrix-K)'s side is Pc, whose eigenvalues span 8e6 (N = 100), 7e8 (N = 300) and 8e10 (N = 1000,
+  path): on the 1000-path its smallest eigenvalues are below ``RANK_RTOL`` times its largest, so
+  the exact path counts them as a null space on which Q1 is not negative definite: not certified,
+  7.7 floors. The (Matrix-C) pencil of the 1000-path is refused as singular: the diagonal of its eta
+  block (0.23) is below ``RANK_RTOL ||Q1||_F`` (0.76, from the |Peps|_e block).
+  ``threshold(..., equilibrate=True)`` (null spaces judged after the diagonal congruence) changes
+  neither: S Pc S spans 1.6e11 there. The design solves neither pencil this way: kappa_b's eta block
+  is kappa_b_tilde / lambda_min(S Pc S) and c the largest eigenvalue of an N x N Gram matrix
+  (SPEC §3), both certified in the constants table.
 * **Two OpenBLAS thread pools.** numpy's and scipy's wheels each bundle an OpenBLAS, and each keeps
   its idle worker threads spinning for a while after every call; on 2 cores the two pools preempt
   each other: a 200 x 200 Frobenius norm right after a scipy eigh took 2.3 ms instead of 10 us.

@@ -198,14 +198,15 @@ def extreme_eigenvalue(M, which="max", dense=False):
     return float(w[-1] if which == "max" else w[0])
 
 
-def _lanczos_extreme(M, which):
-    """Extreme eigenvalue of a symmetric M by Lanczos, or None when it does not converge."""
+def _lanczos_extreme(M, which, max_matvecs=None):
+    """Extreme eigenvalue of a symmetric M by Lanczos, or None when it does not converge
+    (within about ``max_matvecs`` products, if given)."""
     shift = _frobenius(M)
     if shift == 0:
         return 0.0
     sign = 1.0 if which == "max" else -1.0
     # sign M + shift I is positive semidefinite (shift >= ||M||_2), applied without forming it
-    top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, M.shape[0])
+    top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, M.shape[0], max_matvecs)
     return None if top is None else float(sign * (top - shift))
 
 
@@ -532,8 +533,8 @@ def threshold_residual(*terms, lanczos=True):
 
     At a threshold the exact residual is rounding error; what the certificate needs is that it
     does not exceed ``CERTIFICATE_RTOL``. Up to ``SMALL_EIGEN_SIZE``, and above
-    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``), the largest eigenvalue is
-    computed; otherwise one Cholesky factorization gives an upper bound (:func:`_cholesky_bound`,
+    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``) within about m / 16 products
+    (the cost of the bound), the largest eigenvalue is computed; otherwise one Cholesky factorization gives an upper bound (:func:`_cholesky_bound`,
     a third to a tenth of a dense eigenvalue's cost). When that factorization fails, the exact
     residual is computed densely, so a violated inequality still reports its size.
     """
@@ -542,7 +543,9 @@ def threshold_residual(*terms, lanczos=True):
     if m <= SMALL_EIGEN_SIZE or _is_diagonal(total):
         return lambda_max(total) / scale
     if lanczos and m > DENSE_EIGEN_MAX_SIZE:
-        top = _lanczos_extreme(total, "max")
+        # at most about as many products as cost the Cholesky bound below: each reads all of
+        # total (memory-bound), so m / 16 of them rather than the m / 6 that flops would give
+        top = _lanczos_extreme(total, "max", max_matvecs=m // 16)
         if top is not None:
             return top / scale
     bound = _cholesky_bound(total, scale)
@@ -718,22 +721,24 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
     return _certify(value, block_inequality_residual(Q1, -value * Q2, counts=counts), n_inf, null_definite)
 
 
-def largest_eigenvalue_operator(matvec, size):
+def largest_eigenvalue_operator(matvec, size, max_matvecs=None):
     """Largest eigenvalue of a symmetric positive semidefinite operator by Lanczos, or None.
 
     For the inverses and Gram operators of SPEC §6, whose top eigenvalue is
     the wanted one and is usually well separated; None when ARPACK does not
     converge to ``LANCZOS_RTOL`` within its restart budget (the caller then
-    takes a dense route).
+    takes a dense route). The budget is about the cost of the dense solver, or
+    about ``max_matvecs`` operator products when given.
     """
     if size < 3:
         return None
     op = ssla.LinearOperator((size, size), matvec=matvec, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(size)
+    ncv = min(size - 1, 40)
+    restarts = max(LANCZOS_MAX_RESTARTS, size // 100) if max_matvecs is None else max(1, max_matvecs // ncv)
     try:
-        # a restart budget of about the cost of the dense solver
-        w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=min(size - 1, 40),
-                       maxiter=max(LANCZOS_MAX_RESTARTS, size // 100), v0=v0, return_eigenvectors=False)
+        w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=ncv, maxiter=restarts, v0=v0,
+                       return_eigenvectors=False)
     except ssla.ArpackNoConvergence:
         return None
     return float(w[0])

@@ -353,11 +353,12 @@ NOTES = """### Reading the tables
   and (Matrix-K) have a definite, non-diagonal side, whose one extreme eigenvalue comes through its
   Cholesky factor when the side is clearly definite (lambda_min above 1.2 RANK_RTOL ||Q2||_F, shown
   by a second, shifted Cholesky factorization where the free trace bound is too weak): 2.2 to 2.9
-  floors up to N = 300, 2.3 and 3.7 at N = 1000 (two Lanczos runs on the reduced matrix there).
+  floors up to N = 300, 2.2 to 2.7 at N = 1000 (where a residual's Lanczos gets about a Cholesky
+  factorization's worth of products before that factorization's bound takes over).
   (Matrix-K)'s side is Pc, whose eigenvalues span 8e6 (N = 100), 7e8 (N = 300) and 8e10 (N = 1000,
   path): on the 1000-path its smallest eigenvalues are below ``RANK_RTOL`` times its largest, so
   the exact path counts them as a null space on which Q1 is not negative definite: not certified,
-  7.7 floors. The (Matrix-C) pencil of the 1000-path is refused as singular: the diagonal of its eta
+  6.7 floors. The (Matrix-C) pencil of the 1000-path is refused as singular: the diagonal of its eta
   block (0.23) is below ``RANK_RTOL ||Q1||_F`` (0.76, from the |Peps|_e block).
   ``threshold(..., equilibrate=True)`` (null spaces judged after the diagonal congruence) changes
   neither: S Pc S spans 1.6e11 there. The design solves neither pencil this way: kappa_b's eta block

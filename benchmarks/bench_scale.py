@@ -6,6 +6,8 @@ Tables over N (n = 2, path and ring graphs, follower 0 pinned):
   objective values side by side;
 * pencil constants (every constant and certificate, Pc and P0 given) against the floor of one raw
   ``scipy.linalg.eigh`` (eigenvalues only) of a symmetric nN x nN matrix;
+* each dense pencil of the design, as full matrices through the public ``threshold`` (value and
+  certificate), against one raw eigh of its own size (N >= 100);
 * the whole design (synthesis, every constant, every certificate);
 * the paper's way of computing sigma — symbolic ``solve(det(Q1 - s Q2))`` (sympy) — against the
   toolbox on the paper example;

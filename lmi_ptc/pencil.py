@@ -409,11 +409,11 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
 
     ``lambda_min(sign Q2)`` must exceed ``1.2 RANK_RTOL`` times ``||Q2||_F >= lambda_max``, so
     that no eigenvalue that the exact path would deflate as zero (``|d| <= RANK_RTOL max|d|``,
-    d computed to about ``m u max|d|``, far inside the 20 % margin) takes this route. First by ``1 / ||L^-1||_F^2 =
-    1 / trace(Q2^-1)``, a lower bound that is free here but conservative by up to a factor m;
-    failing that, by a second Cholesky factorization, of ``sign Q2 - sigma I`` with sigma a
-    little above the floor, whose completion bounds ``lambda_min`` from below to within
-    rounding (:func:`_cholesky_bound`).
+    d computed to about ``m u max|d|``, far inside the 20 % margin) takes this route. First by
+    ``1 / ||L^-1||_F^2 = 1 / trace(Q2^-1)``, a lower bound that is free here but conservative
+    by up to a factor m; failing that, by a second Cholesky factorization, of
+    ``sign Q2 - sigma I`` with sigma a little above the floor, whose completion bounds
+    ``lambda_min`` from below to within rounding (:func:`_cholesky_bound`).
     """
     d = np.diagonal(Q2)
     if np.all(d >= 0):
@@ -435,7 +435,7 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     floor = 1.2 * RANK_RTOL * lmax_upper
     if not 1.0 / _frobenius(Linv) ** 2 > floor:
         # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the factorization completes
-        sigma = 1.25 * floor   # the bound below is ~ 2 m u trace(Q2), well inside sigma - floor
+        sigma = 1.25 * floor   # the bound is about 4 m u trace(Q2); when larger than sigma - floor, exact path
         bound = _cholesky_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
         if bound is None or not sigma - bound > floor:   # near-singular sides take the exact path
             return None

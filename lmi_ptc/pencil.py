@@ -533,9 +533,10 @@ def threshold_residual(*terms, lanczos=True):
 
     At a threshold the exact residual is rounding error; what the certificate needs is that it
     does not exceed ``CERTIFICATE_RTOL``. Up to ``SMALL_EIGEN_SIZE``, and above
-    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``) within about m / 16 products
-    (the cost of the bound), the largest eigenvalue is computed; otherwise one Cholesky factorization gives an upper bound (:func:`_cholesky_bound`,
-    a third to a tenth of a dense eigenvalue's cost). When that factorization fails, the exact
+    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``) within about m / 16
+    products (the cost of the bound), the largest eigenvalue is computed; otherwise one Cholesky
+    factorization gives an upper bound (:func:`_cholesky_bound`, a third to a tenth of a dense
+    eigenvalue's cost). When that factorization fails, the exact
     residual is computed densely, so a violated inequality still reports its size.
     """
     total, scale = _equilibrated(terms)

@@ -346,7 +346,9 @@ NOTES = """### Reading the tables
   recheck, and c and the allowable error three N-sized eigenvalues; those seven calls, timed alone
   on random matrices of the same sizes, take 3.0 floors at N = 100 and 3.1 at N = 300, before the
   other certified constants (block by block, about fifteen in all) and the Python around them. So
-  the aggregate target cannot be met below N ~ 1000 without dropping a certificate.
+  with these routes the aggregate target cannot be met below N ~ 1000 without dropping a
+  certificate; Lanczos instead of the dense eigenvalues from nN = 150 on was no way out (0.15 s
+  instead of 0.17 at N = 300, 39 ms instead of 23 at N = 100: the wanted ends are clustered).
 * **Each pencil on its own.** The pencils table hands the design's four dense pencils, assembled as
   full matrices, to the public ``threshold`` (value and certificate): what a user holding these
   matrices would get. (59-A) (a diagonal side: one scaled eigenvalue problem, Lanczos above

@@ -209,6 +209,20 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     assert spec.n_infinite == 1 and taken[-1] is None
 
 
+def test_tril_inverse_by_blocks_equals_triangular_solve():
+    """The blocked inverse (recursing above 128) against LAPACK's triangular solve."""
+    import scipy.linalg as sla
+    import lmi_ptc.pencil as pencil
+    rng = np.random.default_rng(17)
+    m = 300
+    Y = rng.standard_normal((m, m))
+    L = np.linalg.cholesky(Y @ Y.T / m + 0.5 * np.eye(m))
+    inv = pencil._tril_inverse(L)
+    ref = sla.solve_triangular(L, np.eye(m), lower=True)
+    assert np.abs(inv - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert np.all(np.triu(inv, 1) == 0.0)
+
+
 @pytest.mark.parametrize("small, route", [(1e-9, True), (8e-10, False)])
 def test_cholesky_route_tight_definiteness_test(small, route, monkeypatch):
     """Half of Q2's eigenvalues at ``small``: the free trace bound cannot tell Q2 from singular, a

@@ -275,6 +275,8 @@ def test_equilibrate_keeps_exact_null_spaces_and_q2_scale():
     plain, scaled = threshold(Q1, Q2), threshold(Q1, Q2, equilibrate=True)
     assert plain.certified and scaled.certified and scaled.n_infinite == plain.n_infinite == k
     assert scaled.value == pytest.approx(plain.value, rel=1e-10)
+    np.testing.assert_allclose(pencil_spectrum(Q1, Q2, equilibrate=True).finite, pencil_spectrum(Q1, Q2).finite,
+                               rtol=1e-10)
     noise = np.diag([3e-15, -1e-15])
     spec = pencil_spectrum(np.diag([1.0, 2.0]), noise, q2_scale=2.0, equilibrate=True)
     assert spec.n_infinite == 2 and spec.finite.size == 0

@@ -83,19 +83,24 @@ def _best_of(fn, repeats=3):
     return best, out
 
 
-def _row_constants(N, graph):
+def _eigh_floor(m):
+    """The floor: least wall time of one raw ``scipy.linalg.eigh`` (eigenvalues only) of a seeded
+    random symmetric m x m matrix (the caller pauses first, see _IDLE_S)."""
     import scipy.linalg as sla
+    X = np.random.default_rng(0).standard_normal((m, m))
+    M = X + X.T
+    return _best_of(lambda: sla.eigh(M, eigvals_only=True))[0]
+
+
+def _row_constants(N, graph):
     from lmi_ptc import design_output_feedback, synthesize_output_feedback
     pb = _problem(N, graph)
     s = synthesize_output_feedback(pb, c1=C1)
     design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False)  # warm
     time.sleep(_IDLE_S)
     dt, d = _best_of(lambda: design_output_feedback(pb, c1=C1, kappa_a=KAPPA_A, synthesis=s, strict=False))
-    rng = np.random.default_rng(0)
-    X = rng.standard_normal((pb.nN, pb.nN))
-    M = X + X.T
     time.sleep(_IDLE_S)
-    floor, _ = _best_of(lambda: sla.eigh(M, eigvals_only=True))
+    floor = _eigh_floor(pb.nN)
     return {"table": "constants", "N": N, "graph": graph, "time_s": dt, "eigh_floor_s": floor,
             "ratio": dt / floor, "certified": d.certified, "failed": list(d.failed), "c": d.c, "b": d.b,
             "peak_mb": _peak_mb()}
@@ -106,26 +111,23 @@ PENCILS = ("(59-A) delta_Ac", "(Matrix-C) c", "(Matrix-b) eta block", "(Matrix-K
 
 def _design_pencils(pb, d):
     """The dense pencils of a Theorem 3 design as full matrices, (name, Q1, Q2, q2_scale, the
-    design's value of that constant or None): what a user would hand to ``threshold``."""
+    design's value of that constant or None): what a user would hand to ``threshold``. (Matrix-C)
+    and (Matrix-b) come from the design module's own constructions of them."""
+    from lmi_ptc.design import _MatrixB, _matrix_c_parts, _matrix_c_pencil
     from lmi_ptc.model import he
-    nN, n = pb.nN, pb.n
     HcA, H0A = he(pb.times_Ac(d.Pc)), he(d.P0 @ pb.A0)
-    # (Matrix-C) as in SPEC §3: Q_c1 = blockdiag((1 - c1) delta_A0 diag{H0A}, 0), Q_c2 = [[0, |Peps|_e'], [., d_eta]]
-    abs_peps = np.zeros((nN, nN))
-    abs_peps[:, ::n] = np.abs(pb.times_Ag_columns(d.Pc) * (1.0 + pb.delta_theta)[None, :])
-    Z = np.zeros((nN, nN))
-    Qc1 = np.block([[np.diag((1 - C1) * d.delta_A0 * np.diagonal(H0A)), Z], [Z, Z]])
-    Qc2 = np.block([[Z, abs_peps.T], [abs_peps, np.diag((1 - C1) * d.delta_Ac * np.diagonal(HcA))]])
+    parts = _matrix_c_parts(pb, pb.times_Ag_columns(d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0,
+                            d.delta_Ac, C1)
+    mb = _MatrixB(pb, d.Pc, d.P0, C1, KAPPA_A, None, HcA, H0A)
     return [(PENCILS[0], HcA, np.diag(np.diagonal(HcA)), None, d.delta_Ac),
-            (PENCILS[1], Qc2, -Qc1, None, d.c),
-            (PENCILS[2], he(d.Pc @ pb.D) + KAPPA_A * d.Pc, -(C1 * HcA + 2.0 * np.eye(nN)), 2.0, None),
+            (PENCILS[1], *_matrix_c_pencil(pb.n, *parts), None, d.c),
+            (PENCILS[2], *mb.pencil(1, mb.Qb2), None),
             (PENCILS[3], d.kappa_b_tilde * np.diag(np.diagonal(d.Pc)), d.Pc, None, None)]
 
 
 def _row_pencils(N, graph):
     """Each dense pencil of the design, as full matrices, through the public ``threshold`` (value
     and certificate) against one raw eigh of the pencil's own size."""
-    import scipy.linalg as sla
     from lmi_ptc import design_output_feedback, synthesize_output_feedback
     from lmi_ptc.exceptions import PencilError
     from lmi_ptc.pencil import threshold
@@ -148,12 +150,7 @@ def _row_pencils(N, graph):
                         design_rel_diff=(abs(t.value - design_value) / abs(design_value)
                                          if design_value else None)))
     time.sleep(_IDLE_S)
-    rng = np.random.default_rng(0)
-    floors = {}
-    for m in sorted({r["size"] for r in out}):
-        X = rng.standard_normal((m, m))
-        M = X + X.T
-        floors[m] = _best_of(lambda: sla.eigh(M, eigvals_only=True))[0]
+    floors = {m: _eigh_floor(m) for m in sorted({r["size"] for r in out})}
     for r in out:
         r["eigh_floor_s"] = floors[r["size"]]
         if "time_s" in r:

@@ -374,13 +374,17 @@ class _MatrixB:
     def Qb2_star(self):
         return tuple(self.kappa_a * P for P in self.P)
 
-    def threshold(self, k, Q2s):
-        """Threshold of block k (0: eps, 1: eta) of ``b Q_b1 + Q2s <= 0``."""
+    def pencil(self, k, Q2s):
+        """Block k (0: eps, 1: eta) of ``b Q_b1 + Q2s <= 0`` as a pencil: (Q1, Q2, q2_scale)."""
         # -Q_b1's eta block is the difference -(c1 He(Pc Ac) + 2 I): judge its null space against 2.
-        q2_scale = 2.0 if k else None
+        return Q2s[k], -self.Qb1[k], (2.0 if k else None)
+
+    def threshold(self, k, Q2s):
+        """Threshold of block k of ``b Q_b1 + Q2s <= 0``."""
+        Q1, Q2, q2_scale = self.pencil(k, Q2s)
         if self.counts is None:
-            return threshold(Q2s[k], -self.Qb1[k], q2_scale=q2_scale)
-        return block_threshold(Q2s[k], -self.Qb1[k], counts=self.counts[k], q2_scale=q2_scale)
+            return threshold(Q1, Q2, q2_scale=q2_scale)
+        return block_threshold(Q1, Q2, counts=self.counts[k], q2_scale=q2_scale)
 
     def residual(self, b, Q2s):
         """The larger residual of the two blocks of ``b Q_b1 + Q2s <= 0``."""
@@ -411,9 +415,7 @@ def _c_constant(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1, ledge
     if not (np.isfinite(delta_A0) and np.isfinite(delta_Ac)):
         ledger.record("c", np.nan, "delta_Ac or delta_A0 is not defined")
         return float("nan")
-    absPeps = np.abs(PcAg * (1.0 + problem.delta_theta)[None, :])   # the nonzero columns of |Peps|_e
-    d_eps = (1 - c1) * delta_A0 * diag_H0A
-    d_eta = (1 - c1) * delta_Ac * diag_HcA
+    absPeps, d_eps, d_eta = _matrix_c_parts(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1)
     if np.all(d_eps < 0) and np.all(d_eta < 0):
         Y = absPeps / np.sqrt(-d_eta)[:, None] / np.sqrt(-d_eps[::n])[None, :]
         c = extreme_eigenvalue(Y.T @ Y, "max")
@@ -422,12 +424,26 @@ def _c_constant(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1, ledge
             scale = np.sqrt(2.0 * np.sum(Yh * Yh) + nN)
             ledger.record("c", (_largest_singular_value(Yh) - 1.0) / scale)
             return float(c)
+    return _pencil_or_nan(ledger, "c", *_matrix_c_pencil(n, absPeps, d_eps, d_eta))[0]
+
+
+def _matrix_c_parts(problem, PcAg, diag_H0A, diag_HcA, delta_A0, delta_Ac, c1):
+    """The pieces of (Matrix-C) (SPEC §3): the N nonzero columns of ``|Peps|_e`` and the
+    diagonals ``d_eps = (1 - c1) delta_A0 diag{He(P0 A0)}``, ``d_eta = (1 - c1) delta_Ac diag{He(Pc Ac)}``."""
+    absPeps = np.abs(PcAg * (1.0 + problem.delta_theta)[None, :])
+    return absPeps, (1 - c1) * delta_A0 * diag_H0A, (1 - c1) * delta_Ac * diag_HcA
+
+
+def _matrix_c_pencil(n, absPeps, d_eps, d_eta):
+    """(Matrix-C) as the full 2nN pencil ``(Q_c2, -Q_c1)``, whose threshold is c;
+    ``Q_c1 = blockdiag(diag(d_eps), 0)``, ``Q_c2 = [[0, |Peps|_e'], [|Peps|_e, diag(d_eta)]]``."""
+    nN = absPeps.shape[0]
     Z = np.zeros((nN, nN))
     full = np.zeros((nN, nN))
     full[:, ::n] = absPeps
     Q_c1 = np.block([[np.diag(d_eps), Z], [Z, Z]])
     Q_c2 = np.block([[Z, full.T], [full, np.diag(d_eta)]])
-    return _pencil_or_nan(ledger, "c", Q_c2, -Q_c1)[0]
+    return Q_c2, -Q_c1
 
 
 def _theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):

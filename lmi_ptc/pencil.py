@@ -179,9 +179,9 @@ def extreme_eigenvalue(M, which="max", dense=False):
     """Largest (``which="max"``) or smallest eigenvalue of a symmetric matrix.
 
     Dense LAPACK up to ``DENSE_EIGEN_MAX_SIZE``: all eigenvalues through numpy
-    (syevd; measured as fast as scipy's one-eigenvalue ``evx`` from 200 to 2000,
-    whose tridiagonal reduction costs the same, and it keeps the dense work in
-    numpy's OpenBLAS, see ``docs/benchmarks.md`` on the two thread pools); beyond,
+    (syevd). scipy's one-eigenvalue drivers are faster on their own (20 ms against
+    27 at 600) but, called between numpy's BLAS calls, slower in the constants
+    (the two OpenBLAS thread pools, see ``docs/benchmarks.md``); beyond,
     Lanczos (ARPACK ``eigsh``) on the shifted matrix with a seeded random start,
     falling back to LAPACK if it does not converge (see ``tolerances.LANCZOS_RTOL``).
     ``dense=True`` skips Lanczos, for callers who know the wanted end is clustered

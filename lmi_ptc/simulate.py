@@ -1448,15 +1448,14 @@ def _integrate_segment_cvode(loop, s0, s1, y0, samples, linsolver, rtol, atol, m
     divergence exactly.
     """
     CVODE = _import_cvode()
-    kind = linsolver
-    if kind == "band":
+    if linsolver == "band":
         lband, uband, brow, bcol = loop._band
         rows = brow - uband + bcol                  # back from band storage to (row, column)
 
         def jacfn(s, zp, _f, JJ):
             JJ[rows, bcol] = loop.jac_data_banded(s, zp)
         options = dict(linsolver="band", lband=lband, uband=uband)
-    elif kind == "sparse":
+    elif linsolver == "sparse":
         def jacfn(s, z, _f, JJ):
             JJ[:] = loop.jac_data(s, z)
         pattern = sp.csc_matrix((np.ones(loop._indices.size), loop._indices, loop._indptr),
@@ -1471,7 +1470,7 @@ def _integrate_segment_cvode(loop, s0, s1, y0, samples, linsolver, rtol, atol, m
     # where SUNDIALS would log warnings to stderr. (A floor on the step, CVODE's min_step, would do
     # the same but changed CVODE's step sequence: 1.6 times the steps on 1000 followers.)
     guard = _RunGuard(_CVODE_STALL_CALLS, resolution=_CVODE_STEP_RESOLUTION)
-    layout = "banded" if kind == "band" else "agents"
+    layout = "banded" if linsolver == "band" else "agents"
 
     def rhsfn(s, z, out):
         guard.before(s)

@@ -549,6 +549,8 @@ def main(argv=None):
         if r["table"] == "simulation":
             r.setdefault("atol_mode", "uniform")   # rows journaled before the rate-scaled ones
             r.setdefault("integrator", "auto")     # ... and before CVODE
+            if "model_s" in r:
+                r["own_us"] = 1e6 * (r["integration_s"] - r["model_s"]) / max(r["nfev"], 1)
     f3 = lambda x: f"{x:.3g}"
     f4 = lambda x: f"{x:.4f}"
     meta = run_meta()
@@ -617,7 +619,9 @@ def main(argv=None):
         md.append(_md(sims, [("N", "N", str), ("graph", "graph", str), ("atol", "atol_mode", str),
                              ("t_end", "t_end", f3),
                              ("time (s)", "time_s", f4), ("b", "b", f3), ("integrator", "method", str),
-                             ("f evals", "nfev", str), ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
+                             ("f evals", "nfev", str), ("in rhs and Jacobian (s)", "model_s", f3),
+                             ("outside them, per f eval (us)", "own_us", lambda x: f"{x:.0f}"),
+                             ("peak MB", "peak_mb", f3), ("not finished", "error", str)],
                       f"Simulation, practical protocol (rtol 1e-6; atol {_default_atol():g} on every state, or "
                       f"rate-scaled: {_default_atol():g} (b/T)^(j-1) on the j-th state of every agent)"))
     acc = [r for r in rows if r["table"] == "accuracy"]

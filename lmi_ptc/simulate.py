@@ -735,6 +735,7 @@ class _ClosedLoop:
         self.size = (2 if self.observer else 1) * self.na * n
         self.nfev = 0
         self.njev = 0
+        self.model_time = 0.0   # wall seconds inside rhs_into and jac_data (where an integrator's time goes)
         self._build_template()
 
     # -- pieces ---------------------------------------------------------
@@ -813,6 +814,7 @@ class _ClosedLoop:
         length n, which numpy runs slowly).
         """
         self.nfev += 1
+        started = _time.perf_counter()
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
         n = self.n
@@ -847,6 +849,7 @@ class _ClosedLoop:
             Oh[:, -1] += u
         if sigma != 1.0:
             out *= sigma
+        self.model_time += _time.perf_counter() - started
         return out
 
     def _layout(self, name):
@@ -924,6 +927,7 @@ class _ClosedLoop:
     def jac_data(self, s, z):
         """Values of the Jacobian's nonzeros (in CSC order of the fixed pattern)."""
         self.njev += 1
+        started = _time.perf_counter()
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
         lam = r ** self.pw
@@ -946,7 +950,9 @@ class _ClosedLoop:
             ellG = (r ** self.pw_obs) * self.G
             v[sl["obs_x"]] = (th[:, None] * ellG[None, :]).ravel()
             v[sl["obs_xh"]] = np.tile(-ellG, na)
-        return np.bincount(self._inv, weights=v, minlength=self._nuniq) * sigma
+        values = np.bincount(self._inv, weights=v, minlength=self._nuniq) * sigma
+        self.model_time += _time.perf_counter() - started
+        return values
 
     def jac_dense(self, s, z):
         out = np.zeros((self.size, self.size))
@@ -1093,7 +1099,11 @@ class SimulationResult:
     info : dict
         Solver, tolerances, counts (nfev, njev, nlu; n_steps, None when CVODE
         integrated a segment: scikit-sundae does not expose its count), wall
-        time, design constants.
+        time (``wall_time``: the whole call; ``integration_time``: the
+        integrator's; ``model_time``: the part of it spent evaluating the closed
+        loop's right-hand side and Jacobian, so that
+        ``integration_time - model_time`` is the integrator's own work), design
+        constants.
     """
 
     protocol: str
@@ -1795,6 +1805,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         atol_z = atol
     S_out, Z_out, nlu, n_steps = [], [], 0, 0
     cvode_said = ""
+    integration_started = _time.perf_counter()
     for s0, s1 in zip(s_bounds[:-1], s_bounds[1:]):
         if s1 <= s0:
             continue
@@ -1839,6 +1850,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             msg = f"max_steps = {max_steps} integration steps taken by t = {gain.t_of(s_last):.6g}"
             break
         z = seg_y[-1]
+    integration_time = _time.perf_counter() - integration_started
     z_init = np.concatenate([x0.ravel(), xhat0.ravel()]) if observer else x0.ravel().copy()
     S = np.concatenate([[0.0]] + S_out)
     Z = np.concatenate([z_init[None, :]] + Z_out)
@@ -1922,6 +1934,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
             "atol": atol.tolist() if np.ndim(atol) else atol, "axis": gain.axis,
             "nfev": loop.nfev, "n_steps": n_steps,
             "njev": loop.njev, "nlu": nlu, "n_restarts": len(restarts), "wall_time": _time.perf_counter() - wall0,
+            "integration_time": integration_time, "model_time": loop.model_time,
             "b": b, "kappa_decay": ka, "kappa_growth": kb, "bound_label": bound_label,
             "design_certified": bool(design.certified), "design_failed": list(design.failed),
             "sensitivity": model.describe() if kind != "state_feedback" else "not used (u_k_1)",
@@ -1970,7 +1983,9 @@ def benchmark_row(design, *, t_end=5.0, plant=None, x0=None, theta=None, seed=0,
     dict
         ``table = "simulation"``, N, n, t_end, ``time_s`` (also under
         ``"time (s)"``), ``peak_mb`` (max RSS of the process, also ``"peak MB"``),
-        stop_reason, method, nfev, njev, n_samples, tracking errors.
+        stop_reason, method, nfev, njev, ``integration_s`` and ``model_s``
+        (``info["integration_time"]``, ``info["model_time"]``), n_samples,
+        tracking errors.
     """
     import resource
 
@@ -1987,5 +2002,6 @@ def benchmark_row(design, *, t_end=5.0, plant=None, x0=None, theta=None, seed=0,
     return {"table": "simulation", "N": N, "n": n, "protocol": res.protocol, "t_end": float(t_end),
             "time_s": dt, "time (s)": dt, "peak_mb": peak, "peak MB": peak, "stop_reason": res.stop_reason,
             "t_stop": res.t_stop, "method": res.info["method"], "nfev": res.info["nfev"], "njev": res.info["njev"],
+            "integration_s": res.info["integration_time"], "model_s": res.info["model_time"],
             "n_samples": int(res.t.size), "tracking_error_initial": res.metrics["tracking_error_initial"],
             "tracking_error_final": res.metrics["tracking_error_final"], "peak_abs_u": res.metrics["peak_abs_u"]}

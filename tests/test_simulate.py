@@ -639,6 +639,8 @@ def test_benchmark_row(d4):
     assert row["table"] == "simulation" and row["N"] == 4 and row["stop_reason"] == "t_end"
     assert row["time_s"] > 0 and row["peak_mb"] > 0
     assert row["tracking_error_final"] < row["tracking_error_initial"]
+    # where the time goes: the closed loop's evaluations are part of the integration, which is part of the call
+    assert 0 < row["model_s"] < row["integration_s"] < row["time_s"]
 
 
 def test_per_state_atol_on_the_banded_path(monkeypatch):

@@ -381,21 +381,23 @@ NOTES = """### Reading the tables
   2 / sqrt(lambda_min) = 640 and 1270 cycles before they decay to atol, and every cycle must be
   resolved (the fast observer and consensus modes, at rates up to 35 b / delta, make the loop stiff).
   Nearly all of it happens in the first 1e-4 s, where the rates are ~ b/T (a run of the path to
-  t = 1e-4 costs as much as one to 5 s). LSODA takes about 2e5 steps (ring); per step, ODEPACK's
-  banded LU and solves of 4004 states cost about 0.3 ms in per-column BLAS calls (LAPACK's dgbtrs
-  makes a dswap and a dger call for every column), the right-hand side about 70 us (it was 100 us
-  before it went component by component over all agents). The count follows lambda_min, not b.
+  t = 1e-4 costs as much as one to 5 s). The count follows lambda_min, not b. The last two columns
+  of the simulation table split each run: the seconds spent in the closed loop's right-hand side
+  and Jacobian (``SimulationResult.info["model_time"]``; 79 to 102 us per call at N = 1000) and,
+  per right-hand-side call, the integrator's own time around them. LSODA's own is 345 to 440 us at
+  N = 1000: ODEPACK's banded LU and solves of 4004 states go through per-column BLAS calls
+  (LAPACK's dgbtrs makes a dswap and a dger call for every column).
 * **CVODE.** ``simulate(method="CVODE")`` (SUNDIALS, the optional package scikit-sundae; ``bench``
-  and ``sundials`` extras) runs the same banded systems with SUNDIALS' own band solver in C: 1.25 to
-  1.8 times as fast as LSODA at N = 1000 (the ring with the rate-scaled atol in 41 s instead of
-  51 s, the path in 90 s instead of 144 s), with position errors of the same size (accuracy table:
+  and ``sundials`` extras) runs the same banded systems with SUNDIALS' own band solver in C: 1.2 to
+  1.9 times as fast as LSODA at N = 1000 (the ring with the rate-scaled atol in 40 s instead of
+  49 s, the path in 94 s instead of 149 s), with position errors of the same size (accuracy table:
   3.1e-7 to 1.0e-6 against the reference run; LSODA's rate-scaled runs 1.5e-7 to 1.5e-6). It needs
-  as many right-hand-side calls (3.3e5 on the path) but spends 0.27 to 0.31 ms per call in all
-  instead of LSODA's 0.43 to 0.54 ms. Timed inside a CVODE run of the path (to t = 5e-6, 3.7e4
-  calls), the right-hand side takes 82 us of the 322 us per call; the rest is CVODE's own work (its
-  band solves alone are a quarter of the samples of a profile), vector operations and the Python
-  callback. A right-hand side that cost nothing would still leave about 240 us x 3.3e5 calls =
-  80 s: no right-hand side, compiled or not, brings the path under 60 s with this integrator. Fewer
+  as many right-hand-side calls (3.3e5 on the path) but its own work is 195 to 212 us per call
+  instead of LSODA's 345 to 440. On the 1000-path with the rate-scaled atol, 27.8 s of the 92.8 s
+  of integration are the right-hand side and Jacobian, and 65 s (195 us x 3.3e5 calls) are CVODE's
+  own: its band solves (a quarter of the samples of a profile), vector operations and the Python
+  callback. A right-hand side that cost nothing would leave those 65 s: no right-hand side,
+  compiled or not, brings the path under 60 s with this integrator. Fewer
   steps do not come cheaply either: on the 300-path, CVODE's 4.6e4 calls fall only to 3.3e4 and
   3.1e4 at rtol 1e-5 and 1e-4; capping its BDF order at 4 saves 8 % on the 1000-path (at 2 and 3
   the 300-path takes 2 and 16 times the calls); scipy's Radau (A-stable, order 5) makes 7.0e4 calls
@@ -409,7 +411,7 @@ NOTES = """### Reading the tables
   modes whose positions are already far below atol. atol = 1e-9 (b/T)^(j-1) on the j-th state asks
   for the same positional accuracy of every state; the accuracy table compares both tolerances with
   a reference run: the rate-scaled runs' position errors are 1.1 to 2 times the uniform ones, at
-  roughly half the steps (the 1000-ring in 51 s instead of 135 s). It is an option of
+  roughly half the steps (the 1000-ring in 49 s instead of 138 s with LSODA). It is an option of
   ``simulate(atol=...)``, not its default; the targets table lists both.
 * **"allowable" fails from N ~ 20 on.** These problems keep delta_theta = 1e-3 while the paper's
   bound 1/|Pc Ag| shrinks with lambda_min(Lbar) (column 1/|Pc Ag|_F): the design reports the

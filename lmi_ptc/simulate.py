@@ -1102,8 +1102,8 @@ class SimulationResult:
         time (``wall_time``: the whole call; ``integration_time``: the
         integrator's; ``model_time``: the part of it spent evaluating the closed
         loop's right-hand side and Jacobian, so that
-        ``integration_time - model_time`` is the integrator's own work), design
-        constants.
+        ``integration_time - model_time`` is the integrator's own work and the
+        glue of its callbacks), design constants.
     """
 
     protocol: str

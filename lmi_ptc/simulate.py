@@ -1627,7 +1627,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         always use the sparse Jacobian. "CVODE": SUNDIALS CVODE (BDF, orders
         1 to 5) with the same Jacobian forms (sparse, SuperLU_MT, where LSODA
         would not band or above 8192 states); it needs the optional package scikit-sundae
-        (``pip install 'lmi_ptc[sundials]'``) and is 1.25 to 1.8 times as fast
+        (``pip install 'lmi_ptc[sundials]'``) and is 1.2 to 1.9 times as fast
         as LSODA for a thousand followers (``docs/benchmarks.md``); a segment it
         does not finish is repeated step by step with scipy's LSODA (banded) or
         BDF. ``info["method"]`` says what was used.

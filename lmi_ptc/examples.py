@@ -19,7 +19,8 @@ from .design import design_output_feedback
 from .model import ConsensusProblem, Network, he
 from .pencil import threshold
 from .synthesis import lyapunov_equation_pair, synthesize_output_feedback
-from .tolerances import REPRODUCTION_HALF_UNITS
+from .paper import PAPER
+from .tolerances import NEAR_EQUALITY_MARGIN, REPRODUCTION_HALF_UNITS
 
 __all__ = [
     "PAPER",
@@ -28,30 +29,6 @@ __all__ = [
     "ReproductionRow",
     "reproduce_paper",
 ]
-
-#: The example's data, as printed in the paper (agents 0..4, leader first).
-PAPER = {
-    "lbar": [[2, -1, 0, 0], [-1, 2, -1, 0], [0, -1, 2, -1], [0, 0, -1, 1]],
-    "K": [8.0, 9.0],
-    "G": [2.0, 2.0],
-    "rho": [1.8, 0.19],
-    "c1": 0.9,
-    "kappa_a": 0.001,
-    "t_f": 1.98,
-    "delta": 0.02,
-    "sensitivity_amplitudes": [0.0, 0.08, 0.09, -0.08, -0.09],
-    "J": [8.5, 10.0, 10.0, 10.0, 8.5],
-    "B": [1.4, 1.6, 1.6, 1.4, 1.6],
-    "h": [1.0, 1.0, 0.8, 1.2, 1.2],
-    "m": [1.3, 1.0, 1.3, 1.0, 1.0],
-    "g": 9.8,
-    # published values (strings keep their printed precision)
-    "published": {
-        "delta_Ac": "1", "delta_A0": "1", "c": "565.79", "b": "4.45",
-        "inv_PcAg": "0.1015", "allowable": "0.1",
-    },
-}
-
 
 def paper_problem(delta_theta=None):
     """The example's :class:`ConsensusProblem` (n = 2, N = 4, T = t_f + delta = 2).
@@ -130,7 +107,7 @@ def reproduce_paper():
     PcAg = Pc_2 @ problem.Ag
     inv_spec = 1.0 / np.linalg.norm(PcAg, 2)
     inv_fro = 1.0 / np.linalg.norm(PcAg)
-    sdp_opt = synthesize_output_feedback(problem, c1=c1, margin=1e-9, objective="allowable").objective_value
+    sdp_opt = synthesize_output_feedback(problem, c1=c1, margin=NEAR_EQUALITY_MARGIN, objective="allowable").objective_value
     rows.append(ReproductionRow(
         "1/|Pc Ag|", float(pub["inv_PcAg"]), inv_spec, _rounds_to(inv_spec, pub["inv_PcAg"]),
         f"spectral norm with He(Pc Ac) = -2 I, which violates (58) for c1 = {c1}; the paper's "

@@ -1,8 +1,9 @@
-"""Exception classes of lmi_ptc.
+"""Exception and warning classes of lmi_ptc.
 
 Every error a user can meet subclasses :class:`ValueError` (bad input) or
 :class:`RuntimeError` (a computation that could not deliver what was asked),
 names the argument or the inequality concerned, and says what was found.
+Warnings go through :mod:`warnings` with the classes below.
 """
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "InfeasibleError",
     "NotCertifiedError",
     "ConfigError",
+    "SimulationWarning",
 ]
 
 
@@ -33,7 +35,7 @@ class GraphError(ModelError):
 
 
 class NotHurwitzError(ModelError):
-    """A closed-loop matrix (``Ac`` or ``A0``, SPEC §2) is not Hurwitz."""
+    """A closed-loop matrix (``Ac`` or ``A0``, docs/conventions.md §2) is not Hurwitz."""
 
 
 class SensitivityError(ModelError):
@@ -86,3 +88,7 @@ class NotCertifiedError(LmiPtcError, RuntimeError):
 
 class ConfigError(LmiPtcError, ValueError):
     """A configuration file has an unknown section or key, or a value of the wrong type."""
+
+
+class SimulationWarning(UserWarning):
+    """A simulation input that is allowed but outside what the analysis covers."""

@@ -78,7 +78,8 @@ import scipy.linalg as sla
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
                      design_output_feedback)
 from .exceptions import ModelError, NotCertifiedError, PencilError
-from .model import ConsensusProblem, _per_follower, he
+from ._validation import per_follower as _per_follower
+from .model import ConsensusProblem, he
 from .pencil import inequality_residual, threshold
 from .solver import ACCEPTED, FAILED, INFEASIBLE, solve_sdp
 from .synthesis import check_c1, lyapunov_equation_pair

@@ -12,12 +12,14 @@ References
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-import numbers
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ._validation import (check_symmetric, finite_array, per_follower, positive_int,
+                          positive_real)
 from .exceptions import GraphError, ModelError, NotHurwitzError, SensitivityError
 from .tolerances import HURWITZ_ATOL, SYMMETRY_RTOL
 
@@ -56,49 +58,6 @@ def chain_of_integrators(n):
     return A, B, C
 
 
-def _as_finite_array(value, name, *, ndim=None, shape=None):
-    """A read-only float array, checked numeric, of the given ndim or shape, and finite."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name} must be numeric; got {value!r}") from exc
-    if ndim is not None and arr.ndim != ndim:
-        raise ModelError(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
-    if shape is not None and arr.shape != shape:
-        raise ModelError(f"{name} must have shape {shape}; got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ModelError(f"{name} must be finite; it contains NaN or inf")
-    arr.setflags(write=False)
-    return arr
-
-
-def _per_follower(value, name, N):
-    """A finite float array of shape (N,), one value per follower; a scalar is broadcast."""
-    arr = np.array(_as_finite_array(value, name), dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(N, float(arr))
-    if arr.shape != (N,):
-        raise ModelError(f"{name} must be a scalar or have shape ({N},), one value per follower; got {arr.shape}")
-    return arr
-
-
-def _as_positive_int(value, name):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ModelError(f"{name} must be an integer >= 1; got {value!r}")
-    if value < 1:
-        raise ModelError(f"{name} must be >= 1; got {value}")
-    return int(value)
-
-
-def _check_symmetric(M, name):
-    scale = max(np.linalg.norm(M), 1.0)
-    if np.linalg.norm(M - M.T) > SYMMETRY_RTOL * scale:
-        i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
-        raise GraphError(
-            f"{name} must be symmetric (undirected graph); "
-            f"entry [{i}, {j}] = {M[i, j]:g} but [{j}, {i}] = {M[j, i]:g}")
-
-
 class Network:
     """Weighted undirected graph of N followers with pinning to the leader.
 
@@ -132,13 +91,13 @@ class Network:
     """
 
     def __init__(self, adjacency, pinning):
-        adjacency = _as_finite_array(adjacency, "adjacency", ndim=2)
+        adjacency = finite_array(adjacency, "adjacency", ndim=2)
         N = adjacency.shape[0]
         if adjacency.shape != (N, N):
             raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
         if N < 1:
             raise GraphError("adjacency must describe at least one follower; got an empty matrix")
-        pinning = _as_finite_array(pinning, "pinning")
+        pinning = finite_array(pinning, "pinning")
         if pinning.ndim == 0:
             pinning = np.full(N, float(pinning))
             pinning.setflags(write=False)
@@ -151,7 +110,7 @@ class Network:
         if np.any(adjacency < 0):
             i, j = np.argwhere(adjacency < 0)[0]
             raise GraphError(f"adjacency weights must be >= 0; adjacency[{i}, {j}] = {adjacency[i, j]:g}")
-        _check_symmetric(adjacency, "adjacency")
+        check_symmetric(adjacency, "adjacency (an undirected graph)", GraphError)
         if np.any(pinning < 0):
             k = int(np.flatnonzero(pinning < 0)[0])
             raise GraphError(f"pinning weights must be >= 0; pinning[{k}] = {pinning[k]:g}")
@@ -176,10 +135,10 @@ class Network:
 
         The off-diagonal entries give ``-a[k, j]`` and the row sums give ``p``.
         """
-        lbar = _as_finite_array(lbar, "lbar", ndim=2)
+        lbar = finite_array(lbar, "lbar", ndim=2)
         if lbar.shape[0] != lbar.shape[1]:
             raise GraphError(f"lbar must be square; got shape {lbar.shape}")
-        _check_symmetric(lbar, "lbar")
+        check_symmetric(lbar, "lbar (an undirected graph)", GraphError)
         adjacency = -(lbar - np.diag(np.diag(lbar)))
         if np.any(adjacency < 0):
             i, j = np.argwhere(adjacency < 0)[0]
@@ -208,14 +167,14 @@ class Network:
     @classmethod
     def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Path 0 - 1 - ... - (N-1), ``pinned`` followers (0-based) hear the leader."""
-        N = _as_positive_int(N, "N")
+        N = positive_int(N, "N")
         adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
 
     @classmethod
     def ring(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Cycle on N followers (a path for N <= 2)."""
-        N = _as_positive_int(N, "N")
+        N = positive_int(N, "N")
         adj = np.eye(N, k=1) + np.eye(N, k=-1)
         if N > 2:
             adj[0, -1] = adj[-1, 0] = 1.0
@@ -224,7 +183,7 @@ class Network:
     @classmethod
     def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Star with follower 0 at the centre."""
-        N = _as_positive_int(N, "N")
+        N = positive_int(N, "N")
         adj = np.zeros((N, N))
         adj[0, 1:] = adj[1:, 0] = weight
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
@@ -232,7 +191,7 @@ class Network:
     @classmethod
     def complete(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Complete graph on N followers."""
-        N = _as_positive_int(N, "N")
+        N = positive_int(N, "N")
         adj = weight * (np.ones((N, N)) - np.eye(N))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
 
@@ -297,7 +256,7 @@ class Network:
 
 
 def _as_gain_row(value, n, name):
-    arr = _as_finite_array(value, name)
+    arr = finite_array(value, name)
     if arr.size != n or arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != 1):
         raise ModelError(f"{name} must be a row of length n = {n} (shape ({n},) or (1, {n})); got shape {arr.shape}")
     row = arr.reshape(1, n).copy()
@@ -305,7 +264,7 @@ def _as_gain_row(value, n, name):
     return row
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class ConsensusProblem:
     """Leader-following consensus problem of SPEC §1–2.
 
@@ -352,19 +311,19 @@ class ConsensusProblem:
     T: float = 1.0
 
     def __post_init__(self):
-        n = _as_positive_int(self.n, "n")
+        n = positive_int(self.n, "n")
         if not isinstance(self.network, Network):
             raise ModelError(f"network must be a lmi_ptc.Network; got {type(self.network).__name__}")
         N = self.network.N
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
-        dth = _per_follower(self.delta_theta, "delta_theta", N)
+        dth = per_follower(self.delta_theta, "delta_theta", N)
         bad = np.flatnonzero((dth < 0) | (dth >= 1))
         if bad.size:
             k = int(bad[0])
             raise SensitivityError(f"delta_theta must lie in [0, 1) for every follower; "
                                    f"delta_theta[{k}] = {dth[k]:g}")
-        rho = _as_finite_array(self.rho, "rho")
+        rho = finite_array(self.rho, "rho")
         if rho.ndim == 0:
             rho = np.full((N, n), float(rho))
         elif rho.shape == (n,):
@@ -374,8 +333,7 @@ class ConsensusProblem:
         if np.any(rho < 0):
             k, j = np.argwhere(rho < 0)[0]
             raise ModelError(f"rho (growth rates) must be >= 0; rho[{k}, {j}] = {rho[k, j]:g}")
-        if isinstance(self.T, bool) or not isinstance(self.T, numbers.Real) or not np.isfinite(self.T) or self.T <= 0:
-            raise ModelError(f"T (prescribed time) must be a finite number > 0; got {self.T!r}")
+        T = positive_real(self.T, "T (prescribed time)")
         for arr in (dth, rho):
             arr.setflags(write=False)
         object.__setattr__(self, "n", n)
@@ -383,7 +341,7 @@ class ConsensusProblem:
         object.__setattr__(self, "G", G)
         object.__setattr__(self, "delta_theta", dth)
         object.__setattr__(self, "rho", rho)
-        object.__setattr__(self, "T", float(self.T))
+        object.__setattr__(self, "T", T)
         self._check_hurwitz()
 
     # -- checks -------------------------------------------------------------
@@ -466,7 +424,6 @@ class ConsensusProblem:
 
     @cached_property
     def _lbar_sparse(self):
-        import scipy.sparse as sp
         return sp.csr_matrix(self.network.lbar)
 
     @cached_property
@@ -499,6 +456,10 @@ class ConsensusProblem:
         return np.diag(self.delta_theta)
 
     # -- convenience --------------------------------------------------------
+    def __repr__(self):
+        return (f"ConsensusProblem(n={self.n}, N={self.N}, T={self.T:g}, "
+                f"max delta_theta={float(self.delta_theta.max()):.6g}, network={self.network!r})")
+
     def replace(self, **changes):
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)

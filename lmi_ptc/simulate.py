@@ -73,7 +73,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from .exceptions import ModelError, SensitivityError
-from .model import _as_finite_array
+from ._validation import finite_array as _as_finite_array
 
 __all__ = [
     "LYAPUNOV_RTOL",
@@ -307,7 +307,7 @@ def robot_manipulators(J=None, B=None, h=None, m=None, g=None):
     ----------
     Paper, Section "Simulations", (model-robot).
     """
-    from .examples import PAPER
+    from .paper import PAPER
 
     vals = {}
     for key, value in (("J", J), ("B", B), ("h", h), ("m", m)):
@@ -475,7 +475,7 @@ class SinusoidalSensitivity(SensitivityModel):
 
 def paper_sensitivity():
     """The example's ``theta_k(t) = 1 + kappa_k |sin(10 t)|``, ``kappa = PAPER["sensitivity_amplitudes"]``."""
-    from .examples import PAPER
+    from .paper import PAPER
 
     return SinusoidalSensitivity(PAPER["sensitivity_amplitudes"], frequency=10.0)
 

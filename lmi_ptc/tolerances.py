@@ -1,26 +1,38 @@
-"""Every numerical tolerance of lmi_ptc, in one place.
+"""Every numerical tolerance, numeric guard and search budget of lmi_ptc, in one place.
 
 The values are relative unless the name says otherwise. A reader who wants to
-know when a matrix counts as singular, when a certificate counts as holding or
-when a solver answer counts as accurate finds the answer here and nowhere else.
+know when a matrix counts as singular, when a certificate counts as holding,
+when a solver answer counts as accurate, or how far a search goes, finds the
+answer here and nowhere else. The modules import these names; some re-export
+them for convenience (``lmi_ptc.simulation.LYAPUNOV_RTOL`` is this module's).
 """
 
+import numpy as np
+
 __all__ = [
-    "CERTIFICATE_RTOL",
-    "DEFINITENESS_RTOL",
-    "RANK_RTOL",
-    "SYMMETRY_RTOL",
-    "HURWITZ_ATOL",
-    "SDP_FEASIBILITY_RTOL",
-    "BLOCK_RESCALE_MAX",
-    "LMI_AGREEMENT_RTOL",
-    "DEFAULT_MARGIN",
-    "LANCZOS_RTOL",
-    "LANCZOS_MAX_RESTARTS",
-    "DENSE_EIGEN_MAX_SIZE",
-    "SMALL_EIGEN_SIZE",
-    "REPRODUCTION_HALF_UNITS",
+    # certificates and definiteness
+    "CERTIFICATE_RTOL", "DEFINITENESS_RTOL", "RANK_RTOL", "SYMMETRY_RTOL", "HURWITZ_ATOL", "TINY",
+    # pencils and eigenvalues
+    "CLEARLY_DEFINITE_FACTOR", "CHOLESKY_ROUTE_FLOOR", "CHOLESKY_ROUTE_SHIFT", "LANCZOS_RTOL",
+    "LANCZOS_MAX_RESTARTS", "DENSE_EIGEN_MAX_SIZE", "SMALL_EIGEN_SIZE",
+    # synthesis
+    "SDP_FEASIBILITY_RTOL", "BLOCK_RESCALE_MAX", "DEFAULT_MARGIN", "EIGENVALUE_MERGE_RTOL",
+    "NEAR_EQUALITY_MARGIN", "T_MATCH_RTOL",
+    # robust LMIs and their searches
+    "LMI_AGREEMENT_RTOL", "BALANCE_RATIO", "VERTEX_N_LIMIT", "SCALE_RTOL", "B_RTOL", "B_MAX",
+    "B_GROWTH", "MAX_B_STEPS", "HURWITZ_GRID", "HURWITZ_RTOL", "HURWITZ_BRACKET_RTOL",
+    "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
+    "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES",
+    # simulation
+    "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "GAIN_OVERFLOW_CAP",
+    "THETA_PROBE_POINTS", "INITIAL_LAYER_START", "FINITE_DIFFERENCE_STEP", "DENSE_JACOBIAN_MAX",
+    "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS", "CVODE_STEP_RESOLUTION",
+    "ODEPACK_SAME_T_ULPS",
+    # studies and reproduction
+    "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS",
 ]
+
+# -- certificates and definiteness --------------------------------------------------------------
 
 #: A matrix inequality ``M <= 0`` is certified when
 #: ``lambda_max(M) <= CERTIFICATE_RTOL * scale``, ``scale`` being the largest
@@ -42,16 +54,24 @@ SYMMETRY_RTOL = 1e-10
 #: A closed loop is Hurwitz when every eigenvalue has real part below ``-HURWITZ_ATOL``.
 HURWITZ_ATOL = 1e-9
 
-#: Clarabel's answer is rechecked with eigenvalues; a margin constraint
-#: ``... <= -(k + mu) I`` counts as met when the achieved margin is at least
-#: ``mu - SDP_FEASIBILITY_RTOL * (k + mu)``.
-SDP_FEASIBILITY_RTOL = 1e-6
+#: Floor of the scale in a relative test (``x <= rtol * max(scale, TINY)``), so that a zero
+#: matrix is compared with a positive number instead of dividing by zero.
+TINY = 1e-300
 
-#: A decomposed block whose Clarabel solution meets ``He(P_i Acl_i) <= -q I``
-#: only to the solver's accuracy is scaled by ``alpha = q / achieved`` (the
-#: inequality is homogeneous in P) when ``alpha <= BLOCK_RESCALE_MAX``; a larger
-#: factor is reported as an inaccurate solve.
-BLOCK_RESCALE_MAX = 1.0 + 1e-3
+# -- pencils and eigenvalues ------------------------------------------------------------------
+
+#: A block of a block-diagonal pencil goes through the batched Cholesky route when its definite
+#: side's smallest eigenvalue magnitude exceeds ``CLEARLY_DEFINITE_FACTOR * RANK_RTOL`` times its
+#: largest; the other blocks take the exact deflation one by one.
+CLEARLY_DEFINITE_FACTOR = 1e3
+
+#: One extreme eigenvalue of a pencil with a non-diagonal definite side takes the Cholesky route
+#: only when that side's smallest eigenvalue clears ``CHOLESKY_ROUTE_FLOOR * RANK_RTOL`` times its
+#: Frobenius norm (20 % over the exact path's deflation threshold) ...
+CHOLESKY_ROUTE_FLOOR = 1.2
+#: ... checked, when the free trace bound is too weak, by a Cholesky factorization of the side
+#: shifted by ``CHOLESKY_ROUTE_SHIFT`` times that floor.
+CHOLESKY_ROUTE_SHIFT = 1.25
 
 #: Extreme eigenvalues of matrices larger than ``DENSE_EIGEN_MAX_SIZE`` come
 #: from Lanczos (ARPACK) on ``M + s I``, ``s = ||M||_F``, converged to
@@ -71,11 +91,18 @@ DENSE_EIGEN_MAX_SIZE = 600
 #: SVD (above it, from Lanczos); the paper example's pencils are 8x8.
 SMALL_EIGEN_SIZE = 64
 
-#: A pencil value and its LMI value (lmi_ptc.lmi, SPEC §5.1) agree when
-#: ``|lmi - pencil| <= LMI_AGREEMENT_RTOL * max(|pencil|, |lmi|)``.
-#: Clarabel's default accuracy (1e-8) on the normalized scalar LMI leaves two
-#: orders of magnitude of headroom.
-LMI_AGREEMENT_RTOL = 1e-6
+# -- synthesis --------------------------------------------------------------------------------
+
+#: Clarabel's answer is rechecked with eigenvalues; a margin constraint
+#: ``... <= -(k + mu) I`` counts as met when the achieved margin is at least
+#: ``mu - SDP_FEASIBILITY_RTOL * (k + mu)``.
+SDP_FEASIBILITY_RTOL = 1e-6
+
+#: A decomposed block whose Clarabel solution meets ``He(P_i Acl_i) <= -q I``
+#: only to the solver's accuracy is scaled by ``alpha = q / achieved`` (the
+#: inequality is homogeneous in P) when ``alpha <= BLOCK_RESCALE_MAX``; a larger
+#: factor is reported as an inaccurate solve.
+BLOCK_RESCALE_MAX = 1.0 + 1e-3
 
 #: Default strictness margin ``mu`` of the Lyapunov inequalities (58) and (17).
 #: (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)`` positive definite; with (58) met
@@ -83,6 +110,135 @@ LMI_AGREEMENT_RTOL = 1e-6
 #: block's smallest eigenvalue at 0.1, which keeps b moderate, at the price of
 #: scaling Pc up by at most ``(2 + mu) / 2`` (5 %) against the equality case.
 DEFAULT_MARGIN = 0.1
+
+#: Two eigenvalues of Lbar within ``EIGENVALUE_MERGE_RTOL * max(1, |lambda|)`` share one block
+#: SDP of the decomposed synthesis (their blocks are the same matrix).
+EIGENVALUE_MERGE_RTOL = 1e-12
+
+#: The margin that stands for "(58) met with equality" where an SDP needs a positive one (the
+#: reproduction's optimum of max 1/|Pc Ag| under (58)).
+NEAR_EQUALITY_MARGIN = 1e-9
+
+#: Theorem 4's ``T = t_f + delta`` holds when ``|T - (t_f + delta)| <= T_MATCH_RTOL max(1, T)``.
+T_MATCH_RTOL = 1e-12
+
+# -- robust LMIs and their searches -----------------------------------------------------------
+
+#: A pencil value and its LMI value (:func:`lmi_ptc.robust.compare_pencil_lmi`) agree when
+#: ``|lmi - pencil| <= LMI_AGREEMENT_RTOL * max(|pencil|, |lmi|)``.
+#: Clarabel's default accuracy (1e-8) on the normalized scalar LMI leaves two
+#: orders of magnitude of headroom.
+LMI_AGREEMENT_RTOL = 1e-6
+
+#: A scalar LMI whose null vector at the optimum is unbalanced between its two block rows by more
+#: than this factor (either way) is solved again after a balancing congruence.
+BALANCE_RATIO = 10.0
+
+#: Largest number of uncertain followers (``delta_theta_k > 0``) for which the
+#: vertex form (2^m LMIs) is built; beyond it use ``method="s-procedure"``.
+VERTEX_N_LIMIT = 12
+
+#: Default relative width of the final bracket of the certified-scale bisection.
+SCALE_RTOL = 1e-4
+#: Default relative width of the final bracket of the least-b bisection (GEVP) ...
+B_RTOL = 1e-3
+#: ... the largest b it tries, the factor by which it grows b until one is certified, and the
+#: most bisection steps it takes.
+B_MAX = 1e8
+B_GROWTH = 10.0
+MAX_B_STEPS = 60
+
+#: Grid points of the constant-theta scan before its bisection, the default relative width of
+#: that bisection, and the (looser) width used for the upper end of the certified-scale search.
+HURWITZ_GRID = 64
+HURWITZ_RTOL = 1e-10
+HURWITZ_BRACKET_RTOL = 1e-6
+
+#: Schur design: the smallest ``P0t = gamma P0`` whose b is within ``GAMMA_B_SLACK`` (relative)
+#: of the least b on the gamma grid; the grid spans these decades (quarter decades) times
+#: ``||Pc|| / ||P0||``.
+GAMMA_B_SLACK = 1e-2
+GAMMA_DECADES = (-3.0, 12.0)
+#: Schur design: certified bisection points tried, the largest first.
+DESIGN_ATTEMPTS = 8
+
+#: A certificate is moved to (1 -/+ the first of these that rechecks strictly) times its own
+#: pencil limit (both certified searches).
+EXTEND_BACKOFFS = (1e-6, 1e-4, 1e-3, 1e-2)
+#: Certified-scale search: the next trial is the lower end plus this times the last extension.
+GAIN_FACTOR = 2.0
+#: The analytic (Lyapunov-equation) certificate enters the design attempts this far (relative)
+#: inside its own limit.
+ANALYTIC_START_BACKOFF = 1e-3
+
+#: Random vertices sampled (besides the two uniform ones) for the constant-theta limit of a
+#: conservatism table with more than ``VERTEX_N_LIMIT`` uncertain followers.
+CONSTANT_THETA_SAMPLES = 512
+
+# -- simulation -------------------------------------------------------------------------------
+
+#: Relative tolerance of :meth:`lmi_ptc.simulation.SimulationResult.check_lyapunov_decrease`.
+#: A sample violates ``dV/dtau <= -(kappa_a - kappa_b/alpha) V`` when
+#: ``dV/dtau - bound > LYAPUNOV_RTOL * scale``, where ``scale`` is the sum of
+#: the magnitudes of the terms that make up ``dV/dtau`` (``2 |P w|_e' |dw/dtau|_e``
+#: summed over both quadratic forms) plus ``|bound|``. The check is pointwise in
+#: the state (the inequality of the theorems holds for every state, not only on
+#: the true trajectory), so integration error does not enter; ``scale`` absorbs
+#: the rounding of the right-hand side, which is ~1e-16 relative to it.
+LYAPUNOV_RTOL = 1e-6
+
+#: Default stop of the runs with the unbounded gain of (alpha-t): ``T - t`` is
+#: at least ``DEFAULT_T_MARGIN * T`` (``tau <= ln(1e6) = 13.8``). By then
+#: ``r = b/(T - t)`` is 1e6 times its initial value and the tracking error in
+#: original coordinates is far below any integration tolerance; going further
+#: only integrates rounding noise scaled by ``r^n``.
+DEFAULT_T_MARGIN = 1e-6
+
+#: A run stops with ``stop_reason = "diverged"`` when a state exceeds this in magnitude.
+DIVERGENCE_LIMIT = 1e100
+
+#: Slack of the sensitivity bound check ``|theta_k - 1| <= delta_theta_k``.
+SENSITIVITY_ATOL = 1e-12
+
+#: Runs with the unbounded gain stop before ``r^(n+1)`` exceeds this (far from overflow).
+GAIN_OVERFLOW_CAP = 1e250
+
+#: A sensitivity model without a declared range is sampled at this many times before a run.
+THETA_PROBE_POINTS = 257
+
+#: The log-spaced samples of the initial layer (where the observers converge, width ``~ T / b``)
+#: start at this fraction of its width.
+INITIAL_LAYER_START = 1e-3
+
+#: Relative step of the forward differences of a plant's nonlinearity (sqrt of machine epsilon).
+FINITE_DIFFERENCE_STEP = float(np.sqrt(np.finfo(float).eps))
+
+#: LSODA and CVODE use a dense Jacobian up to this many states ...
+DENSE_JACOBIAN_MAX = 64
+#: ... and above it a banded one (reverse Cuthill-McKee agent ordering) when its total bandwidth
+#: is at most this; otherwise "auto" picks BDF with the sparse Jacobian and CVODE its sparse
+#: (SuperLU_MT) solver.
+BAND_MAX = 96
+#: scikit-sundae hands CVODE's band Jacobian over as a dense (size x size) array; above this many
+#: states CVODE uses its sparse solver instead (memory).
+CVODE_BAND_MAX_SIZE = 8192
+
+#: ODEPACK right-hand-side calls at one t before the run counts as stalled; calls within
+#: ``ODEPACK_SAME_T_ULPS`` units in the last place count as one t.
+STALL_CALLS = 200
+ODEPACK_SAME_T_ULPS = 4
+#: The same for CVODE, whose Newton iterations make at most about 7 calls at one t
+#: (3 per attempt, one retry with a fresh Jacobian) ...
+CVODE_STALL_CALLS = 20
+#: ... and a CVODE step shorter than this times |t| counts as stalled too (CVODE
+#: cuts a step by at most 10x per retry, so this is reached before t + h == t).
+CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
+
+# -- studies and reproduction -----------------------------------------------------------------
+
+#: An empirical-limit run converges when its final tracking error is at most this times the
+#: initial one.
+EMPIRICAL_CONTRACTION = 1e-3
 
 #: A published value counts as reproduced when the recomputed value rounds to
 #: it: ``|recomputed - published| <= REPRODUCTION_HALF_UNITS`` units of the

@@ -71,7 +71,7 @@ CASES = [
     ("T negative", lambda: _problem(T=-1.0), ModelError, "T"),
     ("non-Hurwitz K", lambda: _problem(K=[-1, 1]), NotHurwitzError, "Ac is not Hurwitz"),
     ("non-Hurwitz G", lambda: _problem(G=[2, -1]), NotHurwitzError, "A0 is not Hurwitz"),
-    ("n = 0", lambda: _problem(n=0), ModelError, "n must be >= 1"),
+    ("n = 0", lambda: _problem(n=0), ModelError, "n must be an integer >= 1"),
     # design parameters
     ("c1 = 0", lambda: _design(c1=0.0), ModelError, "c1"),
     ("c1 = 1", lambda: _design(c1=1.0), ModelError, "c1"),

@@ -1,0 +1,110 @@
+"""One base for every result object (internal): plain dicts, a short repr, a readable summary.
+
+Every result of the toolbox (syntheses, designs, robust designs, simulations,
+tables) is a frozen dataclass deriving from :class:`Result`, declared with
+``repr=False`` so that the short repr here is the one used:
+
+* ``to_dict(matrices=True)`` -- every field as plain Python (lists, floats,
+  nested dicts), through the one converter :func:`to_plain`. With
+  ``matrices=False`` arrays of two or more dimensions are left out (at any
+  depth), so that the dict of a large design stays small; a
+  :class:`~lmi_ptc.model.ConsensusProblem` is always included in full (it is
+  the input that reproduces the result).
+* ``repr`` -- the class name and the scalar fields named by ``_repr_fields``
+  (a problem as its own short repr), never a matrix.
+* ``summary()`` -- a plain-text report (the command line prints exactly this).
+"""
+
+from dataclasses import fields
+
+import numpy as np
+
+__all__ = ["Result", "to_plain", "format_table", "format_value"]
+
+_DROP = object()   # marker: leave this entry out of the dict
+
+
+def to_plain(value, matrices=True):
+    """``value`` as plain Python: arrays as nested lists, numpy scalars as Python scalars, results
+    and problems through their ``to_dict``; with ``matrices=False`` arrays of ndim >= 2 become
+    :data:`_DROP` (their keys are left out)."""
+    if isinstance(value, np.ndarray):
+        if not matrices and value.ndim >= 2:
+            return _DROP
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, Result):
+        return value.to_dict(matrices=matrices)
+    if hasattr(value, "to_dict"):   # ConsensusProblem, Network, SolveInfo: inputs, always in full
+        return value.to_dict()
+    if isinstance(value, dict):
+        out = {k: to_plain(v, matrices) for k, v in value.items()}
+        return {k: v for k, v in out.items() if v is not _DROP}
+    if isinstance(value, (tuple, list)):
+        return [v for v in (to_plain(v, matrices) for v in value) if v is not _DROP]
+    return value
+
+
+def format_value(x):
+    """A value as a table cell: floats to 6 significant digits, booleans as yes / NO."""
+    if x is None:
+        return "-"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "NO"
+    if isinstance(x, (float, np.floating)):
+        return str(float(x)) if not np.isfinite(x) else f"{x:.6g}"
+    return str(x)
+
+
+def format_table(header, rows):
+    """Plain-text table with columns sized to their contents."""
+    cells = [[str(h) for h in header]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+
+    def line(r):
+        return "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+
+    return "\n".join([line(cells[0]), line(["-" * w for w in widths])] + [line(r) for r in cells[1:]])
+
+
+def _short(value):
+    """A scalar field for repr: floats to 6 significant digits, arrays by their shape."""
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.6g}"
+    if isinstance(value, np.ndarray):
+        return f"<array {'x'.join(map(str, value.shape))}>"
+    return repr(value)
+
+
+class Result:
+    """Base of the result dataclasses: :meth:`to_dict`, a short repr, :meth:`summary`."""
+
+    #: Fields shown by repr (the scalar fields when empty).
+    _repr_fields = ()
+
+    def to_dict(self, matrices=True):
+        """Plain-Python dict of every field (arrays of ndim >= 2 left out unless ``matrices``)."""
+        out = {}
+        for f in fields(self):
+            v = to_plain(getattr(self, f.name), matrices)
+            if v is not _DROP:
+                out[f.name] = v
+        return out
+
+    def __repr__(self):
+        names = self._repr_fields or tuple(
+            f.name for f in fields(self)
+            if isinstance(getattr(self, f.name), (bool, int, float, str, np.floating, np.integer)))
+        parts = [f"{name}={_short(getattr(self, name))}" for name in names]
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+    def summary_rows(self):
+        """(name, value) rows of :meth:`summary` (default: the scalar fields)."""
+        return [(f.name, getattr(self, f.name)) for f in fields(self)
+                if isinstance(getattr(self, f.name), (bool, int, float, str, np.floating, np.integer))]
+
+    def summary(self):
+        """A plain-text report of the result."""
+        rows = [[name, format_value(value)] for name, value in self.summary_rows()]
+        return f"{type(self).__name__}\n" + format_table(["field", "value"], rows)

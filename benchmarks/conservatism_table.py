@@ -2,7 +2,7 @@
 
 Prints, and saves as Markdown and JSON under ``benchmarks/results/``:
 
-1. the conservatism table of the paper's example (:func:`lmi_ptc.lmi.conservatism_table`) for a
+1. the conservatism table of the paper's example (:func:`lmi_ptc.robust.conservatism_table`) for a
    uniform delta_theta profile (the direction of the paper's ``max_k delta_theta_k`` bounds) and for
    the example's own profile ``|kappa_k| = (0.08, 0.09, 0.08, 0.09)``, with the full direct designs at
    the certified scale and the least b at the example's own sensitivity (:func:`min_b_gevp`) against
@@ -25,7 +25,7 @@ import time
 
 from lmi_ptc import ConsensusProblem, Network, design_output_feedback
 from lmi_ptc.examples import PAPER, paper_problem
-from lmi_ptc.lmi import (PUBLISHED_BOUND, ConservatismRow, certified_delta_theta, conservatism_table,
+from lmi_ptc.robust import (PUBLISHED_BOUND, ConservatismRow, certified_delta_theta, conservatism_table,
                          min_b_gevp)
 from lmi_ptc.synthesis import lyapunov_equation_pair
 

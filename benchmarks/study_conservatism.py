@@ -1,6 +1,6 @@
 """Worked conservatism study: writes docs/conservatism.md and its figures (docs/figures/).
 
-1. The paper example: every sensitivity bound side by side (lmi_ptc.lmi.conservatism_table).
+1. The paper example: every sensitivity bound side by side (lmi_ptc.robust.conservatism_table).
 2. The paper example over c1 and the synthesis margin: how the design choices move b and the bounds.
 3. Growing N (path and ring, follower 0 pinned): how much each bound shrinks (the paper's remark).
 4. The empirical limit of the paper example under the adversarial sensitivity, next to the certified values.
@@ -29,7 +29,7 @@ def _table(rows, cols):
 
 def main():
     from lmi_ptc.examples import paper_problem
-    from lmi_ptc.lmi import conservatism_table
+    from lmi_ptc.robust import conservatism_table
     from lmi_ptc.studies import plot_allowable_vs_n, plot_sweep, sweep
     FIGS.mkdir(parents=True, exist_ok=True)
     pb = paper_problem()
@@ -83,7 +83,7 @@ def main():
         md.append("## 4. Empirical limit of the paper example\n")
         d = design_output_feedback(pb, c1=0.9, kappa_a=0.001)
         emp = empirical_delta_theta_limit(d, rtol=0.05)
-        from lmi_ptc.lmi import certified_delta_theta
+        from lmi_ptc.robust import certified_delta_theta
         md.append(f"Under the adversarial sensitivity (profile of the example) the closed loop of the "
                   f"certified design (c1 = 0.9, margin 0.1) still converged at max delta_theta = {emp.lower:.4g} "
                   f"and failed at {emp.upper:.4g} ({emp.criterion}). Certified for the same profile: "

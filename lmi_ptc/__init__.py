@@ -24,8 +24,9 @@ from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
 from . import pencil
 from . import simulate  # the module; its function is lmi_ptc.simulate.simulate
 from .simulate import SimulationResult, robot_manipulators
-from .lmi import (certified_delta_theta, compare_pencil_lmi, conservatism_table, constant_theta_limit,
-                  min_b_gevp)
+from . import robust
+from .robust import (certified_delta_theta, compare_pencil_lmi, conservatism_table,
+                     constant_theta_limit, min_b_gevp)
 
 __version__ = "0.1.0"
 

@@ -144,7 +144,7 @@ def _simulate_paper(design, figure_path):
 
 def _cmd_design(args):
     from .config import design_from_config, load_config
-    from .design import NotCertifiedError
+    from .exceptions import NotCertifiedError
     config = load_config(args.config)
     try:
         design = design_from_config(config)

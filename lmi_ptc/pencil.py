@@ -37,11 +37,13 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse.linalg as ssla
 
+from .eigen import (block_counts, block_inequality_residual, cholesky_upper_bound,
+                    extreme_eigenvalue, frobenius, inequality_residual, is_diagonal, lambda_max,
+                    largest_eigenvalue_operator, threshold_residual, tril_inverse)
 from .exceptions import PencilError
-from .tolerances import (CERTIFICATE_RTOL, DENSE_EIGEN_MAX_SIZE, LANCZOS_MAX_RESTARTS, LANCZOS_RTOL,
-                         RANK_RTOL, SMALL_EIGEN_SIZE, SYMMETRY_RTOL)
+from .tolerances import (CERTIFICATE_RTOL, CHOLESKY_ROUTE_FLOOR, CHOLESKY_ROUTE_SHIFT,
+                         CLEARLY_DEFINITE_FACTOR, RANK_RTOL, SMALL_EIGEN_SIZE, SYMMETRY_RTOL, TINY)
 
 __all__ = [
     "PencilSpectrum",
@@ -77,14 +79,21 @@ class PencilSpectrum:
     null_definite : bool
         True when Q2 is nonsingular, or ``Q1`` is negative definite on the null
         space of ``Q2`` — exactly when a finite threshold exists.
+    route : str
+        How the eigenvalues were computed: ``"small-definite"`` (one
+        eigendecomposition of a definite Q2 up to ``SMALL_EIGEN_SIZE``),
+        ``"cholesky"`` (one extreme eigenvalue through the Cholesky factor of a
+        clearly definite Q2) or ``"deflation"`` (the exact path, which deflates
+        the null space of Q2).
     """
 
     finite: np.ndarray
     n_infinite: int
     q2_sign: int
     null_definite: bool
+    route: str = "deflation"
 
-    def to_dict(self):
+    def to_dict(self, matrices=True):
         d = asdict(self)
         d["finite"] = self.finite.tolist()
         return d
@@ -108,6 +117,9 @@ class PencilThreshold:
     n_infinite : int
     reason : str
         Empty when certified; otherwise why not.
+    route : str
+        The :attr:`PencilSpectrum.route` of the value (``"blocks"`` for
+        :func:`block_threshold`).
     """
 
     value: float
@@ -115,8 +127,9 @@ class PencilThreshold:
     certified: bool
     n_infinite: int
     reason: str = ""
+    route: str = ""
 
-    def to_dict(self):
+    def to_dict(self, matrices=True):
         return asdict(self)
 
 
@@ -128,27 +141,21 @@ def _check_pair(Q1, Q2):
     if Q2.shape != Q1.shape:
         raise PencilError(f"Q2 must have the shape of Q1 {Q1.shape}; got {Q2.shape}")
     for name, Q in (("Q1", Q1), ("Q2", Q2)):
-        scale = _frobenius(Q)
+        scale = frobenius(Q)
         # NaN and inf reach the norm; a finite matrix whose norm overflows is still checked
         if not np.isfinite(scale) and not np.all(np.isfinite(Q)):
             raise PencilError(f"{name} contains NaN or inf")
-        asym = _frobenius(Q - Q.T)
-        if asym > SYMMETRY_RTOL * max(scale, 1e-300):
+        asym = frobenius(Q - Q.T)
+        if asym > SYMMETRY_RTOL * max(scale, TINY):
             raise PencilError(f"{name} must be symmetric; ||{name} - {name}'||_F = "
                               f"{asym:.3g} against ||{name}||_F = {scale:.3g}")
     return Q1, Q2
 
 
-def _frobenius(Q):
-    """``||Q||_F`` (np.linalg.norm without its wrapper's overhead, which dominates at 8x8)."""
-    q = Q.ravel()
-    return float(np.sqrt(q @ q))
-
-
 def _q2_sign(d, dscale, what):
     """Which eigenvalues d of Q2 are exact zeros (``|d| <= RANK_RTOL dscale``) and the sign of
     the rest; PencilError when both signs occur. ``dscale`` broadcasts against d."""
-    zero = (np.abs(d) <= RANK_RTOL * np.maximum(dscale, 1e-300)) | (dscale <= 0)
+    zero = (np.abs(d) <= RANK_RTOL * np.maximum(dscale, TINY)) | (dscale <= 0)
     pos, neg = (d > 0) & ~zero, (d < 0) & ~zero
     if pos.any() and neg.any():
         raise PencilError(
@@ -157,57 +164,18 @@ def _q2_sign(d, dscale, what):
     return zero, (-1 if neg.any() else 1)
 
 
-def _certify(value, residual, n_infinite, null_definite):
+def _certify(value, residual, n_infinite, null_definite, route):
     """The PencilThreshold of a value and its residual: certified iff a finite threshold exists
     (Q1 negative definite on the null space of Q2) and the residual is at most CERTIFICATE_RTOL."""
     if not null_definite:
         return PencilThreshold(
             value, residual, False, n_infinite,
             f"Q1 is not negative definite on the null space of Q2 ({n_infinite} infinite "
-            "eigenvalues): no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate")
+            "eigenvalues): no finite s gives Q1 - s Q2 <= 0; the finite value is not a certificate",
+            route)
     certified = bool(residual <= CERTIFICATE_RTOL)
     reason = "" if certified else f"residual {residual:.3g} exceeds {CERTIFICATE_RTOL:g}"
-    return PencilThreshold(value, residual, certified, n_infinite, reason)
-
-
-def _is_diagonal(Q):
-    # one pass over Q, no copy: every nonzero lies on the diagonal
-    return np.count_nonzero(Q) == np.count_nonzero(np.diagonal(Q))
-
-
-def extreme_eigenvalue(M, which="max", dense=False):
-    """Largest (``which="max"``) or smallest eigenvalue of a symmetric matrix.
-
-    Dense LAPACK up to ``DENSE_EIGEN_MAX_SIZE``: all eigenvalues through numpy
-    (syevd). scipy's one-eigenvalue drivers are faster on their own (20 ms against
-    27 at 600) but, called between numpy's BLAS calls, slower in the constants
-    (the two OpenBLAS thread pools, see ``docs/benchmarks.md``); beyond,
-    Lanczos (ARPACK ``eigsh``) on the shifted matrix with a seeded random start,
-    falling back to LAPACK if it does not converge (see ``tolerances.LANCZOS_RTOL``).
-    ``dense=True`` skips Lanczos, for callers who know the wanted end is clustered
-    (where Lanczos would only stall).
-    """
-    m = M.shape[0]
-    if m == 0:
-        return -np.inf if which == "max" else np.inf
-    if m > DENSE_EIGEN_MAX_SIZE and not dense:
-        value = _lanczos_extreme(M, which)
-        if value is not None:
-            return value
-    w = np.linalg.eigvalsh(M)
-    return float(w[-1] if which == "max" else w[0])
-
-
-def _lanczos_extreme(M, which, max_matvecs=None):
-    """Extreme eigenvalue of a symmetric M by Lanczos, or None when it does not converge
-    (within about ``max_matvecs`` products, if given)."""
-    shift = _frobenius(M)
-    if shift == 0:
-        return 0.0
-    sign = 1.0 if which == "max" else -1.0
-    # sign M + shift I is positive semidefinite (shift >= ||M||_2), applied without forming it
-    top = largest_eigenvalue_operator(lambda v: sign * (M @ v) + shift * v, M.shape[0], max_matvecs)
-    return None if top is None else float(sign * (top - shift))
+    return PencilThreshold(value, residual, certified, n_infinite, reason, route)
 
 
 def _extreme_eigh(M, N2=None, which=None, diagonal=False):
@@ -286,7 +254,8 @@ def _equilibrated_pair(Q1, Q2, q2_scale):
 
 
 def _spectrum(Q1, Q2, which, q2_scale, equilibrate=False):
-    """:func:`pencil_spectrum` of a pair already checked by :func:`_check_pair`."""
+    """:func:`pencil_spectrum` of a pair already checked by :func:`_check_pair`: the fast routes
+    for a definite Q2 first, then the exact deflation of Q2's null space."""
     if equilibrate:
         Q1, Q2, q2_scale = _equilibrated_pair(Q1, Q2, q2_scale)
     size = Q1.shape[0]
@@ -294,80 +263,87 @@ def _spectrum(Q1, Q2, which, q2_scale, equilibrate=False):
         fast = _small_definite(Q1, Q2, which, q2_scale)
         if fast is not None:
             return fast
-    diagonal = _is_diagonal(Q2)
+    diagonal = is_diagonal(Q2)
     if not diagonal and which is not None and size > SMALL_EIGEN_SIZE:
         # one extreme value: a Cholesky reduction costs a fraction of eigh(Q2) with vectors
         fast = _definite_extreme(Q1, Q2, which, q2_scale)
         if fast is not None:
             return fast
+    return _deflated_spectrum(Q1, Q2, which, q2_scale, diagonal)
+
+
+def _deflated_spectrum(Q1, Q2, which, q2_scale, diagonal):
+    """The exact path: split along the range and null space of Q2, eliminate the null space."""
     if diagonal:
-        d = np.diagonal(Q2).copy()
-        V = None
+        d, V = np.diagonal(Q2).copy(), None
     else:   # numpy's LAPACK, as the eigenvalues below (extreme_eigenvalue: two thread pools)
         d, V = np.linalg.eigh(Q2)
-    dscale = np.abs(d).max() if size else 0.0
+    dscale = np.abs(d).max() if d.size else 0.0
     if q2_scale is not None:
         dscale = max(dscale, float(q2_scale))
-    q1scale = np.linalg.norm(Q1)
     zero, sign = _q2_sign(d, np.float64(dscale), "eigenvalues")
     if which == "threshold":
         which = "max" if sign > 0 else "min"
-    rng = ~zero
-    if V is None and not zero.any():
-        Q1rr, Q1r0, Q100, Q2r, q2r_diag = Q1, Q1[:, :0], Q1[:0, :0], np.diag(d), True   # nothing to deflate
-    elif V is None:
-        R_idx, Z_idx = np.flatnonzero(rng), np.flatnonzero(zero)
-        Q1rr = Q1[np.ix_(R_idx, R_idx)]
-        Q1r0 = Q1[np.ix_(R_idx, Z_idx)]
-        Q100 = Q1[np.ix_(Z_idx, Z_idx)]
-        Q2r = np.diag(d[R_idx])
-        q2r_diag = True
-    else:
-        R, Z = V[:, rng], V[:, zero]
-        Q1R = Q1 @ R
-        Q1rr = R.T @ Q1R
-        Q1r0 = Q1R.T @ Z
-        Q100 = Z.T @ Q1 @ Z
-        Q2r = np.diag(d[rng])
-        q2r_diag = True
-    k = int(zero.sum())
-    if k == 0:
+    Q1rr, Q1r0, Q100 = _split_by_null_space(Q1, V, zero)
+    Q2r = np.diag(d[~zero])
+    if not zero.any():
         # Q2 definite: (sign*Q1, sign*Q2) is a symmetric-definite pencil with the same
         # eigenvalues in the same order.
-        w = _extreme_eigh(sign * Q1rr, sign * Q2r, which, diagonal=q2r_diag)
+        w = _extreme_eigh(sign * Q1rr, sign * Q2r, which, diagonal=True)
         return PencilSpectrum(np.sort(w), 0, sign, True)
+    S, Q2r, n_inf, null_definite = _eliminate_null_space(Q1rr, Q1r0, Q100, Q2r,
+                                                         np.linalg.norm(Q1))
+    if S.shape[0] == 0:
+        return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
+    projected = n_inf > int(zero.sum())   # range directions projected out: Q2r is no longer diagonal
+    w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=not projected)
+    return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+
+
+def _split_by_null_space(Q1, V, zero):
+    """The blocks ``(Q1_rr, Q1_r0, Q1_00)`` of Q1 in the basis ``[range, null]`` of Q2 (the
+    eigenvectors V, or the coordinate axes when Q2 is diagonal and V is None)."""
+    if V is None:
+        if not zero.any():
+            return Q1, Q1[:, :0], Q1[:0, :0]   # nothing to deflate
+        R_idx, Z_idx = np.flatnonzero(~zero), np.flatnonzero(zero)
+        return Q1[np.ix_(R_idx, R_idx)], Q1[np.ix_(R_idx, Z_idx)], Q1[np.ix_(Z_idx, Z_idx)]
+    R, Z = V[:, ~zero], V[:, zero]
+    Q1R = Q1 @ R
+    return R.T @ Q1R, Q1R.T @ Z, Z.T @ Q1 @ Z
+
+
+def _eliminate_null_space(Q1rr, Q1r0, Q100, Q2r, q1scale):
+    """Schur complement of the part of Q1 on null(Q2) where it is nonsingular; where it is
+    singular, project out the coupled range directions (index-two infinite eigenvalues).
+
+    Returns ``(S, Q2r, n_infinite, null_definite)``: the finite eigenvalues are those of the
+    pencil ``(S, Q2r)``.
+    """
+    k = Q100.shape[0]
     Q100 = 0.5 * (Q100 + Q100.T)
-    if _is_diagonal(Q100):
+    if is_diagonal(Q100):
         w0, W0 = np.diagonal(Q100).copy(), np.eye(k)
     else:
         w0, W0 = sla.eigh(Q100, check_finite=False)
-    nonsing = np.abs(w0) > RANK_RTOL * max(q1scale, 1e-300)
+    tol = RANK_RTOL * max(q1scale, TINY)
+    nonsing = np.abs(w0) > tol
     null_definite = bool(np.all(nonsing) and np.all(w0 < 0))
     C0 = Q1r0 @ W0
     Cn, Cs = C0[:, nonsing], C0[:, ~nonsing]
     S = Q1rr - (Cn / w0[nonsing]) @ Cn.T
     S = 0.5 * (S + S.T)
     m = Cs.shape[1]
-    n_inf = k
-    if m:
-        # Q1 singular on null(Q2): the coupling Cs pairs each such direction with a
-        # range direction (index-two infinite eigenvalues); a rank-deficient Cs leaves
-        # a common null vector of Q1 and Q2, i.e. a singular pencil.
-        tol = RANK_RTOL * max(q1scale, 1e-300)
-        if Cs.shape[0] < m:
-            raise PencilError(_singular_pencil(m, tol))
-        U, sv, _ = sla.svd(Cs, full_matrices=True)
-        if sv.min(initial=np.inf) <= tol:
-            raise PencilError(_singular_pencil(m, tol))
-        P = U[:, m:]
-        S = P.T @ S @ P
-        Q2r = P.T @ Q2r @ P
-        q2r_diag = False
-        n_inf += m
-    if S.shape[0] == 0:
-        return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
-    w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=q2r_diag)
-    return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
+    if m == 0:
+        return S, Q2r, k, null_definite
+    # A rank-deficient coupling Cs leaves a common null vector of Q1 and Q2: a singular pencil.
+    if Cs.shape[0] < m:
+        raise PencilError(_singular_pencil(m, tol))
+    U, sv, _ = sla.svd(Cs, full_matrices=True)
+    if sv.min(initial=np.inf) <= tol:
+        raise PencilError(_singular_pencil(m, tol))
+    P = U[:, m:]
+    return P.T @ S @ P, P.T @ Q2r @ P, k + m, null_definite
 
 
 def _singular_pencil(m, tol):
@@ -398,7 +374,7 @@ def _small_definite(Q1, Q2, which, q2_scale):
         which = "max" if sign > 0 else "min"
     if which is not None:
         w = w[-1:] if which == "max" else w[:1]
-    return PencilSpectrum(w, 0, sign, True)
+    return PencilSpectrum(w, 0, sign, True, "small-definite")
 
 
 def _definite_extreme(Q1, Q2, which, q2_scale):
@@ -413,7 +389,7 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     ``1 / ||L^-1||_F^2 = 1 / trace(Q2^-1)``, a lower bound that is free here but conservative
     by up to a factor m; failing that, by a second Cholesky factorization, of
     ``sign Q2 - sigma I`` with sigma a little above the floor, whose completion bounds
-    ``lambda_min`` from below to within rounding (:func:`_cholesky_bound`).
+    ``lambda_min`` from below to within rounding (:func:`cholesky_upper_bound`).
     """
     d = np.diagonal(Q2)
     if np.all(d >= 0):
@@ -430,39 +406,22 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     except np.linalg.LinAlgError:
         return None
     # numpy's LAPACK throughout, no scipy call in between (extreme_eigenvalue: two thread pools)
-    Linv = _tril_inverse(L)
-    lmax_upper = max(_frobenius(Q2), float(q2_scale or 0.0))
-    floor = 1.2 * RANK_RTOL * lmax_upper
-    if not 1.0 / _frobenius(Linv) ** 2 > floor:
+    Linv = tril_inverse(L)
+    lmax_upper = max(frobenius(Q2), float(q2_scale or 0.0))
+    floor = CHOLESKY_ROUTE_FLOOR * RANK_RTOL * lmax_upper
+    if not 1.0 / frobenius(Linv) ** 2 > floor:
         # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the factorization completes
-        sigma = 1.25 * floor   # the bound is about 4 m u trace(Q2); when larger than sigma - floor, exact path
-        bound = _cholesky_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
+        sigma = CHOLESKY_ROUTE_SHIFT * floor   # the bound is about 4 m u trace(Q2); when larger than sigma - floor, exact path
+        bound = cholesky_upper_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
         if bound is None or not sigma - bound > floor:   # near-singular sides take the exact path
             return None
-    if _is_diagonal(Q1):
+    if is_diagonal(Q1):
         C = (Linv * (sign * np.diagonal(Q1))) @ Linv.T
     else:
         C = Linv @ (sign * Q1) @ Linv.T
     C = 0.5 * (C + C.T)
     w = extreme_eigenvalue(C, which)
-    return PencilSpectrum(np.array([w]), 0, sign, True)
-
-
-def _tril_inverse(L, base=128):
-    """Inverse of a nonsingular lower-triangular L by 2x2 blocks,
-    ``[[A, 0], [B, C]]^-1 = [[A^-1, 0], [-C^-1 B A^-1, C^-1]]``: products instead of numpy's
-    LU-based ``inv`` (numpy has no triangular solver; scipy's would run in the other BLAS pool),
-    a third of its time from m = 600."""
-    m = L.shape[0]
-    if m <= base:
-        return np.linalg.inv(L)
-    k = m // 2
-    A_inv, C_inv = _tril_inverse(L[:k, :k], base), _tril_inverse(L[k:, k:], base)
-    out = np.zeros_like(L)
-    out[:k, :k] = A_inv
-    out[k:, k:] = C_inv
-    out[k:, :k] = -(C_inv @ L[k:, :k]) @ A_inv
-    return out
+    return PencilSpectrum(np.array([w]), 0, sign, True, "cholesky")
 
 
 def sigma(Q1, Q2):
@@ -480,109 +439,6 @@ def sigma_min(Q1, Q2):
     """Smallest finite generalized eigenvalue of ``Q1 - s Q2`` (NaN if none is finite)."""
     w = pencil_spectrum(Q1, Q2, which="min").finite
     return float(w[0]) if w.size else float("nan")
-
-
-def lambda_max(M, dense=False):
-    """Largest eigenvalue of a symmetric matrix (only that eigenvalue is computed)."""
-    M = np.asarray(M, dtype=float)
-    if M.shape[0] == 0:
-        return -np.inf
-    if _is_diagonal(M):
-        return float(np.diagonal(M).max())
-    return extreme_eigenvalue(0.5 * (M + M.T), "max", dense=dense)
-
-
-def _equilibrate(terms):
-    """The terms after the congruence ``E (.) E`` of :func:`inequality_residual`, and their sum;
-    matrices or stacks of blocks (the last two axes), each block equilibrated by its own diagonal."""
-    terms = [np.asarray(t, dtype=float) for t in terms]
-    d = np.max([np.abs(np.diagonal(t, axis1=-2, axis2=-1)) for t in terms], axis=0)
-    e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    scaled = [t * e[..., :, None] * e[..., None, :] for t in terms]
-    return scaled, sum(scaled)
-
-
-def _equilibrated(terms):
-    """``(E sum(terms) E, scale)`` of :func:`inequality_residual`."""
-    scaled, total = _equilibrate(terms)
-    scale = max((_frobenius(t) for t in scaled), default=0.0)
-    return total, (scale if scale > 0 else 1.0)
-
-
-def inequality_residual(*terms, dense=False):
-    """Certificate residual of ``sum(terms) <= 0``.
-
-    The inequality is first equilibrated by the congruence ``E (.) E`` with
-    ``E = diag(d)^{-1/2}``, ``d_i = max_T |T_ii|`` over the terms (1 where all
-    are zero): a congruence keeps the sign of every eigenvalue, so the
-    inequality holds exactly when the equilibrated one does, and its size is
-    then measured where all diagonal entries are of order one (constants here
-    range over twenty orders of magnitude). Returns
-    ``lambda_max(E sum(terms) E) / scale`` with ``scale`` the largest Frobenius
-    norm of the equilibrated terms (1 if they are all zero). The inequality
-    is certified when the residual is at most ``CERTIFICATE_RTOL``; a negative
-    residual says it holds strictly, with that relative margin.
-    """
-    total, scale = _equilibrated(terms)
-    return lambda_max(total, dense=dense) / scale
-
-
-def threshold_residual(*terms, lanczos=True):
-    """:func:`inequality_residual` of an inequality met with equality (a pencil threshold), or a
-    rigorous upper bound on it where that is cheaper than the largest eigenvalue.
-
-    At a threshold the exact residual is rounding error; what the certificate needs is that it
-    does not exceed ``CERTIFICATE_RTOL``. Up to ``SMALL_EIGEN_SIZE``, and above
-    ``DENSE_EIGEN_MAX_SIZE`` when Lanczos converges (``lanczos=True``) within about m / 16
-    products (the cost of the bound), the largest eigenvalue is computed; otherwise one Cholesky
-    factorization gives an upper bound (:func:`_cholesky_bound`, a third to a tenth of a dense
-    eigenvalue's cost). When that factorization fails, the exact
-    residual is computed densely, so a violated inequality still reports its size.
-    """
-    total, scale = _equilibrated(terms)
-    m = total.shape[0]
-    if m <= SMALL_EIGEN_SIZE or _is_diagonal(total):
-        return lambda_max(total) / scale
-    if lanczos and m > DENSE_EIGEN_MAX_SIZE:
-        # at most about as many products as cost the Cholesky bound below: each reads all of
-        # total (memory-bound), so m / 16 of them rather than the m / 6 that flops would give
-        top = _lanczos_extreme(total, "max", max_matvecs=m // 16)
-        if top is not None:
-            return top / scale
-    bound = _cholesky_bound(total, scale)
-    if bound is not None:
-        return bound / scale
-    return lambda_max(total, dense=True) / scale
-
-
-def _cholesky_bound(T, scale):
-    """An upper bound on ``lambda_max(T)`` (T symmetric) from the Cholesky factorization of
-    ``A = -T + eps I``, or None when it breaks down.
-
-    If Cholesky runs to completion on A in floating point, ``R'R = A + dA`` with
-    ``|dA| <= gamma_{m+1} |R'| |R|``, ``gamma_k = k u / (1 - k u)`` (Higham, *Accuracy and
-    Stability of Numerical Algorithms*, Thm 10.3; definiteness is not assumed, only
-    completion), so ``||dA||_2 <= gamma ||R||_F^2 <= gamma trace(A) / (1 - gamma)``;
-    ``A + dA >= 0`` then gives ``lambda_max(T) <= eps + gamma trace(A) / (1 - gamma)`` (plus
-    the rounding of eps onto the diagonal). ``gamma_{2(m+1)}`` is used, a factor two of
-    headroom for LAPACK's blocked factorization.
-    ``eps = gamma max(scale, sum|T_ii|)``, ``scale`` the size of the terms T was summed from
-    (its entries carry their rounding), is of the size of the rounding that a threshold
-    computed in floating point leaves in ``lambda_max(T)``.
-    """
-    m = T.shape[0]
-    u = np.finfo(float).eps / 2
-    gamma = 2 * (m + 1) * u / (1 - 2 * (m + 1) * u)
-    eps = gamma * max(scale, float(np.abs(np.diagonal(T)).sum()))
-    A = -T
-    A[np.diag_indices(m)] += eps
-    trace = float(np.trace(A))
-    rounding = u * float(np.abs(np.diagonal(A)).max())
-    try:
-        np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:
-        return None
-    return eps + gamma * trace / (1 - gamma) + rounding
 
 
 def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
@@ -616,10 +472,10 @@ def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
     w = full.finite
     if w.size == 0:
         return PencilThreshold(float("nan"), float("nan"), False, full.n_infinite,
-                               "the pencil has no finite eigenvalue")
+                               "the pencil has no finite eigenvalue", full.route)
     value = float(w[-1] if sign > 0 else w[0])
     residual = float(threshold_residual(Q1a, -value * Q2a))
-    return _certify(value, residual, full.n_infinite, full.null_definite)
+    return _certify(value, residual, full.n_infinite, full.null_definite, full.route)
 
 
 # -- block-diagonal pencils (SPEC §6: "block-diagonal pencils split into their blocks") --------
@@ -634,39 +490,10 @@ def _check_stack(Q, name, shape=None):
         raise PencilError(f"{name} contains NaN or inf")
     asym = np.linalg.norm(Q - Q.transpose(0, 2, 1), axis=(1, 2))
     size = np.linalg.norm(Q, axis=(1, 2))
-    if np.any(asym > SYMMETRY_RTOL * np.maximum(size, 1e-300)):
-        i = int(np.argmax(asym / np.maximum(size, 1e-300)))
+    if np.any(asym > SYMMETRY_RTOL * np.maximum(size, TINY)):
+        i = int(np.argmax(asym / np.maximum(size, TINY)))
         raise PencilError(f"{name} block {i} is not symmetric ({asym[i]:.3g} against {size[i]:.3g})")
     return 0.5 * (Q + Q.transpose(0, 2, 1))
-
-
-def _block_counts(counts, m):
-    counts = np.ones(m) if counts is None else np.asarray(counts, dtype=float)
-    if counts.shape != (m,) or np.any(counts < 1):
-        raise PencilError(f"counts must hold one multiplicity >= 1 per block ({m}); got {counts!r}")
-    return counts
-
-
-def block_inequality_residual(*terms, counts=None):
-    """:func:`inequality_residual` of ``blockdiag(sum of the terms' blocks) <= 0``, block by block.
-
-    Equilibration by the diagonal acts block by block, so the largest
-    eigenvalue is the largest over the blocks and the scale adds up the
-    blocks' squared Frobenius norms: the value is exactly that of
-    :func:`inequality_residual` on the assembled block-diagonal matrix.
-
-    Parameters
-    ----------
-    *terms : (m, k, k) array_like
-        Stacks of symmetric blocks.
-    counts : (m,) array_like, optional
-        How often each block occurs (``kron(I_N, X)`` is one block with count N).
-    """
-    scaled, total = _equilibrate(terms)
-    counts = _block_counts(counts, total.shape[0])
-    lam = np.linalg.eigvalsh(0.5 * (total + total.transpose(0, 2, 1)))[:, -1].max()
-    scale = max(float(np.sqrt(np.sum(counts * np.sum(t * t, axis=(1, 2))))) for t in scaled)
-    return float(lam / (scale if scale > 0 else 1.0))
 
 
 def block_threshold(Q1, Q2, counts=None, q2_scale=None):
@@ -674,7 +501,7 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
 
     The threshold of a block-diagonal pencil is the extreme one over its
     blocks, and it exists iff it exists for every block. Blocks whose ``Q2_i``
-    is clearly definite (smallest eigenvalue magnitude above ``1e3 RANK_RTOL``
+    is clearly definite (smallest eigenvalue magnitude above ``CLEARLY_DEFINITE_FACTOR RANK_RTOL``
     times the largest) are solved together through batched Cholesky factors;
     the others one by one with the exact deflation of :func:`pencil_spectrum`.
 
@@ -696,13 +523,13 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
     Q1 = _check_stack(Q1, "Q1")
     Q2 = _check_stack(Q2, "Q2", Q1.shape)
     m, k, _ = Q1.shape
-    counts = _block_counts(counts, m)
+    counts = block_counts(counts, m)
     d = np.linalg.eigvalsh(Q2)
     dscale = np.abs(d).max(axis=1)
     if q2_scale is not None:
         dscale = np.maximum(dscale, float(q2_scale))
     zero, sign = _q2_sign(d, dscale[:, None], "block eigenvalues")
-    clear = np.abs(d).min(axis=1) > 1e3 * RANK_RTOL * dscale
+    clear = np.abs(d).min(axis=1) > CLEARLY_DEFINITE_FACTOR * RANK_RTOL * dscale
     values, n_inf, null_definite = [], 0, True
     if clear.any():
         L = np.linalg.cholesky(sign * Q2[clear])
@@ -717,29 +544,10 @@ def block_threshold(Q1, Q2, counts=None, q2_scale=None):
         if spec.finite.size:
             values.append(spec.finite[-1] if sign > 0 else spec.finite[0])
     if not values:
-        return PencilThreshold(float("nan"), float("nan"), False, n_inf, "the pencil has no finite eigenvalue")
+        return PencilThreshold(float("nan"), float("nan"), False, n_inf,
+                               "the pencil has no finite eigenvalue", "blocks")
     value = float(max(values) if sign > 0 else min(values))
-    return _certify(value, block_inequality_residual(Q1, -value * Q2, counts=counts), n_inf, null_definite)
+    residual = block_inequality_residual(Q1, -value * Q2, counts=counts)
+    return _certify(value, residual, n_inf, null_definite, "blocks")
 
 
-def largest_eigenvalue_operator(matvec, size, max_matvecs=None):
-    """Largest eigenvalue of a symmetric positive semidefinite operator by Lanczos, or None.
-
-    For the inverses and Gram operators of SPEC §6, whose top eigenvalue is
-    the wanted one and is usually well separated; None when ARPACK does not
-    converge to ``LANCZOS_RTOL`` within its restart budget (the caller then
-    takes a dense route). The budget is about the cost of the dense solver, or
-    about ``max_matvecs`` operator products when given.
-    """
-    if size < 3:
-        return None
-    op = ssla.LinearOperator((size, size), matvec=matvec, dtype=float)
-    v0 = np.random.default_rng(0).standard_normal(size)
-    ncv = min(size - 1, 40)
-    restarts = max(LANCZOS_MAX_RESTARTS, size // 100) if max_matvecs is None else max(1, max_matvecs // ncv)
-    try:
-        w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=ncv, maxiter=restarts, v0=v0,
-                       return_eigenvectors=False)
-    except ssla.ArpackNoConvergence:
-        return None
-    return float(w[0])

@@ -20,7 +20,7 @@ __all__ = [
     "ALMOST_PRIMAL_INFEASIBLE", "ALMOST_DUAL_INFEASIBLE", "MAX_ITERATIONS",
     "MAX_TIME", "NUMERICAL_ERROR", "INSUFFICIENT_PROGRESS", "UNSOLVED",
     "ACCEPTED", "INFEASIBLE", "FAILED", "OUTCOME",
-    "SolveInfo", "solve_sdp",
+    "SolveInfo", "solve_sdp", "worst_status",
 ]
 
 # Clarabel's statuses (clarabel.SolverStatus names).
@@ -141,3 +141,12 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
         raise SolverError(f"Clarabel did not solve {name} accurately (status {status})",
                           status=status, problem=name)
     return info
+
+
+def worst_status(infos):
+    """The first status that is not ``"Solved"`` among SolveInfos (``"Solved"`` when all are,
+    ``""`` for none)."""
+    for info in infos:
+        if info.status != SOLVED:
+            return info.status
+    return SOLVED if infos else ""

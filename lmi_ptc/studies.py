@@ -156,13 +156,13 @@ def _cached(name, problem, compute):
 
 
 def _m_direct_lmi(ctx):
-    from .lmi import certified_delta_theta
+    from .robust import certified_delta_theta
     pb = ctx["problem"]
     return _cached("direct_lmi", pb, lambda: float(certified_delta_theta(pb).max_delta_theta))
 
 
 def _m_constant_theta(ctx):
-    from .lmi import constant_theta_limit
+    from .robust import constant_theta_limit
     pb = ctx["problem"]
     return _cached("constant_theta_limit", pb, lambda: float(constant_theta_limit(pb).max_delta_theta))
 

@@ -33,11 +33,16 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
+from ._results import Result
+from ._validation import check_c1, check_problem, one_of
+from .eigen import lambda_max
+from .eigenbasis import assemble_from_eigenbasis
 from .exceptions import ModelError, SolverError
-from .model import ConsensusProblem, he
-from .pencil import lambda_max
-from .solver import solve_sdp
-from .tolerances import BLOCK_RESCALE_MAX, DEFAULT_MARGIN, SDP_FEASIBILITY_RTOL
+from .inequalities import lyapunov_17_d, lyapunov_block
+from .model import he
+from .solver import solve_sdp, worst_status
+from .tolerances import (BLOCK_RESCALE_MAX, DEFAULT_MARGIN, EIGENVALUE_MERGE_RTOL,
+                         SDP_FEASIBILITY_RTOL)
 
 __all__ = [
     "OBJECTIVES",
@@ -47,6 +52,7 @@ __all__ = [
     "synthesize_state_feedback",
     "assemble_from_eigenbasis",
     "lyapunov_equation_pair",
+    "clear_cache",
 ]
 
 #: Objectives of the synthesis SDPs. For Pc: "allowable" minimizes
@@ -58,8 +64,8 @@ OBJECTIVES = ("allowable", "trace", "feasibility")
 METHODS = ("decomposed", "full", "lyapunov")
 
 
-@dataclass(frozen=True)
-class SynthesisResult:
+@dataclass(frozen=True, repr=False)
+class SynthesisResult(Result):
     """Lyapunov matrices from (58) or (17), with the solver's account.
 
     Attributes
@@ -120,31 +126,29 @@ class SynthesisResult:
         """Clarabel's solve time summed over all solves, seconds."""
         return float(sum(s.solve_time for s in self.solves))
 
+    _repr_fields = ("inequality", "method", "objective", "margin", "status", "objective_value")
+
     def to_dict(self, matrices=True):
-        d = {
-            "inequality": self.inequality, "method": self.method, "objective": self.objective,
-            "margin": self.margin, "c1": self.c1, "objective_value": self.objective_value,
-            "objective_value_P0": self.objective_value_P0, "margins": dict(self.margins),
-            "status": self.status, "wall_time": self.wall_time, "solve_time": self.solve_time,
-            "solves": [s.to_dict() for s in self.solves],
-        }
-        if matrices:
-            d["Pc"] = self.Pc.tolist()
-            d["P0"] = None if self.P0 is None else self.P0.tolist()
-            d["Pc_blocks"] = None if self.Pc_blocks is None else self.Pc_blocks.tolist()
-            d["P0_block"] = None if self.P0_block is None else self.P0_block.tolist()
+        d = super().to_dict(matrices)
+        d["solve_time"] = self.solve_time
         return d
+
+    def summary(self):
+        """One line: the inequality, method, objective, margin, Clarabel's account, the
+        rechecked margins."""
+        return (f"synthesis: {self.inequality} by {self.method!r}, objective {self.objective!r}, "
+                f"margin mu = {self.margin:g}; Clarabel status {self.status} over "
+                f"{len(self.solves)} solve(s), {self.solve_time * 1e3:.1f} ms solver time, "
+                f"{self.wall_time * 1e3:.1f} ms wall; rechecked margins "
+                + ", ".join(f"{k} {v:.6g}" for k, v in self.margins.items()))
 
 
 # -- argument checks --------------------------------------------------------
 
 def _check_common(problem, objective, method, margin, allow_zero_margin):
-    if not isinstance(problem, ConsensusProblem):
-        raise ModelError(f"problem must be a lmi_ptc.ConsensusProblem; got {type(problem).__name__}")
-    if objective not in OBJECTIVES:
-        raise ModelError(f"objective must be one of {OBJECTIVES}; got {objective!r}")
-    if method not in METHODS:
-        raise ModelError(f"method must be one of {METHODS}; got {method!r}")
+    check_problem(problem)
+    one_of(objective, "objective", OBJECTIVES)
+    one_of(method, "method", METHODS)
     margin_ok = np.isfinite(margin) and (margin >= 0 if allow_zero_margin else margin > 0)
     if not isinstance(margin, (int, float)) or isinstance(margin, bool) or not margin_ok:
         need = ">= 0" if allow_zero_margin else "> 0"
@@ -152,40 +156,9 @@ def _check_common(problem, objective, method, margin, allow_zero_margin):
     return float(margin)
 
 
-def check_c1(c1):
-    """Validate ``c1`` in (0, 1) of (58)."""
-    if isinstance(c1, bool) or not isinstance(c1, (int, float)) or not (0 < c1 < 1):
-        raise ModelError(f"c1 must be a number in (0, 1) (it splits He(Pc Ac) in (42) and (47)); got {c1!r}")
-    return float(c1)
-
-
 # -- eigenbasis assembly ------------------------------------------------------
 
-def assemble_from_eigenbasis(U, blocks):
-    """``W blockdiag(blocks) W'`` with ``W = kron(U, I_n)`` (SPEC §6).
-
-    Parameters
-    ----------
-    U : (N, N) ndarray, orthogonal
-    blocks : (N, n, n) ndarray
-
-    Returns
-    -------
-    (nN, nN) ndarray, agent-major.
-    """
-    N, n, _ = blocks.shape
-    out = np.empty((N, n, N, n))
-    for a in range(n):
-        for b in range(a, n):
-            # entry (a, b) of every agent pair: U diag(P_i[a, b]) U'
-            M = (U * blocks[:, a, b]) @ U.T
-            out[:, a, :, b] = M
-            out[:, b, :, a] = M.T
-    out = out.reshape(N * n, N * n)
-    return 0.5 * (out + out.T)
-
-
-def _unique_blocks(lams, rtol=1e-12):
+def _unique_blocks(lams, rtol=EIGENVALUE_MERGE_RTOL):
     """Indices of distinct eigenvalues and, per eigenvalue, which distinct one it is."""
     order = np.argsort(lams)
     reps, which = [], np.empty(lams.size, dtype=int)
@@ -235,13 +208,13 @@ def _block_problem(n, kind, objective):
     Acl = cp.Parameter((n, n))
     rhs = cp.Parameter(nonneg=True)
     g = cp.Parameter(n)
-    PA = P @ Acl
-    cons = [PA + PA.T << -rhs * np.eye(n)]
+    # (58) divided by c1 for Pc, as is for P0; (17)'s Ac side: He(P Acl) + rhs I <= 0
+    cons = [lyapunov_block(he(P @ Acl), rhs, f"({kind})", "He(P Acl) + q I <= 0").matrix() << 0]
     params = {"Acl": Acl, "rhs": rhs, "g": g}
     if kind == "17":
         rhs_d = cp.Parameter(nonneg=True)
         Dc = np.diag(np.arange(n, 0, -1, dtype=float))
-        cons.append(P @ Dc + Dc @ P >> rhs_d * np.eye(n))
+        cons.append(lyapunov_17_d(he(P @ Dc), rhs_d).matrix() << 0)
         params["rhs_d"] = rhs_d
     if objective == "allowable":
         obj = cp.norm(P @ g, 2)
@@ -299,13 +272,6 @@ def _eigen_closed_loops(problem):
     blocks = problem.block_closed_loops()
     loops = [(f"block {i} (lambda_{i} = {lams[i]:.6g})", blocks[i]) for i in reps]
     return loops, which
-
-
-def _worst_status(infos):
-    for info in infos:
-        if info.status != "Solved":
-            return info.status
-    return "Solved" if infos else ""
 
 
 # -- (58) ---------------------------------------------------------------------
@@ -379,7 +345,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         objective_value=_objective_value(problem, Pc, objective),
         objective_value_P0=0.0 if objective == "feasibility" else float(np.trace(P0)),
         margins=margins, solves=tuple(infos),
-        status="lyapunov" if method == "lyapunov" else _worst_status(infos),
+        status="lyapunov" if method == "lyapunov" else worst_status(infos),
         wall_time=time.perf_counter() - t0, Pc_blocks=blocks, P0_block=p0)
 
 
@@ -406,16 +372,20 @@ def _recheck(margins, mu, scales, label, infos, method, roundoff):
     for key, achieved in margins.items():
         allowance = SDP_FEASIBILITY_RTOL * scales[key] + roundoff.get(key, 0.0)
         if achieved < mu - allowance:
-            status = _worst_status(infos) if infos else "lyapunov"
+            status = worst_status(infos) if infos else "lyapunov"
             raise SolverError(
                 f"{label} {key}: the eigenvalue recheck finds margin {achieved:.6g} < mu = {mu:g} "
                 f"(allowance {allowance:.3g}) on the {method} solution (Clarabel status {status}); "
                 "the solve is inaccurate", status=status, problem=f"{label} {key}")
 
 
+def _lyapunov_58_constraint(H, q):
+    """(58) (divided by c1 for Pc): ``He(P A) + q I <= 0`` as a CVXPY constraint."""
+    return lyapunov_block(H, q, "(58)", "He(P A) + q I <= 0").matrix() << 0
+
+
 def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
     nN = problem.nN
-    I = np.eye(nN)
     Pc = cp.Variable((nN, nN), symmetric=True)
     PA = Pc @ problem.Ac
     if objective == "allowable":
@@ -424,12 +394,12 @@ def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
         obj = cp.trace(Pc)
     else:
         obj = cp.Constant(0.0)
-    prob_c = cp.Problem(cp.Minimize(obj), [PA + PA.T << -rhs_c * I])
+    prob_c = cp.Problem(cp.Minimize(obj), [_lyapunov_58_constraint(PA + PA.T, rhs_c)])
     info_c = solve_sdp(prob_c, "(58) Pc (full SDP)", time_limit=time_limit)
     P0 = cp.Variable((nN, nN), symmetric=True)
     PA0 = P0 @ problem.A0
     obj0 = cp.Constant(0.0) if objective == "feasibility" else cp.trace(P0)
-    prob_0 = cp.Problem(cp.Minimize(obj0), [PA0 + PA0.T << -rhs_0 * I])
+    prob_0 = cp.Problem(cp.Minimize(obj0), [_lyapunov_58_constraint(PA0 + PA0.T, rhs_0)])
     info_0 = solve_sdp(prob_0, "(58) P0 (full SDP)", time_limit=time_limit)
     return 0.5 * (Pc.value + Pc.value.T), 0.5 * (P0.value + P0.value.T), [info_c, info_0]
 
@@ -479,13 +449,13 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         Pc = assemble_from_eigenbasis(U, blocks)
     else:
         nN = problem.nN
-        I = np.eye(nN)
         P = cp.Variable((nN, nN), symmetric=True)
         PA = P @ problem.Ac
         obj = {"allowable": lambda: cp.norm(P @ problem.Ag[:, ::n], "fro"),
                "trace": lambda: cp.trace(P), "feasibility": lambda: cp.Constant(0.0)}[objective]()
-        prob = cp.Problem(cp.Minimize(obj), [PA + PA.T << -rhs * I,
-                                             P @ problem.D + problem.D @ P >> rhs * I])
+        cons = [lyapunov_block(PA + PA.T, rhs, "(17)", "He(Pc Ac) + q I <= 0").matrix() << 0,
+                lyapunov_17_d(P @ problem.D + problem.D @ P, rhs).matrix() << 0]
+        prob = cp.Problem(cp.Minimize(obj), cons)
         infos = [solve_sdp(prob, "(17) Pc (full SDP)", time_limit=time_limit)]
         Pc = 0.5 * (P.value + P.value.T)
     margins = {
@@ -498,5 +468,5 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         Pc=Pc, P0=None, inequality="(17)", method=method, objective=objective, margin=mu, c1=None,
         objective_value=_objective_value(problem, Pc, objective), objective_value_P0=float("nan"),
         margins=margins, solves=tuple(infos),
-        status="lyapunov" if method == "lyapunov" else _worst_status(infos),
+        status="lyapunov" if method == "lyapunov" else worst_status(infos),
         wall_time=time.perf_counter() - t0, Pc_blocks=blocks)

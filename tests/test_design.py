@@ -277,12 +277,15 @@ def test_large_size_routes_agree_with_dense(monkeypatch):
     """The routes taken above DENSE_EIGEN_MAX_SIZE (Schur/Gram for (c), shift-invert Lanczos for
     kappa_b through the eigenbasis blocks or through a Cholesky factor, Lanczos extreme
     eigenvalues) and the Cholesky residual bounds above SMALL_EIGEN_SIZE, forced on a small problem."""
-    import lmi_ptc.design as design
+    import lmi_ptc.design.constants as constants
+    import lmi_ptc.eigen as eigen
     import lmi_ptc.pencil as pencil
     pb = ConsensusProblem(2, Network.ring(12, pinned=(0, 5)), [8.0, 9.0], [2.0, 2.0], 0.01, [1.8, 0.19], 2.0)
     small = design_output_feedback(pb, c1=0.9, kappa_a=0.5, strict=False)
-    monkeypatch.setattr(design, "DENSE_EIGEN_MAX_SIZE", 8)
-    monkeypatch.setattr(pencil, "DENSE_EIGEN_MAX_SIZE", 8)
+    monkeypatch.setattr(constants, "DENSE_EIGEN_MAX_SIZE", 8)
+    monkeypatch.setattr(constants, "SMALL_EIGEN_SIZE", 4)
+    monkeypatch.setattr(eigen, "DENSE_EIGEN_MAX_SIZE", 8)
+    monkeypatch.setattr(eigen, "SMALL_EIGEN_SIZE", 4)
     monkeypatch.setattr(pencil, "SMALL_EIGEN_SIZE", 4)
     blocks = design_output_feedback(pb, c1=0.9, kappa_a=0.5, synthesis=small.synthesis, strict=False)
     dense = design_output_feedback(pb, c1=0.9, kappa_a=0.5, Pc=small.Pc, P0=small.P0, strict=False)
@@ -297,13 +300,14 @@ def test_large_size_routes_agree_with_dense(monkeypatch):
 
 def test_c_certificate_fails_below_the_value(paper_design):
     """The (Matrix-C) residual from the Schur form is the full matrix's, not a restatement of c."""
-    from lmi_ptc.design import _Ledger, _c_constant
+    from lmi_ptc.design.certificates import Ledger
+    from lmi_ptc.design.constants import c_constant
     from lmi_ptc.pencil import threshold
     pb, d = paper_design.problem, paper_design
     HcA, H0A = he(d.Pc @ pb.Ac), he(d.P0 @ pb.A0)
     args = (pb, pb.times_Ag_columns(d.Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0, d.delta_Ac, d.c1)
-    ledger = _Ledger()
-    c = _c_constant(*args, ledger)
+    ledger = Ledger()
+    c = c_constant(*args, ledger)
     assert c == pytest.approx(d.c, rel=1e-10) and ledger.failed == ()
     nN = pb.nN
     Z = np.zeros((nN, nN))

@@ -1,4 +1,4 @@
-"""Tests of lmi_ptc.lmi: SPEC §5.1 (pencil = LMI) and §5.2 (the direct robust LMI)."""
+"""Tests of lmi_ptc.robust: SPEC §5.1 (pencil = LMI) and §5.2 (the direct robust LMI)."""
 
 import json
 import math
@@ -12,7 +12,7 @@ from lmi_ptc import (ConsensusProblem, Network, design_output_feedback, design_p
                      design_state_feedback)
 from lmi_ptc.examples import paper_problem
 from lmi_ptc.exceptions import ModelError, NotCertifiedError
-from lmi_ptc.lmi import (LMI_AGREEMENT_RTOL, PUBLISHED_BOUND, VERTEX_N_LIMIT, CertifiedSensitivity,
+from lmi_ptc.robust import (LMI_AGREEMENT_RTOL, PUBLISHED_BOUND, VERTEX_N_LIMIT, CertifiedSensitivity,
                          ConservatismRow, ConstantThetaLimit, PencilLmiRow, RobustDesign,
                          certified_delta_theta, compare_pencil_lmi, conservatism_table,
                          constant_theta_limit, min_b_gevp)
@@ -61,7 +61,7 @@ def vertex_thetas(delta_theta):
 
 
 def eta_block(problem, theta):
-    """``Ac + Ag kron(Theta - I, I_n)``, written out independently of lmi_ptc.lmi."""
+    """``Ac + Ag kron(Theta - I, I_n)``, written out independently of lmi_ptc.robust."""
     return problem.Ac + problem.Ag @ np.kron(np.diag(theta - 1.0), np.eye(problem.n))
 
 

@@ -164,6 +164,7 @@ def test_lambda_max_and_residual():
 
 def test_large_size_paths_agree_with_dense(monkeypatch):
     """Lanczos extreme eigenvalues and the Cholesky-reduced pencil path, forced on a small case."""
+    import lmi_ptc.eigen as eigen
     import lmi_ptc.pencil as pencil
     rng = np.random.default_rng(7)
     Q1 = _sym(rng, 60)
@@ -171,7 +172,7 @@ def test_large_size_paths_agree_with_dense(monkeypatch):
     Q2 = Y @ Y.T + 0.5 * np.eye(60)
     dense_max, dense_min = sigma_max(Q1, Q2), sigma_min(Q1, -Q2)
     dense_res = inequality_residual(Q1, -dense_max * Q2)
-    monkeypatch.setattr(pencil, "DENSE_EIGEN_MAX_SIZE", 10)
+    monkeypatch.setattr(eigen, "DENSE_EIGEN_MAX_SIZE", 10)
     assert pencil.extreme_eigenvalue(Q1, "max") == pytest.approx(np.linalg.eigvalsh(Q1)[-1], rel=1e-10)
     assert pencil.extreme_eigenvalue(Q1, "min") == pytest.approx(np.linalg.eigvalsh(Q1)[0], rel=1e-10)
     assert sigma_max(Q1, Q2) == pytest.approx(dense_max, rel=1e-9)
@@ -188,10 +189,6 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     """Above SMALL_EIGEN_SIZE one extreme eigenvalue of a pencil with a clearly definite,
     non-diagonal Q2 comes from the Cholesky reduction; the full spectrum (which=None) still
     comes from the eigendecomposition of Q2. A nearly singular Q2 is left to the deflation."""
-    import lmi_ptc.pencil as pencil
-    taken = []
-    route = pencil._definite_extreme
-    monkeypatch.setattr(pencil, "_definite_extreme", lambda *a: taken.append(route(*a)) or taken[-1])
     rng = np.random.default_rng(11)
     m = 80
     Q1 = _sym(rng, m)
@@ -199,25 +196,26 @@ def test_cholesky_route_above_small_size_equals_the_full_spectrum(sign, monkeypa
     Q2 = sign * (Y @ Y.T + 0.1 * np.eye(m))
     full = pencil_spectrum(Q1, Q2).finite
     expected = full[-1] if sign > 0 else full[0]
-    assert pencil_spectrum(Q1, Q2, which="threshold").finite[0] == pytest.approx(expected, rel=1e-9)
+    spec = pencil_spectrum(Q1, Q2, which="threshold")
+    assert spec.finite[0] == pytest.approx(expected, rel=1e-9) and spec.route == "cholesky"
     t = threshold(Q1, Q2)
-    assert t.certified and t.value == pytest.approx(expected, rel=1e-9)
-    assert len(taken) == 2 and all(r is not None for r in taken)
+    assert t.certified and t.value == pytest.approx(expected, rel=1e-9) and t.route == "cholesky"
+    assert pencil_spectrum(Q1, Q2).route == "deflation"
     V = np.linalg.qr(Y)[0]
     d = np.r_[1e-15, rng.uniform(1.0, 2.0, m - 1)]   # one (rotated) null direction of Q2
     spec = pencil_spectrum(Q1, sign * (V * d) @ V.T, which="threshold")
-    assert spec.n_infinite == 1 and taken[-1] is None
+    assert spec.n_infinite == 1 and spec.route == "deflation"
 
 
 def test_tril_inverse_by_blocks_equals_triangular_solve():
     """The blocked inverse (recursing above 128) against LAPACK's triangular solve."""
     import scipy.linalg as sla
-    import lmi_ptc.pencil as pencil
+    from lmi_ptc.eigen import tril_inverse
     rng = np.random.default_rng(17)
     m = 300
     Y = rng.standard_normal((m, m))
     L = np.linalg.cholesky(Y @ Y.T / m + 0.5 * np.eye(m))
-    inv = pencil._tril_inverse(L)
+    inv = tril_inverse(L)
     ref = sla.solve_triangular(L, np.eye(m), lower=True)
     assert np.abs(inv - ref).max() <= 1e-12 * np.abs(ref).max()
     assert np.all(np.triu(inv, 1) == 0.0)
@@ -228,10 +226,6 @@ def test_cholesky_route_tight_definiteness_test(small, route, monkeypatch):
     """Half of Q2's eigenvalues at ``small``: the free trace bound cannot tell Q2 from singular, a
     shifted Cholesky factorization can when lambda_min clears 1.25 x 1.2 RANK_RTOL ||Q2||_F
     (9.5e-10 here); otherwise the exact path decides (it deflates nothing: small > RANK_RTOL)."""
-    import lmi_ptc.pencil as pencil
-    taken = []
-    route_fn = pencil._definite_extreme
-    monkeypatch.setattr(pencil, "_definite_extreme", lambda *a: taken.append(route_fn(*a)) or taken[-1])
     rng = np.random.default_rng(13)
     m = 80
     V = np.linalg.qr(rng.standard_normal((m, m)))[0]
@@ -240,7 +234,7 @@ def test_cholesky_route_tight_definiteness_test(small, route, monkeypatch):
     Q1 = _sym(rng, m)
     expected = pencil_spectrum(Q1, Q2).finite[-1]
     t = threshold(Q1, Q2)
-    assert (taken[-1] is not None) == route
+    assert (t.route == "cholesky") == route
     assert t.certified and t.n_infinite == 0 and t.value == pytest.approx(expected, rel=1e-6)
 
 
@@ -315,6 +309,7 @@ def test_threshold_residual_bound_covers_the_exact_residual(seed, monkeypatch):
     """Above SMALL_EIGEN_SIZE a threshold's residual may be the Cholesky bound: never below the
     exact residual, of the order of rounding at the threshold, and the exact positive value
     (the factorization fails) when the inequality is violated."""
+    import lmi_ptc.eigen as eigen
     import lmi_ptc.pencil as pencil
     from lmi_ptc.pencil import threshold_residual
     rng = np.random.default_rng(seed)
@@ -325,6 +320,7 @@ def test_threshold_residual_bound_covers_the_exact_residual(seed, monkeypatch):
     value = sigma_max(Q1, Q2)
     exact = inequality_residual(Q1, -value * Q2)
     monkeypatch.setattr(pencil, "SMALL_EIGEN_SIZE", 4)
+    monkeypatch.setattr(eigen, "SMALL_EIGEN_SIZE", 4)
     bound = threshold_residual(Q1, -value * Q2)
     assert exact <= bound <= 1e-12
     assert threshold(Q1, Q2).certified and threshold(Q1, Q2).residual == pytest.approx(bound)

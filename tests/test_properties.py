@@ -68,7 +68,7 @@ def test_invariant_under_relabelling(problem, rnd):
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_pencil_values_equal_lmi_values(problem):
-    from lmi_ptc.lmi import compare_pencil_lmi
+    from lmi_ptc.robust import compare_pencil_lmi
     from lmi_ptc.tolerances import LMI_AGREEMENT_RTOL
     d = design_output_feedback(problem, c1=0.8, kappa_a=0.01, strict=False)
     rows = compare_pencil_lmi(d)

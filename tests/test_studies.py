@@ -104,7 +104,7 @@ def test_plots_without_display(paper):
 
 
 def test_empirical_limit_brackets_from_above_the_certified_values(paper_design):
-    from lmi_ptc.lmi import certified_delta_theta
+    from lmi_ptc.robust import certified_delta_theta
     from lmi_ptc.studies import empirical_delta_theta_limit
     emp = empirical_delta_theta_limit(paper_design, rtol=0.5, max_runs=3)
     assert emp.log[0]["max_delta_theta"] == 0.95 and not emp.log[0]["converged"]

@@ -1,0 +1,32 @@
+"""Design procedures of Theorems 2, 3 and 4, every constant with its certificate.
+
+``certificates``  the registry of inequalities, the ledger, the strict policy
+``constants``     every constant of Theorem 3 for given Pc, P0 (dense or eigenbasis)
+``theorem2``      state feedback, (17), (26), (kappa)
+``theorem3``      output feedback, (58), (59-A), (c), (b), (kappa-1), (allowable)
+``theorem4``      the saturated gain (alpha0-t), (B), (Kp), (omega)
+
+The inequalities themselves are built in :mod:`lmi_ptc.inequalities`. Every
+constant comes with the residual of its matrix inequality on the matrices the
+design returns (docs/conventions.md §4); with ``strict=True`` (default) a
+certificate that fails raises :class:`~lmi_ptc.exceptions.NotCertifiedError`.
+The certificates of Theorems 3 and 4 are of the paper's error system (33)
+(``design.model == "paper"``).
+"""
+
+from .certificates import CERTIFICATES, REMEDIES
+from .theorem2 import StateFeedbackDesign, design_state_feedback
+from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
+from .theorem4 import PracticalDesign, design_practical
+
+__all__ = [
+    "CERTIFICATES",
+    "REMEDIES",
+    "OutputFeedbackDesign",
+    "StateFeedbackDesign",
+    "PracticalDesign",
+    "design_output_feedback",
+    "design_state_feedback",
+    "design_practical",
+    "initial_lyapunov_value",
+]

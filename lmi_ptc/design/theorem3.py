@@ -1,0 +1,230 @@
+"""Theorem 3: observer-based output feedback, prescribed-time exact consensus."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._results import format_table, format_value
+from .._validation import check_c1, check_problem, finite_array, given_spd_matrix, positive_real
+from ..eigenbasis import Eigenbasis
+from ..exceptions import ModelError
+from ..synthesis import SynthesisResult, synthesize_output_feedback
+from ..tolerances import DEFAULT_MARGIN
+from .certificates import DesignResult, Ledger, finish
+from .constants import theorem3_constants
+
+__all__ = ["OutputFeedbackDesign", "design_output_feedback", "initial_lyapunov_value"]
+
+#: The certificates of a Theorem 3 design, in the order of its report.
+THEOREM3_CERTIFICATES = ("lyapunov_Pc", "lyapunov_P0", "delta_Ac", "delta_A0", "c", "b",
+                         "kappa_b_tilde", "kappa_b")
+
+
+@dataclass(frozen=True, repr=False)
+class OutputFeedbackDesign(DesignResult):
+    """Theorem 3 design: output feedback with unknown sensor sensitivity.
+
+    Every constant certifies the paper's error system (33) (``model == "paper"``):
+    its V decreases as (dV-final) says along (33), which is not the closed loop
+    that runs (docs/findings.md).
+
+    Attributes
+    ----------
+    problem : ConsensusProblem
+    c1, kappa_a : float
+    Pc, P0 : (nN, nN) ndarray
+    delta_Ac, delta_A0 : float
+        (59-A).
+    c : float
+        (c).
+    b_pencil : float
+        Largest finite eigenvalue of the (b) pencil ``sigma(Q_b2, -Q_b1)``.
+    b : float
+        ``max(b_pencil, T)``, (b).
+    delta_theta_bound : float
+        The paper's bound ``1 / |Pc Ag|`` with the Frobenius norm, (allowable).
+    delta_theta_bound_spectral : float
+        ``1 / ||Pc Ag||_2``.
+    delta_theta_scale_exact : float
+        ``1 / ||Pc Ag kron(I_dtheta, I_n)||_2``: the largest factor by which the
+        delta_theta profile may be scaled under the exact condition of (49-2).
+    allowable : bool
+        The exact condition ``||Pc Ag kron(I_dtheta, I_n)||_2 <= 1``.
+    kappa_b_tilde, kappa_b : float
+        (kappa-1).
+    certificates : dict
+        name -> residual (see :data:`lmi_ptc.design.CERTIFICATES`).
+    failed : tuple of str
+    notes : dict
+        name -> why it failed.
+    certified : bool
+    synthesis : SynthesisResult or None
+        None when Pc and P0 were given.
+    structure : str
+        ``"eigenbasis"`` when Pc and P0 came with their Laplacian-eigenbasis
+        blocks: (58), (59-A) for P0, (b) and (Matrix-K)'s eps block are then
+        solved and certified block by block (for He(Pc Ac) and (b)'s eta
+        block, with the residual of the block-diagonal form in that basis);
+        ``"dense"`` when every inequality was handled as a full matrix.
+    model : str
+        The error system the certificates are of: ``"paper"``, (33).
+    """
+
+    problem: object
+    c1: float
+    kappa_a: float
+    Pc: np.ndarray
+    P0: np.ndarray
+    delta_Ac: float
+    delta_A0: float
+    c: float
+    b: float
+    b_pencil: float
+    delta_theta_bound: float
+    delta_theta_bound_spectral: float
+    delta_theta_scale_exact: float
+    allowable: bool
+    kappa_b_tilde: float
+    kappa_b: float
+    certificates: dict = field(default_factory=dict)
+    failed: tuple = ()
+    notes: dict = field(default_factory=dict)
+    certified: bool = False
+    synthesis: SynthesisResult = None
+    structure: str = "dense"
+    model: str = "paper"
+
+    _repr_fields = ("c", "b", "kappa_b", "delta_theta_bound", "allowable", "certified", "model")
+
+    def summary(self):
+        """The certificate table, the allowable-sensitivity bounds and the synthesis account
+        (what ``lmi-ptc design`` prints)."""
+        lines = [self.certificate_table(THEOREM3_CERTIFICATES)]
+        if self.b_pencil != self.b:
+            lines.append(f"b = max(b_pencil, T) with b_pencil = {format_value(self.b_pencil)}")
+        dmax = float(self.problem.delta_theta.max())
+        rows = [["1/|Pc Ag|_F (paper, Frobenius)", format_value(self.delta_theta_bound),
+                 format_value(dmax <= self.delta_theta_bound)],
+                ["1/||Pc Ag||_2 (spectral)", format_value(self.delta_theta_bound_spectral),
+                 format_value(dmax <= self.delta_theta_bound_spectral)],
+                ["exact: ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1",
+                 f"profile x {format_value(self.delta_theta_scale_exact)}",
+                 format_value(self.allowable)]]
+        lines.append(f"allowable sensitivity, max delta_theta = {dmax:g} (allowable):")
+        lines.append(format_table(["bound", "value", "met"], rows))
+        if self.synthesis is not None:
+            lines.append(self.synthesis.summary())
+        lines.append(f"error system certified: {self.model} ((33) of the paper)")
+        lines.append(self.certified_line())
+        return "\n".join(lines)
+
+
+def lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit, synthesis=None):
+    """``(Pc, P0, synthesis)`` of a design: from ``synthesis``, given, or synthesized from (58)."""
+    if synthesis is not None:
+        if Pc is not None or P0 is not None:
+            raise ModelError("give either synthesis or Pc and P0, not both")
+        if not isinstance(synthesis, SynthesisResult) or synthesis.inequality != "(58)":
+            raise ModelError("synthesis must be a SynthesisResult of (58) "
+                             "(from lmi_ptc.synthesize_output_feedback)")
+        if synthesis.Pc.shape != (problem.nN, problem.nN):
+            raise ModelError(f"synthesis.Pc has shape {synthesis.Pc.shape}; this problem needs "
+                             f"({problem.nN}, {problem.nN})")
+        return synthesis.Pc, synthesis.P0, synthesis
+    if (Pc is None) != (P0 is None):
+        raise ModelError("give both Pc and P0, or neither (then they are synthesized from (58))")
+    if Pc is None:
+        synth = synthesize_output_feedback(problem, c1=c1, margin=margin, objective=objective,
+                                           method=method, time_limit=time_limit)
+        return synth.Pc, synth.P0, synth
+    return (given_spd_matrix(Pc, "Pc", problem.nN), given_spd_matrix(P0, "P0", problem.nN), None)
+
+
+def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, synthesis=None,
+                           margin=DEFAULT_MARGIN, objective="allowable", method="decomposed",
+                           strict=True, time_limit=None):
+    """Theorem 3: observer-based output feedback, prescribed-time exact consensus.
+
+    Computes ``delta_Ac, delta_A0`` (59-A), ``c`` (c), ``b`` (b), the three
+    allowable-sensitivity bounds (allowable) and ``kappa_b_tilde, kappa_b``
+    (kappa-1), each with its certificate (docs/conventions.md §3–4).
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    c1 : float
+        In (0, 1), (58).
+    kappa_a : float
+        > 0, the decay rate of (dV-final).
+    Pc, P0 : (nN, nN) array_like, optional
+        Used as given (after checks of shape, symmetry and definiteness; (58)
+        is then a certificate). When omitted they are synthesized.
+    synthesis : SynthesisResult, optional
+        A synthesis of (58) to use instead of synthesizing (instead of Pc, P0).
+        When it kept its eigenbasis blocks (decomposed and Lyapunov methods),
+        the inequalities that are block diagonal in that basis are certified
+        block by block (``structure == "eigenbasis"``, docs/conventions.md §6).
+    margin, objective, method, time_limit
+        Passed to :func:`lmi_ptc.synthesis.synthesize_output_feedback`.
+    strict : bool
+        Raise :class:`~lmi_ptc.exceptions.NotCertifiedError` when a certificate fails.
+
+    Returns
+    -------
+    OutputFeedbackDesign
+
+    References
+    ----------
+    Paper, Theorem 3: (58), (59-A), (Matrix-C), (c), (Matrix-b), (b),
+    (kappa-1), (Matrix-K), (allowable) with the exact condition of (49-2),
+    and the decay (dV-final) that they certify.
+
+    Examples
+    --------
+    >>> from lmi_ptc.examples import paper_problem
+    >>> d = design_output_feedback(paper_problem(), c1=0.9, kappa_a=0.001)
+    >>> d.certified, round(d.b, 2)
+    (True, 10.82)
+    """
+    check_problem(problem)
+    c1 = check_c1(c1)
+    kappa_a = positive_real(kappa_a, "kappa_a")
+    Pc, P0, synth = lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit,
+                                  synthesis)
+    basis = Eigenbasis.of(problem, synth)
+    ledger = Ledger()
+    consts = theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis)
+    design = OutputFeedbackDesign(problem=problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0, **consts,
+                                  **ledger.fields(), synthesis=synth,
+                                  structure="dense" if basis is None else "eigenbasis")
+    return finish(design, ledger, strict, "the Theorem 3 design")
+
+
+def initial_lyapunov_value(design, x0, xhat0=None):
+    """``V(0) = etahat' Pc etahat + c eps' P0 eps`` at t = 0, (35) with (29).
+
+    Parameters
+    ----------
+    design : OutputFeedbackDesign
+    x0 : (N + 1, n) array_like
+        Initial states, leader first.
+    xhat0 : (N + 1, n) array_like, optional
+        Initial observer states (default zero: the paper gives none).
+
+    Returns
+    -------
+    float
+    """
+    problem = design.problem
+    N, n = problem.N, problem.n
+    x0 = finite_array(x0, "x0")
+    if x0.shape != (N + 1, n):
+        raise ModelError(f"x0 must have shape ({N + 1}, {n}) (leader first); got {x0.shape}")
+    xhat0 = np.zeros_like(x0) if xhat0 is None else finite_array(xhat0, "xhat0")
+    if xhat0.shape != (N + 1, n):
+        raise ModelError(f"xhat0 must have shape ({N + 1}, {n}) (leader first); got {xhat0.shape}")
+    r = design.b / problem.T
+    lam = r ** np.arange(n, 0, -1, dtype=float)
+    etahat = ((xhat0[1:] - xhat0[0]) * lam).ravel()
+    eps = ((x0[1:] - x0[0]) * lam).ravel() - etahat
+    return float(etahat @ design.Pc @ etahat + design.c * eps @ design.P0 @ eps)

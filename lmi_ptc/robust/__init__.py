@@ -1,0 +1,57 @@
+"""Direct LMI feasibility: the pencil inequalities as SDPs, and the robust LMIs of (33).
+
+``compare``      each pencil constant of a design against the same inequality as an SDP
+                 (docs/conventions.md §5.1)
+``hurwitz``      the constant-theta limit (eigenvalues only), a necessary condition
+``forms``        the robust LMIs as CVXPY problems and their eigenvalue rechecks
+``bisection``    the certified bisection both searches share (internal)
+``sensitivity``  the largest certified delta_theta scale and the Schur design there
+``gevp``         the least b of the robust decay LMI at a given box (a GEVP)
+``table``        the conservatism table
+``common``       shared checks and helpers (internal)
+
+Every robust LMI here is of the paper's error system (33) (``model == "paper"``),
+built over :class:`lmi_ptc.error_systems.PaperErrorSystem` from the builders of
+:mod:`lmi_ptc.inequalities`, and every answer is rechecked with eigenvalues:
+only the recheck certifies. Solver failures inside a bisection count as "not
+certified at this point", never as a crash (docs/conventions.md §5.2).
+
+References
+----------
+.. [1] H. Ye, C. Wen, Y. Song, "Distributed matrix pencil formulations for
+   prescribed-time leader-following consensus of MASs with unknown sensor
+   sensitivity": (33), (58), (59-A), (Matrix-C), (c), (47), (Matrix-b), (b),
+   (52), (Matrix-K), (kappa-1), (58-1), (allowable), (42-2), (49-2), (14),
+   (26), (Matrix-P), (kappa), (B).
+.. [2] S. Boyd, L. El Ghaoui, E. Feron, V. Balakrishnan, *Linear Matrix
+   Inequalities in System and Control Theory*, SIAM 1994: §5.1 (quadratic
+   stability of polytopic and norm-bound systems), §2.3 (GEVP).
+"""
+
+from ..tolerances import LMI_AGREEMENT_RTOL, VERTEX_N_LIMIT
+from .common import METHODS
+from .compare import PencilLmiRow, compare_pencil_lmi
+from .forms import BisectionStep
+from .gevp import RobustDesign, min_b_gevp
+from .hurwitz import ConstantThetaLimit, constant_theta_limit
+from .sensitivity import CertifiedSensitivity, certified_delta_theta
+from .table import PUBLISHED_BOUND, ConservatismRow, conservatism_table, format_conservatism
+
+__all__ = [
+    "LMI_AGREEMENT_RTOL",
+    "VERTEX_N_LIMIT",
+    "PUBLISHED_BOUND",
+    "METHODS",
+    "PencilLmiRow",
+    "compare_pencil_lmi",
+    "ConstantThetaLimit",
+    "constant_theta_limit",
+    "BisectionStep",
+    "RobustDesign",
+    "min_b_gevp",
+    "CertifiedSensitivity",
+    "certified_delta_theta",
+    "ConservatismRow",
+    "conservatism_table",
+    "format_conservatism",
+]

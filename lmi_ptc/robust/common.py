@@ -1,0 +1,91 @@
+"""Argument checks and small helpers shared by the robust-LMI modules (internal).
+
+Internal: its names may change; the other modules of :mod:`lmi_ptc.robust`
+(and tests) use it.
+"""
+
+import warnings
+
+import numpy as np
+
+from .._validation import one_of, per_follower
+from ..exceptions import ModelError
+from ..tolerances import CERTIFICATE_RTOL, DEFINITENESS_RTOL, TINY, VERTEX_N_LIMIT
+
+__all__ = ["METHODS", "DEFAULT_KAPPA_A", "check_method", "check_vertex_count", "resolve_profile",
+           "resolve_sensitivity", "is_strict", "positive_definite", "symmetric_value",
+           "largest_eigenvalue_or_nan"]
+
+#: Forms of the robust LMI (docs/conventions.md §5.2).
+METHODS = ("vertices", "s-procedure")
+
+#: The paper's kappa_a, the default decay rate of the robust designs.
+DEFAULT_KAPPA_A = 0.001
+
+
+def check_method(method):
+    return one_of(method, "method", METHODS)
+
+
+def check_vertex_count(m, method):
+    if method == "vertices" and m > VERTEX_N_LIMIT:
+        raise ModelError(
+            f"method='vertices' needs 2^{m} vertex LMIs ({m} followers with delta_theta > 0); "
+            f"it is built for at most {VERTEX_N_LIMIT} uncertain followers — use "
+            "method='s-procedure'")
+
+
+def resolve_profile(problem, profile):
+    """The delta_theta profile d (shape (N,), d >= 0, max > 0) and a note saying where it came
+    from."""
+    N = problem.N
+    if profile is None:
+        d = np.array(problem.delta_theta, dtype=float)
+        if not np.any(d > 0):
+            warnings.warn("problem.delta_theta is zero for every follower; bisecting on the scale "
+                          "of a uniform profile of ones instead", UserWarning, stacklevel=3)
+            return np.ones(N), "uniform profile of ones (problem.delta_theta is zero)"
+        return d, "problem.delta_theta"
+    if isinstance(profile, str):
+        if profile != "uniform":
+            raise ModelError(f"profile must be None, 'uniform' or an array of shape ({N},); "
+                             f"got {profile!r}")
+        return np.ones(N), "uniform profile of ones"
+    d = per_follower(profile, "profile", N)
+    if np.any(d < 0) or not np.any(d > 0):
+        raise ModelError(f"profile must be >= 0 and not all zero; got {d.tolist()}")
+    return d, "given profile"
+
+
+def resolve_sensitivity(problem, delta_theta):
+    """An explicit delta_theta (default the problem's), checked to lie in [0, 1)."""
+    if delta_theta is None:
+        return np.array(problem.delta_theta, dtype=float)
+    d = per_follower(delta_theta, "delta_theta", problem.N)
+    if np.any(d < 0) or np.any(d >= 1):
+        raise ModelError(f"delta_theta must lie in [0, 1) for every follower; got {d.tolist()}")
+    return d
+
+
+def is_strict(residual):
+    """A residual that holds strictly (below ``-CERTIFICATE_RTOL``)."""
+    return bool(np.isfinite(residual) and residual < -CERTIFICATE_RTOL)
+
+
+def positive_definite(M):
+    if M is None or not np.all(np.isfinite(M)):
+        return False
+    w = np.linalg.eigvalsh(0.5 * (M + M.T))
+    return bool(w[0] > DEFINITENESS_RTOL * max(abs(w[-1]), TINY))
+
+
+def symmetric_value(X):
+    """The symmetrized value of a CVXPY matrix variable (None without one)."""
+    if X.value is None:
+        return None
+    V = np.array(X.value, dtype=float)
+    return 0.5 * (V + V.T)
+
+
+def largest_eigenvalue_or_nan(P):
+    return float(np.linalg.eigvalsh(P)[-1]) if P is not None else float("nan")

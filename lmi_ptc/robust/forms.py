@@ -1,0 +1,293 @@
+"""The robust LMIs of the paper's error system (33) as CVXPY problems, and their rechecks.
+
+Each inequality is built by :mod:`lmi_ptc.inequalities` (the same builder
+constrains the SDP and rechecks Clarabel's answer by eigenvalues) over a
+:class:`~lmi_ptc.error_systems.PaperErrorSystem`:
+
+:class:`EtaBlockLmi`
+    quadratic stability of the etahat block over the box of scale s, the test
+    of the certified-scale bisection;
+:class:`RobustDecayForm` and :class:`GevpLmi`
+    the full robust decay LMI ``b He(P M(Theta)) + He(P D2) + kappa_a P <= 0``
+    at a fixed box, rechecked, its least b for fixed P, and its SDP at fixed b.
+
+Every SDP is a pure feasibility problem ``LMI <= -I`` (homogeneous in its
+variables, so the normalization loses nothing): Clarabel's homogeneous
+embedding then returns ``Solved`` inside the feasible range and a certificate
+of infeasibility outside it; objectives such as ``max t`` make the optimum
+degenerate and Clarabel stop at ``AlmostSolved`` (docs/conventions.md §5.2).
+
+References
+----------
+Paper (33), (dV-final); Boyd et al., *Linear Matrix Inequalities in System and
+Control Theory*, SIAM 1994, §5.1.
+"""
+
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from .._results import Result
+from .. import inequalities as ineq
+from ..eigen import inequality_residual
+from ..error_systems import PaperErrorSystem, column_scaled, vertex_deviations
+from ..exceptions import PencilError
+from ..pencil import threshold
+from ..solver import ACCEPTED, solve_sdp
+from ..synthesis import lyapunov_equation_pair
+from ..tolerances import VERTEX_N_LIMIT
+from .common import is_strict, largest_eigenvalue_or_nan, positive_definite, symmetric_value
+
+__all__ = ["BisectionStep", "EtaBlockLmi", "RobustDecayForm", "GevpLmi"]
+
+
+@dataclass(frozen=True, repr=False)
+class BisectionStep(Result):
+    """One LMI solve of a bisection.
+
+    Attributes
+    ----------
+    variable : str
+        ``"scale"`` (the delta_theta scale) or ``"b"``.
+    value : float
+        The scale or b tried.
+    max_delta_theta : float
+        ``max_k delta_theta_k`` at this step.
+    certified : bool
+        The eigenvalue recheck of Clarabel's solution holds strictly.
+    status, outcome : str
+        Clarabel's status and its outcome (:data:`lmi_ptc.solver.OUTCOME`).
+    norm_P : float
+        ``lambda_max(P)`` of Clarabel's solution under the normalization
+        ``P >= I`` (large near the feasibility boundary); NaN without a solution.
+    residual : float
+        Largest ``inequality_residual`` over the LMI's blocks, rechecked
+        (certified when below ``-CERTIFICATE_RTOL``); NaN without a solution.
+    solve_time : float
+    iterations : int
+    extended_to : float
+        Scale steps: the largest scale at which the same certificate (Pc and
+        multipliers) still holds, from its pencil; the bisection's lower end
+        moves (just below) there. b steps: the least b for the same P (and
+        multipliers scaled with b), the pencil threshold; the upper end moves
+        (just above) there. NaN when not certified.
+    """
+
+    variable: str
+    value: float
+    max_delta_theta: float
+    certified: bool
+    status: str
+    outcome: str
+    norm_P: float
+    residual: float
+    solve_time: float
+    iterations: int
+    extended_to: float = float("nan")
+
+    _repr_fields = ("variable", "value", "certified", "status", "extended_to")
+
+
+class EtaBlockLmi:
+    """The etahat-block quadratic-stability LMI of (33) over the box of scale s (DPP: compiled
+    once).
+
+    vertices:     ``He(Pc Ac) + s He(Pc E_v) <= -I`` for every vertex v,
+    ``E_v = Ag kron(diag(v d), I_n)``;
+    s-procedure:  ``M0 + s^2 N0 <= -I`` (:func:`lmi_ptc.inequalities.eta_block_sprocedure`);
+    a feasibility problem (no objective). The LMI implies ``He(Pc Ac) < 0``
+    (the vertex matrices average to Ac; the S-procedure matrix contains
+    ``He(Pc Ac)`` plus a positive semidefinite term), hence ``Pc > 0`` because Ac
+    is Hurwitz: no separate ``Pc >= I`` cone is needed (it would double the cost
+    of the large problems).
+    """
+
+    def __init__(self, problem, d, method):
+        self.problem, self.d, self.method = problem, d, method
+        nN = problem.nN
+        system = PaperErrorSystem(problem, d)
+        self.m, self.H, self.F = system.m, system.H, system.F
+        self.d2 = d[system.active] ** 2
+        self.Pc = Pc = cp.Variable((nN, nN), symmetric=True)
+        self.s = cp.Parameter(nonneg=True)
+        if method == "vertices":
+            self.E = [column_scaled(problem.Ag, dev, problem.n) for dev in vertex_deviations(d)]
+            cons = []
+            for E in self.E:
+                t0, t1 = ineq.eta_block_vertex(Pc, problem.Ac, E)
+                cons.append(t0 + self.s * t1 << -np.eye(nN))
+            self.lam, self.size, self.n_vertices = None, nN, len(self.E)
+        else:
+            self.lam = cp.Variable(self.m)
+            self.s2 = cp.Parameter(nonneg=True)
+            M0, N0 = ineq.eta_block_sprocedure(Pc, problem.Ac, self.H, self.F, self.d2, self.lam)
+            M = M0 + self.s2 * N0
+            cons = [0.5 * (M + M.T) << -np.eye(nN + self.m)]
+            self.size, self.n_vertices = nN + self.m, 0
+        self.prob = cp.Problem(cp.Minimize(0), cons)
+
+    def residual(self, s, Pc, lam):
+        """Eigenvalue recheck of the LMI at (Pc, lam); < -CERTIFICATE_RTOL certifies."""
+        if self.method == "vertices":
+            return max(inequality_residual(t0, s * t1) for t0, t1 in
+                       (ineq.eta_block_vertex(Pc, self.problem.Ac, E) for E in self.E))
+        M0, N0 = ineq.eta_block_sprocedure(Pc, self.problem.Ac, self.H, self.F, self.d2, lam)
+        return inequality_residual(M0, s * s * N0)
+
+    def extend(self, Pc, lam):
+        """Largest scale at which (Pc, lam) keeps the LMI negative definite: a symmetric-definite
+        pencil. vertices: ``min_v 1 / lambda_max(He(Pc E_v), -He(Pc Ac))``; s-procedure:
+        ``1 / sqrt(lambda_max(N0, -M0))``. NaN when ``He(Pc Ac)`` (``M0``) is not negative
+        definite."""
+        try:
+            if self.method == "vertices":
+                mu = max(_top_generalized(t1, -t0) for t0, t1 in
+                         (ineq.eta_block_vertex(Pc, self.problem.Ac, E) for E in self.E))
+                return float(1.0 / mu) if mu > 0 else float("inf")
+            M0, N0 = ineq.eta_block_sprocedure(Pc, self.problem.Ac, self.H, self.F, self.d2, lam)
+            mu = _top_generalized(N0, -M0)
+            return float(1.0 / np.sqrt(mu)) if mu > 0 else float("inf")
+        except (np.linalg.LinAlgError, ValueError):
+            return float("nan")
+
+    def analytic_start(self):
+        """A certificate without SDP: Pc from ``He(Pc Ac) = -I``; for the S-procedure
+        ``Lam = 2 ||Pc H||^2 I``. With that Lam the S-procedure LMI holds for
+        ``s < 1 / (2 max(d) ||Pc H||)`` (a norm bound); :meth:`extend` then gives the exact
+        limit of this certificate."""
+        Pc, _ = lyapunov_equation_pair(self.problem, 1.0, 1.0)
+        lam = None
+        if self.method == "s-procedure":
+            lam = np.full(self.m, 2.0 * np.linalg.norm(Pc @ self.H, 2) ** 2)
+        return Pc, lam
+
+    def step(self, s, time_limit):
+        """Solve at scale s: ``(BisectionStep, SolveInfo, Pc or None, lam or None)``."""
+        self.s.value = s
+        if self.method == "s-procedure":
+            self.s2.value = s * s
+        info = solve_sdp(self.prob, f"etahat-block robust LMI ({self.method}, scale {s:.6g})",
+                         time_limit=time_limit, raise_on_failure=False)
+        Pc = lam = None
+        residual, certified = float("nan"), False
+        if info.outcome == ACCEPTED and self.Pc.value is not None:
+            Pc = symmetric_value(self.Pc)
+            lam = None if self.lam is None else np.array(self.lam.value, dtype=float)
+            residual = float(self.residual(s, Pc, lam))
+            certified = is_strict(residual) and positive_definite(Pc)
+        step = BisectionStep("scale", float(s), float(s * self.d.max()), certified, info.status,
+                             info.outcome, largest_eigenvalue_or_nan(Pc), residual,
+                             info.solve_time, info.iterations)
+        return step, info, Pc, lam
+
+
+def _top_generalized(A, B):
+    """Largest eigenvalue of the symmetric-definite pencil (A, B), B > 0."""
+    return sla.eigh(A, B, eigvals_only=True, subset_by_index=[B.shape[0] - 1] * 2)[0]
+
+
+class RobustDecayForm:
+    """The full robust decay LMI of (33) at a fixed box ``|theta_k - 1| <= delta_theta_k``
+    (numpy: rechecks and pencil thresholds).
+
+    Its vertex form is :func:`lmi_ptc.inequalities.robust_decay_vertex` at every
+    ``M(Theta_v)``, its S-procedure form :func:`lmi_ptc.inequalities.robust_decay_sprocedure`.
+    """
+
+    def __init__(self, problem, delta_theta, kappa_a, *, vertices=True):
+        self.problem, self.kappa_a = problem, kappa_a
+        self.delta_theta = delta_theta
+        self.system = PaperErrorSystem(problem, delta_theta)
+        self.m = self.system.m
+        self.Acl = None
+        if vertices and self.m <= VERTEX_N_LIMIT:
+            self.Acl = self.system.vertex_matrices()
+
+    def vertex_matrices(self):
+        if self.Acl is None:
+            self.Acl = self.system.vertex_matrices()
+        return self.Acl
+
+    def residual(self, method, b, P, lam_hat):
+        """Recheck of the robust decay LMI at b (``<= CERTIFICATE_RTOL`` holds,
+        ``< -CERTIFICATE_RTOL`` strictly): vertices, the largest over the vertices;
+        s-procedure, ``inequality_residual(b U, K_decay + K_lam)``."""
+        if method == "vertices":
+            return max(inequality_residual(b * t0, t1) for t0, t1 in
+                       (ineq.robust_decay_vertex(P, M, self.system.D2, self.kappa_a)
+                        for M in self.vertex_matrices()))
+        U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam_hat)
+        return inequality_residual(b * U, K_decay + K_lam)
+
+    def threshold_b(self, method, P, lam):
+        """Least b with the robust decay LMI for fixed P (and, S-procedure, multipliers
+        ``b lam``): the pencil threshold; inf when the definite side is not definite."""
+        try:
+            if method == "vertices":
+                vals = []
+                for M in self.vertex_matrices():
+                    t0, t1 = ineq.robust_decay_vertex(P, M, self.system.D2, self.kappa_a)
+                    t = threshold(t1, -t0)
+                    if not t.certified:
+                        return np.inf
+                    vals.append(t.value)
+                return float(max(vals))
+            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam)
+            t = threshold(K_decay, -(U + K_lam))
+            return float(t.value) if t.certified else np.inf
+        except PencilError:
+            return np.inf
+
+
+class GevpLmi:
+    """The full robust decay LMI at fixed b, divided by b (beta = 1/b; DPP: compiled once).
+
+    vertices: ``He(P M_v) + beta (He(P D2) + kappa_a P) <= -I`` and ``He(P M_v) <= 0``;
+    s-procedure: ``U + beta K_decay + K_lam <= -I`` and ``U + K_lam <= 0``; both with
+    ``Pc >= I``, ``P0t >= I`` (``P = blockdiag(Pc, P0t)``) and no objective. The second
+    constraint is the GEVP's positivity condition: with it, P certified at b is, rescaled,
+    certified at every b' > b, so the set of certified b is an interval ``[b_min, inf)``. The
+    multipliers of the LMI not divided by b are ``b lam``.
+    """
+
+    def __init__(self, form, method):
+        self.form, self.method = form, method
+        nN, m = form.problem.nN, form.m
+        Zv = np.zeros((nN, nN))
+        self.Pc = Pc = cp.Variable((nN, nN), symmetric=True)
+        self.P0t = P0t = cp.Variable((nN, nN), symmetric=True)
+        P = cp.bmat([[Pc, Zv], [Zv, P0t]])
+        self.beta = cp.Parameter(nonneg=True)
+        cons = [Pc >> np.eye(nN), P0t >> np.eye(nN)]
+        if method == "vertices":
+            for M in form.vertex_matrices():
+                HX, AP = ineq.robust_decay_vertex(P, M, form.system.D2, form.kappa_a)
+                cons += [HX + self.beta * AP << -np.eye(2 * nN), HX << 0]
+            self.lam, self.size, self.n_vertices = None, 2 * nN, len(form.Acl)
+        else:
+            self.lam = cp.Variable(m)
+            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, form.system, form.kappa_a,
+                                                             self.lam)
+            M1, M0 = U + self.beta * K_decay + K_lam, U + K_lam
+            cons += [0.5 * (M1 + M1.T) << -np.eye(2 * nN + m), 0.5 * (M0 + M0.T) << 0]
+            self.size, self.n_vertices = 2 * nN + m, 0
+        self.prob = cp.Problem(cp.Minimize(0), cons)
+
+    def step(self, b, time_limit):
+        """Solve at b: ``(BisectionStep, SolveInfo, P or None, b lam or None)``."""
+        self.beta.value = 1.0 / b
+        info = solve_sdp(self.prob, f"robust decay LMI ({self.method}, b = {b:.6g})",
+                         time_limit=time_limit, raise_on_failure=False)
+        P = lam_hat = None
+        residual, certified = float("nan"), False
+        if info.outcome == ACCEPTED and self.Pc.value is not None:
+            P = sla.block_diag(symmetric_value(self.Pc), symmetric_value(self.P0t))
+            lam_hat = None if self.lam is None else b * np.array(self.lam.value, dtype=float)
+            residual = float(self.form.residual(self.method, b, P, lam_hat))
+            certified = is_strict(residual) and positive_definite(P)
+        step = BisectionStep("b", float(b), float("nan"), certified, info.status, info.outcome,
+                             largest_eigenvalue_or_nan(P), residual, info.solve_time,
+                             info.iterations)
+        return step, info, P, lam_hat

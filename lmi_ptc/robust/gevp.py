@@ -1,0 +1,312 @@
+"""The direct robust-LMI design at one sensitivity, and the least b of it (a GEVP).
+
+``min b >= T`` such that some ``P = blockdiag(Pc, P0t) > 0`` satisfies the robust decay LMI
+of the paper's error system (33) over the box (docs/conventions.md §5.2). For fixed b the
+condition is an LMI in P; with the GEVP's positivity condition the set of certified b is an
+interval ``[b_min, inf)``, so bisection on b with one LMI feasibility problem per step finds
+b_min (LMI Lab calls this ``gevp``). The Phi term is handled as in (52)-(58-1) with the direct
+P: kappa_b_tilde and kappa_b from (kappa-1) with ``c P0`` replaced by ``P0t``.
+
+References
+----------
+Paper (33), (35), (dV-final), (52), (Matrix-K), (kappa-1), (58-1); Boyd et al. 1994, §2.3
+(GEVP) and §5.1.
+"""
+
+from dataclasses import dataclass, field, replace
+import time
+
+import numpy as np
+
+from .._results import Result
+from .._validation import check_problem, positive_real, relative_tolerance
+from .. import inequalities as ineq
+from ..design.certificates import Ledger, finish, solve_threshold
+from ..exceptions import ModelError, PencilError
+from ..tolerances import B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, VERTEX_N_LIMIT
+from .bisection import Bracket, back_off
+from .common import (DEFAULT_KAPPA_A, check_method, check_vertex_count, is_strict,
+                     resolve_sensitivity)
+from .forms import GevpLmi, RobustDecayForm
+
+__all__ = ["RobustDesign", "min_b_gevp", "robust_design"]
+
+
+@dataclass(frozen=True, repr=False)
+class RobustDesign(Result):
+    """Direct robust-LMI design at one sensitivity: P, P0t, b and kappa_b.
+
+    ``b He(P M(Theta)) + He(P D2) + kappa_a P <= 0`` holds at every vertex of
+    the box ``|theta_k - 1| <= delta_theta_k`` (``method="vertices"``), or the
+    S-procedure LMI that implies it for every theta in the box holds
+    (``method="s-procedure"``), with ``P = blockdiag(Pc, P0t)`` and ``M`` the
+    matrix of the error system ``model``. Then
+    ``V = etahat' Pc etahat + eps' P0t eps`` satisfies
+    ``dV/dtau <= -(kappa_a - kappa_b / alpha) V``, (dV-final), for any
+    time-varying theta in the box, with kappa_b from (52)-(58-1) applied to the
+    direct P (c = 1, P0 -> P0t).
+
+    Attributes
+    ----------
+    problem : ConsensusProblem
+    method : str
+    construction : str
+        ``"gevp"``: :func:`min_b_gevp`, the least b (within ``b_rtol``) over
+        all P. ``"schur"``: Pc fixed from the etahat-block certificate,
+        ``P0t = gamma P0`` with ``He(P0 A0) = -I`` and gamma chosen to
+        minimize b, b the exact pencil threshold for that P
+        (:func:`lmi_ptc.robust.certified_delta_theta`).
+    delta_theta : (N,) ndarray
+        The sensitivity-error bounds of the box.
+    kappa_a : float
+    Pc, P0t : (nN, nN) ndarray or None
+        None when no b was certified.
+    b : float
+        ``>= T``; NaN when no b was certified.
+    b_lower : float
+        ``"gevp"``: largest b tried and not certified (NaN when ``b = T``).
+        A step counts as not certified when Clarabel finds the LMI infeasible,
+        when it fails (e.g. ``AlmostSolved``, ``MaxIterations``) and when its
+        solution fails the recheck, so ``b_lower`` is not a proof of
+        infeasibility. ``"schur"``: NaN.
+    gamma : float
+        ``"schur"``: the factor of P0t = gamma P0 (NaN for ``"gevp"``).
+    multipliers : (m,) ndarray or None
+        S-procedure multipliers ``Lam`` of the LMI not divided by b; None for vertices.
+    kappa_b_tilde, kappa_b : float
+        (kappa-1) with ``c P0`` replaced by ``P0t``.
+    certificates : dict
+        Residuals: ``"robust_decay"`` (the LMI of ``method`` at b),
+        ``"robust_decay_vertices"`` (S-procedure designs with at most
+        ``VERTEX_N_LIMIT`` uncertain followers: the vertex form rechecked by
+        eigenvalues), ``"kappa_b_tilde"``, ``"kappa_b"``. Each holds when at
+        most ``CERTIFICATE_RTOL``.
+    failed : tuple of str
+    notes : dict
+    certified : bool
+    n_vertices : int
+        Vertex LMIs (0 for the S-procedure).
+    lmi_size : int
+        Size of each LMI block.
+    solves : tuple of SolveInfo
+    log : tuple of BisectionStep
+    wall_time : float
+    model : str
+        The error system certified: ``"paper"``, (33).
+    """
+
+    problem: object
+    method: str
+    construction: str
+    delta_theta: np.ndarray
+    kappa_a: float
+    Pc: np.ndarray
+    P0t: np.ndarray
+    b: float
+    b_lower: float
+    gamma: float
+    multipliers: np.ndarray
+    kappa_b_tilde: float
+    kappa_b: float
+    certificates: dict = field(default_factory=dict)
+    failed: tuple = ()
+    notes: dict = field(default_factory=dict)
+    certified: bool = False
+    n_vertices: int = 0
+    lmi_size: int = 0
+    solves: tuple = ()
+    log: tuple = ()
+    wall_time: float = 0.0
+    model: str = "paper"
+
+    _repr_fields = ("method", "construction", "max_delta_theta", "b", "kappa_b", "certified",
+                    "model")
+
+    @property
+    def max_delta_theta(self):
+        return float(self.delta_theta.max()) if self.delta_theta.size else 0.0
+
+
+def _direct_kappa(problem, Pc, P0t, ledger):
+    """kappa_b_tilde and kappa_b of (kappa-1) for the direct P (c = 1, P0 = P0t), recorded."""
+    kbt, _ = solve_threshold(ledger, ineq.kappa_tilde(problem, Pc, P0t, 1.0))
+    if not np.isfinite(kbt):
+        ledger.fail("kappa_b", "kappa_b_tilde is not defined")
+        return kbt, float("nan")
+    matrix_k = ineq.matrix_k(Pc, P0t, 1.0, kbt)
+    try:
+        kb = matrix_k.combine([t.value for t in matrix_k.thresholds()])
+    except PencilError as exc:
+        ledger.fail("kappa_b", f"(Matrix-K) pencil not defined: {exc}")
+        return kbt, float("nan")
+    ledger.record("kappa_b", matrix_k.residual(kb))
+    return float(kbt), float(kb)
+
+
+def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("nan"),
+                  gamma=float("nan"), n_vertices=0, lmi_size=0, solves=(), log=(), t0,
+                  failure_note=""):
+    """Certificates, kappa's and the :class:`RobustDesign` for a candidate (b, P), or for none
+    (``P is None``: not certified, ``failure_note`` says why)."""
+    problem = form.problem
+    ledger = Ledger()
+    Pc = P0t = None
+    kbt = kb = float("nan")
+    if P is None:
+        b, lam_hat = float("nan"), None
+        ledger.fail("robust_decay", failure_note)
+    else:
+        nN = problem.nN
+        Pc, P0t = P[:nN, :nN], P[nN:, nN:]
+        ledger.record("robust_decay", form.residual(method, b, P, lam_hat), f"method {method}")
+        if method == "s-procedure" and form.m <= VERTEX_N_LIMIT:
+            ledger.record("robust_decay_vertices", form.residual("vertices", b, P, None))
+        kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
+    return RobustDesign(
+        problem=problem, method=method, construction=construction, delta_theta=form.delta_theta,
+        kappa_a=form.kappa_a, Pc=Pc, P0t=P0t, b=float(b), b_lower=float(b_lower),
+        gamma=float(gamma), multipliers=lam_hat, kappa_b_tilde=float(kbt), kappa_b=float(kb),
+        **ledger.fields(), n_vertices=n_vertices, lmi_size=lmi_size, solves=tuple(solves),
+        log=tuple(log), wall_time=time.perf_counter() - t0)
+
+
+class _LeastB:
+    """The bisection on b of :func:`min_b_gevp`: certified above its limit (direction -1)."""
+
+    def __init__(self, form, lmi, method, T, time_limit):
+        self.form, self.lmi, self.method, self.T = form, lmi, method, T
+        self.time_limit = time_limit
+        self.bracket = Bracket(-1)
+        self.log, self.infos = [], []
+
+    def tighten(self, b, P, lam_hat):
+        """The least b for this P (S-procedure: multipliers b lam): its pencil threshold, backed
+        off and rechecked; ``(b, b lam, the threshold)``."""
+        lam = None if lam_hat is None else lam_hat / b
+        b_P = self.form.threshold_b(self.method, P, lam)
+        if np.isfinite(b_P) and b_P < b:
+            def rechecks(cand):
+                lam_c = None if lam is None else cand * lam
+                return is_strict(self.form.residual(self.method, cand, P, lam_c))
+            cand = back_off(b_P, b, -1, rechecks, clip=lambda x: max(x, self.T))
+            if cand is not None:
+                return cand, (None if lam is None else cand * lam), b_P
+        return b, lam_hat, b_P
+
+    def attempt(self, b):
+        step, info, P, lam_hat = self.lmi.step(b, self.time_limit)
+        self.infos.append(info)
+        if step.certified:
+            b_new, lam_new, b_P = self.tighten(b, P, lam_hat)
+            step = replace(step, extended_to=b_P)
+            self.bracket.certify(b_new, (P, lam_new))
+        else:
+            self.bracket.fail(b)
+        self.log.append(step)
+        return step.certified
+
+    def run(self, b_max, b_rtol):
+        b = self.T
+        while not self.attempt(b) and b < b_max:
+            b = min(b * B_GROWTH, b_max)
+        for _ in range(MAX_B_STEPS):
+            if self.bracket.certified is None or self.bracket.converged(b_rtol) or \
+                    not np.isfinite(self.bracket.outer):
+                break
+            self.attempt(self.bracket.midpoint(2.0))
+
+
+def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="vertices",
+               b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None):
+    """Least b of the direct robust LMI of (33) at a given sensitivity: a GEVP by bisection on b.
+
+    ``min b >= T`` such that some ``P = blockdiag(Pc, P0t) > 0`` satisfies
+    ``b He(P M(Theta_v)) + He(P D2) + kappa_a P < 0`` at every vertex v of the
+    box (``method="vertices"``), or the S-procedure LMI with diagonal
+    multipliers that implies it (``method="s-procedure"``, one LMI of size
+    2nN + m). Each step is the feasibility problem ``LMI / b <= -I``,
+    ``He(P M_v) <= 0``, ``P >= I`` (homogeneous in P, so the normalization loses
+    nothing) and counts as certified only when the eigenvalue recheck of
+    Clarabel's P holds strictly.
+
+    b starts at T and grows by ``B_GROWTH`` until certified (up to ``b_max``),
+    then the bracket is bisected (geometrically while wide) to relative width
+    ``b_rtol``. Each certified P is tightened to its own least b, the exact
+    pencil threshold of the LMI for that P (for the S-procedure with the
+    multipliers scaled with b), backed off by ``EXTEND_BACKOFFS`` and
+    rechecked; a certified b below a failed trial refutes the failure. A step
+    that Clarabel finds infeasible, at which it fails (``AlmostSolved``,
+    ``MaxIterations``, ``MaxTime``, ``NumericalError``, ...) or whose solution
+    fails the recheck counts as *not certified at this b*: the bisection
+    continues above it, so a failure can only make b larger (conservative),
+    never uncertified. As the sensitivity approaches the certified limit of
+    :func:`lmi_ptc.robust.certified_delta_theta`, b_min grows without bound and
+    these SDPs become too ill-conditioned to solve; there use its ``"schur"`` design.
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    delta_theta : float or (N,) array_like, optional
+        The box ``|theta_k - 1| <= delta_theta_k``; default ``problem.delta_theta``
+        (zero entries are exact sensors: theta_k = 1; when all are zero both
+        forms are the single LMI at theta = 1 and the design reports
+        ``method="vertices"``).
+    kappa_a : float
+        The decay rate of (dV-final), > 0 (default the paper's 0.001).
+    method : {"vertices", "s-procedure"}
+    b_rtol : float
+        Relative width of the final b bracket.
+    b_max : float
+        Largest b tried.
+    strict : bool
+        Raise :class:`~lmi_ptc.exceptions.NotCertifiedError` (with the design
+        attached) when no b is certified or a certificate fails.
+    time_limit : float, optional
+        Clarabel's time limit per solve, seconds.
+
+    Returns
+    -------
+    RobustDesign
+        With ``construction = "gevp"``.
+
+    Raises
+    ------
+    ModelError
+        Bad arguments; ``method="vertices"`` with more than ``VERTEX_N_LIMIT``
+        uncertain followers.
+    NotCertifiedError
+        With ``strict=True`` only.
+
+    References
+    ----------
+    Paper (33), (35), (dV-final), (52), (Matrix-K), (kappa-1), (58-1);
+    docs/conventions.md §5.2; Boyd et al. 1994, §2.3 (GEVP) and §5.1.
+    """
+    t0 = time.perf_counter()
+    check_problem(problem)
+    method = check_method(method)
+    kappa_a = positive_real(kappa_a, "kappa_a")
+    b_rtol = relative_tolerance(b_rtol, "b_rtol")
+    b_max = positive_real(b_max, "b_max")
+    dtheta = resolve_sensitivity(problem, delta_theta)
+    m = int((dtheta > 0).sum())
+    check_vertex_count(m, method)
+    if m == 0:
+        method = "vertices"  # exact sensors: both forms are the single LMI at theta = 1
+    if b_max < problem.T:
+        raise ModelError(f"b_max = {b_max:g} must be at least T = {problem.T:g}")
+    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"))
+    lmi = GevpLmi(form, method)
+    search = _LeastB(form, lmi, method, problem.T, time_limit)
+    search.run(b_max, b_rtol)
+    bracket = search.bracket
+    b_val, (P, lam_hat) = ((bracket.certified, bracket.certificate) if bracket.certified is not None
+                           else (float("nan"), (None, None)))
+    failure = (f"no b in [T, {b_max:g}] is certified by the {method} robust LMI at max "
+               f"delta_theta = {dtheta.max():.6g} (Clarabel statuses: "
+               f"{sorted(set(i.status for i in search.infos))})")
+    design = robust_design(form, method, "gevp", b_val, P, lam_hat, b_lower=bracket.outer,
+                           n_vertices=lmi.n_vertices, lmi_size=lmi.size, solves=search.infos,
+                           log=search.log, t0=t0, failure_note=failure)
+    return finish(design, Ledger(design.certificates, design.notes), strict,
+                  "the direct robust-LMI design")

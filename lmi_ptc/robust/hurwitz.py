@@ -1,0 +1,167 @@
+"""The constant-theta limit: every vertex of the etahat block of (33) Hurwitz (eigenvalues only).
+
+For the box ``theta_k in [1 - s d_k, 1 + s d_k]`` the etahat block of (33) at
+a constant vertex theta is ``Ac + Ag kron(Theta - I, I_n)``; the limit is the
+largest s at which every vertex is Hurwitz. Being Hurwitz at the vertices is
+necessary for the quadratic stability the direct LMI certifies, so every
+certified scale is at most this limit (docs/conventions.md §5.2).
+
+References
+----------
+Paper (33), (Ag).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._results import Result
+from .._validation import check_problem, positive_int, relative_tolerance
+from ..error_systems import column_scaled, sign_vertices, vertex_deviations
+from ..exceptions import ModelError
+from ..tolerances import HURWITZ_ATOL, HURWITZ_GRID, HURWITZ_RTOL, VERTEX_N_LIMIT
+from .common import resolve_profile
+
+__all__ = ["ConstantThetaLimit", "constant_theta_limit", "hurwitz_limit"]
+
+
+@dataclass(frozen=True, repr=False)
+class ConstantThetaLimit(Result):
+    """Largest scale at which every vertex of ``Ac + Ag kron(Theta - I, I_n)`` is Hurwitz.
+
+    Attributes
+    ----------
+    profile : (N,) ndarray
+        The delta_theta profile d; the box is ``|theta_k - 1| <= s d_k``.
+    profile_note : str
+    scale : float
+        Largest scale found Hurwitz at every vertex (lower end of the final bracket).
+    scale_upper : float
+        Smallest scale found non-Hurwitz at some vertex (``inf`` when none below
+        ``1 / max d`` is).
+    max_delta_theta, max_delta_theta_upper : float
+        ``scale * max(d)`` and ``scale_upper * max(d)``.
+    critical_theta : (N,) ndarray or None
+        The vertex ``theta`` that loses stability first (at ``scale_upper``).
+    capped : bool
+        True when every vertex stays Hurwitz up to ``delta_theta = 1``
+        (``scale = 1 / max d``, the end of the allowed range).
+    n_vertices : int
+        Vertices tested.
+    exhaustive : bool
+        False when a random sample of vertices was used (then ``scale`` is an
+        upper bound of the exhaustive limit).
+    model : str
+        The error system: ``"paper"``, (33).
+    """
+
+    profile: np.ndarray
+    profile_note: str
+    scale: float
+    scale_upper: float
+    max_delta_theta: float
+    max_delta_theta_upper: float
+    critical_theta: np.ndarray
+    capped: bool
+    n_vertices: int
+    exhaustive: bool
+    model: str = "paper"
+
+    _repr_fields = ("max_delta_theta", "max_delta_theta_upper", "capped", "exhaustive", "model")
+
+
+def _worst_abscissa(Ac, E, s):
+    """Spectral abscissa of each ``Ac + s E_v`` (E of shape (m, nN, nN)); returns (max, argmax)."""
+    ab = np.linalg.eigvals(Ac[None] + s * E).real.max(axis=1)
+    k = int(np.argmax(ab))
+    return float(ab[k]), k
+
+
+def hurwitz_limit(problem, d, signs, rtol):
+    """Grid scan and bisection of the worst spectral abscissa over the given vertices (rows of
+    ``signs`` over the followers with ``d_k > 0``); returns ``(lo, hi, critical theta)``.
+
+    The scan evaluates the worst spectral abscissa on ``HURWITZ_GRID`` scales in
+    ``(0, 1 / max d]`` and bisects between the last Hurwitz and the first non-Hurwitz grid point
+    (a loss of stability narrower than the grid spacing that is regained before the next grid
+    point would be missed).
+    """
+    delta = vertex_deviations(d, signs)
+    Ac = problem.Ac
+    E = np.stack([column_scaled(problem.Ag, row, problem.n) for row in delta])
+    lo, hi, k_hi = 0.0, np.inf, None
+    for s in (1.0 / d.max()) * np.arange(1, HURWITZ_GRID + 1) / HURWITZ_GRID:
+        ab, k = _worst_abscissa(Ac, E, s)
+        if ab >= -HURWITZ_ATOL:
+            hi, k_hi = float(s), k
+            break
+        lo = float(s)
+    while np.isfinite(hi) and hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        ab, k = _worst_abscissa(Ac, E, mid)
+        if ab >= -HURWITZ_ATOL:
+            hi, k_hi = mid, k
+        else:
+            lo = mid
+    crit = None if k_hi is None else 1.0 + hi * delta[k_hi]
+    return lo, hi, crit
+
+
+def _vertex_signs(m, n_samples, seed):
+    """Every sign vertex, or (beyond ``VERTEX_N_LIMIT`` uncertain followers) a random sample plus
+    the two uniform ones; returns ``(signs, exhaustive)``."""
+    if m <= VERTEX_N_LIMIT:
+        return sign_vertices(m), True
+    if n_samples is None:
+        raise ModelError(f"{m} uncertain followers give 2^{m} vertices; pass n_samples= to test a "
+                         f"random sample (an upper bound) or reduce the problem (limit "
+                         f"{VERTEX_N_LIMIT})")
+    n_samples = positive_int(n_samples, "n_samples")
+    rng = np.random.default_rng(seed)
+    signs = np.vstack([np.ones((1, m)), -np.ones((1, m)),
+                       rng.choice((-1.0, 1.0), size=(n_samples, m))])
+    return signs, False
+
+
+def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=None, seed=0):
+    """The constant-theta vertex limit of (33): every vertex matrix Hurwitz (no SDP).
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    profile : None, "uniform" or (N,) array_like
+        The direction d. Default ``problem.delta_theta`` (ones, with a
+        warning, when it is all zero).
+    rtol : float
+        Relative width of the final bracket.
+    n_samples : int, optional
+        Required when more than ``VERTEX_N_LIMIT`` followers are uncertain:
+        test this many random vertices plus the two uniform ones; the result is
+        then an upper bound of the exhaustive limit (``exhaustive=False``).
+    seed : int
+        Seed of the vertex sample.
+
+    Returns
+    -------
+    ConstantThetaLimit
+
+    Raises
+    ------
+    ModelError
+        Bad arguments, or more than ``VERTEX_N_LIMIT`` uncertain followers
+        without ``n_samples``.
+
+    References
+    ----------
+    Paper (33), (Ag); docs/conventions.md §5.2.
+    """
+    check_problem(problem)
+    rtol = relative_tolerance(rtol, "rtol")
+    d, note = resolve_profile(problem, profile)
+    signs, exhaustive = _vertex_signs(int((d > 0).sum()), n_samples, seed)
+    lo, hi, crit = hurwitz_limit(problem, d, signs, rtol)
+    dmax = float(d.max())
+    return ConstantThetaLimit(profile=d, profile_note=note, scale=lo, scale_upper=hi,
+                              max_delta_theta=lo * dmax, max_delta_theta_upper=hi * dmax,
+                              critical_theta=crit, capped=not np.isfinite(hi),
+                              n_vertices=int(signs.shape[0]), exhaustive=exhaustive)

@@ -1,0 +1,177 @@
+"""The sensitivity bounds of one problem side by side: the conservatism table.
+
+References
+----------
+Paper (58), (allowable), (42-2), (49-2), (33); docs/conventions.md §3, §5.2, §7.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._results import Result, format_table, format_value
+from .._validation import check_c1, check_problem, positive_real
+from ..design import design_output_feedback
+from ..synthesis import lyapunov_equation_pair
+from ..tolerances import CONSTANT_THETA_SAMPLES, DEFAULT_MARGIN, SCALE_RTOL, VERTEX_N_LIMIT
+from .common import DEFAULT_KAPPA_A, METHODS, check_method, resolve_profile
+from .hurwitz import constant_theta_limit
+from .sensitivity import certified_delta_theta
+
+__all__ = ["PUBLISHED_BOUND", "ConservatismRow", "conservatism_table", "format_conservatism"]
+
+#: The paper's published allowable-sensitivity number ``1/|Pc Ag| = 0.1015`` (docs/conventions.md §7).
+PUBLISHED_BOUND = 0.1015
+
+
+@dataclass(frozen=True, repr=False)
+class ConservatismRow(Result):
+    """One sensitivity bound of :func:`conservatism_table`, as ``max_k delta_theta_k``.
+
+    Attributes
+    ----------
+    quantity : str
+    kind : str
+        ``"published"``, ``"pencil bound"`` (sufficient, Theorem 3),
+        ``"direct LMI"`` (sufficient, docs/conventions.md §5.2) or ``"necessary"`` (the
+        constant-theta limit: no method can certify more).
+    max_delta_theta : float
+    ratio_to_published : float
+        ``max_delta_theta / published``.
+    reference : str
+        Equation labels and sections of docs/conventions.md.
+    note : str
+    model : str
+        The error system the bound is of (``"paper"``: (33); ``"published"`` for the printed
+        number).
+    """
+
+    quantity: str
+    kind: str
+    max_delta_theta: float
+    ratio_to_published: float
+    reference: str
+    note: str = ""
+    model: str = "paper"
+
+    _repr_fields = ("quantity", "kind", "max_delta_theta", "model")
+
+
+def _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note):
+    """The Frobenius, spectral and exact bounds of the paper's Pc and of the SDP design."""
+    dmax = float(along.delta_theta.max())
+    Pc_eq, P0_eq = lyapunov_equation_pair(along, 2.0 / c1, 1.0)
+    paper = design_output_feedback(along, c1=c1, kappa_a=kappa_a, Pc=Pc_eq, P0=P0_eq, strict=False)
+    sdp = design_output_feedback(along, c1=c1, kappa_a=kappa_a, margin=margin,
+                                 objective="allowable", strict=False, time_limit=time_limit)
+    rows = []
+    for label, dsg, src in (("paper Pc", paper, "(58) met with equality (Lyapunov equations)"),
+                            ("SDP Pc", sdp, f"(58) with margin {margin:g}, objective 'allowable'")):
+        rows += [
+            row(f"{label}: Frobenius 1/|Pc Ag|_F", "pencil bound", dsg.delta_theta_bound,
+                "(allowable), (42-2), conventions §3", src),
+            row(f"{label}: spectral 1/||Pc Ag||_2", "pencil bound", dsg.delta_theta_bound_spectral,
+                "(49-2), conventions §3", src),
+            row(f"{label}: exact ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1", "pencil bound",
+                dsg.delta_theta_scale_exact * dmax, "(49-2), conventions §3",
+                f"{src}; along the profile ({note})"),
+        ]
+    return rows
+
+
+def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAULT_MARGIN,
+                       profile=None, published=PUBLISHED_BOUND, methods=METHODS, rtol=SCALE_RTOL,
+                       time_limit=None):
+    """The sensitivity bounds of one problem side by side, as ``max_k delta_theta_k``.
+
+    Rows, each with its ratio to the paper's published ``1/|Pc Ag| = 0.1015``:
+
+    1. the published number itself;
+    2. Theorem 3 with the paper's Pc (Lyapunov equations, (58) met with
+       equality: ``c1 He(Pc Ac) = -2 I``, ``He(P0 A0) = -I``): the paper's
+       Frobenius bound ``1/|Pc Ag|`` (allowable), the spectral bound
+       ``1/||Pc Ag||_2``, and the exact condition of (49-2)
+       ``||Pc Ag kron(I_dtheta, I_n)||_2 <= 1`` along the profile
+       (``delta_theta_scale_exact * max(profile)``);
+    3. the same three for the SDP-optimized pencil design
+       (``objective="allowable"``, strictness margin ``margin``);
+    4. the direct robust LMI for each of ``methods`` (:func:`certified_delta_theta`,
+       etahat-block bisection only);
+    5. the constant-theta vertex limit (:func:`constant_theta_limit`), necessary
+       (over ``CONSTANT_THETA_SAMPLES`` random vertices plus the two uniform ones
+       when more than ``VERTEX_N_LIMIT`` followers are uncertain: then an upper
+       bound of it).
+
+    Every row but the published one is of the paper's error system (33)
+    (``row.model``). The Frobenius and spectral bounds hold for any profile
+    with that maximum; the exact, direct-LMI and constant-theta values are
+    along ``profile``.
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    c1 : float
+        In (0, 1), (58).
+    kappa_a : float
+        > 0; enters the pencil designs only through constants not reported here.
+    margin : float
+        Strictness margin of the SDP design.
+    profile : None, "uniform" or (N,) array_like
+        Default ``problem.delta_theta`` (ones when it is all zero).
+    published : float
+        The reference of the ratios.
+    methods : sequence of {"vertices", "s-procedure"}
+    rtol : float
+        Relative width of the direct-LMI scale bracket.
+    time_limit : float, optional
+
+    Returns
+    -------
+    tuple of ConservatismRow
+
+    References
+    ----------
+    Paper (58), (allowable), (42-2), (49-2); docs/conventions.md §3 (Theorem 3, allowable
+    sensitivity), §5.2, §7.
+    """
+    check_problem(problem)
+    c1 = check_c1(c1)
+    kappa_a = positive_real(kappa_a, "kappa_a")
+    published = positive_real(published, "published")
+    for method in methods:
+        check_method(method)
+    d, note = resolve_profile(problem, profile)
+    # The bounds are scale-invariant along the profile; a valid delta_theta in its direction.
+    along = problem.replace(delta_theta=0.5 * d / d.max())
+
+    def row(quantity, kind, value, reference, text="", model="paper"):
+        return ConservatismRow(quantity, kind, float(value), float(value) / published, reference,
+                               text, model)
+
+    rows = [row("published 1/|Pc Ag|", "published", published, "(allowable), conventions §7",
+                "the paper's number; conventions §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, which "
+                "violates (58)", model="published")]
+    rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
+    for method in methods:
+        cert = certified_delta_theta(problem, method=method, profile=d, kappa_a=kappa_a, rtol=rtol,
+                                     design=False, time_limit=time_limit)
+        rows.append(row(f"direct LMI ({method})", "direct LMI", cert.max_delta_theta,
+                        "(33), conventions §5.2",
+                        f"along the profile ({note}); not certified at "
+                        f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
+                        f"{cert.wall_time:.2f} s"))
+    sampled = (d > 0).sum() > VERTEX_N_LIMIT
+    ct = constant_theta_limit(problem, profile=d,
+                              n_samples=CONSTANT_THETA_SAMPLES if sampled else None)
+    rows.append(row("constant-theta vertex limit", "necessary", ct.max_delta_theta,
+                    "(33), conventions §5.2",
+                    f"every vertex of Ac + Ag kron(Theta - I, I_n) Hurwitz; along the profile "
+                    f"({note})" + ("" if ct.exhaustive else "; sampled vertices (upper bound)")))
+    return tuple(rows)
+
+
+def format_conservatism(rows):
+    """A conservatism table as plain text (what the command line and the benchmark print)."""
+    return format_table(["quantity", "kind", "model", "max delta_theta", "ratio to published"],
+                        [[r.quantity, r.kind, r.model, format_value(r.max_delta_theta),
+                          f"{r.ratio_to_published:.3f}"] for r in rows])

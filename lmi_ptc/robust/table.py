@@ -7,7 +7,6 @@ Paper (58), (allowable), (42-2), (49-2), (33); docs/conventions.md §3, §5.2, �
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from .._results import Result, format_table, format_value
 from .._validation import check_c1, check_problem, positive_real

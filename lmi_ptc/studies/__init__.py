@@ -1,0 +1,27 @@
+"""Conservatism studies: sweeps over design choices, empirical limits, plots.
+
+``sweep``      grids of configurations on any executor, the table of rows
+``measures``   the named measures a sweep evaluates
+``empirical``  the empirical sensitivity limit of a design (adversarial simulation)
+``plots``      figures of a sweep
+
+The conservatism table of one problem is :func:`lmi_ptc.robust.conservatism_table`.
+"""
+
+from .empirical import EmpiricalLimit, empirical_delta_theta_limit
+from .measures import MEASURES
+from .plots import plot_allowable_vs_n, plot_sweep
+from .sweep import AXES, SweepTable, build_problem, run_configuration, sweep
+
+__all__ = [
+    "MEASURES",
+    "AXES",
+    "SweepTable",
+    "sweep",
+    "run_configuration",
+    "build_problem",
+    "plot_sweep",
+    "plot_allowable_vs_n",
+    "EmpiricalLimit",
+    "empirical_delta_theta_limit",
+]

@@ -1,0 +1,118 @@
+"""The empirical sensitivity limit of a design: bisection with the adversarial theta in
+closed-loop simulation."""
+
+from dataclasses import dataclass
+import warnings
+
+import numpy as np
+
+from .._results import Result
+from ..exceptions import ModelError
+from ..tolerances import EMPIRICAL_CONTRACTION
+
+__all__ = ["EmpiricalLimit", "empirical_delta_theta_limit", "default_x0"]
+
+
+def default_x0(problem):
+    """``x_k(0) = (k, ..., k)``, leader at the origin (the paper's choice)."""
+    return np.repeat(np.arange(problem.N + 1, dtype=float)[:, None], problem.n, axis=1)
+
+
+@dataclass(frozen=True, repr=False)
+class EmpiricalLimit(Result):
+    """Empirical sensitivity limit of a design under the adversarial sensitivity.
+
+    Attributes
+    ----------
+    lower : float
+        Largest ``max_k delta_theta_k`` tried at which the closed loop still converged.
+    upper : float
+        Smallest at which it did not (inf when none failed up to ``upper_start``):
+        the true robustness limit of the design's protocol is at most this.
+    criterion : str
+    profile : (N,) ndarray
+        Direction of the sensitivity box (``delta_theta = s * profile``, ``max profile = 1``).
+    log : tuple of dict
+        Every run: scale, converged, stop reason, final/initial tracking error.
+    """
+
+    lower: float
+    upper: float
+    criterion: str
+    profile: np.ndarray
+    log: tuple
+
+    _repr_fields = ("lower", "upper")
+
+
+def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, contraction=EMPIRICAL_CONTRACTION,
+                                upper_start=0.95, rtol=0.02, max_runs=14):
+    """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
+
+    At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
+    prescribed time with :class:`lmi_ptc.simulate.AdversarialSensitivity` of half-widths
+    ``s * profile`` (picking, at every instant, the theta that makes dV/dtau largest).
+    A run *converges* when it reaches the prescribed time without diverging and its
+    final tracking error is at most ``contraction`` times the initial one. A failing
+    run is a counterexample, so ``upper`` brackets the design's true limit from above;
+    ``lower`` is only empirical (one adversary, one initial state).
+
+    Parameters
+    ----------
+    design : OutputFeedbackDesign
+    plant : IntegratorChain, optional
+        Default: the linear chains of integrators (no F).
+    x0 : (N + 1, n) array_like, optional
+        Default ``x_k(0) = (k, ..., k)``.
+    profile : (N,) array_like, optional
+        Direction of the box; default the design's delta_theta profile (ones if zero).
+    contraction, upper_start, rtol, max_runs
+        Convergence criterion, the first upper trial (< 1), the relative bracket
+        width at which to stop, and the largest number of runs.
+
+    Returns
+    -------
+    EmpiricalLimit
+    """
+    from ..design import OutputFeedbackDesign
+    from ..simulate import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
+    if not isinstance(design, OutputFeedbackDesign):
+        raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); got {type(design).__name__}")
+    pb = design.problem
+    plant = plant if plant is not None else IntegratorChain(pb.n, pb.N)
+    x0 = default_x0(pb) if x0 is None else np.asarray(x0, dtype=float)
+    prof = np.asarray(pb.delta_theta if profile is None else profile, dtype=float)
+    if prof.shape != (pb.N,) or np.any(prof < 0) or not np.all(np.isfinite(prof)):
+        raise ModelError(f"profile must have shape ({pb.N},) with entries >= 0; got {prof.tolist()}")
+    prof = np.ones(pb.N) if prof.max() == 0 else prof / prof.max()
+    if not (0 < upper_start < 1):
+        raise ModelError(f"upper_start must lie in (0, 1); got {upper_start!r}")
+    log = []
+
+    def converges(s):
+        with warnings.catch_warnings():
+            # the trial boxes exceed the design's delta_theta on purpose
+            warnings.simplefilter("ignore", SimulationWarning)
+            res = simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=s * prof),
+                           t_end=pb.T, enforce_bounds=False, lyapunov=False, n_points=201)
+        e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
+        ok = res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1) and e1 <= contraction * e0
+        log.append({"max_delta_theta": float(s), "converged": bool(ok), "stop_reason": res.stop_reason,
+                    "error_ratio": float(e1 / e0) if e0 > 0 else float("nan")})
+        return ok
+
+    lo, hi = 0.0, upper_start
+    if converges(hi):
+        lo, hi = hi, float("inf")
+    else:
+        while hi - lo > rtol * hi and len(log) < max_runs:
+            mid = 0.5 * (lo + hi)
+            if converges(mid):
+                lo = mid
+            else:
+                hi = mid
+    criterion = (f"adversarial theta, Theorem 3 protocol to the prescribed time; converged when the final "
+                 f"tracking error is at most {contraction:g} times the initial one")
+    return EmpiricalLimit(lower=float(lo), upper=float(hi), criterion=criterion, profile=prof, log=tuple(log))
+
+

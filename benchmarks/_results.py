@@ -1,8 +1,10 @@
-"""What every benchmark script records about the run, and how it saves a table."""
+"""What every benchmark script records about the run, how it saves a table, and how it runs a
+row in a fresh process (shared by the benchmark scripts)."""
 
 import json
 import multiprocessing as mp
 import platform
+import time
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -24,3 +26,41 @@ def save(name, text, meta, rows):
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{name}.md").write_text(text if text.endswith("\n") else text + "\n")
     (RESULTS / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2, default=str))
+
+
+def _child(conn, fn, args):
+    try:
+        conn.send(("ok", fn(*args)))
+    except Exception as exc:  # the row records the failure; the suite goes on
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    conn.close()
+
+
+def run_in_fresh_process(fn, *args, timeout=None, key=None):
+    """Run one row in a fresh process, so that its peak memory is its own; a row that fails or
+    exceeds ``timeout`` seconds comes back as ``{"error": ...}`` with its key fields."""
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, fn, args))
+    t0 = time.perf_counter()
+    proc.start()
+    child.close()
+    result = None
+    if parent.poll(timeout):
+        try:
+            result = parent.recv()
+        except EOFError:
+            result = None
+    proc.join(5)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()
+    elapsed = time.perf_counter() - t0
+    if result is None:
+        why = (f"no result within {timeout:g} s" if timeout and elapsed >= timeout
+               else "the row's process died")
+        return {**(key or {}), "error": why, "time_s": elapsed}
+    status, value = result
+    if status == "error":
+        return {**(key or {}), "error": value, "time_s": elapsed}
+    return value

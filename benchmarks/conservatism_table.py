@@ -1,4 +1,4 @@
-"""Conservatism of the sensitivity bounds (SPEC §5.2) and the S-procedure at N = 20.
+"""Conservatism of the sensitivity bounds (docs/conventions.md §5.2) and the S-procedure at N = 20.
 
 Prints, and saves as Markdown and JSON under ``benchmarks/results/``:
 
@@ -134,7 +134,7 @@ def n20_section(rtols):
     finest = min(runs, key=lambda r: r["summary"]["rtol"])["cert"]
     rows = list(conservatism_table(problem, profile="uniform", methods=()))
     rows.insert(-1, ConservatismRow("direct LMI (s-procedure)", "direct LMI", finest.max_delta_theta,
-                                    finest.max_delta_theta / PUBLISHED_BOUND, "(33), SPEC §5.2",
+                                    finest.max_delta_theta / PUBLISHED_BOUND, "(33), docs/conventions.md §5.2",
                                     f"rtol {min(rtols):g}"))
     print(markdown_table(rows))
     md += ["### Bounds for N = 20 (uniform profile)", "", markdown_table(rows), ""]
@@ -156,7 +156,7 @@ def main(argv=None):
               "published_bound": PUBLISHED_BOUND}
     paper, md = paper_section(args.rtol)
     result["paper"] = paper
-    md = ["# Conservatism of the sensitivity bounds (SPEC §5.2)", "",
+    md = ["# Conservatism of the sensitivity bounds (docs/conventions.md §5.2)", "",
           "All bounds as max_k delta_theta_k; ratios to the paper's published 1/|Pc Ag| = 0.1015.", ""] + md
     if not args.skip_n20:
         n20, md20 = n20_section([float(x) for x in args.n20_rtol.split(",")])

@@ -65,7 +65,8 @@ def format_table(header, rows):
     def line(r):
         return "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
 
-    return "\n".join([line(cells[0]), line(["-" * w for w in widths])] + [line(r) for r in cells[1:]])
+    return "\n".join([line(cells[0]), line(["-" * w for w in widths])]
+                     + [line(r) for r in cells[1:]])
 
 
 def _short(value):
@@ -102,7 +103,8 @@ class Result:
     def summary_rows(self):
         """(name, value) rows of :meth:`summary` (default: the scalar fields)."""
         return [(f.name, getattr(self, f.name)) for f in fields(self)
-                if isinstance(getattr(self, f.name), (bool, int, float, str, np.floating, np.integer))]
+                if isinstance(getattr(self, f.name),
+                              (bool, int, float, str, np.floating, np.integer))]
 
     def summary(self):
         """A plain-text report of the result."""

@@ -94,7 +94,7 @@ def _lanczos_extreme(M, which, max_matvecs=None):
 def largest_eigenvalue_operator(matvec, size, max_matvecs=None):
     """Largest eigenvalue of a symmetric positive semidefinite operator by Lanczos, or None.
 
-    For the inverses and Gram operators of SPEC §6, whose top eigenvalue is
+    For the inverses and Gram operators of docs/conventions.md §6, whose top eigenvalue is
     the wanted one and is usually well separated; None when ARPACK does not
     converge to ``LANCZOS_RTOL`` within its restart budget (the caller then
     takes a dense route). The budget is about the cost of the dense solver, or
@@ -105,7 +105,8 @@ def largest_eigenvalue_operator(matvec, size, max_matvecs=None):
     op = ssla.LinearOperator((size, size), matvec=matvec, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(size)
     ncv = min(size - 1, 40)
-    restarts = max(LANCZOS_MAX_RESTARTS, size // 100) if max_matvecs is None else max(1, max_matvecs // ncv)
+    restarts = (max(LANCZOS_MAX_RESTARTS, size // 100) if max_matvecs is None
+                else max(1, max_matvecs // ncv))
     try:
         w = ssla.eigsh(op, k=1, which="LA", tol=LANCZOS_RTOL, ncv=ncv, maxiter=restarts, v0=v0,
                        return_eigenvectors=False)
@@ -133,7 +134,8 @@ def tril_inverse(L, base=128):
 
 def _equilibrate(terms):
     """The terms after the congruence ``E (.) E`` of :func:`inequality_residual`, and their sum;
-    matrices or stacks of blocks (the last two axes), each block equilibrated by its own diagonal."""
+    matrices or stacks of blocks (the last two axes), each block equilibrated by its own
+    diagonal."""
     terms = [np.asarray(t, dtype=float) for t in terms]
     d = np.max([np.abs(np.diagonal(t, axis1=-2, axis2=-1)) for t in terms], axis=0)
     e = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)

@@ -1,4 +1,4 @@
-"""The paper's worked example (Section "Simulations", SPEC §7) and its reproduction.
+"""The paper's worked example (Section "Simulations", docs/conventions.md §7) and its reproduction.
 
 A leader and four single-link manipulators on a path pinned at follower 0,
 ``K = [8, 9]``, ``G = [2, 2]``, ``rho = (1.8, 0.19)``, ``c1 = 0.9``,
@@ -72,11 +72,12 @@ def _rounds_to(recomputed, published_text):
 
 
 def _c_value(problem, Pc, P0, c1):
-    return design_output_feedback(problem, c1=c1, kappa_a=PAPER["kappa_a"], Pc=Pc, P0=P0, strict=False).c
+    return design_output_feedback(problem, c1=c1, kappa_a=PAPER["kappa_a"], Pc=Pc, P0=P0,
+                                  strict=False).c
 
 
 def reproduce_paper():
-    """Recompute the published constants of the example (SPEC §7).
+    """Recompute the published constants of the example (docs/conventions.md §7).
 
     Returns
     -------
@@ -100,14 +101,16 @@ def reproduce_paper():
         rows.append(ReproductionRow(
             name, float(pub[name]), value, _rounds_to(value, pub[name]),
             "Pc, P0 from Lyapunov equations with scaled-identity right sides (then He(P A) is "
-            f"diagonal); the SDP design (objective 'allowable', margin 0.1) gives {getattr(sdp, name):.6f}"))
+            f"diagonal); the SDP design (objective 'allowable', margin 0.1) gives "
+            f"{getattr(sdp, name):.6f}"))
 
     # 1/|Pc Ag|: the spectral norm with He(Pc Ac) = -2 I.
     Pc_2, _ = lyapunov_equation_pair(problem, 2.0, 1.0)
     PcAg = Pc_2 @ problem.Ag
     inv_spec = 1.0 / np.linalg.norm(PcAg, 2)
     inv_fro = 1.0 / np.linalg.norm(PcAg)
-    sdp_opt = synthesize_output_feedback(problem, c1=c1, margin=NEAR_EQUALITY_MARGIN, objective="allowable").objective_value
+    sdp_opt = synthesize_output_feedback(problem, c1=c1, margin=NEAR_EQUALITY_MARGIN,
+                                         objective="allowable").objective_value
     rows.append(ReproductionRow(
         "1/|Pc Ag|", float(pub["inv_PcAg"]), inv_spec, _rounds_to(inv_spec, pub["inv_PcAg"]),
         f"spectral norm with He(Pc Ac) = -2 I, which violates (58) for c1 = {c1}; the paper's "
@@ -117,7 +120,8 @@ def reproduce_paper():
 
     # allowable 0.1: the exact condition of (49-2) at delta_theta = 0.1 for every follower.
     exact_paper = 1.0 / np.linalg.norm(PcAg[:, ::problem.n] * 0.1, 2) * 0.1
-    eq_uniform = design_output_feedback(uniform, c1=c1, kappa_a=kappa_a, Pc=Pc_eq, P0=P0_eq, strict=False)
+    eq_uniform = design_output_feedback(uniform, c1=c1, kappa_a=kappa_a, Pc=Pc_eq, P0=P0_eq,
+                                        strict=False)
     rows.append(ReproductionRow(
         "allowable max delta_theta", float(pub["allowable"]), exact_paper, bool(0.1 <= exact_paper),
         f"0.1 <= {exact_paper:.4f}, the largest uniform delta_theta of the exact condition "
@@ -153,5 +157,6 @@ def reproduce_paper():
         f"the largest finite eigenvalue of (b) with the D terms (its eps block, independent of c); "
         f"with (58) met with equality the eta block of -Q_b1 is singular ({n_inf} infinite "
         f"eigenvalues), so no finite b satisfies (47) and this value is not a certificate; the (B) "
-        f"formula the text cites gives {b_B:.4f}; the certified design (margin 0.1) has b = {sdp.b:.2f}"))
+        f"formula the text cites gives {b_B:.4f}; the certified design (margin 0.1) has "
+        f"b = {sdp.b:.2f}"))
     return rows

@@ -208,7 +208,10 @@ def lyapunov_17_d(HcD, q):
 
 
 def matrix_14(Pc, HcA, HcD, kappa_0, T):
-    """(14) with (26): ``Q1 + b Q2 <= 0``, ``Q1 = He(Pc D) + kappa_0 Pc``, ``Q2 = He(Pc Ac)``, b >= T."""
+    """(14) with (26): ``Q1 + b Q2 <= 0``, b >= T.
+
+    ``Q1 = He(Pc D) + kappa_0 Pc``, ``Q2 = He(Pc Ac)``.
+    """
     return ThresholdInequality("(26)", "Q1 + b Q2 <= 0  (14)", "b_state",
                                (PencilBlock(HcD + kappa_0 * Pc, HcA),), lower=T)
 

@@ -1,4 +1,4 @@
-"""Problem model: the graph, the agents and the closed-loop matrices (SPEC §1–2).
+"""Problem model: the graph, the agents and the closed-loop matrices (docs/conventions.md §1–2).
 
 Stacking is agent-major throughout: ``eta = [eta_1; ...; eta_N]`` with blocks
 of length n, so a per-agent diagonal factor X enters as ``kron(X, I_n)``.
@@ -32,7 +32,7 @@ __all__ = [
 
 
 def he(X):
-    """``He(X) = X + X'`` (SPEC §2)."""
+    """``He(X) = X + X'`` (docs/conventions.md §2)."""
     return X + X.T
 
 
@@ -62,7 +62,7 @@ class Network:
     """Weighted undirected graph of N followers with pinning to the leader.
 
     ``Lbar = L_G + diag(pinning)`` must be symmetric positive definite: the
-    follower graph is connected and at least one follower is pinned (SPEC §1).
+    follower graph is connected and at least one follower is pinned (docs/conventions.md §1).
 
     Parameters
     ----------
@@ -83,7 +83,7 @@ class Network:
     eigenvalues : (N,) ndarray
         Eigenvalues of Lbar, ascending (all > 0).
     eigenvectors : (N, N) ndarray
-        Orthogonal U with ``Lbar = U diag(eigenvalues) U'`` (SPEC §6).
+        Orthogonal U with ``Lbar = U diag(eigenvalues) U'`` (docs/conventions.md §6).
 
     Notes
     -----
@@ -102,14 +102,16 @@ class Network:
             pinning = np.full(N, float(pinning))
             pinning.setflags(write=False)
         if pinning.shape != (N,):
-            raise GraphError(f"pinning must have shape ({N},) to match adjacency; got {pinning.shape}")
+            raise GraphError(f"pinning must have shape ({N},) to match adjacency; "
+                             f"got {pinning.shape}")
         if np.any(np.diag(adjacency) != 0):
             k = int(np.flatnonzero(np.diag(adjacency))[0])
             raise GraphError(f"adjacency must have a zero diagonal (no self-loops); "
                              f"adjacency[{k}, {k}] = {adjacency[k, k]:g}")
         if np.any(adjacency < 0):
             i, j = np.argwhere(adjacency < 0)[0]
-            raise GraphError(f"adjacency weights must be >= 0; adjacency[{i}, {j}] = {adjacency[i, j]:g}")
+            raise GraphError(f"adjacency weights must be >= 0; "
+                             f"adjacency[{i}, {j}] = {adjacency[i, j]:g}")
         check_symmetric(adjacency, "adjacency (an undirected graph)", GraphError)
         if np.any(pinning < 0):
             k = int(np.flatnonzero(pinning < 0)[0])
@@ -123,7 +125,8 @@ class Network:
                 f"the follower graph (adjacency) must be connected; it has {n_comp} "
                 f"components (followers indexed from 0): {comps}")
         if not np.any(pinning > 0):
-            raise GraphError("pinning must pin at least one follower to the leader; all pinning weights are 0")
+            raise GraphError("pinning must pin at least one follower to the leader; "
+                             "all pinning weights are 0")
         self._adjacency = 0.5 * (adjacency + adjacency.T)
         self._adjacency.setflags(write=False)
         self._pinning = pinning
@@ -159,7 +162,8 @@ class Network:
         if pinned.size == 0:
             pinned = pinned.astype(int)
         if pinned.dtype.kind not in "iu" or np.any(pinned < 0) or np.any(pinned >= N):
-            raise GraphError(f"pinned must list follower indices in 0..{N - 1}; got {pinned.tolist()}")
+            raise GraphError(f"pinned must list follower indices in 0..{N - 1}; "
+                             f"got {pinned.tolist()}")
         p = np.zeros(N)
         p[pinned] = pin_weight
         return p
@@ -252,13 +256,15 @@ class Network:
         return hash((self.N, self._adjacency.tobytes(), self._pinning.tobytes()))
 
     def __repr__(self):
-        return f"Network(N={self.N}, edges={int(np.count_nonzero(self._adjacency) // 2)}, pinned={np.flatnonzero(self._pinning).tolist()})"
+        return (f"Network(N={self.N}, edges={int(np.count_nonzero(self._adjacency) // 2)}, "
+                f"pinned={np.flatnonzero(self._pinning).tolist()})")
 
 
 def _as_gain_row(value, n, name):
     arr = finite_array(value, name)
     if arr.size != n or arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != 1):
-        raise ModelError(f"{name} must be a row of length n = {n} (shape ({n},) or (1, {n})); got shape {arr.shape}")
+        raise ModelError(f"{name} must be a row of length n = {n} (shape ({n},) or (1, {n})); "
+                         f"got shape {arr.shape}")
     row = arr.reshape(1, n).copy()
     row.setflags(write=False)
     return row
@@ -266,7 +272,7 @@ def _as_gain_row(value, n, name):
 
 @dataclass(frozen=True, eq=False, repr=False)
 class ConsensusProblem:
-    """Leader-following consensus problem of SPEC §1–2.
+    """Leader-following consensus problem of docs/conventions.md §1–2.
 
     Parameters
     ----------
@@ -289,7 +295,7 @@ class ConsensusProblem:
     ----------
     N : int
     A, B, C : agent matrices (model).
-    Ac, A0 : (nN, nN) closed-loop matrices (SPEC §2).
+    Ac, A0 : (nN, nN) closed-loop matrices (docs/conventions.md §2).
     D : ``kron(I_N, diag(n, ..., 1))``.
     Ag : ``kron(I_N, G' e_1')``, (Ag).
     A_rho : block diagonal with lower-triangular blocks, (Arhok).
@@ -313,7 +319,8 @@ class ConsensusProblem:
     def __post_init__(self):
         n = positive_int(self.n, "n")
         if not isinstance(self.network, Network):
-            raise ModelError(f"network must be a lmi_ptc.Network; got {type(self.network).__name__}")
+            raise ModelError(f"network must be a lmi_ptc.Network; "
+                             f"got {type(self.network).__name__}")
         N = self.network.N
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
@@ -391,7 +398,10 @@ class ConsensusProblem:
         return np.diag(np.arange(self.n, 0, -1, dtype=float))
 
     def block_closed_loops(self):
-        """The blocks ``A - lambda_i B K`` of Ac in the eigenbasis of Lbar (SPEC §6), shape (N, n, n)."""
+        """The blocks ``A - lambda_i B K`` of Ac in the eigenbasis of Lbar, shape (N, n, n).
+
+        See docs/conventions.md §6.
+        """
         A, B, _ = self.agent_matrices
         return A[None] - self.network.eigenvalues[:, None, None] * (B @ self.K)[None]
 
@@ -401,14 +411,16 @@ class ConsensusProblem:
         A, _, C = self.agent_matrices
         return A - self.G.T @ C
 
-    # -- stacked matrices (SPEC §2) ---------------------------------------
+    # -- stacked matrices (docs/conventions.md §2) ---------------------------------------
     @cached_property
     def Ac(self):
         A, B, _ = self.agent_matrices
         return np.kron(np.eye(self.N), A) - np.kron(self.network.lbar, B @ self.K)
 
     def times_Ac(self, P):
-        """``P @ Ac`` without the dense product: ``Ac = kron(I, A) - kron(Lbar, B K)`` (SPEC §2).
+        """``P @ Ac`` without the dense product: ``Ac = kron(I, A) - kron(Lbar, B K)``.
+
+        See docs/conventions.md §2.
 
         ``A`` is the shift and ``B K = e_n K`` has rank one, so the product costs
         one sparse ``(nN x N) @ Lbar`` product instead of an ``(nN)^3`` one.
@@ -436,7 +448,7 @@ class ConsensusProblem:
 
     def times_Ag_columns(self, P):
         """The N nonzero columns of ``P @ Ag``: column k is ``P[:, block k] G'``
-        (``Ag = kron(I_N, G' e_1')``, SPEC §2), without the dense product."""
+        (``Ag = kron(I_N, G' e_1')``, docs/conventions.md §2), without the dense product."""
         P = np.asarray(P, dtype=float)
         return P.reshape(P.shape[0], self.N, self.n) @ self.G.ravel()
 

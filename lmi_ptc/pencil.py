@@ -1,4 +1,6 @@
-"""Symmetric matrix pencils and their certificates (paper, Lemma "lemma-matrix"; SPEC §2, §4).
+"""Symmetric matrix pencils and their certificates (paper, Lemma "lemma-matrix").
+
+See docs/conventions.md §2, §4.
 
 ``sigma(Q1, Q2)`` is the set of finite generalized eigenvalues s of
 ``Q1 - s Q2``. Every pencil of the paper is symmetric with a *definite side*
@@ -295,7 +297,8 @@ def _deflated_spectrum(Q1, Q2, which, q2_scale, diagonal):
                                                          np.linalg.norm(Q1))
     if S.shape[0] == 0:
         return PencilSpectrum(np.empty(0), n_inf, sign, null_definite)
-    projected = n_inf > int(zero.sum())   # range directions projected out: Q2r is no longer diagonal
+    # range directions projected out: Q2r is no longer diagonal
+    projected = n_inf > int(zero.sum())
     w = _extreme_eigh(sign * S, sign * Q2r, which, diagonal=not projected)
     return PencilSpectrum(np.sort(w), n_inf, sign, null_definite)
 
@@ -347,10 +350,10 @@ def _eliminate_null_space(Q1rr, Q1r0, Q100, Q2r, q1scale):
 
 
 def _singular_pencil(m, tol):
-    return (f"the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, so det(Q1 - s Q2) is "
-            f"identically zero (numerically: Q1 on the null space of Q2 has {m} eigenvalues within "
-            f"RANK_RTOL ||Q1||_F = {tol:.3g} of zero, and their coupling to the range of Q2 has rank "
-            f"below {m})")
+    return (f"the pencil Q1 - s Q2 is singular: Q1 and Q2 share a null vector, so "
+            f"det(Q1 - s Q2) is identically zero (numerically: Q1 on the null space of Q2 has "
+            f"{m} eigenvalues within RANK_RTOL ||Q1||_F = {tol:.3g} of zero, and their coupling "
+            f"to the range of Q2 has rank below {m})")
 
 
 def _small_definite(Q1, Q2, which, q2_scale):
@@ -410,8 +413,10 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
     lmax_upper = max(frobenius(Q2), float(q2_scale or 0.0))
     floor = CHOLESKY_ROUTE_FLOOR * RANK_RTOL * lmax_upper
     if not 1.0 / frobenius(Linv) ** 2 > floor:
-        # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the factorization completes
-        sigma = CHOLESKY_ROUTE_SHIFT * floor   # the bound is about 4 m u trace(Q2); when larger than sigma - floor, exact path
+        # lambda_max(sigma I - sign Q2) = sigma - lambda_min(sign Q2) <= bound, if the
+        # factorization completes. The bound is about 4 m u trace(Q2); when larger than
+        # sigma - floor, exact path.
+        sigma = CHOLESKY_ROUTE_SHIFT * floor
         bound = cholesky_upper_bound(sigma * np.eye(Q2.shape[0]) - sign * Q2, lmax_upper)
         if bound is None or not sigma - bound > floor:   # near-singular sides take the exact path
             return None
@@ -425,7 +430,7 @@ def _definite_extreme(Q1, Q2, which, q2_scale):
 
 
 def sigma(Q1, Q2):
-    """All finite generalized eigenvalues of ``Q1 - s Q2``, ascending (SPEC §2)."""
+    """All finite generalized eigenvalues of ``Q1 - s Q2``, ascending (docs/conventions.md §2)."""
     return pencil_spectrum(Q1, Q2).finite
 
 
@@ -478,12 +483,13 @@ def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
     return _certify(value, residual, full.n_infinite, full.null_definite, full.route)
 
 
-# -- block-diagonal pencils (SPEC §6: "block-diagonal pencils split into their blocks") --------
+# -- block-diagonal pencils (docs/conventions.md §6): split into their blocks ----------------
 
 def _check_stack(Q, name, shape=None):
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 3 or Q.shape[1] != Q.shape[2]:
-        raise PencilError(f"{name} must be a stack of square blocks, shape (m, k, k); got {Q.shape}")
+        raise PencilError(f"{name} must be a stack of square blocks, shape (m, k, k); "
+                          f"got {Q.shape}")
     if shape is not None and Q.shape != shape:
         raise PencilError(f"{name} must have the shape of Q1 {shape}; got {Q.shape}")
     if not np.all(np.isfinite(Q)):
@@ -492,7 +498,8 @@ def _check_stack(Q, name, shape=None):
     size = np.linalg.norm(Q, axis=(1, 2))
     if np.any(asym > SYMMETRY_RTOL * np.maximum(size, TINY)):
         i = int(np.argmax(asym / np.maximum(size, TINY)))
-        raise PencilError(f"{name} block {i} is not symmetric ({asym[i]:.3g} against {size[i]:.3g})")
+        raise PencilError(f"{name} block {i} is not symmetric "
+                          f"({asym[i]:.3g} against {size[i]:.3g})")
     return 0.5 * (Q + Q.transpose(0, 2, 1))
 
 

@@ -129,14 +129,16 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
             problem.solve(solver=_SOLVER, **opts)
         except cp.error.SolverError as exc:
             if raise_on_failure:
-                raise SolverError(f"Clarabel failed on {name}: {exc}", status=UNSOLVED, problem=name) from exc
+                raise SolverError(f"Clarabel failed on {name}: {exc}", status=UNSOLVED,
+                                  problem=name) from exc
             return SolveInfo(name, UNSOLVED, FAILED, float("nan"), 0)
     stats = problem.solver_stats
     status = (stats.extra_stats or {}).get("clarabel_status", UNSOLVED)
     info = SolveInfo(name, status, OUTCOME.get(status, FAILED),
                      float(stats.solve_time or 0.0), int(stats.num_iters or 0))
     if raise_on_failure and info.outcome == INFEASIBLE:
-        raise InfeasibleError(f"{name} is infeasible (Clarabel status {status})", status=status, problem=name)
+        raise InfeasibleError(f"{name} is infeasible (Clarabel status {status})", status=status,
+                              problem=name)
     if raise_on_failure and info.outcome == FAILED:
         raise SolverError(f"Clarabel did not solve {name} accurately (status {status})",
                           status=status, problem=name)

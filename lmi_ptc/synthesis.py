@@ -3,7 +3,7 @@
 Three methods solve the same inequalities:
 
 ``"decomposed"`` (default)
-    SPEC §6: with ``Lbar = U diag(lambda) U'`` and ``W = kron(U, I_n)``,
+    docs/conventions.md §6: with ``Lbar = U diag(lambda) U'`` and ``W = kron(U, I_n)``,
     ``W' Ac W = blockdiag(A - lambda_i B K)`` while ``Ag``, ``D`` and
     ``kron(I_N, X)`` are unchanged by W. For every objective here (the
     Frobenius norm ``||Pc Ag||_F``, the trace, plain feasibility) replacing
@@ -20,7 +20,7 @@ Three methods solve the same inequalities:
     (scipy, block by block in the eigenbasis). Then ``He(P A)`` is diagonal
     and ``delta_Ac = delta_A0 = 1``.
 
-Strictness margin ``mu`` (SPEC §3): (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)``
+Strictness margin ``mu`` (docs/conventions.md §3): (Matrix-b) needs ``-(c1 He(Pc Ac) + 2 I)``
 positive definite, so the SDPs impose ``c1 He(Pc Ac) <= -(2 + mu) I`` and
 ``He(P0 A0) <= -(1 + mu) I`` (and for (17): ``He(Pc Ac) <= -(1 + mu) I``,
 ``He(Pc D) >= (1 + mu) I``). The default is ``tolerances.DEFAULT_MARGIN``.
@@ -98,7 +98,7 @@ class SynthesisResult(Result):
         Seconds spent in the synthesis, compilation included.
     Pc_blocks : (N, n, n) ndarray or None
         The eigenbasis blocks with ``Pc = W blockdiag(Pc_blocks) W'``,
-        ``W = kron(U, I_n)`` (SPEC §6), kept by the decomposed and Lyapunov
+        ``W = kron(U, I_n)`` (docs/conventions.md §6), kept by the decomposed and Lyapunov
         methods (None for the full SDP). The designs certify the inequalities
         that are block diagonal in that basis block by block.
     P0_block : (n, n) ndarray or None
@@ -174,11 +174,12 @@ def _unique_blocks(lams, rtol=EIGENVALUE_MERGE_RTOL):
 def lyapunov_equation_pair(problem, rhs_c, rhs_0):
     """Pc, P0 solving ``He(Pc Ac) = -rhs_c I`` and ``He(P0 A0) = -rhs_0 I`` exactly.
 
-    Solved block by block in the eigenbasis of Lbar (SPEC §6) with
+    Solved block by block in the eigenbasis of Lbar (docs/conventions.md §6) with
     :func:`scipy.linalg.solve_continuous_lyapunov`: n×n equations only.
     """
     blocks, p0 = _lyapunov_blocks(problem, rhs_c, rhs_0)
-    return assemble_from_eigenbasis(problem.network.eigenvectors, blocks), np.kron(np.eye(problem.N), p0)
+    return (assemble_from_eigenbasis(problem.network.eigenvectors, blocks),
+            np.kron(np.eye(problem.N), p0))
 
 
 def _lyapunov_blocks(problem, rhs_c, rhs_0):
@@ -258,9 +259,9 @@ def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time
         if alpha > 1.0:
             if alpha > BLOCK_RESCALE_MAX:
                 raise SolverError(
-                    f"{name} {label}: Clarabel's solution misses the margin by a factor {alpha:.6g} "
-                    f"(status {infos[-1].status}); the block is ill-conditioned", status=infos[-1].status,
-                    problem=f"{name} {label}")
+                    f"{name} {label}: Clarabel's solution misses the margin by a factor "
+                    f"{alpha:.6g} (status {infos[-1].status}); the block is ill-conditioned",
+                    status=infos[-1].status, problem=f"{name} {label}")
             Pi = alpha * Pi
         blocks.append(Pi)
     return blocks, infos
@@ -281,7 +282,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
     """Pc and P0 from the Lyapunov inequalities (58) with a strictness margin.
 
     Solves ``c1 He(Pc Ac) <= -(2 + mu) I`` and ``He(P0 A0) <= -(1 + mu) I``
-    (SPEC §3) with Clarabel, or the corresponding Lyapunov equations.
+    (docs/conventions.md §3) with Clarabel, or the corresponding Lyapunov equations.
 
     Parameters
     ----------
@@ -309,7 +310,8 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
 
     References
     ----------
-    Paper, (58); the margin keeps (47) solvable (SPEC §3, strictness); SPEC §6 (decomposition).
+    Paper, (58); the margin keeps (47) solvable (docs/conventions.md §3, strictness);
+    docs/conventions.md §6 (decomposition).
     """
     c1 = check_c1(c1)
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
@@ -322,10 +324,12 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         blocks, p0 = _lyapunov_blocks(problem, rhs_c, rhs_0)
     elif method == "decomposed":
         loops, which = _eigen_closed_loops(problem)
-        reps, binfo = _solve_blocks(problem, "58", objective, loops, rhs_c, None, "(58) Pc", time_limit)
+        reps, binfo = _solve_blocks(problem, "58", objective, loops, rhs_c, None, "(58) Pc",
+                                    time_limit)
         blocks = np.array([reps[w] for w in which])
         obj0 = "feasibility" if objective == "feasibility" else "trace"
-        p0s, pinfo = _solve_blocks(problem, "58", obj0, [("observer block", problem.observer_block)],
+        p0s, pinfo = _solve_blocks(problem, "58", obj0,
+                                   [("observer block", problem.observer_block)],
                                    rhs_0, None, "(58) P0", time_limit)
         p0 = p0s[0]
         infos = binfo + pinfo
@@ -335,8 +339,10 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         Pc, P0 = assemble_from_eigenbasis(U, blocks), np.kron(np.eye(N), p0)
     margins = {
         "Pc": -lambda_max(c1 * he(problem.times_Ac(Pc))) - 2.0,
-        # P0 = kron(I_N, p0) here gives He(P0 A0) = kron(I_N, He(p0 (A - G'C))): the same eigenvalues
-        "P0": -lambda_max(he((P0 @ problem.A0) if p0 is None else (p0 @ problem.observer_block))) - 1.0,
+        # P0 = kron(I_N, p0) here gives He(P0 A0) = kron(I_N, He(p0 (A - G'C))): the same
+        # eigenvalues
+        "P0": -lambda_max(he((P0 @ problem.A0) if p0 is None
+                             else (p0 @ problem.observer_block))) - 1.0,
     }
     _recheck(margins, mu, {"Pc": 2.0 + mu, "P0": 1.0 + mu}, "(58)", infos, method,
              {"Pc": _roundoff(Pc, problem.Ac, c1), "P0": _roundoff(P0, problem.A0)})
@@ -351,7 +357,8 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
 
 def _objective_value(problem, Pc, objective):
     if objective == "allowable":
-        return float(np.linalg.norm(problem.times_Ag_columns(Pc)))   # the other columns of Pc Ag are zero
+        # the other columns of Pc Ag are zero
+        return float(np.linalg.norm(problem.times_Ag_columns(Pc)))
     if objective == "trace":
         return float(np.trace(Pc))
     return 0.0
@@ -410,7 +417,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
                               method="decomposed", time_limit=None):
     """Pc from the two-sided inequalities (17) with a strictness margin.
 
-    ``He(Pc Ac) <= -(1 + mu) I`` and ``He(Pc D) >= (1 + mu) I`` (SPEC §3,
+    ``He(Pc Ac) <= -(1 + mu) I`` and ``He(Pc D) >= (1 + mu) I`` (docs/conventions.md §3,
     Theorem 2), as an SDP with Clarabel. ``method="lyapunov"`` solves
     ``He(Pc Ac) = -q I`` with q the least scaling that also meets the D side.
 
@@ -444,7 +451,8 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         Pc = assemble_from_eigenbasis(U, blocks)
     elif method == "decomposed":
         loops, which = _eigen_closed_loops(problem)
-        reps, infos = _solve_blocks(problem, "17", objective, loops, rhs, rhs, "(17) Pc", time_limit)
+        reps, infos = _solve_blocks(problem, "17", objective, loops, rhs, rhs, "(17) Pc",
+                                    time_limit)
         blocks = np.array([reps[w] for w in which])
         Pc = assemble_from_eigenbasis(U, blocks)
     else:

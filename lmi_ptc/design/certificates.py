@@ -168,4 +168,5 @@ class DesignResult(Result):
         return format_table(["constant", "value", "equation", "residual", "certificate"], rows)
 
     def certified_line(self):
-        return "certified: " + ("yes" if self.certified else "NO — " + "; ".join(self.notes.values()))
+        return "certified: " + ("yes" if self.certified
+                                else "NO — " + "; ".join(self.notes.values()))

@@ -1,4 +1,4 @@
-"""Every constant of Theorem 3 for given Pc and P0, each with its certificate (docs/conventions.md §3).
+"""Every constant of Theorem 3 for given Pc and P0, with its certificate (docs/conventions.md §3).
 
 The inequalities come from :mod:`lmi_ptc.inequalities`; here they are solved,
 with the structure of the problem where it replaces a dense eigensolver:
@@ -157,8 +157,9 @@ def _kappa_constants(problem, Pc, P0, c, ledger, basis):
 
 
 def _kappa_b_eta(Pc, diag_Pc, kbt, basis=None):
-    """Least k with ``kbt diag{Pc} - k Pc <= 0``: ``kbt / lambda_min(S Pc S)``, ``S = diag{Pc}^{-1/2}``
-    (the pencil is definite on both sides, so its eigenvalues are ``kbt`` over those of S Pc S).
+    """Least k with ``kbt diag{Pc} - k Pc <= 0``: ``kbt / lambda_min(S Pc S)``,
+    ``S = diag{Pc}^{-1/2}`` (the pencil is definite on both sides, so its eigenvalues are
+    ``kbt`` over those of S Pc S).
 
     Large Pc: shift-invert at the small end (where plain Lanczos on an ill-conditioned
     Pc stalls), Lanczos on ``(S Pc S)^{-1} = S^-1 W blockdiag(P_i^-1) W' S^-1`` when the

@@ -1,4 +1,4 @@
-"""Theorem 2: state feedback with exact sensitivity, b from (26), kappa_1 and kappa_2 from (kappa)."""
+"""Theorem 2: state feedback with exact sensitivity, b from (26), kappa_1, kappa_2 from (kappa)."""
 
 from dataclasses import dataclass, field
 

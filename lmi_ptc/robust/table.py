@@ -19,7 +19,8 @@ from .sensitivity import certified_delta_theta
 
 __all__ = ["PUBLISHED_BOUND", "ConservatismRow", "conservatism_table", "format_conservatism"]
 
-#: The paper's published allowable-sensitivity number ``1/|Pc Ag| = 0.1015`` (docs/conventions.md §7).
+#: The paper's published allowable-sensitivity number ``1/|Pc Ag| = 0.1015``
+#: (docs/conventions.md §7).
 PUBLISHED_BOUND = 0.1015
 
 

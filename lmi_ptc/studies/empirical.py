@@ -45,8 +45,9 @@ class EmpiricalLimit(Result):
     _repr_fields = ("lower", "upper")
 
 
-def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, contraction=EMPIRICAL_CONTRACTION,
-                                upper_start=0.95, rtol=0.02, max_runs=14):
+def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
+                                contraction=EMPIRICAL_CONTRACTION, upper_start=0.95, rtol=0.02,
+                                max_runs=14):
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
@@ -77,13 +78,15 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, co
     from ..design import OutputFeedbackDesign
     from ..simulate import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
     if not isinstance(design, OutputFeedbackDesign):
-        raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); got {type(design).__name__}")
+        raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); "
+                         f"got {type(design).__name__}")
     pb = design.problem
     plant = plant if plant is not None else IntegratorChain(pb.n, pb.N)
     x0 = default_x0(pb) if x0 is None else np.asarray(x0, dtype=float)
     prof = np.asarray(pb.delta_theta if profile is None else profile, dtype=float)
     if prof.shape != (pb.N,) or np.any(prof < 0) or not np.all(np.isfinite(prof)):
-        raise ModelError(f"profile must have shape ({pb.N},) with entries >= 0; got {prof.tolist()}")
+        raise ModelError(f"profile must have shape ({pb.N},) with entries >= 0; "
+                         f"got {prof.tolist()}")
     prof = np.ones(pb.N) if prof.max() == 0 else prof / prof.max()
     if not (0 < upper_start < 1):
         raise ModelError(f"upper_start must lie in (0, 1); got {upper_start!r}")
@@ -96,8 +99,10 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, co
             res = simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=s * prof),
                            t_end=pb.T, enforce_bounds=False, lyapunov=False, n_points=201)
         e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
-        ok = res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1) and e1 <= contraction * e0
-        log.append({"max_delta_theta": float(s), "converged": bool(ok), "stop_reason": res.stop_reason,
+        ok = (res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1)
+              and e1 <= contraction * e0)
+        log.append({"max_delta_theta": float(s), "converged": bool(ok),
+                    "stop_reason": res.stop_reason,
                     "error_ratio": float(e1 / e0) if e0 > 0 else float("nan")})
         return ok
 
@@ -111,8 +116,9 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, co
                 lo = mid
             else:
                 hi = mid
-    criterion = (f"adversarial theta, Theorem 3 protocol to the prescribed time; converged when the final "
-                 f"tracking error is at most {contraction:g} times the initial one")
-    return EmpiricalLimit(lower=float(lo), upper=float(hi), criterion=criterion, profile=prof, log=tuple(log))
+    criterion = (f"adversarial theta, Theorem 3 protocol to the prescribed time; converged when "
+                 f"the final tracking error is at most {contraction:g} times the initial one")
+    return EmpiricalLimit(lower=float(lo), upper=float(hi), criterion=criterion, profile=prof,
+                          log=tuple(log))
 
 

@@ -24,7 +24,8 @@ def _design(ctx):
         from ..design import design_output_feedback
         opts = ctx["options"]
         t0 = time.perf_counter()
-        ctx["design"] = design_output_feedback(ctx["problem"], c1=opts["c1"], kappa_a=opts["kappa_a"],
+        ctx["design"] = design_output_feedback(ctx["problem"], c1=opts["c1"],
+                                               kappa_a=opts["kappa_a"],
                                                margin=opts["margin"], objective=opts["objective"],
                                                method=opts["method"], strict=False)
         ctx["design_time"] = time.perf_counter() - t0
@@ -83,7 +84,8 @@ def _m_direct_lmi(ctx):
 def _m_constant_theta(ctx):
     from ..robust import constant_theta_limit
     pb = ctx["problem"]
-    return _cached("constant_theta_limit", pb, lambda: float(constant_theta_limit(pb).max_delta_theta))
+    return _cached("constant_theta_limit", pb,
+                   lambda: float(constant_theta_limit(pb).max_delta_theta))
 
 
 def _m_empirical(ctx):
@@ -95,9 +97,11 @@ def _m_error_tf(ctx):
     from ..simulate import IntegratorChain, SinusoidalSensitivity, simulate
     d = _design(ctx)
     pb = d.problem
-    amplitudes = np.concatenate([[0.0], pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1.0, -1.0)])
-    r = simulate(d, IntegratorChain(pb.n, pb.N), x0=default_x0(pb), theta=SinusoidalSensitivity(amplitudes),
-                 t_end=pb.T, lyapunov=False, n_points=101)
+    amplitudes = np.concatenate([[0.0], pb.delta_theta
+                                 * np.where(np.arange(pb.N) % 2 == 0, 1.0, -1.0)])
+    r = simulate(d, IntegratorChain(pb.n, pb.N), x0=default_x0(pb),
+                 theta=SinusoidalSensitivity(amplitudes), t_end=pb.T, lyapunov=False,
+                 n_points=101)
     return float(r.metrics["tracking_error_final"])
 
 

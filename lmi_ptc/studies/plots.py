@@ -33,8 +33,9 @@ def plot_sweep(table, x, y, hue=None, ax=None):
     return fig
 
 
-def plot_allowable_vs_n(table, bounds=("allowable_frobenius", "allowable_spectral", "allowable_exact",
-                                       "direct_lmi", "constant_theta_limit")):
+def plot_allowable_vs_n(table, bounds=("allowable_frobenius", "allowable_spectral",
+                                       "allowable_exact", "direct_lmi",
+                                       "constant_theta_limit")):
     """The allowable sensitivity bound against N, one line per bound (log scale).
 
     The paper remarks that ``1/|Pc Ag|`` shrinks as N grows; this shows by
@@ -45,7 +46,8 @@ def plot_allowable_vs_n(table, bounds=("allowable_frobenius", "allowable_spectra
     ax = fig.add_subplot()
     for name in bounds:
         pts = sorted((r["N"], float(r[name])) for r in table
-                     if not r.get("error") and r.get(name) is not None and np.isfinite(float(r[name])))
+                     if not r.get("error") and r.get(name) is not None
+                     and np.isfinite(float(r[name])))
         if pts:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=name)
     ax.set_xscale("log")

@@ -174,7 +174,8 @@ class SweepTable(Result):
         writer = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore")
         writer.writeheader()
         for r in self.rows:
-            writer.writerow({k: json.dumps(v) if isinstance(v, (list, dict)) else v for k, v in r.items()})
+            writer.writerow({k: json.dumps(v) if isinstance(v, (list, dict)) else v
+                             for k, v in r.items()})
         text = buf.getvalue()
         if path is not None:
             with open(path, "w", newline="") as fh:
@@ -193,7 +194,8 @@ class SweepTable(Result):
 def _configurations(grid):
     if isinstance(grid, dict):
         keys = list(grid)
-        values = [list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v] for v in grid.values()]
+        values = [list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v]
+                  for v in grid.values()]
         return keys, [dict(zip(keys, combo)) for combo in itertools.product(*values)]
     configs = [dict(c) for c in grid]
     keys = list(dict.fromkeys(k for c in configs for k in c))

@@ -260,7 +260,7 @@ def _structured_and_dense(problem, **kw):
 
 @pytest.mark.parametrize("n, graph, N", [(1, "ring", 5), (2, "path", 6), (3, "star", 4), (2, "complete", 5)])
 def test_eigenbasis_constants_equal_dense(n, graph, N):
-    """The block-by-block certificates (SPEC §6) against every inequality as a full matrix."""
+    """The block-by-block certificates (docs/conventions.md §6) against every inequality as a full matrix."""
     K = [[2.0], [8.0, 9.0], [6.0, 11.0, 6.0]][n - 1]
     G = [[3.0], [2.0, 2.0], [6.0, 11.0, 6.0]][n - 1]
     pb = ConsensusProblem(n, getattr(Network, graph)(N, pinned=(0,)), K, G, 1e-4, [0.5] * n, 2.0)

@@ -1,4 +1,4 @@
-"""Tests of lmi_ptc.robust: SPEC §5.1 (pencil = LMI) and §5.2 (the direct robust LMI)."""
+"""Tests of lmi_ptc.robust: docs/conventions.md §5.1 (pencil = LMI) and §5.2 (the direct robust LMI)."""
 
 import json
 import math
@@ -117,7 +117,7 @@ def paper_uniform_table(paper):
     return {row.quantity: row for row in conservatism_table(paper, profile="uniform")}
 
 
-# -- SPEC §5.1: pencil = LMI -------------------------------------------------------------
+# -- docs/conventions.md §5.1: pencil = LMI -------------------------------------------------------------
 
 @pytest.mark.parametrize("seed", range(8))
 def test_pencil_equals_lmi_theorem3_random(seed):
@@ -198,7 +198,7 @@ def test_compare_rejects_other_objects(paper):
         compare_pencil_lmi(paper)
 
 
-# -- SPEC §5.2: constant-theta limit -------------------------------------------------
+# -- docs/conventions.md §5.2: constant-theta limit -------------------------------------------------
 
 @pytest.mark.parametrize("case", ("paper-uniform", "paper-profile", "random"))
 def test_constant_theta_limit_is_the_exact_first_crossing(case, paper):
@@ -233,7 +233,7 @@ def test_constant_theta_limit_vertex_count_limit():
         min_b_gevp(big, method="vertices")
 
 
-# -- SPEC §5.2: the certified sensitivity on the paper example ---------------------------------
+# -- docs/conventions.md §5.2: the certified sensitivity on the paper example ---------------------------------
 
 def test_conservatism_table_paper_uniform(paper_uniform_table):
     t = paper_uniform_table
@@ -244,7 +244,7 @@ def test_conservatism_table_paper_uniform(paper_uniform_table):
     frob = t["paper Pc: Frobenius 1/|Pc Ag|_F"].max_delta_theta
     spec = t["paper Pc: spectral 1/||Pc Ag||_2"].max_delta_theta
     exact = t["paper Pc: exact ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1"].max_delta_theta
-    # SPEC §7: the paper's Frobenius bound with (58) met with equality is 0.0728
+    # docs/conventions.md §7: the paper's Frobenius bound with (58) met with equality is 0.0728
     assert frob == pytest.approx(0.0728, abs=5e-5)
     # ordering: Frobenius <= spectral <= exact <= direct LMI <= constant-theta limit
     assert frob <= spec <= exact * (1 + 1e-12)
@@ -331,7 +331,7 @@ def test_solver_failures_inside_the_bisection_are_answers(paper):
     assert info.value.design is not None
 
 
-# -- SPEC §5.2: the GEVP for b ---------------------------------------------------------
+# -- docs/conventions.md §5.2: the GEVP for b ---------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def small():
@@ -362,7 +362,7 @@ def test_min_b_gevp_small_vertices_and_s_procedure(small):
 
 def test_theorem3_design_satisfies_the_direct_lmi(paper):
     """The pencil design's P = blockdiag(Pc, c P0) at its b certifies the direct condition, so the GEVP's
-    least b can only be smaller (SPEC §5.2 against §3)."""
+    least b can only be smaller (docs/conventions.md §5.2 against §3)."""
     pencil = design_output_feedback(paper, c1=0.9, kappa_a=0.001)
     assert pencil.certified and pencil.allowable
     P = sla.block_diag(pencil.Pc, pencil.c * pencil.P0)

@@ -56,7 +56,7 @@ def test_lyapunov_path_is_an_equation():
 
 
 def test_lyapunov_matches_sdp_allowable_on_paper(paper):
-    # SPEC §7: the Lyapunov equation with c1 He(Pc Ac) = -2 I is the SDP optimum of max 1/|Pc Ag|.
+    # docs/conventions.md §7: the Lyapunov equation with c1 He(Pc Ac) = -2 I is the SDP optimum of max 1/|Pc Ag|.
     lyap = synthesize_output_feedback(paper, c1=0.9, margin=1e-6, method="lyapunov")
     sdp = synthesize_output_feedback(paper, c1=0.9, margin=1e-6, method="full")
     assert sdp.objective_value == pytest.approx(lyap.objective_value, rel=1e-5)

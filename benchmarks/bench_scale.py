@@ -216,7 +216,7 @@ def _row_symbolic(name):
 def _default_atol():
     """simulate's default absolute tolerance (read from its signature, not copied)."""
     import inspect
-    from lmi_ptc.simulate import simulate
+    from lmi_ptc.simulation import simulate
     return inspect.signature(simulate).parameters["atol"].default
 
 
@@ -241,7 +241,7 @@ def _integrators():
 
 
 def _row_simulation(N, graph, atol_mode="uniform", integrator="auto"):
-    from lmi_ptc.simulate import benchmark_row
+    from lmi_ptc.simulation import benchmark_row
     d = _practical(N, graph)
     row = benchmark_row(d, t_end=5.0, method=integrator, **_atol(atol_mode, d))
     row.update(graph=graph, b=d.b, atol_mode=atol_mode, integrator=integrator)
@@ -252,7 +252,7 @@ def _row_accuracy(N, graph):
     """Both tolerances (and CVODE with the rate-scaled one, when installed) against a reference run
     (LSODA, rtol 1e-10, atol 1e-15) of the same problem: the largest error over the samples and
     followers, positions and velocities."""
-    from lmi_ptc.simulate import benchmark_inputs, simulate
+    from lmi_ptc.simulation import benchmark_inputs, simulate
     d = _practical(N, graph)
     plant, x0, theta = benchmark_inputs(d)   # those of the simulation rows
     t_eval = np.concatenate([np.geomspace(1e-6, 0.05, 60), np.linspace(0.1, 5.0, 20)])

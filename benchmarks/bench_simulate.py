@@ -60,7 +60,7 @@ def _ring_design(N, delta_theta):
 
 def _ring_case(N, t_end, seed=0):
     from lmi_ptc.examples import PAPER
-    from lmi_ptc.simulate import SinusoidalSensitivity, robot_manipulators
+    from lmi_ptc.simulation import SinusoidalSensitivity, robot_manipulators
 
     dth = 0.01
     d, t_design, route = _ring_design(N, dth)
@@ -73,7 +73,7 @@ def _ring_case(N, t_end, seed=0):
 
 
 def _time_run(design, plant, x0, theta, t_end, repeat, **kw):
-    from lmi_ptc.simulate import simulate
+    from lmi_ptc.simulation import simulate
 
     times, res = [], None
     for _ in range(repeat):
@@ -103,7 +103,7 @@ def _row(case, target, design, res, times, t_design, route, note=""):
 def _paper_rows(repeat):
     from lmi_ptc import design_output_feedback, design_practical, design_state_feedback
     from lmi_ptc.examples import paper_initial_state, paper_problem
-    from lmi_ptc.simulate import paper_sensitivity, robot_manipulators
+    from lmi_ptc.simulation import paper_sensitivity, robot_manipulators
 
     pb, x0, plant, theta = paper_problem(), paper_initial_state(), robot_manipulators(), paper_sensitivity()
     rows = []

@@ -7,7 +7,7 @@ import importlib
 import inspect
 from pathlib import Path
 
-MODULES = ["model", "synthesis", "pencil", "design", "lmi", "simulate", "studies", "examples", "config",
+MODULES = ["model", "synthesis", "pencil", "design", "lmi", "simulation", "studies", "examples", "config",
            "solver", "tolerances", "exceptions", "cli"]
 OUT = Path(__file__).resolve().parent / "api.md"
 

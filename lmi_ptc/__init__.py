@@ -7,7 +7,7 @@ The modules follow the design pipeline of the paper (Ye, Wen, Song):
 ``pencil``     symmetric pencils, thresholds and certificates (SPEC §2, §4)
 ``design``     Theorems 2, 3 and 4, every constant with its certificate
 ``lmi``        direct LMI feasibility: pencil vs LMI, certified sensitivity (SPEC §5)
-``simulate``   closed-loop simulation of the protocols, in original coordinates
+``simulation`` closed-loop simulation of the protocols, in original coordinates
 ``studies``    conservatism sweeps, tables and plots
 ``examples``   the paper's worked example and its reproduction table
 ``solver``     Clarabel statuses and their mapping
@@ -22,8 +22,8 @@ from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_s
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign, design_output_feedback,
                      design_practical, design_state_feedback)
 from . import pencil
-from . import simulate  # the module; its function is lmi_ptc.simulate.simulate
-from .simulate import SimulationResult, robot_manipulators
+from . import simulation
+from .simulation import SimulationResult, SimulationWarning, robot_manipulators, simulate
 from .lmi import (certified_delta_theta, compare_pencil_lmi, conservatism_table, constant_theta_limit,
                   min_b_gevp)
 
@@ -35,7 +35,7 @@ __all__ = [
     "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
     "design_output_feedback", "design_state_feedback", "design_practical",
     "pencil",
-    "simulate", "SimulationResult", "robot_manipulators",
+    "simulation", "simulate", "SimulationResult", "SimulationWarning", "robot_manipulators",
     "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit", "conservatism_table",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",

@@ -113,7 +113,7 @@ def _simulate_paper(design, figure_path):
     from pathlib import Path
     from .design import design_practical
     from .examples import PAPER, paper_initial_state
-    from .simulate import paper_sensitivity, robot_manipulators, simulate
+    from .simulation import paper_sensitivity, robot_manipulators, simulate
     plant, x0 = robot_manipulators(), paper_initial_state()
     problem = design.problem
     practical = design_practical(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"], t_f=PAPER["t_f"],

@@ -192,8 +192,9 @@ def _only(d, allowed, theorem):
 def simulation_from_config(config, design):
     """Run the closed-loop simulation that a configuration's [simulation] section asks for."""
     from .examples import PAPER
-    from .simulate import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
-                           PiecewiseConstantSensitivity, SinusoidalSensitivity, robot_manipulators, simulate)
+    from .simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                             PiecewiseConstantSensitivity, SinusoidalSensitivity, robot_manipulators,
+                             simulate)
     pb = design.problem
     sim = dict(config.get("simulation", {}))
     is_paper_size = pb.N == 4 and pb.n == 2

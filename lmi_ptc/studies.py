@@ -173,7 +173,7 @@ def _m_empirical(ctx):
 
 def _m_error_tf(ctx):
     """Tracking error at the end of the Theorem 3 run (paper sensitivity model, linear plant)."""
-    from .simulate import IntegratorChain, SinusoidalSensitivity, simulate
+    from .simulation import IntegratorChain, SinusoidalSensitivity, simulate
     d = _design(ctx)
     pb = d.problem
     amplitudes = np.concatenate([[0.0], pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1.0, -1.0)])
@@ -290,7 +290,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, co
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
-    prescribed time with :class:`lmi_ptc.simulate.AdversarialSensitivity` of half-widths
+    prescribed time with :class:`lmi_ptc.simulation.AdversarialSensitivity` of half-widths
     ``s * profile`` (picking, at every instant, the theta that makes dV/dtau largest).
     A run *converges* when it reaches the prescribed time without diverging and its
     final tracking error is at most ``contraction`` times the initial one. A failing
@@ -315,7 +315,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None, co
     EmpiricalLimit
     """
     from .design import OutputFeedbackDesign
-    from .simulate import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
+    from .simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
     if not isinstance(design, OutputFeedbackDesign):
         raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); got {type(design).__name__}")
     pb = design.problem

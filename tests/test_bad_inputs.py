@@ -40,7 +40,7 @@ def _infeasible_sdp():
 
 
 def _simulate(**kw):
-    from lmi_ptc.simulate import paper_sensitivity, robot_manipulators, simulate
+    from lmi_ptc.simulation import paper_sensitivity, robot_manipulators, simulate
     d = lmi_ptc.design_output_feedback(PB, c1=0.9, kappa_a=0.001)
     args = dict(x0=paper_initial_state(), theta=paper_sensitivity(), t_end=1.0)
     args.update(kw)

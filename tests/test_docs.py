@@ -48,7 +48,7 @@ def test_tutorial_commands_run(tmp_path):
 def test_api_reference_lists_every_public_name():
     import importlib
     text = (ROOT / "docs" / "api.md").read_text()
-    for name in ("model", "synthesis", "pencil", "design", "lmi", "simulate", "studies", "examples", "config"):
+    for name in ("model", "synthesis", "pencil", "design", "lmi", "simulation", "studies", "examples", "config"):
         mod = importlib.import_module(f"lmi_ptc.{name}")
         for public in mod.__all__:
             assert f"`{public}" in text, f"docs/api.md misses lmi_ptc.{name}.{public}; run docs/make_api.py"

@@ -1,4 +1,4 @@
-"""Tests of lmi_ptc.simulate: the real closed loop of (u_k_1), (observer)+(32) and (alpha0-t).
+"""Tests of lmi_ptc.simulation: the real closed loop of (u_k_1), (observer)+(32) and (alpha0-t).
 
 Every SDP here is small (the paper example, n N <= 9) and every run short.
 """
@@ -19,10 +19,10 @@ from lmi_ptc import (ConsensusProblem, Network, design_output_feedback, design_p
                      design_state_feedback)
 from lmi_ptc.exceptions import ModelError, SensitivityError
 from lmi_ptc.examples import PAPER, paper_initial_state, paper_problem
-from lmi_ptc.simulate import (DEFAULT_T_MARGIN, LYAPUNOV_RTOL, AdversarialSensitivity, ConstantSensitivity,
-                              IntegratorChain, LyapunovCheck, PiecewiseConstantSensitivity, SimulationResult,
-                              SimulationWarning, SinusoidalSensitivity, benchmark_inputs, benchmark_row,
-                              paper_sensitivity, robot_manipulators, simulate)
+from lmi_ptc.simulation import (DEFAULT_T_MARGIN, LYAPUNOV_RTOL, AdversarialSensitivity, ConstantSensitivity,
+                                IntegratorChain, LyapunovCheck, PiecewiseConstantSensitivity, SimulationResult,
+                                SimulationWarning, SinusoidalSensitivity, benchmark_inputs, benchmark_row,
+                                paper_sensitivity, robot_manipulators, simulate)
 
 X0 = paper_initial_state()
 
@@ -267,11 +267,11 @@ def test_real_loop_unknown_sensitivity_biases_a_leader_away_from_origin(d4_linea
 
 
 def test_jacobian_matches_finite_differences(d3, robot):
-    from lmi_ptc.simulate import _ClosedLoop, _Gain
+    from lmi_ptc.simulation.closed_loop import ClosedLoop, GainSchedule
 
     smooth = IntegratorChain(2, 4, F=lambda t, X: np.column_stack([0 * X[:, 0], np.tanh(X[:, 0]) * X[:, 1]]))
     for plant in (robot, smooth):                   # analytic jacobian / forward differences of F
-        loop = _ClosedLoop(d3, plant, paper_sensitivity(), "output_feedback", _Gain(d3.b, 2.0), None)
+        loop = ClosedLoop(d3, plant, paper_sensitivity(), "output_feedback", GainSchedule(d3.b, 2.0), None)
         rng = np.random.default_rng(1)
         z = rng.normal(size=loop.size)
         s = 0.3
@@ -284,7 +284,7 @@ def test_jacobian_matches_finite_differences(d3, robot):
 
 
 def _loop_cases(d2, d3, d3_large_dtheta, robot, linear4):
-    from lmi_ptc.simulate import _ClosedLoop, _Gain
+    from lmi_ptc.simulation.closed_loop import ClosedLoop, GainSchedule
 
     ring70 = ConsensusProblem(2, Network.ring(70, pinned=(0, 35)), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
     d70 = design_practical(ring70, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
@@ -292,13 +292,13 @@ def _loop_cases(d2, d3, d3_large_dtheta, robot, linear4):
     theta70 = SinusoidalSensitivity(np.concatenate([[0.0], 4e-4 * np.ones(70)]), frequency=3.0)
     return {
         "Theorem 3, robots, paper sensitivity (tau axis)":
-            _ClosedLoop(d3, robot, paper_sensitivity(), "output_feedback", _Gain(d3.b, 2.0), None),
-        "state feedback, robots": _ClosedLoop(d2, robot, paper_sensitivity(), "state", _Gain(d2.b, 2.0), None),
-        "adversarial sensitivity": _ClosedLoop(
-            d3_large_dtheta, linear4, AdversarialSensitivity(), "output_feedback", _Gain(d3_large_dtheta.b, 2.0),
+            ClosedLoop(d3, robot, paper_sensitivity(), "output_feedback", GainSchedule(d3.b, 2.0), None),
+        "state feedback, robots": ClosedLoop(d2, robot, paper_sensitivity(), "state", GainSchedule(d2.b, 2.0), None),
+        "adversarial sensitivity": ClosedLoop(
+            d3_large_dtheta, linear4, AdversarialSensitivity(), "output_feedback", GainSchedule(d3_large_dtheta.b, 2.0),
             AdversarialSensitivity().deviation(4, d3_large_dtheta.problem.delta_theta)),
         "70 followers (sparse Laplacian), nonlinear, t axis":
-            _ClosedLoop(d70, wavy, theta70, "practical", _Gain(d70.b, 2.0, t_f=1.98, delta=0.02), None),
+            ClosedLoop(d70, wavy, theta70, "practical", GainSchedule(d70.b, 2.0, t_f=1.98, delta=0.02), None),
     }
 
 
@@ -624,7 +624,7 @@ def test_plot_without_pyplot():
     code = ("import sys, io\n"
             "from lmi_ptc.examples import paper_problem, paper_initial_state\n"
             "from lmi_ptc import design_state_feedback\n"
-            "from lmi_ptc.simulate import simulate, robot_manipulators\n"
+            "from lmi_ptc.simulation import simulate, robot_manipulators\n"
             "d = design_state_feedback(paper_problem(), kappa_0=1.0)\n"
             "r = simulate(d, robot_manipulators(), x0=paper_initial_state(), t_end=0.5, n_points=51)\n"
             "r.plot().savefig(io.BytesIO(), format='png')\n"
@@ -658,9 +658,9 @@ def test_per_state_atol_on_the_banded_path(monkeypatch):
     assert scalar.info["method"].startswith("LSODA (banded")
     np.testing.assert_array_equal(equal.x, scalar.x)
     assert equal.info["atol"] == [1e-9, 1e-9]
-    import lmi_ptc.simulate as simulate_module
+    from lmi_ptc.simulation import closed_loop, integrators
     seen = {}
-    ordering, odeint = simulate_module._ClosedLoop.banded_ordering, simulate_module.odeint
+    ordering, odeint = closed_loop.ClosedLoop.banded_ordering, integrators.odeint
 
     def spy_ordering(loop):
         seen["perm"] = ordering(loop)[0]
@@ -669,8 +669,8 @@ def test_per_state_atol_on_the_banded_path(monkeypatch):
     def spy_odeint(*args, **kwargs):
         seen["atol"] = np.broadcast_to(kwargs["atol"], args[1].shape).copy()
         return odeint(*args, **kwargs)
-    monkeypatch.setattr(simulate_module._ClosedLoop, "banded_ordering", spy_ordering)
-    monkeypatch.setattr(simulate_module, "odeint", spy_odeint)
+    monkeypatch.setattr(closed_loop.ClosedLoop, "banded_ordering", spy_ordering)
+    monkeypatch.setattr(integrators, "odeint", spy_odeint)
     per_state = 1e-9 * (d.b / pb.T) ** np.arange(2)
     scaled = run(per_state)
     assert scaled.success
@@ -683,7 +683,7 @@ def test_cvode_banded_and_sparse_agree_with_lsoda(monkeypatch):
     """CVODE on the banded layout (20 followers, 84 states) and, with the band disallowed, on its
     sparse solver: the same trajectory as banded LSODA, per-state atol mapped through the permutation."""
     pytest.importorskip("sksundae")
-    import lmi_ptc.simulate as simulate_module
+    from lmi_ptc.simulation import integrators
     pb = ConsensusProblem(2, Network.ring(20, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0)
     d = design_practical(pb, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
     plant, x0, theta = benchmark_inputs(d)
@@ -692,7 +692,7 @@ def test_cvode_banded_and_sparse_agree_with_lsoda(monkeypatch):
     run = lambda method: simulate(d, plant, x0=x0, theta=theta, t_end=2.5, t_eval=t_eval, method=method,
                                   rtol=1e-8, atol=atol, lyapunov=False)
     ref, banded = run("LSODA"), run("CVODE")
-    monkeypatch.setattr(simulate_module, "_CVODE_BAND_MAX_SIZE", 10)
+    monkeypatch.setattr(integrators, "CVODE_BAND_MAX_SIZE", 10)
     sparse = run("CVODE")
     assert banded.info["method"].startswith("CVODE (SUNDIALS via scikit-sundae; banded")
     assert sparse.info["method"] == "CVODE (SUNDIALS via scikit-sundae; sparse Jacobian)"

@@ -182,10 +182,10 @@ def _cmd_simulate(args):
     cfg_design.setdefault("strict", False)  # simulate non-certified designs too, and say so
     design = design_from_config(dict(config, design=cfg_design))
     result = simulation_from_config(config, design)
-    check = result.check_lyapunov_decrease()
     if args.figure:
         result.plot().savefig(args.figure, dpi=110)
     if args.json:
+        check = result.check_lyapunov_decrease()
         json.dump({"design_certified": design.certified, "design_failed": list(design.failed),
                    "stop_reason": result.stop_reason, "t_stop": result.t_stop, "metrics": result.metrics,
                    "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed, "n_checked": check.n_checked,
@@ -193,14 +193,9 @@ def _cmd_simulate(args):
                   sys.stdout, indent=2, default=str)
         print()
         return 0
-    m = result.metrics
-    print(f"{type(design).__name__} (certified: {'yes' if design.certified else 'NO: ' + ', '.join(design.failed)}); "
-          f"simulated to t = {result.t_stop:.6g} ({result.stop_reason})")
-    rows = [[k, _fmt(m.get(k))] for k in ("tracking_error_initial", "tracking_error_at_tf", "tracking_error_final",
-                                         "peak_abs_u", "observer_error_final", "omega_radius", "within_omega")]
-    print(format_table(["metric", "value"], rows))
-    print(f"Lyapunov check {check.bound}: " + ("holds" if check.ok else
-          f"FAILS at {check.n_failed} of {check.n_checked} samples (worst at t = {check.worst_time:.6g})"))
+    certified = "yes" if design.certified else "NO: " + ", ".join(design.failed)
+    # the summary begins "simulated to t = ... (stop reason)", then the metrics and the Lyapunov check
+    print(f"{type(design).__name__} (certified: {certified}); {result.summary()}")
     if args.figure:
         print(f"figure: {args.figure}")
     return 0

@@ -608,6 +608,24 @@ def test_result_is_frozen_plain_and_serializable(practical_run):
     assert np.any(np.isclose(r.t, 1.98, rtol=0, atol=1e-14))  # t_f is a sample
 
 
+def test_package_function_is_the_simulation():
+    import lmi_ptc
+    import lmi_ptc.simulation
+
+    assert callable(lmi_ptc.simulate) and lmi_ptc.simulate is lmi_ptc.simulation.simulate
+    assert lmi_ptc.simulate is simulate and lmi_ptc.SimulationWarning is SimulationWarning
+
+
+def test_result_repr_is_short_and_summary_names_the_stop(practical_run, theorem3_run):
+    for r in (practical_run, theorem3_run):
+        text = repr(r)
+        assert len(text) < 300 and r.stop_reason in text and "SimulationResult(" in text
+        summary = r.summary()
+        assert isinstance(summary, str) and f"({r.stop_reason})" in summary
+        assert "tracking_error_final" in summary and "Lyapunov check" in summary
+    assert len(repr(practical_run.check_lyapunov_decrease())) < 300
+
+
 def test_plot_figure(practical_run):
     from matplotlib.figure import Figure
 

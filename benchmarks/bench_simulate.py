@@ -1,4 +1,4 @@
-"""Speed of lmi_ptc.simulate against the issue's targets.
+"""Speed of lmi_ptc.simulate() against the issue's targets.
 
 Cases (the real closed loop in original coordinates, robot manipulators (model-robot),
 the leader at rest at the origin, theta_k = 1 + kappa_k |sin(10 t)|):
@@ -60,7 +60,7 @@ def _ring_design(N, delta_theta):
 
 def _ring_case(N, t_end, seed=0):
     from lmi_ptc.examples import PAPER
-    from lmi_ptc.simulate import SinusoidalSensitivity, robot_manipulators
+    from lmi_ptc.simulation import SinusoidalSensitivity, robot_manipulators
 
     dth = 0.01
     d, t_design, route = _ring_design(N, dth)
@@ -73,7 +73,7 @@ def _ring_case(N, t_end, seed=0):
 
 
 def _time_run(design, plant, x0, theta, t_end, repeat, **kw):
-    from lmi_ptc.simulate import simulate
+    from lmi_ptc.simulation import simulate
 
     times, res = [], None
     for _ in range(repeat):
@@ -103,7 +103,7 @@ def _row(case, target, design, res, times, t_design, route, note=""):
 def _paper_rows(repeat):
     from lmi_ptc import design_output_feedback, design_practical, design_state_feedback
     from lmi_ptc.examples import paper_initial_state, paper_problem
-    from lmi_ptc.simulate import paper_sensitivity, robot_manipulators
+    from lmi_ptc.simulation import paper_sensitivity, robot_manipulators
 
     pb, x0, plant, theta = paper_problem(), paper_initial_state(), robot_manipulators(), paper_sensitivity()
     rows = []
@@ -159,7 +159,7 @@ def markdown(rows, meta):
             ("meets_target", "meets"), ("method", "integrator"), ("n_steps", "steps"), ("nfev", "f evals"),
             ("n_samples", "samples"), ("design_s", "design (s)"), ("tracking_error_final", "final error"),
             ("peak_abs_u", "peak |u|"), ("peak_rss_mb", "peak MB")]
-    out = ["# lmi_ptc.simulate benchmarks", "",
+    out = ["# lmi_ptc.simulation benchmarks", "",
            f"{meta['date']}; {meta['machine']}; Python {meta['python']}, numpy {meta['numpy']}, "
            f"scipy {meta['scipy']}. Times are wall-clock seconds of `simulate` (best of the repeats; the "
            f"design is timed separately). Robot manipulators, leader at rest at the origin, "

@@ -7,8 +7,9 @@ import importlib
 import inspect
 from pathlib import Path
 
-MODULES = ["model", "synthesis", "pencil", "design", "lmi", "simulate", "studies", "examples", "config",
-           "solver", "tolerances", "exceptions", "cli"]
+MODULES = ["model", "synthesis", "eigen", "pencil", "eigenbasis", "inequalities", "error_systems",
+           "design", "robust", "simulation", "studies", "examples", "paper", "config", "solver",
+           "tolerances", "exceptions", "cli"]
 OUT = Path(__file__).resolve().parent / "api.md"
 
 

@@ -30,7 +30,7 @@ def _resolve(dotted):
 
 def _docstrings(paths=None):
     texts = []
-    for path in paths or (ROOT / "lmi_ptc").glob("*.py"):
+    for path in paths or (ROOT / "lmi_ptc").rglob("*.py"):
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)):

@@ -51,7 +51,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
-    prescribed time with :class:`lmi_ptc.simulate.AdversarialSensitivity` of half-widths
+    prescribed time with :class:`lmi_ptc.simulation.AdversarialSensitivity` of half-widths
     ``s * profile`` (picking, at every instant, the theta that makes dV/dtau largest).
     A run *converges* when it reaches the prescribed time without diverging and its
     final tracking error is at most ``contraction`` times the initial one. A failing
@@ -76,7 +76,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     EmpiricalLimit
     """
     from ..design import OutputFeedbackDesign
-    from ..simulate import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
+    from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
     if not isinstance(design, OutputFeedbackDesign):
         raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); "
                          f"got {type(design).__name__}")

@@ -94,7 +94,7 @@ def _m_empirical(ctx):
 
 def _m_error_tf(ctx):
     """Tracking error at the end of the Theorem 3 run (paper sensitivity model, linear plant)."""
-    from ..simulate import IntegratorChain, SinusoidalSensitivity, simulate
+    from ..simulation import IntegratorChain, SinusoidalSensitivity, simulate
     d = _design(ctx)
     pb = d.problem
     amplitudes = np.concatenate([[0.0], pb.delta_theta

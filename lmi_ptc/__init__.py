@@ -1,30 +1,40 @@
 """lmi_ptc — matrix-pencil and LMI design of prescribed-time leader-following consensus.
 
-The modules follow the design pipeline of the paper (Ye, Wen, Song):
+The modules follow the design pipeline of the paper (Ye, Wen, Song); notation and conventions
+are in docs/conventions.md, what the toolbox found about the paper in docs/findings.md:
 
-``model``      the graph, the agents and the closed-loop matrices (SPEC §1–2)
-``synthesis``  Pc and P0 from the Lyapunov inequalities (58) and (17)
-``pencil``     symmetric pencils, thresholds and certificates (SPEC §2, §4)
-``design``     Theorems 2, 3 and 4, every constant with its certificate
-``lmi``        direct LMI feasibility: pencil vs LMI, certified sensitivity (SPEC §5)
-``simulation`` closed-loop simulation of the protocols, in original coordinates
-``studies``    conservatism sweeps, tables and plots
-``examples``   the paper's worked example and its reproduction table
-``solver``     Clarabel statuses and their mapping
-``tolerances`` every numerical tolerance
-``exceptions`` the error classes
+``paper``          the example's data (the bottom layer)
+``model``          the graph, the agents and the closed-loop matrices (conventions §1–2)
+``synthesis``      Pc and P0 from the Lyapunov inequalities (58) and (17), as SDPs
+``eigen``          extreme eigenvalues and the residuals of matrix inequalities (conventions §4)
+``pencil``         symmetric pencils and their thresholds (conventions §2, §4)
+``eigenbasis``     the Laplacian eigenbasis, the structure used for scale (conventions §6)
+``inequalities``   one builder per labelled matrix inequality of the paper
+``error_systems``  the error system (33) with theta frozen (conventions §5.2, §8)
+``design``         Theorems 2, 3 and 4, every constant with its certificate
+``robust``         direct LMIs: pencil vs LMI, certified sensitivity, GEVP (conventions §5)
+``simulation``     closed-loop simulation of the protocols, in original coordinates
+``studies``        conservatism sweeps, empirical limits and plots
+``examples``       the paper's worked example and its reproduction table
+``config``, ``cli`` configuration files and the command line ``lmi-ptc``
+``solver``         Clarabel statuses and their mapping
+``tolerances``     every numerical tolerance, guard and search budget
+``exceptions``     the error and warning classes
+
+Modules whose name starts with an underscore (``_validation``, ``_results``) and the modules
+documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
+``robust.common``, ``robust.bisection``) are shared internals: their names may change.
 """
 
-from .exceptions import (ConfigError, GraphError, InfeasibleError, LmiPtcError, ModelError, NotCertifiedError,
-                         NotHurwitzError, PencilError, SensitivityError, SolverError)
+from .exceptions import (ConfigError, GraphError, InfeasibleError, LmiPtcError, ModelError,
+                         NotCertifiedError, NotHurwitzError, PencilError, SensitivityError,
+                         SimulationWarning, SolverError)
 from .model import ConsensusProblem, Network
 from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
-from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign, design_output_feedback,
-                     design_practical, design_state_feedback)
-from . import pencil
-from . import simulation
-from .simulation import SimulationResult, SimulationWarning, robot_manipulators, simulate
-from . import robust
+from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
+                     design_output_feedback, design_practical, design_state_feedback)
+from . import inequalities, pencil, robust, simulation
+from .simulation import SimulationResult, robot_manipulators, simulate
 from .robust import (certified_delta_theta, compare_pencil_lmi, conservatism_table,
                      constant_theta_limit, min_b_gevp)
 
@@ -37,7 +47,9 @@ __all__ = [
     "design_output_feedback", "design_state_feedback", "design_practical",
     "pencil",
     "simulation", "simulate", "SimulationResult", "SimulationWarning", "robot_manipulators",
-    "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit", "conservatism_table",
+    "inequalities", "robust",
+    "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit",
+    "conservatism_table",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
 ]

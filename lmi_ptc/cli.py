@@ -22,64 +22,13 @@ import argparse
 import json
 import sys
 
-import numpy as np
-
+from ._results import format_table, format_value
 from .exceptions import ConfigError, LmiPtcError
 
 __all__ = ["main", "format_table"]
 
-
-def format_table(header, rows):
-    """Plain-text table with columns sized to their contents."""
-    cells = [[str(h) for h in header]] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
-    out = [line(cells[0]), line(["-" * w for w in widths])]
-    out += [line(r) for r in cells[1:]]
-    return "\n".join(out)
-
-
-def _fmt(x):
-    if x is None:
-        return "-"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "NO"
-    if isinstance(x, (float, np.floating)):
-        if not np.isfinite(x):
-            return str(x)
-        return f"{x:.6g}"
-    return str(x)
-
-
-def _design_report(design):
-    from .design import CERTIFICATES
-    rows = []
-    for name in ("lyapunov_Pc", "lyapunov_P0", "delta_Ac", "delta_A0", "c", "b",
-                 "kappa_b_tilde", "kappa_b"):
-        value = "" if name.startswith("lyapunov") else _fmt(getattr(design, name))
-        rows.append([name, value, CERTIFICATES[name][0], f"{design.certificates[name]:.2e}",
-                     "holds" if name not in design.failed else "FAILS"])
-    lines = [format_table(["constant", "value", "equation", "residual", "certificate"], rows)]
-    if design.b_pencil != design.b:
-        lines.append(f"b = max(b_pencil, T) with b_pencil = {_fmt(design.b_pencil)}")
-    dmax = float(design.problem.delta_theta.max())
-    bound_rows = [
-        ["1/|Pc Ag|_F (paper, Frobenius)", _fmt(design.delta_theta_bound), _fmt(dmax <= design.delta_theta_bound)],
-        ["1/||Pc Ag||_2 (spectral)", _fmt(design.delta_theta_bound_spectral),
-         _fmt(dmax <= design.delta_theta_bound_spectral)],
-        ["exact: ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1", f"profile x {_fmt(design.delta_theta_scale_exact)}",
-         _fmt(design.allowable)],
-    ]
-    lines.append(f"allowable sensitivity, max delta_theta = {dmax:g} (allowable):")
-    lines.append(format_table(["bound", "value", "met"], bound_rows))
-    if design.synthesis is not None:
-        s = design.synthesis
-        lines.append(f"synthesis: {s.inequality} by {s.method!r}, objective {s.objective!r}, margin mu = {s.margin:g}; "
-                     f"Clarabel status {s.status} over {len(s.solves)} solve(s), "
-                     f"{s.solve_time * 1e3:.1f} ms solver time, {s.wall_time * 1e3:.1f} ms wall; "
-                     f"rechecked margins " + ", ".join(f"{k} {v:.6g}" for k, v in s.margins.items()))
-    lines.append("certified: " + ("yes" if design.certified else "NO — " + "; ".join(design.notes.values())))
-    return "\n".join(lines)
+#: The measures a study evaluates when its [sweep] section names none.
+DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"]
 
 
 def _cmd_paper(args):
@@ -87,7 +36,8 @@ def _cmd_paper(args):
     from .examples import PAPER, paper_problem, reproduce_paper
     rows = reproduce_paper()
     problem = paper_problem()
-    design = design_output_feedback(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"], strict=False)
+    design = design_output_feedback(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"],
+                                    strict=False)
     if args.json:
         json.dump({"reproduction": [r.to_dict() for r in rows],
                    "design": design.to_dict(matrices=False)}, sys.stdout, indent=2, default=str)
@@ -95,18 +45,24 @@ def _cmd_paper(args):
         return 0
     print("Reproduction of the paper's example (Ye, Wen, Song; Section 'Simulations')")
     print(format_table(["quantity", "published", "recomputed", "reproduced"],
-                       [[r.quantity, _fmt(r.published), _fmt(r.recomputed), _fmt(r.reproduced)] for r in rows]))
+                       [[r.quantity, format_value(r.published), format_value(r.recomputed),
+                         format_value(r.reproduced)] for r in rows]))
     print()
     for r in rows:
         print(f"* {r.quantity}: {r.note}")
     print()
-    print(f"Certified Theorem 3 design of the example (c1 = {PAPER['c1']}, kappa_a = {PAPER['kappa_a']}, "
-          f"T = {problem.T:g}, delta_theta = {problem.delta_theta.tolist()})")
-    print(_design_report(design))
+    print(f"Certified Theorem 3 design of the example (c1 = {PAPER['c1']}, kappa_a = "
+          f"{PAPER['kappa_a']}, T = {problem.T:g}, delta_theta = {problem.delta_theta.tolist()})")
+    print(design.summary())
     if not args.no_simulate:
         print()
         _simulate_paper(design, args.figure)
     return 0
+
+
+def _lyapunov_cell(check):
+    said = "holds" if check.ok else f"FAILS at {check.n_failed} of {check.n_checked} samples"
+    return said + ("" if check.design_certified else " (design not certified: no bound claimed)")
 
 
 def _simulate_paper(design, figure_path):
@@ -116,29 +72,28 @@ def _simulate_paper(design, figure_path):
     from .simulation import paper_sensitivity, robot_manipulators, simulate
     plant, x0 = robot_manipulators(), paper_initial_state()
     problem = design.problem
-    practical = design_practical(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"], t_f=PAPER["t_f"],
-                                 delta=PAPER["delta"], x0=x0, strict=False)
-    runs = [("Theorem 3 (r = b/(T - t))", simulate(design, plant, x0=x0, theta=paper_sensitivity(),
-                                                   t_end=problem.T)),
-            ("Theorem 4 (saturated gain)", simulate(practical, plant, x0=x0, theta=paper_sensitivity(),
-                                                    t_end=4.0))]
-    rows = []
-    for name, r in runs:
-        check = r.check_lyapunov_decrease()
+    practical = design_practical(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"],
+                                 t_f=PAPER["t_f"], delta=PAPER["delta"], x0=x0, strict=False)
+    runs = [("Theorem 3 (r = b/(T - t))", design, problem.T),
+            ("Theorem 4 (saturated gain)", practical, 4.0)]
+    rows, results = [], []
+    for name, dsg, t_end in runs:
+        r = simulate(dsg, plant, x0=x0, theta=paper_sensitivity(), t_end=t_end)
         m = r.metrics
-        rows.append([name, f"{r.t[-1]:.6g}", r.stop_reason, _fmt(m.get("tracking_error_at_tf")),
-                     _fmt(m.get("tracking_error_final")), _fmt(m.get("peak_abs_u")),
-                     ("holds" if check.ok else f"FAILS at {check.n_failed} of {check.n_checked} samples")
-                     + ("" if check.design_certified else " (design not certified: no bound claimed)")])
-    print("Closed-loop simulation of the example (paper's manipulators, theta_k = 1 + kappa_k |sin(10 t)|; "
-          "observers start at zero)")
+        results.append(r)
+        rows.append([name, f"{r.t[-1]:.6g}", r.stop_reason,
+                     format_value(m.get("tracking_error_at_tf")),
+                     format_value(m.get("tracking_error_final")), format_value(m.get("peak_abs_u")),
+                     _lyapunov_cell(r.check_lyapunov_decrease())])
+    print("Closed-loop simulation of the example (paper's manipulators, "
+          "theta_k = 1 + kappa_k |sin(10 t)|; observers start at zero)")
     print(format_table(["protocol", "stopped at t", "why", "|e(t_f)|", "|e(end)|", "peak |u|",
                         "dV/dtau bound"], rows))
     if not practical.certified:
         print("Theorem 4 design not certified: " + "; ".join(practical.notes.values()))
     path = Path(figure_path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    runs[1][1].plot().savefig(path, dpi=110)
+    results[1].plot().savefig(path, dpi=110)
     print(f"figure: {path.resolve()}")
 
 
@@ -159,19 +114,9 @@ def _cmd_design(args):
         json.dump(design.to_dict(matrices=args.matrices), sys.stdout, indent=2, default=str)
         print()
         return 0
-    name = type(design).__name__
-    print(f"{name} for {design.problem.N} followers, n = {design.problem.n}, T = {design.problem.T:g}")
-    if hasattr(design, "c"):
-        print(_design_report(design))
-        if hasattr(design, "gamma"):
-            print(f"Theorem 4: b_before = {_fmt(design.b_before)}, b_star = {_fmt(design.b_star)}, "
-                  f"b = {_fmt(design.b)}, gamma = {_fmt(design.gamma)}, kappa_a_min = {_fmt(design.kappa_a_min)}, "
-                  f"omega radius = {_fmt(design.omega_radius)}")
-    else:
-        rows = [[k, _fmt(getattr(design, k)), f"{design.certificates.get(c, float('nan')):.2e}"]
-                for k, c in (("b", "b_state"), ("kappa_2", "kappa_2"), ("kappa_1", "kappa_1"))]
-        print(format_table(["constant", "value", "residual"], rows))
-        print("certified: " + ("yes" if design.certified else "NO"))
+    pb = design.problem
+    print(f"{type(design).__name__} for {pb.N} followers, n = {pb.n}, T = {pb.T:g}")
+    print(design.summary())
     return 0
 
 
@@ -187,14 +132,16 @@ def _cmd_simulate(args):
     if args.json:
         check = result.check_lyapunov_decrease()
         json.dump({"design_certified": design.certified, "design_failed": list(design.failed),
-                   "stop_reason": result.stop_reason, "t_stop": result.t_stop, "metrics": result.metrics,
-                   "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed, "n_checked": check.n_checked,
+                   "stop_reason": result.stop_reason, "t_stop": result.t_stop,
+                   "metrics": result.metrics,
+                   "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed,
+                                      "n_checked": check.n_checked,
                                       "worst_violation": check.worst_violation}},
                   sys.stdout, indent=2, default=str)
         print()
         return 0
     certified = "yes" if design.certified else "NO: " + ", ".join(design.failed)
-    # the summary begins "simulated to t = ... (stop reason)", then the metrics and the Lyapunov check
+    # the summary begins "simulated to t = ... (stop reason)", then the metrics and the check
     print(f"{type(design).__name__} (certified: {certified}); {result.summary()}")
     if args.figure:
         print(f"figure: {args.figure}")
@@ -213,8 +160,9 @@ def _cmd_sweep(args):
     opts = config.get("sweep", {})
     executor = {"serial": "serial", "process": None}.get(opts.get("executor", "process"), "invalid")
     if executor == "invalid":
-        raise ConfigError(f"[sweep] executor must be 'process' or 'serial'; got {opts.get('executor')!r}")
-    measures = opts.get("measures", ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"])
+        raise ConfigError("[sweep] executor must be 'process' or 'serial'; "
+                          f"got {opts.get('executor')!r}")
+    measures = opts.get("measures", DEFAULT_MEASURES)
     table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
                   max_workers=opts.get("max_workers"))
     out = Path(args.out)
@@ -235,7 +183,8 @@ def _cmd_sweep(args):
         plot_allowable_vs_n(table).savefig(path, dpi=120)
         written.append(path)
     errors = sum(1 for r in table if r["error"])
-    print(f"{len(table)} configurations, {errors} with errors; wrote " + ", ".join(str(p) for p in written))
+    print(f"{len(table)} configurations, {errors} with errors; wrote "
+          + ", ".join(str(p) for p in written))
     return 0
 
 
@@ -245,14 +194,16 @@ def build_parser():
     p = sub.add_parser("paper", help="reproduce the paper's example and print a certified design")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--no-simulate", action="store_true", help="skip the closed-loop simulation")
-    p.add_argument("--figure", default="paper_simulation.png", help="where to save the simulation figure")
+    p.add_argument("--figure", default="paper_simulation.png",
+                   help="where to save the simulation figure")
     p.set_defaults(func=_cmd_paper)
     p = sub.add_parser("design", help="run the design a configuration file asks for")
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--matrices", action="store_true", help="with --json, include Pc and P0")
     p.set_defaults(func=_cmd_design)
-    p = sub.add_parser("simulate", help="design, then simulate the closed loop, from a configuration file")
+    p = sub.add_parser("simulate",
+                       help="design, then simulate the closed loop, from a configuration file")
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--figure", help="save the plot to this PNG file")

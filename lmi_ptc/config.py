@@ -57,7 +57,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config", "SECTIONS"]
+__all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config",
+           "SECTIONS"]
 
 _NUM = (int, float)
 _LIST = (list,)
@@ -68,9 +69,10 @@ SECTIONS = {
                 "lbar": _LIST, "K": _LIST, "G": _LIST, "delta_theta": _LIST + _NUM,
                 "rho": _LIST + _NUM, "T": _NUM},
     "design": {"theorem": (int,), "c1": _NUM, "kappa_a": _NUM, "kappa_0": _NUM, "t_f": _NUM,
-               "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,), "strict": (bool,)},
-    "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,), "seed": (int,),
-                   "amplitudes": _LIST, "plant": (str,)},
+               "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,),
+               "strict": (bool,)},
+    "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,),
+                   "seed": (int,), "amplitudes": _LIST, "plant": (str,)},
     "grid": None,  # checked against lmi_ptc.studies.AXES
     "sweep": {"measures": _LIST, "executor": (str,), "max_workers": (int,)},
     "plots": {"x": (str,), "y": (str,), "hue": (str,), "allowable_vs_n": (bool,)},
@@ -82,7 +84,8 @@ def _check(data, source):
         raise ConfigError(f"{source}: the configuration must be a TOML table")
     for section, body in data.items():
         if section not in SECTIONS:
-            raise ConfigError(f"{source}: unknown section or top-level key {section!r}; known sections are {list(SECTIONS)}")
+            raise ConfigError(f"{source}: unknown section or top-level key {section!r}; "
+                              f"known sections are {list(SECTIONS)}")
         if not isinstance(body, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
         spec = SECTIONS[section]
@@ -90,11 +93,13 @@ def _check(data, source):
             from .studies import AXES
             for key, value in body.items():
                 if key not in AXES:
-                    raise ConfigError(f"{source}: unknown key {key!r} in [grid]; known axes are {list(AXES)}")
+                    raise ConfigError(f"{source}: unknown key {key!r} in [grid]; "
+                                      f"known axes are {list(AXES)}")
             continue
         for key, value in body.items():
             if key not in spec:
-                raise ConfigError(f"{source}: unknown key {key!r} in [{section}]; known keys are {sorted(spec)}")
+                raise ConfigError(f"{source}: unknown key {key!r} in [{section}]; "
+                                  f"known keys are {sorted(spec)}")
             types = spec[key]
             ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
             if not ok:
@@ -193,15 +198,16 @@ def simulation_from_config(config, design):
     """Run the closed-loop simulation that a configuration's [simulation] section asks for."""
     from .examples import PAPER
     from .simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
-                             PiecewiseConstantSensitivity, SinusoidalSensitivity, robot_manipulators,
-                             simulate)
+                             PiecewiseConstantSensitivity, SinusoidalSensitivity,
+                             robot_manipulators, simulate)
     pb = design.problem
     sim = dict(config.get("simulation", {}))
     is_paper_size = pb.N == 4 and pb.n == 2
     plant_name = sim.get("plant", "robot" if is_paper_size else "linear")
     if plant_name == "robot":
         if not is_paper_size:
-            raise ConfigError("[simulation] plant = 'robot' is the paper's 4 followers with n = 2; use 'linear'")
+            raise ConfigError("[simulation] plant = 'robot' is the paper's 4 followers with "
+                              "n = 2; use 'linear'")
         plant = robot_manipulators()
     elif plant_name == "linear":
         plant = IntegratorChain(pb.n, pb.N)
@@ -212,8 +218,9 @@ def simulation_from_config(config, design):
         x0 = np.repeat(np.arange(pb.N + 1, dtype=float)[:, None], pb.n, axis=1)
     kind = sim.get("sensitivity", "paper")
     if kind == "paper":
+        alternating = pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1, -1)
         amplitudes = sim.get("amplitudes", PAPER["sensitivity_amplitudes"] if is_paper_size else
-                             [0.0] + list(pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1, -1)))
+                             [0.0] + list(alternating))
         theta = SinusoidalSensitivity(amplitudes)
     elif kind == "constant":
         theta = ConstantSensitivity(1.0)
@@ -222,6 +229,7 @@ def simulation_from_config(config, design):
     elif kind == "adversarial":
         theta = AdversarialSensitivity()
     else:
-        raise ConfigError(f"[simulation] sensitivity must be paper, constant, random or adversarial; got {kind!r}")
+        raise ConfigError("[simulation] sensitivity must be paper, constant, random or "
+                          f"adversarial; got {kind!r}")
     t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
     return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .design import design_output_feedback
 from .model import ConsensusProblem, Network, he
-from .pencil import threshold
+from . import inequalities as ineq
 from .synthesis import lyapunov_equation_pair, synthesize_output_feedback
 from .paper import PAPER
 from .tolerances import NEAR_EQUALITY_MARGIN, REPRODUCTION_HALF_UNITS
@@ -147,11 +147,10 @@ def reproduce_paper():
         f"(all {min(variants.values()):.0f} to {max(variants.values()):.0f})"))
 
     # b: (b) with the D terms, from its eps block.
-    Qb1_eps = c1 * he(P0_eq @ problem.A0)
-    b_B = max(threshold(kappa_a * P0_eq, -Qb1_eps).value, problem.T)
-    eta_block = threshold(he(Pc_eq @ problem.D) + kappa_a * Pc_eq,
-                          -(c1 * he(Pc_eq @ problem.Ac) + 2.0 * np.eye(problem.nN)), q2_scale=2.0)
-    n_inf = eta_block.n_infinite
+    args = dict(Pc=Pc_eq, P0=P0_eq, HcA=he(Pc_eq @ problem.Ac), H0A=he(P0_eq @ problem.A0))
+    b_B = max(ineq.matrix_b_star(problem, c1, kappa_a, **args).blocks[0].threshold().value,
+              problem.T)
+    n_inf = ineq.matrix_b(problem, c1, kappa_a, **args).blocks[1].threshold().n_infinite
     rows.append(ReproductionRow(
         "b", float(pub["b"]), eq.b_pencil, _rounds_to(eq.b_pencil, pub["b"]),
         f"the largest finite eigenvalue of (b) with the D terms (its eps block, independent of c); "

@@ -310,6 +310,20 @@ def matrix_b(problem, c1, kappa_a, *, Pc, P0, HcA, H0A, basis=None):
     Block diagonal, and independent of c (the eps block is divided by c). With ``basis`` (an
     :class:`~lmi_ptc.eigenbasis.Eigenbasis`; then ``HcA``, ``H0A`` and Pc, P0 are not used) both
     blocks are stacks of eigenbasis blocks (docs/conventions.md §6).
+
+    Examples
+    --------
+    >>> from lmi_ptc import design_output_feedback, inequalities as ineq
+    >>> from lmi_ptc.examples import paper_problem
+    >>> from lmi_ptc.model import he
+    >>> pb = paper_problem()
+    >>> d = design_output_feedback(pb, c1=0.9, kappa_a=0.001)
+    >>> b = ineq.matrix_b(pb, 0.9, 0.001, Pc=d.Pc, P0=d.P0, HcA=he(pb.times_Ac(d.Pc)),
+    ...                   H0A=he(d.P0 @ pb.A0))
+    >>> [round(t.value, 2) for t in b.thresholds()]   # the eps and etahat blocks
+    [4.45, 149.46]
+    >>> b.residual(d.b) <= 1e-9                        # the certificate at the design's b
+    True
     """
     if basis is None:
         D = problem.D

@@ -63,3 +63,12 @@ def test_reproduction_doc_is_current():
         assert row, f"docs/reproduction.md misses {r.quantity}; run docs/make_reproduction.py"
         assert float(row.group(1)) == pytest.approx(r.recomputed, rel=1e-4)
         assert (row.group(2) == "yes") == r.reproduced
+
+
+def test_docstring_examples_run():
+    """The Examples sections of the public docstrings are doctests."""
+    import doctest
+    import importlib
+    for name in ("lmi_ptc.design.theorem3", "lmi_ptc.inequalities", "lmi_ptc.robust.hurwitz"):
+        result = doctest.testmod(importlib.import_module(name))
+        assert result.failed == 0, name

@@ -184,7 +184,7 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, synthesis=
     >>> from lmi_ptc.examples import paper_problem
     >>> d = design_output_feedback(paper_problem(), c1=0.9, kappa_a=0.001)
     >>> d.certified, round(d.b, 2)
-    (True, 10.82)
+    (True, 149.46)
     """
     check_problem(problem)
     c1 = check_c1(c1)

@@ -154,6 +154,12 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
     References
     ----------
     Paper (33), (Ag); docs/conventions.md §5.2.
+
+    Examples
+    --------
+    >>> from lmi_ptc.examples import paper_problem
+    >>> round(constant_theta_limit(paper_problem(), profile="uniform").max_delta_theta, 4)
+    0.2313
     """
     check_problem(problem)
     rtol = relative_tolerance(rtol, "rtol")

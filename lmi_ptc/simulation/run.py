@@ -17,6 +17,7 @@ import numpy as np
 from .._validation import finite_array, one_of, positive_int, positive_real, readonly
 from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from ..exceptions import ModelError, SensitivityError, SimulationWarning
+from ..inequalities import omega_radius
 from ..tolerances import (DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, GAIN_OVERFLOW_CAP,
                           INITIAL_LAYER_START, SENSITIVITY_ATOL, THETA_PROBE_POINTS)
 from .closed_loop import ClosedLoop, GainSchedule, lyapunov_rates
@@ -390,12 +391,10 @@ def _decay_bound(inputs):
 
 def _omega_radius_of_run(design, V0):
     """The radius of Omega, (omega), with this run's ``V(0)`` (Theorem 4)."""
-    # (omega): to call lmi_ptc.design's omega_radius once it exists
-    T, b, gamma = design.problem.T, float(design.b), float(design.gamma)
     lmin = min(np.linalg.eigvalsh(design.Pc)[0],
                float(design.c) * np.linalg.eigvalsh(design.P0)[0])
-    return float(2 * design.delta * np.sqrt(V0) * (design.delta / T) ** (gamma / 2)
-                 / (b * np.sqrt(lmin)))
+    return omega_radius(design.delta, design.problem.T, float(design.gamma), float(design.b),
+                        V0, lmin)
 
 
 def _optional(values, i):

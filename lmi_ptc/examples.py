@@ -10,7 +10,7 @@ A leader and four single-link manipulators on a path pinned at follower 0,
 interpretation that reproduces it, or says why none does.
 """
 
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass
 from decimal import Decimal
 
 import numpy as np
@@ -18,6 +18,7 @@ import numpy as np
 from .design import design_output_feedback
 from .model import ConsensusProblem, Network, he
 from . import inequalities as ineq
+from ._results import Result
 from .synthesis import lyapunov_equation_pair, synthesize_output_feedback
 from .paper import PAPER
 from .tolerances import NEAR_EQUALITY_MARGIN, REPRODUCTION_HALF_UNITS
@@ -50,8 +51,8 @@ def paper_initial_state():
     return np.array([[k, k] for k in range(5)], dtype=float)
 
 
-@dataclass(frozen=True)
-class ReproductionRow:
+@dataclass(frozen=True, repr=False)
+class ReproductionRow(Result):
     """One published number against its recomputation."""
 
     quantity: str
@@ -60,8 +61,7 @@ class ReproductionRow:
     reproduced: bool
     note: str
 
-    def to_dict(self):
-        return asdict(self)
+    _repr_fields = ("quantity", "published", "recomputed", "reproduced")
 
 
 def _rounds_to(recomputed, published_text):

@@ -35,11 +35,12 @@ References
    paper's Lemma (lemma-matrix).
 """
 
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
+from ._results import Result
 from .eigen import (block_counts, block_inequality_residual, cholesky_upper_bound,
                     extreme_eigenvalue, frobenius, inequality_residual, is_diagonal, lambda_max,
                     largest_eigenvalue_operator, threshold_residual, tril_inverse)
@@ -65,8 +66,8 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class PencilSpectrum:
+@dataclass(frozen=True, repr=False)
+class PencilSpectrum(Result):
     """Finite spectrum of a symmetric pencil ``Q1 - s Q2``.
 
     Attributes
@@ -95,14 +96,11 @@ class PencilSpectrum:
     null_definite: bool
     route: str = "deflation"
 
-    def to_dict(self, matrices=True):
-        d = asdict(self)
-        d["finite"] = self.finite.tolist()
-        return d
+    _repr_fields = ("n_infinite", "q2_sign", "null_definite", "route")
 
 
-@dataclass(frozen=True)
-class PencilThreshold:
+@dataclass(frozen=True, repr=False)
+class PencilThreshold(Result):
     """Threshold of ``Q1 - s Q2 <= 0`` with its certificate.
 
     Attributes
@@ -131,8 +129,7 @@ class PencilThreshold:
     reason: str = ""
     route: str = ""
 
-    def to_dict(self, matrices=True):
-        return asdict(self)
+    _repr_fields = ("value", "residual", "certified", "n_infinite", "route")
 
 
 def _check_pair(Q1, Q2):

@@ -6,13 +6,14 @@ status string by solving with a thin subclass of CVXPY's Clarabel interface
 that records it, and maps each status explicitly to an outcome here.
 """
 
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass
 import warnings
 
 import cvxpy as cp
 import cvxpy.settings as cps
 from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
 
+from ._results import Result
 from .exceptions import InfeasibleError, SolverError
 
 __all__ = [
@@ -74,8 +75,8 @@ class _RecordingClarabel(_CvxpyClarabel):
 _SOLVER = _RecordingClarabel()
 
 
-@dataclass(frozen=True)
-class SolveInfo:
+@dataclass(frozen=True, repr=False)
+class SolveInfo(Result):
     """Outcome of one Clarabel solve.
 
     Attributes
@@ -97,8 +98,7 @@ class SolveInfo:
     solve_time: float
     iterations: int
 
-    def to_dict(self):
-        return asdict(self)
+    _repr_fields = ("problem", "status", "outcome", "iterations")
 
 
 def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):

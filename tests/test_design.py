@@ -353,3 +353,45 @@ def test_synthesis_of_another_network_falls_back_to_dense():
     assert d.structure == "dense" and d.certificates == e.certificates
     own = design_output_feedback(ring, c1=0.9, kappa_a=0.5, synthesis=s_ring, strict=False)
     assert own.structure == "eigenbasis"
+
+
+def test_results_share_one_base(paper_design):
+    """Every result: a short repr without matrices, summary() text, to_dict(matrices=False) free
+    of 2-d arrays at any depth (the problem, an input, stays in full)."""
+    from lmi_ptc._results import Result
+    from lmi_ptc.robust import constant_theta_limit
+    d = paper_design
+    assert isinstance(d, Result) and isinstance(d.synthesis, Result)
+    assert len(repr(d)) < 300 and "Pc" not in repr(d) and "certified=True" in repr(d)
+    text = d.summary()
+    assert "certified: yes" in text and "(Matrix-C)" not in text and "(c)" in text
+    assert "error system certified: paper" in text and d.model == "paper"
+
+    def no_matrices(value, path):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                if k != "problem":
+                    no_matrices(v, f"{path}.{k}")
+        elif isinstance(value, list):
+            assert not (value and isinstance(value[0], list)), path
+            for i, v in enumerate(value):
+                no_matrices(v, f"{path}[{i}]")
+
+    plain = d.to_dict(matrices=False)
+    no_matrices(plain, "design")
+    assert "Pc" not in plain and plain["problem"]["n"] == 2 and "solves" in plain["synthesis"]
+    ct = constant_theta_limit(d.problem)
+    assert isinstance(ct, Result) and len(repr(ct)) < 300 and "max_delta_theta" in ct.summary()
+
+
+def test_lmi_module_is_a_deprecated_alias_of_robust():
+    import importlib
+    import sys
+    import warnings
+    sys.modules.pop("lmi_ptc.lmi", None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        lmi = importlib.import_module("lmi_ptc.lmi")
+    import lmi_ptc.robust as robust
+    assert any(issubclass(w.category, DeprecationWarning) for w in caught)
+    assert lmi.certified_delta_theta is robust.certified_delta_theta

@@ -25,7 +25,8 @@ import numpy as np
 
 from .._results import Result
 from .. import inequalities as ineq
-from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
+from ..design import (CERTIFICATES, OutputFeedbackDesign, PracticalDesign,
+                      StateFeedbackDesign)
 from ..eigen import inequality_residual
 from ..exceptions import ModelError, PencilError
 from ..model import he
@@ -172,7 +173,9 @@ def scalar_lmi(name, blocks, *, maximize=False, lower=None, split=None, time_lim
 
 def _theorem3_inequalities(design):
     """The threshold inequalities of a Theorem 3 (or 4) design, each from its builder, with the
-    design's own upstream constants; ``[(inequality, pencil value, why undefined), ...]``."""
+    design's own upstream constants: ``[(inequality, pencil value, ""), ...]``, or
+    ``(name, pencil value, why)`` for an inequality that cannot be built (an upstream constant
+    is NaN)."""
     problem = design.problem
     Pc, P0, c1, kappa_a = design.Pc, design.P0, design.c1, design.kappa_a
     HcA, H0A = he(problem.times_Ac(Pc)), he(P0 @ problem.A0)
@@ -183,8 +186,7 @@ def _theorem3_inequalities(design):
                                     np.diagonal(HcA), design.delta_A0, design.delta_Ac, c1)
         out.append((ineq.matrix_c(parts), design.c, ""))
     else:
-        out.append((ineq.ThresholdInequality("(c)", "Q_c2 + c Q_c1 <= 0  (Matrix-C)", "c", ()),
-                    design.c, "delta_Ac or delta_A0 is not defined"))
+        out.append(("c", design.c, "delta_Ac or delta_A0 is not defined"))
     args = dict(Pc=Pc, P0=P0, HcA=HcA, H0A=H0A)
     if isinstance(design, PracticalDesign):
         out.append((ineq.matrix_b(problem, c1, kappa_a, **args), design.b_before, ""))
@@ -195,14 +197,11 @@ def _theorem3_inequalities(design):
     if np.isfinite(c):
         out.append((ineq.kappa_tilde(problem, Pc, P0, c), kbt, ""))
     else:
-        out.append((ineq.ThresholdInequality("(kappa-1)", "Q_kb + kappa_b_tilde Q_ka <= 0",
-                                             "kappa_b_tilde", ()), kbt, "c is not defined"))
+        out.append(("kappa_b_tilde", kbt, "c is not defined"))
     if np.isfinite(kbt) and np.isfinite(c):
         out.append((ineq.matrix_k(Pc, P0, c, kbt), design.kappa_b, ""))
     else:
-        out.append((ineq.ThresholdInequality("(kappa-1)", "Q_kd + kappa_b Q_kc <= 0  (Matrix-K)",
-                                             "kappa_b", ()), design.kappa_b,
-                    "kappa_b_tilde or c is not defined"))
+        out.append(("kappa_b", design.kappa_b, "kappa_b_tilde or c is not defined"))
     return out
 
 
@@ -215,9 +214,7 @@ def _theorem2_inequalities(design):
     if np.isfinite(design.kappa_2):
         out.append((ineq.matrix_p_kappa_1(Pc, design.kappa_2), design.kappa_1, ""))
     else:
-        out.append((ineq.ThresholdInequality("(kappa)", "kappa_2 diag{Pc} - kappa_1 Pc <= 0  "
-                                             "(Matrix-P)", "kappa_1", ()), design.kappa_1,
-                    "kappa_2 is not defined"))
+        out.append(("kappa_1", design.kappa_1, "kappa_2 is not defined"))
     return out
 
 
@@ -329,9 +326,10 @@ def compare_pencil_lmi(design, *, time_limit=None):
     rows = []
     for inequality, pencil, undefined in inequalities:
         if undefined:
-            rows.append(PencilLmiRow(inequality.variable, _equation(inequality), float(pencil),
+            label, statement, _ = CERTIFICATES[inequality]
+            rows.append(PencilLmiRow(inequality, f"{label} {statement}", float(pencil),
                                      float("nan"), float("nan"), False,
-                                     inequality.variable not in design.failed, "", float("nan"),
+                                     inequality not in design.failed, "", float("nan"),
                                      f"LMI not defined: {undefined}"))
         else:
             rows.append(_row(design, inequality, pencil, time_limit))

@@ -25,7 +25,8 @@ __all__ = [
     "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL",
-    "GAIN_OVERFLOW_CAP", "THETA_PROBE_POINTS", "INITIAL_LAYER_START", "FINITE_DIFFERENCE_STEP",
+    "GAIN_OVERFLOW_CAP", "THETA_PROBE_POINTS", "INITIAL_LAYER_START", "INITIAL_LAYER_WIDTHS",
+    "DENSE_LAPLACIAN_MAX", "FINITE_DIFFERENCE_STEP",
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
     # studies and reproduction
@@ -207,8 +208,12 @@ GAIN_OVERFLOW_CAP = 1e250
 THETA_PROBE_POINTS = 257
 
 #: The log-spaced samples of the initial layer (where the observers converge, width ``~ T / b``)
-#: start at this fraction of its width.
+#: start at this fraction of its width and reach this many widths.
 INITIAL_LAYER_START = 1e-3
+INITIAL_LAYER_WIDTHS = 100.0
+
+#: The closed loop applies Lbar as a dense matrix up to this many followers, sparse above.
+DENSE_LAPLACIAN_MAX = 64
 
 #: Relative step of the forward differences of a plant's nonlinearity (sqrt of machine epsilon).
 FINITE_DIFFERENCE_STEP = float(np.sqrt(np.finfo(float).eps))

@@ -17,10 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-__all__ = ["GainSchedule", "StateLayout", "ClosedLoop", "lyapunov_rates"]
+from ..tolerances import DENSE_LAPLACIAN_MAX
 
-#: Up to this many followers the Laplacian products use dense matrices (faster than CSR there).
-_DENSE_LAPLACIAN_MAX = 64
+__all__ = ["GainSchedule", "StateLayout", "ClosedLoop", "lyapunov_rates"]
 
 
 class GainSchedule:
@@ -149,7 +148,7 @@ class ClosedLoop:
         self.pw_obs = np.arange(1, n + 1, dtype=float)   # r^{n+1} Lambda_r^{-1} = diag(r^pw_obs)
         lbar = np.asarray(pb.network.lbar, dtype=float)
         self.lbar = sp.csr_matrix(lbar)
-        self._lbar_dense = lbar if N <= _DENSE_LAPLACIAN_MAX else None
+        self._lbar_dense = lbar if N <= DENSE_LAPLACIAN_MAX else None
         self._mK = -self.K
         self.pinning = np.asarray(pb.network.pinning, dtype=float)
         # u_all = Lfull @ w over agents 0..N: row 0 (the leader, u_0 = 0) is zero, rows 1..N are
@@ -157,7 +156,7 @@ class ClosedLoop:
         lfull = np.zeros((N + 1, N + 1))
         lfull[1:, 0] = -self.pinning
         lfull[1:, 1:] = lbar
-        self._lfull = lfull if N <= _DENSE_LAPLACIAN_MAX else sp.csr_matrix(lfull)
+        self._lfull = lfull if N <= DENSE_LAPLACIAN_MAX else sp.csr_matrix(lfull)
         self._layouts = {}
         self.dev = dev
         self.adversarial = bool(getattr(model, "state_dependent", False)) and self.observer

@@ -19,7 +19,8 @@ from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from ..exceptions import ModelError, SensitivityError, SimulationWarning
 from ..inequalities import omega_radius
 from ..tolerances import (DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, GAIN_OVERFLOW_CAP,
-                          INITIAL_LAYER_START, SENSITIVITY_ATOL, THETA_PROBE_POINTS)
+                          INITIAL_LAYER_START, INITIAL_LAYER_WIDTHS, SENSITIVITY_ATOL,
+                          THETA_PROBE_POINTS)
 from .closed_loop import ClosedLoop, GainSchedule, lyapunov_rates
 from .integrators import METHODS, StepControl, choose_integrator, integrate_segment
 from .plants import IntegratorChain
@@ -28,8 +29,6 @@ from .sensitivity import AdversarialSensitivity, as_sensitivity_model
 
 __all__ = ["simulate"]
 
-#: The log-spaced samples of the initial layer reach this many of its widths ``~ T / b``.
-_INITIAL_LAYER_WIDTHS = 100.0
 #: Samples evaluated together in the post-processing (bounds its temporary arrays).
 _CHUNK = 256
 #: Warnings of a phase point at the caller of simulate: simulate -> phase -> warn.
@@ -237,7 +236,7 @@ def _sample_grid(gain, t_stop, n_points, extra):
     s_extra = np.asarray([gain.s_of(t) for t in extra if 0 < t < t_stop], dtype=float)
     # the initial layer: the observers converge on the time scale 1/r(0) = T/b (1/b in tau)
     width = (1.0 if gain.axis == "tau" else gain.T) / gain.b
-    lo, hi = INITIAL_LAYER_START * width, min(_INITIAL_LAYER_WIDTHS * width, s_stop)
+    lo, hi = INITIAL_LAYER_START * width, min(INITIAL_LAYER_WIDTHS * width, s_stop)
     s_layer = np.geomspace(lo, hi, max(n_points // 4, 2)) if hi > lo else np.empty(0)
     s = np.unique(np.concatenate([s_grid, s_extra, s_layer, [0.0, s_stop]]))
     return s[(s >= 0) & (s <= s_stop)], s_stop

@@ -69,11 +69,11 @@ def _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note):
                             ("SDP Pc", sdp, f"(58) with margin {margin:g}, objective 'allowable'")):
         rows += [
             row(f"{label}: Frobenius 1/|Pc Ag|_F", "pencil bound", dsg.delta_theta_bound,
-                "(allowable), (42-2), conventions §3", src),
+                "(allowable), (42-2), docs/conventions.md §3", src),
             row(f"{label}: spectral 1/||Pc Ag||_2", "pencil bound", dsg.delta_theta_bound_spectral,
-                "(49-2), conventions §3", src),
+                "(49-2), docs/conventions.md §3", src),
             row(f"{label}: exact ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1", "pencil bound",
-                dsg.delta_theta_scale_exact * dmax, "(49-2), conventions §3",
+                dsg.delta_theta_scale_exact * dmax, "(49-2), docs/conventions.md §3",
                 f"{src}; along the profile ({note})"),
         ]
     return rows
@@ -148,15 +148,16 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
         return ConservatismRow(quantity, kind, float(value), float(value) / published, reference,
                                text, model)
 
-    rows = [row("published 1/|Pc Ag|", "published", published, "(allowable), conventions §7",
-                "the paper's number; conventions §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, which "
-                "violates (58)", model="published")]
+    rows = [row("published 1/|Pc Ag|", "published", published,
+                "(allowable), docs/conventions.md §7",
+                "the paper's number; docs/conventions.md §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, "
+                "which violates (58)", model="published")]
     rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
     for method in methods:
         cert = certified_delta_theta(problem, method=method, profile=d, kappa_a=kappa_a, rtol=rtol,
                                      design=False, time_limit=time_limit)
         rows.append(row(f"direct LMI ({method})", "direct LMI", cert.max_delta_theta,
-                        "(33), conventions §5.2",
+                        "(33), docs/conventions.md §5.2",
                         f"along the profile ({note}); not certified at "
                         f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
                         f"{cert.wall_time:.2f} s"))
@@ -164,7 +165,7 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     ct = constant_theta_limit(problem, profile=d,
                               n_samples=CONSTANT_THETA_SAMPLES if sampled else None)
     rows.append(row("constant-theta vertex limit", "necessary", ct.max_delta_theta,
-                    "(33), conventions §5.2",
+                    "(33), docs/conventions.md §5.2",
                     f"every vertex of Ac + Ag kron(Theta - I, I_n) Hurwitz; along the profile "
                     f"({note})" + ("" if ct.exhaustive else "; sampled vertices (upper bound)")))
     return tuple(rows)

@@ -8,6 +8,7 @@ import inspect
 from pathlib import Path
 
 MODULES = ["model", "synthesis", "eigen", "pencil", "eigenbasis", "inequalities", "error_systems",
+           "lyapunov",
            "design", "robust", "simulation", "studies", "examples", "paper", "config", "solver",
            "tolerances", "exceptions", "cli"]
 OUT = Path(__file__).resolve().parent / "api.md"

@@ -36,7 +36,7 @@ from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
 from . import inequalities, pencil, robust, simulation
 from .simulation import SimulationResult, robot_manipulators, simulate
 from .robust import (certified_delta_theta, compare_pencil_lmi, conservatism_table,
-                     constant_theta_limit, min_b_gevp)
+                     constant_theta_limit, design_real_loop, min_b_gevp)
 
 __version__ = "0.1.0"
 
@@ -49,7 +49,7 @@ __all__ = [
     "simulation", "simulate", "SimulationResult", "SimulationWarning", "robot_manipulators",
     "inequalities", "robust",
     "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit",
-    "conservatism_table",
+    "conservatism_table", "design_real_loop",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
 ]

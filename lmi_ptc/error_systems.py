@@ -6,11 +6,13 @@ linear part of an error system in ``tau`` is
 uncertainty enters affinely, ``M(Theta) = M(I) + E diag(theta - 1) Fb``, with
 ``Fb = [F, F]``, ``H = kron(I_N, G')`` and ``F = kron(I_N, e_1')`` restricted
 to the followers with ``delta_theta_k > 0``. :class:`PaperErrorSystem` is the
-paper's (33); the robust LMIs of :mod:`lmi_ptc.robust` certify it.
+paper's (33); :class:`RealErrorSystem` is the closed loop that actually runs (it
+differs from (33) by two terms, docs/conventions.md §8). The robust LMIs of
+:mod:`lmi_ptc.robust` certify either (``model="paper"`` or ``"real"``).
 
 References
 ----------
-Paper (33), (Ag), (29).
+Paper (33), (30), (Ag), (29), (observer), (32).
 """
 
 import itertools
@@ -19,7 +21,8 @@ import numpy as np
 import scipy.linalg as sla
 
 __all__ = ["sign_vertices", "column_scaled", "vertex_deviations", "uncertainty_factors",
-           "PaperErrorSystem"]
+           "ErrorSystem", "PaperErrorSystem", "RealErrorSystem", "ERROR_SYSTEMS", "MODELS",
+           "error_system", "leader_bias_bound", "LEADER_ASSUMPTION", "certificate_assumption"]
 
 
 def sign_vertices(m):
@@ -52,35 +55,35 @@ def uncertainty_factors(problem, active):
     return H, F
 
 
-class PaperErrorSystem:
-    """The paper's error system (33): ``M(Theta) = [[Ac + Ag Dl, Ag Th], [0, A0]]``,
-    ``Dl = kron(Theta - I, I_n)``, ``Th = kron(Theta, I_n)``.
-
-    Its eps block ``A0`` does not depend on theta, so quadratic stability over a box reduces to
-    the etahat block ``Ac + Ag Dl`` (docs/conventions.md §5.2).
+class ErrorSystem:
+    """An error system ``d xi / d tau = b M(Theta) xi + D2 xi + b E_phi Phi`` with theta frozen,
+    ``M(Theta) = M(I) + E diag(theta - 1) Fb`` over the box ``|theta_k - 1| <= delta_theta_k``.
 
     Parameters
     ----------
     problem : ConsensusProblem
     delta_theta : (N,) ndarray
-        The box ``|theta_k - 1| <= delta_theta_k``; the uncertainty factors are restricted to the
-        followers with ``delta_theta_k > 0``.
+        The box; the uncertainty factors are restricted to the followers with
+        ``delta_theta_k > 0``.
 
     Attributes
     ----------
     model : str
-        ``"paper"``.
+        ``"paper"`` (:class:`PaperErrorSystem`, (33)) or ``"real"``
+        (:class:`RealErrorSystem`, the closed loop that runs).
     D2 : (2nN, 2nN) ndarray
         ``blockdiag(D, D)``.
     nominal : (2nN, 2nN) ndarray
-        ``M(I) = [[Ac, Ag], [0, A0]]``.
+        ``M(I) = [[Ac, Ag], [0, A0]]`` (the same for both models).
     E, Fb : ndarray
-        ``E = [H; 0]``, ``Fb = [F, F]``: ``M(Theta) = M(I) + E diag(theta - 1) Fb``.
+        ``M(Theta) = M(I) + E diag(theta - 1) Fb``; ``Fb = [F, F]``.
     H, F : ndarray
-        The factors of the etahat block's uncertainty.
+        ``Ag kron(Theta - I, I_n) = H diag(theta - 1) F`` on the uncertain followers.
+    E_phi : (2nN, nN) ndarray
+        ``[0; I]``: where the nonlinearity Phi enters.
     """
 
-    model = "paper"
+    model = None
 
     def __init__(self, problem, delta_theta):
         self.problem = problem
@@ -89,23 +92,127 @@ class PaperErrorSystem:
         self.active = self.delta_theta > 0
         self.m = int(self.active.sum())
         self.H, self.F = uncertainty_factors(problem, self.active)
-        self.E = np.vstack([self.H, np.zeros((nN, self.m))])
+        self.E = self._uncertainty_columns()
         self.Fb = np.hstack([self.F, self.F])
         self.D2 = sla.block_diag(problem.D, problem.D)
         self.nominal = np.block([[problem.Ac, problem.Ag], [np.zeros((nN, nN)), problem.A0]])
+        self.E_phi = np.vstack([np.zeros((nN, nN)), np.eye(nN)])
+
+    def _uncertainty_columns(self):
+        raise NotImplementedError
 
     def matrix(self, deviation):
         """``M(Theta)`` at ``theta = 1 + deviation`` (deviation of shape (N,))."""
         pb = self.problem
+        Dl = column_scaled(pb.Ag, deviation, pb.n)
         Z = np.zeros((pb.nN, pb.nN))
-        return np.block([[self.eta_block(deviation), column_scaled(pb.Ag, 1.0 + deviation, pb.n)],
-                         [Z, pb.A0]])
+        return np.block([[pb.Ac + Dl, column_scaled(pb.Ag, 1.0 + deviation, pb.n)],
+                         [self._eps_row_coupling(Dl, Z), pb.A0 + self._eps_row_coupling(Dl, Z)]])
+
+    def _eps_row_coupling(self, Dl, Z):
+        raise NotImplementedError
+
+    def vertex_matrices(self):
+        """``M(Theta_v)`` at every vertex of the box."""
+        return [self.matrix(dev) for dev in vertex_deviations(self.delta_theta)]
+
+    def vertex_deviations(self, signs=None):
+        return vertex_deviations(self.delta_theta, signs)
+
+
+class PaperErrorSystem(ErrorSystem):
+    """The paper's error system (33): ``M(Theta) = [[Ac + Ag Dl, Ag Th], [0, A0]]``,
+    ``Dl = kron(Theta - I, I_n)``, ``Th = kron(Theta, I_n)``; ``E = [H; 0]``.
+
+    Its eps block ``A0`` does not depend on theta, so quadratic stability over a box reduces to
+    the etahat block ``Ac + Ag Dl`` (docs/conventions.md §5.2).
+    """
+
+    model = "paper"
+
+    def _uncertainty_columns(self):
+        return np.vstack([self.H, np.zeros((self.problem.nN, self.m))])
+
+    def _eps_row_coupling(self, Dl, Z):
+        return Z
 
     def eta_block(self, deviation):
         """``Ac + Ag kron(Theta - I, I_n)``, the etahat block of (33)."""
         pb = self.problem
         return pb.Ac + column_scaled(pb.Ag, deviation, pb.n)
 
-    def vertex_matrices(self):
-        """``M(Theta_v)`` at every vertex of the box."""
-        return [self.matrix(dev) for dev in vertex_deviations(self.delta_theta)]
+
+class RealErrorSystem(ErrorSystem):
+    """The real closed loop, (model) with (observer) and (32), in the coordinates (29) with the
+    leader at rest at the origin: ``M(Theta) = [[Ac + Ag Dl, Ag Th], [-Ag Dl, A0 - Ag Dl]]``,
+    ``E = [H; -H]`` (docs/conventions.md §8).
+
+    The observer's innovation is ``theta_k x_{k,1} - xhat_{k,1}``; (30)/(33) keep its effect on
+    etahat and drop its effect on eps, the two ``-Ag Dl`` terms here. A leader whose first state
+    is not identically zero adds the forcing ``b r^n G' (theta_k - 1) x_{0,1}`` to both blocks,
+    which this matrix does not contain (:func:`leader_bias_bound`).
+    """
+
+    model = "real"
+
+    def _uncertainty_columns(self):
+        return np.vstack([self.H, -self.H])
+
+    def _eps_row_coupling(self, Dl, Z):
+        return -Dl
+
+
+#: The error systems by name.
+ERROR_SYSTEMS = {"paper": PaperErrorSystem, "real": RealErrorSystem}
+MODELS = tuple(ERROR_SYSTEMS)
+
+
+def error_system(problem, delta_theta, model="paper"):
+    """The :class:`ErrorSystem` of ``model`` (``"paper"``, (33), or ``"real"``) over a box."""
+    from ._validation import one_of
+    return ERROR_SYSTEMS[one_of(model, "model", MODELS)](problem, delta_theta)
+
+
+#: What every certificate of an error system assumes (both models).
+LEADER_ASSUMPTION = ("the leader at rest at the origin (x_0 = 0 with F_0(t, 0) = 0) and "
+                     "theta_0 = 1: with a leader away from the origin and some theta_k != 1 exact "
+                     "consensus is impossible (docs/conventions.md §8)")
+
+
+def certificate_assumption(model):
+    """The assumption a certificate of ``model`` is made under, as a sentence."""
+    if model == "real":
+        return "the real closed loop, with " + LEADER_ASSUMPTION
+    return ("the paper's error system (33), which omits two terms of the real loop "
+            "(docs/findings.md), with " + LEADER_ASSUMPTION)
+
+
+def leader_bias_bound(delta_theta, x01):
+    """The bias of a follower when the leader's first state is not zero: followers with a constant
+    sensitivity settle on ``x_{0,1} / theta_k``, so
+    ``|x_{k,1} - x_{0,1}| <= |x_{0,1}| dtheta_k / (1 - dtheta_k)`` (docs/conventions.md §8).
+
+    Parameters
+    ----------
+    delta_theta : float or (N,) array_like
+        Sensitivity errors in [0, 1).
+    x01 : float
+        The leader's first state (at T, or its largest magnitude).
+
+    Returns
+    -------
+    float or (N,) ndarray
+
+    Examples
+    --------
+    >>> round(float(leader_bias_bound(0.05, 1.0)), 4)
+    0.0526
+    """
+    from ._validation import finite_array
+    from .exceptions import SensitivityError
+    d = finite_array(delta_theta, "delta_theta")
+    if np.any(d < 0) or np.any(d >= 1):
+        raise SensitivityError(f"delta_theta must lie in [0, 1); got {d.tolist()}")
+    x = float(finite_array(x01, "x01"))
+    out = abs(x) * d / (1.0 - d)
+    return float(out) if out.ndim == 0 else out

@@ -28,7 +28,7 @@ References
 ----------
 Paper (17), (14), (26), (Matrix-P), (kappa), (58), (59-A), (42-A), (Matrix-C), (c),
 (47), (Matrix-b), (b), (47-1), (B), (52), (Matrix-K), (kappa-1), (58-1), (allowable),
-(42-2), (49-2), (Kp), (omega), (dV-final), (33); docs/conventions.md §3–§5.
+(42-2), (49-2), (Kp), (omega), (dV-final), (33); docs/conventions.md §3–§5, §8.
 """
 
 from dataclasses import dataclass
@@ -50,7 +50,8 @@ __all__ = [
     # Theorem 4
     "kp_residual", "omega_radius",
     # direct LMIs
-    "eta_block_vertex", "eta_block_sprocedure", "robust_decay_vertex", "robust_decay_sprocedure",
+    "quadratic_stability_vertex", "quadratic_stability_sprocedure", "robust_decay_vertex",
+    "robust_decay_sprocedure", "phi_young",
 ]
 
 
@@ -454,20 +455,26 @@ def _diag(v):
     return np.diag(v)
 
 
-def eta_block_vertex(Pc, Ac, E):
-    """(33), etahat block at one vertex: ``He(Pc Ac) + s He(Pc E_v) < 0`` with
-    ``E_v = Ag kron(diag(v d), I_n)``; returns the terms ``(He(Pc Ac), He(Pc E_v))`` (numpy or
-    CVXPY)."""
-    return he(Pc @ Ac), he(Pc @ E)
+def quadratic_stability_vertex(P, A, E):
+    """Quadratic stability at one vertex: ``He(P A) + s He(P E_v) < 0``; returns the terms
+    ``(He(P A), He(P E_v))`` (numpy or CVXPY).
+
+    For the paper's (33) it is the etahat block, ``A = Ac`` and ``E_v = Ag kron(diag(v d), I_n)``
+    (docs/conventions.md §5.2); for the real loop the whole system, ``A = M(I)`` and
+    ``E_v = E diag(v d) Fb`` (docs/conventions.md §8).
+    """
+    return he(P @ A), he(P @ E)
 
 
-def eta_block_sprocedure(Pc, Ac, H, F, d2, lam):
-    """(33), etahat block, S-procedure with diagonal multipliers ``Lam = diag(lam)``:
-    ``M0 + s^2 N0 < 0``, ``M0 = [[He(Pc Ac), Pc H], [H' Pc, -Lam]]``,
-    ``N0 = blockdiag(F' Lam diag(d)^2 F, 0)``; returns ``(M0, N0)`` (numpy or CVXPY)."""
+def quadratic_stability_sprocedure(P, A, H, F, d2, lam):
+    """Quadratic stability of ``A + H diag(theta - 1) F`` over the box of scale s, S-procedure
+    with diagonal multipliers ``Lam = diag(lam)``: ``M0 + s^2 N0 < 0``,
+    ``M0 = [[He(P A), P H], [H' P, -Lam]]``, ``N0 = blockdiag(F' Lam diag(d)^2 F, 0)``; returns
+    ``(M0, N0)`` (numpy or CVXPY). (33)'s etahat block: ``(A, H, F) = (Ac, H, F)``; the real
+    loop: ``(M(I), E, Fb)``."""
     m, size = F.shape
-    PH = Pc @ H
-    M0 = _bmat([[he(Pc @ Ac), PH], [PH.T, -_diag(lam)]])
+    PH = P @ H
+    M0 = _bmat([[he(P @ A), PH], [PH.T, -_diag(lam)]])
     N0 = _bmat([[F.T @ _diag(_weighted(lam, d2)) @ F, np.zeros((size, m))],
                 [np.zeros((m, size)), np.zeros((m, m))]])
     return M0, N0
@@ -488,21 +495,41 @@ def robust_decay_vertex(P, M, D2, kappa_a):
     return he(P @ M), he(P @ D2) + kappa_a * P
 
 
-def robust_decay_sprocedure(P, system, kappa_a, lam):
+def robust_decay_sprocedure(P, system, kappa_a, lam, D2=None):
     """The direct robust decay LMI in S-procedure form (diagonal multipliers ``Lam = diag(lam)``)
     for ``M(Theta) = M(I) + E diag(theta - 1) Fb`` over the box ``|theta - 1| <= delta_theta``:
     ``b U + K_decay + K_lam <= 0`` with ``U = [[He(P M(I)), P E], [E' P, 0]]``,
     ``K_decay = blockdiag(He(P D2) + kappa_a P, 0)``,
     ``K_lam = [[Fb' Lam R^2 Fb, 0], [0, -Lam]]``, ``R = diag(delta_theta)`` on the uncertain
-    followers. Returns ``(U, K_decay, K_lam)`` (numpy or CVXPY)."""
+    followers; ``D2`` (default ``system.D2``) is zero after t_f, where the gain is constant.
+    Returns ``(U, K_decay, K_lam)`` (numpy or CVXPY)."""
     m = system.m
     r2 = system.delta_theta[system.active] ** 2
     PE = P @ system.E
     size = system.Fb.shape[1]
     U = _bmat([[he(P @ system.nominal), PE], [PE.T, np.zeros((m, m))]])
-    decay = he(P @ system.D2) + kappa_a * P
+    decay = he(P @ (system.D2 if D2 is None else D2)) + kappa_a * P
     K_decay = _bmat([[decay, np.zeros((size, m))], [np.zeros((m, size)), np.zeros((m, m))]])
     K_lam = _bmat([[system.Fb.T @ _diag(_weighted(lam, r2)) @ system.Fb, np.zeros((size, m))],
                    [np.zeros((m, size)), -_diag(lam)]])
     return U, K_decay, K_lam
 
+
+def phi_young(P, system, rho_norm, weight):
+    """(52) for a full P (docs/conventions.md §8): the least ``kappa_b`` with
+    ``Q_phi(w) - kappa_b P <= 0``, ``Q_phi(w) = w P E_phi E_phi' P + (||A_rho||_2^2 / w) J``,
+    ``J = [I, I]' [I, I]``.
+
+    Derivation. With ``eta = etahat + eps = [I, I] xi``, the growth assumption and ``r >= 1`` give
+    ``|b Phi|_e <=_e (1/alpha) A_rho |eta|_e`` (Phi enters as ``E_phi = [0; I]``), so for any
+    weight ``w > 0``, by Young's inequality,
+    ``2 xi' P E_phi b Phi <= (2/alpha) |E_phi' P xi| ||A_rho||_2 |eta|
+    <= (1/alpha) xi' Q_phi(w) xi <= (kappa_b/alpha) xi' P xi``.
+    The caller minimizes kappa_b over w (a convex function of w).
+    """
+    PE = P @ system.E_phi
+    nN = system.problem.nN
+    J = np.block([[np.eye(nN), np.eye(nN)], [np.eye(nN), np.eye(nN)]])
+    Q = weight * (PE @ PE.T) + (rho_norm ** 2 / weight) * J
+    return ThresholdInequality("(52)", "Q_phi(w) - kappa_b P <= 0  (Young's inequality)",
+                               "kappa_b_young", (PencilBlock(0.5 * (Q + Q.T), -P),))

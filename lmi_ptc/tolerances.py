@@ -22,9 +22,10 @@ __all__ = [
     "LMI_AGREEMENT_RTOL", "BALANCE_RATIO", "VERTEX_N_LIMIT", "SCALE_RTOL", "B_RTOL", "B_MAX",
     "B_GROWTH", "MAX_B_STEPS", "HURWITZ_GRID", "HURWITZ_RTOL", "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
-    "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES",
+    "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_STEPS", "SUMMARY_VERTEX_LIMIT",
     # simulation
-    "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL",
+    "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
+    "LEADER_REST_RTOL",
     "GAIN_OVERFLOW_CAP", "THETA_PROBE_POINTS", "INITIAL_LAYER_START", "INITIAL_LAYER_WIDTHS",
     "DENSE_LAPLACIAN_MAX", "FINITE_DIFFERENCE_STEP",
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
@@ -172,6 +173,14 @@ GAIN_FACTOR = 2.0
 #: inside its own limit.
 ANALYTIC_START_BACKOFF = 1e-3
 
+#: Golden-section steps of the weight of Young's inequality behind the real loop's kappa_b
+#: (over 16 decades: the weight to about 1e-5 relative).
+PHI_WEIGHT_STEPS = 80
+
+#: A design's summary checks its V along the real loop (2^m vertex inequalities) up to this
+#: many uncertain followers; beyond, ``design.real_loop_check()`` does on request.
+SUMMARY_VERTEX_LIMIT = 8
+
 #: Random vertices sampled (besides the two uniform ones) for the constant-theta limit of a
 #: conservatism table with more than ``VERTEX_N_LIMIT`` uncertain followers.
 CONSTANT_THETA_SAMPLES = 512
@@ -200,6 +209,17 @@ DIVERGENCE_LIMIT = 1e100
 
 #: Slack of the sensitivity bound check ``|theta_k - 1| <= delta_theta_k``.
 SENSITIVITY_ATOL = 1e-12
+
+#: A run reached consensus when its final tracking error is at most ``CONSENSUS_RTOL`` times
+#: its initial one (or ``CONSENSUS_RTOL`` when it starts in consensus): the contraction the
+#: empirical limit asks for too. Certified runs stopped at ``T (1 - DEFAULT_T_MARGIN)`` end
+#: around 1e-6 to 1e-8 of their initial error, a leader-biased run at a few percent.
+CONSENSUS_RTOL = 1e-3
+
+#: The leader counts as at rest at the origin (the case the certificates cover) when its first
+#: state stays within ``LEADER_REST_RTOL`` times the largest state of the run (the integrator's
+#: rounding moves it by ~1e-20).
+LEADER_REST_RTOL = 1e-9
 
 #: Runs with the unbounded gain stop before ``r^(n+1)`` exceeds this (far from overflow).
 GAIN_OVERFLOW_CAP = 1e250

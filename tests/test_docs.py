@@ -69,6 +69,7 @@ def test_docstring_examples_run():
     """The Examples sections of the public docstrings are doctests."""
     import doctest
     import importlib
-    for name in ("lmi_ptc.design.theorem3", "lmi_ptc.inequalities", "lmi_ptc.robust.hurwitz"):
+    for name in ("lmi_ptc.design.theorem3", "lmi_ptc.inequalities", "lmi_ptc.robust.hurwitz",
+                 "lmi_ptc.error_systems", "lmi_ptc.robust.real_loop"):
         result = doctest.testmod(importlib.import_module(name))
         assert result.failed == 0, name

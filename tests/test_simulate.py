@@ -257,13 +257,23 @@ def test_real_loop_unknown_sensitivity_biases_a_leader_away_from_origin(d4_linea
     theta = np.array([1.0, 0.95, 1.05, 0.93, 1.08])
     x0 = X0.copy()
     x0[0] = [2.0, 0.0]                                  # the leader at rest at x_{0,1} = 2 (F = 0, u_0 = 0)
-    r = simulate(d4_linear, linear4, x0=x0, theta=ConstantSensitivity(theta), t_end=4.0, n_points=101)
+    with pytest.warns(SimulationWarning, match="not identically zero") as caught:
+        r = simulate(d4_linear, linear4, x0=x0, theta=ConstantSensitivity(theta), t_end=4.0,
+                     n_points=101)
     np.testing.assert_allclose(r.x[-1, :, 0], 2.0 / theta, rtol=1e-6)
     np.testing.assert_allclose(r.xhat[-1, :, 0], 2.0, rtol=1e-6)
     assert r.metrics["tracking_error_final"] > 0.1
-    # with theta = 1 the same run reaches consensus
-    r1 = simulate(d4_linear, linear4, x0=x0, t_end=4.0, n_points=101)
-    assert r1.metrics["tracking_error_final"] < 1e-9
+    # the integration succeeded, consensus was not reached, and the bias is within its bound
+    assert r.success and not r.consensus and "consensus NOT reached" in r.summary()
+    from lmi_ptc.error_systems import leader_bias_bound
+    bound = leader_bias_bound(np.abs(theta[1:] - 1.0), 2.0)
+    assert np.all(np.abs(r.x[-1, 1:, 0] - 2.0) <= bound * (1 + 1e-6))
+    assert f"{np.max(bound):.3g}" in str(caught[0].message)
+    # with theta = 1 the same run reaches consensus, without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SimulationWarning)
+        r1 = simulate(d4_linear, linear4, x0=x0, t_end=4.0, n_points=101)
+    assert r1.metrics["tracking_error_final"] < 1e-9 and r1.consensus
 
 
 def test_jacobian_matches_finite_differences(d3, robot):

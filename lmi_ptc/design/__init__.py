@@ -5,6 +5,7 @@
 ``theorem2``      state feedback, (17), (26), (kappa)
 ``theorem3``      output feedback, (58), (59-A), (c), (b), (kappa-1), (allowable)
 ``theorem4``      the saturated gain (alpha0-t), (B), (Kp), (omega)
+``real_loop``     whether a design's own V also decreases along the real loop
 
 The inequalities themselves are built in :mod:`lmi_ptc.inequalities`. Every
 constant comes with the residual of its matrix inequality on the matrices the
@@ -17,6 +18,7 @@ The certificates of Theorems 3 and 4 are of the paper's error system (33)
 from .certificates import CERTIFICATES, REMEDIES
 from .theorem2 import StateFeedbackDesign, design_state_feedback
 from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
+from .real_loop import RealLoopCheck, real_loop_check
 from .theorem4 import PracticalDesign, design_practical
 
 __all__ = [
@@ -29,4 +31,6 @@ __all__ = [
     "design_state_feedback",
     "design_practical",
     "initial_lyapunov_value",
+    "RealLoopCheck",
+    "real_loop_check",
 ]

@@ -45,6 +45,10 @@ CERTIFICATES = {
     "robust_decay": ("(dV-final)", "b He(P M(Theta)) + He(P D2) + kappa_a P <= 0 on the box",
                      False),
     "robust_decay_vertices": ("(dV-final)", "the vertex form at the S-procedure's P", False),
+    "kappa_b_young": ("(52)", "Q_phi(w) - kappa_b P <= 0  (Young's inequality, real loop)",
+                      False),
+    "real_loop_decay": ("(dV-final)", "b He(P M_real(Theta_v)) + He(P D2) + kappa_a P <= 0 at "
+                        "the vertices, P = blockdiag(Pc, c P0) (the real loop)", False),
 }
 
 #: name -> what to do when the certificate fails
@@ -166,6 +170,12 @@ class DesignResult(Result):
             rows.append([attr, value, CERTIFICATES[name][0], f"{self.certificates[name]:.2e}",
                          "holds" if name not in self.failed else "FAILS"])
         return format_table(["constant", "value", "equation", "residual", "certificate"], rows)
+
+    @property
+    def assumption(self):
+        """What the certificates assume (the error system and the leader), as a sentence."""
+        from ..error_systems import certificate_assumption
+        return certificate_assumption(getattr(self, "model", "paper"))
 
     def certified_line(self):
         return "certified: " + ("yes" if self.certified

@@ -6,6 +6,7 @@ import numpy as np
 
 from .._validation import check_problem, given_spd_matrix, positive_real
 from .. import inequalities as ineq
+from ..lyapunov import QuadraticLyapunov
 from ..model import he
 from ..synthesis import SynthesisResult, synthesize_state_feedback
 from ..tolerances import DEFAULT_MARGIN
@@ -48,6 +49,11 @@ class StateFeedbackDesign(DesignResult):
     synthesis: SynthesisResult = None
 
     _repr_fields = ("b", "kappa_2", "kappa_1", "certified")
+
+    @property
+    def lyapunov(self):
+        """``V_c = eta' Pc eta`` (12) as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
+        return QuadraticLyapunov(blocks=(self.Pc,))
 
     def summary(self):
         """The certificate table (what ``lmi-ptc design`` prints for Theorem 2)."""

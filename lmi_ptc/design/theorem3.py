@@ -8,12 +8,14 @@ from .._results import format_table, format_value
 from .._validation import check_c1, check_problem, finite_array, given_spd_matrix, positive_real
 from ..eigenbasis import Eigenbasis
 from ..exceptions import ModelError
+from ..lyapunov import QuadraticLyapunov
 from ..synthesis import SynthesisResult, synthesize_output_feedback
-from ..tolerances import DEFAULT_MARGIN
+from ..tolerances import DEFAULT_MARGIN, SUMMARY_VERTEX_LIMIT
 from .certificates import DesignResult, Ledger, finish
 from .constants import theorem3_constants
 
-__all__ = ["OutputFeedbackDesign", "design_output_feedback", "initial_lyapunov_value"]
+__all__ = ["OutputFeedbackDesign", "design_output_feedback", "initial_lyapunov_value",
+           "initial_error_state"]
 
 #: The certificates of a Theorem 3 design, in the order of its report.
 THEOREM3_CERTIFICATES = ("lyapunov_Pc", "lyapunov_P0", "delta_Ac", "delta_A0", "c", "b",
@@ -96,6 +98,18 @@ class OutputFeedbackDesign(DesignResult):
 
     _repr_fields = ("c", "b", "kappa_b", "delta_theta_bound", "allowable", "certified", "model")
 
+    def real_loop_check(self):
+        """Whether this design's own V also decreases along the real loop (it certifies (33)):
+        :func:`lmi_ptc.design.real_loop.real_loop_check`."""
+        from .real_loop import real_loop_check
+        return real_loop_check(self)
+
+    @property
+    def lyapunov(self):
+        """``V = etahat' Pc etahat + c eps' P0 eps`` (35) as a
+        :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
+        return QuadraticLyapunov(blocks=(self.Pc, float(self.c) * self.P0))
+
     def summary(self):
         """The certificate table, the allowable-sensitivity bounds and the synthesis account
         (what ``lmi-ptc design`` prints)."""
@@ -115,8 +129,20 @@ class OutputFeedbackDesign(DesignResult):
         if self.synthesis is not None:
             lines.append(self.synthesis.summary())
         lines.append(f"error system certified: {self.model} ((33) of the paper)")
+        lines.append(self._real_loop_line())
+        lines.append(f"assumes: {self.assumption}")
         lines.append(self.certified_line())
         return "\n".join(lines)
+
+
+    def _real_loop_line(self):
+        if int((self.problem.delta_theta > 0).sum()) > SUMMARY_VERTEX_LIMIT:
+            return "along the real loop: not checked here (call design.real_loop_check())"
+        check = self.real_loop_check()
+        return ("along the real loop this design's V " + ("also decreases" if check.holds else
+                "does NOT decrease as (dV-final) says") + f" (vertex residual {check.residual:.3g}"
+                f" over {check.n_vertices} vertices; lmi_ptc.design_real_loop certifies the real "
+                "loop)")
 
 
 def lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit, synthesis=None):
@@ -215,7 +241,13 @@ def initial_lyapunov_value(design, x0, xhat0=None):
     -------
     float
     """
-    problem = design.problem
+    etahat, eps = initial_error_state(design.problem, design.b, x0, xhat0)
+    return float(etahat @ design.Pc @ etahat + design.c * eps @ design.P0 @ eps)
+
+
+def initial_error_state(problem, b, x0, xhat0=None):
+    """``(etahat(0), eps(0))`` of (29) at ``r(0) = b / T``, from checked initial states (leader
+    first; the observers start at zero when ``xhat0`` is None)."""
     N, n = problem.N, problem.n
     x0 = finite_array(x0, "x0")
     if x0.shape != (N + 1, n):
@@ -223,8 +255,6 @@ def initial_lyapunov_value(design, x0, xhat0=None):
     xhat0 = np.zeros_like(x0) if xhat0 is None else finite_array(xhat0, "xhat0")
     if xhat0.shape != (N + 1, n):
         raise ModelError(f"xhat0 must have shape ({N + 1}, {n}) (leader first); got {xhat0.shape}")
-    r = design.b / problem.T
-    lam = r ** np.arange(n, 0, -1, dtype=float)
+    lam = (b / problem.T) ** np.arange(n, 0, -1, dtype=float)
     etahat = ((xhat0[1:] - xhat0[0]) * lam).ravel()
-    eps = ((x0[1:] - x0[0]) * lam).ravel() - etahat
-    return float(etahat @ design.Pc @ etahat + design.c * eps @ design.P0 @ eps)
+    return etahat, ((x0[1:] - x0[0]) * lam).ravel() - etahat

@@ -7,12 +7,14 @@
 ``bisection``    the certified bisection both searches share (internal)
 ``sensitivity``  the largest certified delta_theta scale and the Schur design there
 ``gevp``         the least b of the robust decay LMI at a given box (a GEVP)
+``real_loop``    designs certified for the closed loop that runs (Theorems 3 and 4)
 ``table``        the conservatism table
 ``common``       shared checks and helpers (internal)
 
-Every robust LMI here is of the paper's error system (33) (``model == "paper"``),
-built over :class:`lmi_ptc.error_systems.PaperErrorSystem` from the builders of
-:mod:`lmi_ptc.inequalities`, and every answer is rechecked with eigenvalues:
+Every robust LMI here is of an error system of :mod:`lmi_ptc.error_systems`: the
+paper's (33) (``model="paper"``, the default) or the real closed loop
+(``model="real"``), built from the builders of :mod:`lmi_ptc.inequalities`; every
+result says which in its ``model``, and every answer is rechecked with eigenvalues:
 only the recheck certifies. Solver failures inside a bisection count as "not
 certified at this point", never as a crash (docs/conventions.md §5.2).
 
@@ -34,6 +36,7 @@ from .compare import PencilLmiRow, compare_pencil_lmi
 from .forms import BisectionStep
 from .gevp import RobustDesign, min_b_gevp
 from .hurwitz import ConstantThetaLimit, constant_theta_limit
+from .real_loop import RobustPracticalDesign, design_real_loop
 from .sensitivity import CertifiedSensitivity, certified_delta_theta
 from .table import PUBLISHED_BOUND, ConservatismRow, conservatism_table, format_conservatism
 
@@ -48,7 +51,9 @@ __all__ = [
     "constant_theta_limit",
     "BisectionStep",
     "RobustDesign",
+    "RobustPracticalDesign",
     "min_b_gevp",
+    "design_real_loop",
     "CertifiedSensitivity",
     "certified_delta_theta",
     "ConservatismRow",

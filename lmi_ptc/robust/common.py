@@ -9,12 +9,13 @@ import warnings
 import numpy as np
 
 from .._validation import one_of, per_follower
+from ..error_systems import MODELS
 from ..exceptions import ModelError
 from ..tolerances import CERTIFICATE_RTOL, DEFINITENESS_RTOL, TINY, VERTEX_N_LIMIT
 
-__all__ = ["METHODS", "DEFAULT_KAPPA_A", "check_method", "check_vertex_count", "resolve_profile",
-           "resolve_sensitivity", "is_strict", "positive_definite", "symmetric_value",
-           "largest_eigenvalue_or_nan"]
+__all__ = ["METHODS", "MODELS", "DEFAULT_KAPPA_A", "check_method", "resolve_method", "check_model",
+           "check_vertex_count", "resolve_profile", "resolve_sensitivity", "is_strict",
+           "positive_definite", "symmetric_value", "largest_eigenvalue_or_nan"]
 
 #: Forms of the robust LMI (docs/conventions.md §5.2).
 METHODS = ("vertices", "s-procedure")
@@ -24,7 +25,23 @@ DEFAULT_KAPPA_A = 0.001
 
 
 def check_method(method):
-    return one_of(method, "method", METHODS)
+    return one_of(method, "method", METHODS + ("auto",))
+
+
+def resolve_method(method, model, m):
+    """The form a ``method="auto"`` stands for: the S-procedure for the real loop (its vertex
+    LMIs are 2nN-sized and Clarabel's cost grows with their number: on the paper example both
+    certify the same 0.5091, in 0.2 s against 18 s) and beyond ``VERTEX_N_LIMIT`` uncertain
+    followers; the vertices otherwise (exact for (33)'s etahat block)."""
+    method = check_method(method)
+    if method != "auto":
+        return method
+    return "s-procedure" if model == "real" or m > VERTEX_N_LIMIT else "vertices"
+
+
+def check_model(model):
+    """``"paper"`` (the error system (33)) or ``"real"`` (the closed loop that runs)."""
+    return one_of(model, "model", MODELS)
 
 
 def check_vertex_count(m, method):

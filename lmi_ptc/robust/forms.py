@@ -1,12 +1,13 @@
-"""The robust LMIs of the paper's error system (33) as CVXPY problems, and their rechecks.
+"""The robust LMIs of an error system ((33) or the real loop) as CVXPY problems, and their
+rechecks.
 
 Each inequality is built by :mod:`lmi_ptc.inequalities` (the same builder
 constrains the SDP and rechecks Clarabel's answer by eigenvalues) over a
-:class:`~lmi_ptc.error_systems.PaperErrorSystem`:
+:class:`~lmi_ptc.error_systems.ErrorSystem` (``model="paper"`` or ``"real"``):
 
-:class:`EtaBlockLmi`
-    quadratic stability of the etahat block over the box of scale s, the test
-    of the certified-scale bisection;
+:class:`QuadraticStabilityLmi`
+    quadratic stability over the box of scale s (for (33) its etahat block),
+    the test of the certified-scale bisection;
 :class:`RobustDecayForm` and :class:`GevpLmi`
     the full robust decay LMI ``b He(P M(Theta)) + He(P D2) + kappa_a P <= 0``
     at a fixed box, rechecked, its least b for fixed P, and its SDP at fixed b.
@@ -32,7 +33,7 @@ import scipy.linalg as sla
 from .._results import Result
 from .. import inequalities as ineq
 from ..eigen import inequality_residual
-from ..error_systems import PaperErrorSystem, column_scaled, vertex_deviations
+from ..error_systems import column_scaled, error_system, vertex_deviations
 from ..exceptions import PencilError
 from ..pencil import threshold
 from ..solver import ACCEPTED, solve_sdp
@@ -40,7 +41,7 @@ from ..synthesis import lyapunov_equation_pair
 from ..tolerances import VERTEX_N_LIMIT
 from .common import is_strict, largest_eigenvalue_or_nan, positive_definite, symmetric_value
 
-__all__ = ["BisectionStep", "EtaBlockLmi", "RobustDecayForm", "GevpLmi"]
+__all__ = ["BisectionStep", "QuadraticStabilityLmi", "RobustDecayForm", "GevpLmi"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -90,97 +91,115 @@ class BisectionStep(Result):
     _repr_fields = ("variable", "value", "certified", "status", "extended_to")
 
 
-class EtaBlockLmi:
-    """The etahat-block quadratic-stability LMI of (33) over the box of scale s (DPP: compiled
-    once).
+class QuadraticStabilityLmi:
+    """Quadratic stability over the box of scale s (DPP: compiled once): the test of the
+    certified-scale bisection.
 
-    vertices:     ``He(Pc Ac) + s He(Pc E_v) <= -I`` for every vertex v,
-    ``E_v = Ag kron(diag(v d), I_n)``;
-    s-procedure:  ``M0 + s^2 N0 <= -I`` (:func:`lmi_ptc.inequalities.eta_block_sprocedure`);
-    a feasibility problem (no objective). The LMI implies ``He(Pc Ac) < 0``
-    (the vertex matrices average to Ac; the S-procedure matrix contains
-    ``He(Pc Ac)`` plus a positive semidefinite term), hence ``Pc > 0`` because Ac
-    is Hurwitz: no separate ``Pc >= I`` cone is needed (it would double the cost
-    of the large problems).
+    ``model="paper"``: the etahat block of (33), ``A = Ac``, uncertainty ``H diag(theta - 1) F``
+    (nN-sized; the eps block ``A0`` does not depend on theta). ``model="real"``: the whole real
+    loop, ``A = M(I)``, uncertainty ``E diag(theta - 1) Fb`` (2nN-sized; its eps block depends
+    on theta, so there is no reduction).
+
+    vertices:     ``He(P A) + s He(P E_v) <= -I`` for every vertex v;
+    s-procedure:  ``M0 + s^2 N0 <= -I``
+    (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure`);
+    a feasibility problem (no objective). The LMI implies ``He(P A) < 0`` (the
+    vertex matrices average to A; the S-procedure matrix contains ``He(P A)``
+    plus a positive semidefinite term), hence ``P > 0`` because A is Hurwitz: no
+    separate ``P >= I`` cone is needed (it would double the cost of the large
+    problems).
     """
 
-    def __init__(self, problem, d, method):
-        self.problem, self.d, self.method = problem, d, method
-        nN = problem.nN
-        system = PaperErrorSystem(problem, d)
-        self.m, self.H, self.F = system.m, system.H, system.F
+    def __init__(self, problem, d, method, model="paper"):
+        self.problem, self.d, self.method, self.model = problem, d, method, model
+        system = error_system(problem, d, model)
+        self.m = system.m
         self.d2 = d[system.active] ** 2
-        self.Pc = Pc = cp.Variable((nN, nN), symmetric=True)
+        if model == "paper":
+            self.A, self.H, self.F = problem.Ac, system.H, system.F
+            self.E = [column_scaled(problem.Ag, dev, problem.n) for dev in vertex_deviations(d)]
+        else:
+            self.A, self.H, self.F = system.nominal, system.E, system.Fb
+            self.E = [system.E @ np.diag(dev[system.active]) @ system.Fb
+                      for dev in vertex_deviations(d)] if method == "vertices" else []
+        size = self.A.shape[0]
+        self.P = P = cp.Variable((size, size), symmetric=True)
         self.s = cp.Parameter(nonneg=True)
         if method == "vertices":
-            self.E = [column_scaled(problem.Ag, dev, problem.n) for dev in vertex_deviations(d)]
             cons = []
             for E in self.E:
-                t0, t1 = ineq.eta_block_vertex(Pc, problem.Ac, E)
-                cons.append(t0 + self.s * t1 << -np.eye(nN))
-            self.lam, self.size, self.n_vertices = None, nN, len(self.E)
+                t0, t1 = ineq.quadratic_stability_vertex(P, self.A, E)
+                cons.append(t0 + self.s * t1 << -np.eye(size))
+            self.lam, self.size, self.n_vertices = None, size, len(self.E)
         else:
             self.lam = cp.Variable(self.m)
             self.s2 = cp.Parameter(nonneg=True)
-            M0, N0 = ineq.eta_block_sprocedure(Pc, problem.Ac, self.H, self.F, self.d2, self.lam)
+            M0, N0 = ineq.quadratic_stability_sprocedure(P, self.A, self.H, self.F, self.d2,
+                                                         self.lam)
             M = M0 + self.s2 * N0
-            cons = [0.5 * (M + M.T) << -np.eye(nN + self.m)]
-            self.size, self.n_vertices = nN + self.m, 0
+            cons = [0.5 * (M + M.T) << -np.eye(size + self.m)]
+            self.size, self.n_vertices = size + self.m, 0
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
-    def residual(self, s, Pc, lam):
-        """Eigenvalue recheck of the LMI at (Pc, lam); < -CERTIFICATE_RTOL certifies."""
+    def _vertex_terms(self, P):
+        return (ineq.quadratic_stability_vertex(P, self.A, E) for E in self.E)
+
+    def residual(self, s, P, lam):
+        """Eigenvalue recheck of the LMI at (P, lam); < -CERTIFICATE_RTOL certifies."""
         if self.method == "vertices":
-            return max(inequality_residual(t0, s * t1) for t0, t1 in
-                       (ineq.eta_block_vertex(Pc, self.problem.Ac, E) for E in self.E))
-        M0, N0 = ineq.eta_block_sprocedure(Pc, self.problem.Ac, self.H, self.F, self.d2, lam)
+            return max(inequality_residual(t0, s * t1) for t0, t1 in self._vertex_terms(P))
+        M0, N0 = ineq.quadratic_stability_sprocedure(P, self.A, self.H, self.F, self.d2, lam)
         return inequality_residual(M0, s * s * N0)
 
-    def extend(self, Pc, lam):
-        """Largest scale at which (Pc, lam) keeps the LMI negative definite: a symmetric-definite
-        pencil. vertices: ``min_v 1 / lambda_max(He(Pc E_v), -He(Pc Ac))``; s-procedure:
-        ``1 / sqrt(lambda_max(N0, -M0))``. NaN when ``He(Pc Ac)`` (``M0``) is not negative
+    def extend(self, P, lam):
+        """Largest scale at which (P, lam) keeps the LMI negative definite: a symmetric-definite
+        pencil. vertices: ``min_v 1 / lambda_max(He(P E_v), -He(P A))``; s-procedure:
+        ``1 / sqrt(lambda_max(N0, -M0))``. NaN when ``He(P A)`` (``M0``) is not negative
         definite."""
         try:
             if self.method == "vertices":
-                mu = max(_top_generalized(t1, -t0) for t0, t1 in
-                         (ineq.eta_block_vertex(Pc, self.problem.Ac, E) for E in self.E))
+                mu = max(_top_generalized(t1, -t0) for t0, t1 in self._vertex_terms(P))
                 return float(1.0 / mu) if mu > 0 else float("inf")
-            M0, N0 = ineq.eta_block_sprocedure(Pc, self.problem.Ac, self.H, self.F, self.d2, lam)
+            M0, N0 = ineq.quadratic_stability_sprocedure(P, self.A, self.H, self.F, self.d2, lam)
             mu = _top_generalized(N0, -M0)
             return float(1.0 / np.sqrt(mu)) if mu > 0 else float("inf")
         except (np.linalg.LinAlgError, ValueError):
             return float("nan")
 
     def analytic_start(self):
-        """A certificate without SDP: Pc from ``He(Pc Ac) = -I``; for the S-procedure
-        ``Lam = 2 ||Pc H||^2 I``. With that Lam the S-procedure LMI holds for
-        ``s < 1 / (2 max(d) ||Pc H||)`` (a norm bound); :meth:`extend` then gives the exact
+        """A certificate without SDP: P from ``He(P A) = -I``; for the S-procedure
+        ``Lam = 2 ||P H||^2 I``. With that Lam the S-procedure LMI holds for
+        ``s < 1 / (2 max(d) ||P H||)`` (a norm bound); :meth:`extend` then gives the exact
         limit of this certificate."""
-        Pc, _ = lyapunov_equation_pair(self.problem, 1.0, 1.0)
+        if self.model == "paper":
+            P, _ = lyapunov_equation_pair(self.problem, 1.0, 1.0)
+        else:
+            X = sla.solve_continuous_lyapunov(self.A.T, -np.eye(self.A.shape[0]))
+            P = 0.5 * (X + X.T)
         lam = None
         if self.method == "s-procedure":
-            lam = np.full(self.m, 2.0 * np.linalg.norm(Pc @ self.H, 2) ** 2)
-        return Pc, lam
+            lam = np.full(self.m, 2.0 * np.linalg.norm(P @ self.H, 2) ** 2)
+        return P, lam
 
     def step(self, s, time_limit):
-        """Solve at scale s: ``(BisectionStep, SolveInfo, Pc or None, lam or None)``."""
+        """Solve at scale s: ``(BisectionStep, SolveInfo, P or None, lam or None)``."""
         self.s.value = s
         if self.method == "s-procedure":
             self.s2.value = s * s
-        info = solve_sdp(self.prob, f"etahat-block robust LMI ({self.method}, scale {s:.6g})",
+        what = "etahat-block" if self.model == "paper" else "real-loop"
+        info = solve_sdp(self.prob, f"{what} robust LMI ({self.method}, scale {s:.6g})",
                          time_limit=time_limit, raise_on_failure=False)
-        Pc = lam = None
+        P = lam = None
         residual, certified = float("nan"), False
-        if info.outcome == ACCEPTED and self.Pc.value is not None:
-            Pc = symmetric_value(self.Pc)
+        if info.outcome == ACCEPTED and self.P.value is not None:
+            P = symmetric_value(self.P)
             lam = None if self.lam is None else np.array(self.lam.value, dtype=float)
-            residual = float(self.residual(s, Pc, lam))
-            certified = is_strict(residual) and positive_definite(Pc)
+            residual = float(self.residual(s, P, lam))
+            certified = is_strict(residual) and positive_definite(P)
         step = BisectionStep("scale", float(s), float(s * self.d.max()), certified, info.status,
-                             info.outcome, largest_eigenvalue_or_nan(Pc), residual,
+                             info.outcome, largest_eigenvalue_or_nan(P), residual,
                              info.solve_time, info.iterations)
-        return step, info, Pc, lam
+        return step, info, P, lam
 
 
 def _top_generalized(A, B):
@@ -189,17 +208,20 @@ def _top_generalized(A, B):
 
 
 class RobustDecayForm:
-    """The full robust decay LMI of (33) at a fixed box ``|theta_k - 1| <= delta_theta_k``
-    (numpy: rechecks and pencil thresholds).
+    """The full robust decay LMI of an error system (``model``: (33) or the real loop) at a
+    fixed box ``|theta_k - 1| <= delta_theta_k`` (numpy: rechecks and pencil thresholds).
 
     Its vertex form is :func:`lmi_ptc.inequalities.robust_decay_vertex` at every
     ``M(Theta_v)``, its S-procedure form :func:`lmi_ptc.inequalities.robust_decay_sprocedure`.
     """
 
-    def __init__(self, problem, delta_theta, kappa_a, *, vertices=True):
-        self.problem, self.kappa_a = problem, kappa_a
+    def __init__(self, problem, delta_theta, kappa_a, *, vertices=True, model="paper",
+                 constant_gain=False):
+        self.problem, self.kappa_a, self.model = problem, kappa_a, model
         self.delta_theta = delta_theta
-        self.system = PaperErrorSystem(problem, delta_theta)
+        self.system = error_system(problem, delta_theta, model)
+        # after t_f the gain of (alpha0-t) is constant: d Lambda_r / dt = 0, no D terms ((47-1))
+        self.D2 = np.zeros_like(self.system.D2) if constant_gain else self.system.D2
         self.m = self.system.m
         self.Acl = None
         if vertices and self.m <= VERTEX_N_LIMIT:
@@ -216,9 +238,10 @@ class RobustDecayForm:
         s-procedure, ``inequality_residual(b U, K_decay + K_lam)``."""
         if method == "vertices":
             return max(inequality_residual(b * t0, t1) for t0, t1 in
-                       (ineq.robust_decay_vertex(P, M, self.system.D2, self.kappa_a)
+                       (ineq.robust_decay_vertex(P, M, self.D2, self.kappa_a)
                         for M in self.vertex_matrices()))
-        U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam_hat)
+        U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam_hat,
+                                                         self.D2)
         return inequality_residual(b * U, K_decay + K_lam)
 
     def threshold_b(self, method, P, lam):
@@ -228,13 +251,14 @@ class RobustDecayForm:
             if method == "vertices":
                 vals = []
                 for M in self.vertex_matrices():
-                    t0, t1 = ineq.robust_decay_vertex(P, M, self.system.D2, self.kappa_a)
+                    t0, t1 = ineq.robust_decay_vertex(P, M, self.D2, self.kappa_a)
                     t = threshold(t1, -t0)
                     if not t.certified:
                         return np.inf
                     vals.append(t.value)
                 return float(max(vals))
-            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam)
+            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam,
+                                                             self.D2)
             t = threshold(K_decay, -(U + K_lam))
             return float(t.value) if t.certified else np.inf
         except PencilError:
@@ -246,7 +270,8 @@ class GevpLmi:
 
     vertices: ``He(P M_v) + beta (He(P D2) + kappa_a P) <= -I`` and ``He(P M_v) <= 0``;
     s-procedure: ``U + beta K_decay + K_lam <= -I`` and ``U + K_lam <= 0``; both with
-    ``Pc >= I``, ``P0t >= I`` (``P = blockdiag(Pc, P0t)``) and no objective. The second
+    ``Pc >= I``, ``P0t >= I`` (``P = blockdiag(Pc, P0t)``; the real loop: a full ``P >= I``)
+    and no objective. The second
     constraint is the GEVP's positivity condition: with it, P certified at b is, rescaled,
     certified at every b' > b, so the set of certified b is an interval ``[b_min, inf)``. The
     multipliers of the LMI not divided by b are ``b lam``.
@@ -256,20 +281,25 @@ class GevpLmi:
         self.form, self.method = form, method
         nN, m = form.problem.nN, form.m
         Zv = np.zeros((nN, nN))
-        self.Pc = Pc = cp.Variable((nN, nN), symmetric=True)
-        self.P0t = P0t = cp.Variable((nN, nN), symmetric=True)
-        P = cp.bmat([[Pc, Zv], [Zv, P0t]])
         self.beta = cp.Parameter(nonneg=True)
-        cons = [Pc >> np.eye(nN), P0t >> np.eye(nN)]
+        if form.model == "paper":   # V = etahat' Pc etahat + eps' P0t eps, as (35)
+            self.Pc = Pc = cp.Variable((nN, nN), symmetric=True)
+            self.P0t = P0t = cp.Variable((nN, nN), symmetric=True)
+            P = cp.bmat([[Pc, Zv], [Zv, P0t]])
+            cons = [Pc >> np.eye(nN), P0t >> np.eye(nN)]
+        else:                       # the real loop couples etahat and eps: a full P
+            self.Pc, self.P0t = cp.Variable((2 * nN, 2 * nN), symmetric=True), None
+            P = self.Pc
+            cons = [P >> np.eye(2 * nN)]
         if method == "vertices":
             for M in form.vertex_matrices():
-                HX, AP = ineq.robust_decay_vertex(P, M, form.system.D2, form.kappa_a)
+                HX, AP = ineq.robust_decay_vertex(P, M, form.D2, form.kappa_a)
                 cons += [HX + self.beta * AP << -np.eye(2 * nN), HX << 0]
             self.lam, self.size, self.n_vertices = None, 2 * nN, len(form.Acl)
         else:
             self.lam = cp.Variable(m)
             U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, form.system, form.kappa_a,
-                                                             self.lam)
+                                                             self.lam, form.D2)
             M1, M0 = U + self.beta * K_decay + K_lam, U + K_lam
             cons += [0.5 * (M1 + M1.T) << -np.eye(2 * nN + m), 0.5 * (M0 + M0.T) << 0]
             self.size, self.n_vertices = 2 * nN + m, 0
@@ -283,7 +313,8 @@ class GevpLmi:
         P = lam_hat = None
         residual, certified = float("nan"), False
         if info.outcome == ACCEPTED and self.Pc.value is not None:
-            P = sla.block_diag(symmetric_value(self.Pc), symmetric_value(self.P0t))
+            P = (symmetric_value(self.Pc) if self.P0t is None else
+                 sla.block_diag(symmetric_value(self.Pc), symmetric_value(self.P0t)))
             lam_hat = None if self.lam is None else b * np.array(self.lam.value, dtype=float)
             residual = float(self.form.residual(self.method, b, P, lam_hat))
             certified = is_strict(residual) and positive_definite(P)

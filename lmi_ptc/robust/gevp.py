@@ -18,15 +18,17 @@ import time
 
 import numpy as np
 
-from .._results import Result
+from .._results import Result, format_table, format_value
 from .._validation import check_problem, positive_real, relative_tolerance
 from .. import inequalities as ineq
 from ..design.certificates import Ledger, finish, solve_threshold
+from ..error_systems import certificate_assumption
 from ..exceptions import ModelError, PencilError
-from ..tolerances import B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, VERTEX_N_LIMIT
+from ..lyapunov import QuadraticLyapunov
+from ..tolerances import B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, PHI_WEIGHT_STEPS, VERTEX_N_LIMIT
 from .bisection import Bracket, back_off
-from .common import (DEFAULT_KAPPA_A, check_method, check_vertex_count, is_strict,
-                     resolve_sensitivity)
+from .common import (DEFAULT_KAPPA_A, check_model, check_vertex_count, is_strict,
+                     resolve_method, resolve_sensitivity)
 from .forms import GevpLmi, RobustDecayForm
 
 __all__ = ["RobustDesign", "min_b_gevp", "robust_design"]
@@ -59,8 +61,12 @@ class RobustDesign(Result):
     delta_theta : (N,) ndarray
         The sensitivity-error bounds of the box.
     kappa_a : float
+    P : (2nN, 2nN) ndarray or None
+        The Lyapunov matrix of ``V = xi' P xi``, ``xi = [etahat; eps]``: block diagonal
+        ``blockdiag(Pc, P0t)`` for the paper's model (as (35)), full for the real loop; None
+        when no b was certified.
     Pc, P0t : (nN, nN) ndarray or None
-        None when no b was certified.
+        The diagonal blocks of P for the paper's model (None for the real loop).
     b : float
         ``>= T``; NaN when no b was certified.
     b_lower : float
@@ -74,7 +80,9 @@ class RobustDesign(Result):
     multipliers : (m,) ndarray or None
         S-procedure multipliers ``Lam`` of the LMI not divided by b; None for vertices.
     kappa_b_tilde, kappa_b : float
-        (kappa-1) with ``c P0`` replaced by ``P0t``.
+        The paper's model: (kappa-1) with ``c P0`` replaced by ``P0t``. The real loop:
+        kappa_b from Young's inequality with the best weight
+        (:func:`lmi_ptc.inequalities.phi_young`; kappa_b_tilde is NaN).
     certificates : dict
         Residuals: ``"robust_decay"`` (the LMI of ``method`` at b),
         ``"robust_decay_vertices"`` (S-procedure designs with at most
@@ -92,7 +100,11 @@ class RobustDesign(Result):
     log : tuple of BisectionStep
     wall_time : float
     model : str
-        The error system certified: ``"paper"``, (33).
+        The error system certified: ``"paper"``, (33), or ``"real"``, the closed loop that runs
+        (with the leader at rest at the origin, docs/conventions.md §8).
+    phi_weight : float
+        The real loop: the weight of Young's inequality that gives kappa_b (NaN for the paper's
+        model).
     """
 
     problem: object
@@ -100,6 +112,7 @@ class RobustDesign(Result):
     construction: str
     delta_theta: np.ndarray
     kappa_a: float
+    P: np.ndarray
     Pc: np.ndarray
     P0t: np.ndarray
     b: float
@@ -118,6 +131,7 @@ class RobustDesign(Result):
     log: tuple = ()
     wall_time: float = 0.0
     model: str = "paper"
+    phi_weight: float = float("nan")
 
     _repr_fields = ("method", "construction", "max_delta_theta", "b", "kappa_b", "certified",
                     "model")
@@ -125,6 +139,37 @@ class RobustDesign(Result):
     @property
     def max_delta_theta(self):
         return float(self.delta_theta.max()) if self.delta_theta.size else 0.0
+
+    #: The gain r = b / (T - t) of Theorem 3 (the practical counterpart saturates it).
+    is_practical = False
+
+    @property
+    def assumption(self):
+        """What the certificates assume (the error system and the leader), as a sentence."""
+        return certificate_assumption(self.model)
+
+    def summary(self):
+        """The certificates, the constants and the assumption, as text."""
+        rows = [[name, format_value(value), "holds" if name not in self.failed else "FAILS"]
+                for name, value in self.certificates.items()]
+        head = (f"{type(self).__name__} of the {self.model} error system: method {self.method}, "
+                f"construction {self.construction}, max delta_theta {self.max_delta_theta:.6g}, "
+                f"b = {format_value(self.b)}, kappa_b = {format_value(self.kappa_b)}, "
+                f"kappa_a = {format_value(self.kappa_a)}")
+        return "\n".join([head, format_table(["certificate", "residual", ""], rows),
+                          f"assumes: {self.assumption}",
+                          "certified: " + ("yes" if self.certified else
+                                           "NO — " + "; ".join(self.notes.values()))])
+
+    @property
+    def lyapunov(self):
+        """``V = xi' P xi`` as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov` (block diagonal for
+        the paper's model, full for the real loop); None without a certified P."""
+        if self.P is None:
+            return None
+        if self.model == "paper":
+            return QuadraticLyapunov(blocks=(self.Pc, self.P0t))
+        return QuadraticLyapunov(P=self.P)
 
 
 def _direct_kappa(problem, Pc, P0t, ledger):
@@ -143,6 +188,37 @@ def _direct_kappa(problem, Pc, P0t, ledger):
     return float(kbt), float(kb)
 
 
+def _young_kappa(problem, system, P, ledger):
+    """kappa_b of the real loop for P: Young's inequality (:func:`lmi_ptc.inequalities.phi_young`)
+    with the weight that minimizes it (golden-section search in log w, kappa_b(w) convex),
+    recorded; ``(kappa_b, weight)``."""
+    rho_norm = float(np.linalg.norm(problem.A_rho, 2))
+    if rho_norm == 0:
+        ledger.record("kappa_b_young", -1.0)   # no nonlinearity: kappa_b = 0 holds strictly
+        return 0.0, float("nan")
+
+    def value(logw):
+        t = ineq.phi_young(P, system, rho_norm, float(np.exp(logw))).blocks[0].threshold()
+        return t.value if t.certified else np.inf
+
+    lo, hi = np.log(1e-8 * rho_norm), np.log(1e8 * rho_norm)
+    golden = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b_ = hi - golden * (hi - lo), lo + golden * (hi - lo)
+    fa, fb = value(a), value(b_)
+    for _ in range(PHI_WEIGHT_STEPS):
+        if fa <= fb:
+            hi, b_, fb = b_, a, fa
+            a = hi - golden * (hi - lo)
+            fa = value(a)
+        else:
+            lo, a, fa = a, b_, fb
+            b_ = lo + golden * (hi - lo)
+            fb = value(b_)
+    logw = a if fa <= fb else b_
+    young = ineq.phi_young(P, system, rho_norm, float(np.exp(logw)))
+    return solve_threshold(ledger, young)[0], float(np.exp(logw))
+
+
 def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("nan"),
                   gamma=float("nan"), n_vertices=0, lmi_size=0, solves=(), log=(), t0,
                   failure_note=""):
@@ -151,23 +227,27 @@ def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("n
     problem = form.problem
     ledger = Ledger()
     Pc = P0t = None
-    kbt = kb = float("nan")
+    kbt = kb = weight = float("nan")
     if P is None:
         b, lam_hat = float("nan"), None
         ledger.fail("robust_decay", failure_note)
     else:
         nN = problem.nN
-        Pc, P0t = P[:nN, :nN], P[nN:, nN:]
-        ledger.record("robust_decay", form.residual(method, b, P, lam_hat), f"method {method}")
+        ledger.record("robust_decay", form.residual(method, b, P, lam_hat),
+                      f"method {method}, model {form.model}")
         if method == "s-procedure" and form.m <= VERTEX_N_LIMIT:
             ledger.record("robust_decay_vertices", form.residual("vertices", b, P, None))
-        kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
+        if form.model == "paper":
+            Pc, P0t = P[:nN, :nN], P[nN:, nN:]
+            kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
+        else:
+            kb, weight = _young_kappa(problem, form.system, P, ledger)
     return RobustDesign(
         problem=problem, method=method, construction=construction, delta_theta=form.delta_theta,
-        kappa_a=form.kappa_a, Pc=Pc, P0t=P0t, b=float(b), b_lower=float(b_lower),
+        kappa_a=form.kappa_a, P=P, Pc=Pc, P0t=P0t, b=float(b), b_lower=float(b_lower),
         gamma=float(gamma), multipliers=lam_hat, kappa_b_tilde=float(kbt), kappa_b=float(kb),
         **ledger.fields(), n_vertices=n_vertices, lmi_size=lmi_size, solves=tuple(solves),
-        log=tuple(log), wall_time=time.perf_counter() - t0)
+        log=tuple(log), wall_time=time.perf_counter() - t0, model=form.model, phi_weight=weight)
 
 
 class _LeastB:
@@ -216,9 +296,9 @@ class _LeastB:
             self.attempt(self.bracket.midpoint(2.0))
 
 
-def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="vertices",
-               b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None):
-    """Least b of the direct robust LMI of (33) at a given sensitivity: a GEVP by bisection on b.
+def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="auto",
+               b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None, model="paper"):
+    """Least b of the direct robust LMI at a given sensitivity: a GEVP by bisection on b.
 
     ``min b >= T`` such that some ``P = blockdiag(Pc, P0t) > 0`` satisfies
     ``b He(P M(Theta_v)) + He(P D2) + kappa_a P < 0`` at every vertex v of the
@@ -253,7 +333,8 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="ve
         ``method="vertices"``).
     kappa_a : float
         The decay rate of (dV-final), > 0 (default the paper's 0.001).
-    method : {"vertices", "s-procedure"}
+    method : {"auto", "vertices", "s-procedure"}
+        As for :func:`lmi_ptc.robust.certified_delta_theta`.
     b_rtol : float
         Relative width of the final b bracket.
     b_max : float
@@ -263,6 +344,10 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="ve
         attached) when no b is certified or a certificate fails.
     time_limit : float, optional
         Clarabel's time limit per solve, seconds.
+    model : {"paper", "real"}
+        The error system certified: the paper's (33) with ``P = blockdiag(Pc, P0t)``, or the
+        real closed loop (docs/conventions.md §8) with a full P and kappa_b from Young's
+        inequality.
 
     Returns
     -------
@@ -284,25 +369,28 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="ve
     """
     t0 = time.perf_counter()
     check_problem(problem)
-    method = check_method(method)
+    model = check_model(model)
     kappa_a = positive_real(kappa_a, "kappa_a")
     b_rtol = relative_tolerance(b_rtol, "b_rtol")
     b_max = positive_real(b_max, "b_max")
     dtheta = resolve_sensitivity(problem, delta_theta)
     m = int((dtheta > 0).sum())
+    method = resolve_method(method, model, m)
     check_vertex_count(m, method)
     if m == 0:
         method = "vertices"  # exact sensors: both forms are the single LMI at theta = 1
     if b_max < problem.T:
         raise ModelError(f"b_max = {b_max:g} must be at least T = {problem.T:g}")
-    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"))
+    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"),
+                           model=model)
     lmi = GevpLmi(form, method)
     search = _LeastB(form, lmi, method, problem.T, time_limit)
     search.run(b_max, b_rtol)
     bracket = search.bracket
     b_val, (P, lam_hat) = ((bracket.certified, bracket.certificate) if bracket.certified is not None
                            else (float("nan"), (None, None)))
-    failure = (f"no b in [T, {b_max:g}] is certified by the {method} robust LMI at max "
+    failure = (f"no b in [T, {b_max:g}] is certified by the {method} robust LMI of the {model} "
+               "model at max "
                f"delta_theta = {dtheta.max():.6g} (Clarabel statuses: "
                f"{sorted(set(i.status for i in search.infos))})")
     design = robust_design(form, method, "gevp", b_val, P, lam_hat, b_lower=bracket.outer,

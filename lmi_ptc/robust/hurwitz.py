@@ -1,4 +1,4 @@
-"""The constant-theta limit: every vertex of the etahat block of (33) Hurwitz (eigenvalues only).
+"""The constant-theta limit: every vertex of an error system Hurwitz (eigenvalues only).
 
 For the box ``theta_k in [1 - s d_k, 1 + s d_k]`` the etahat block of (33) at
 a constant vertex theta is ``Ac + Ag kron(Theta - I, I_n)``; the limit is the
@@ -17,10 +17,10 @@ import numpy as np
 
 from .._results import Result
 from .._validation import check_problem, positive_int, relative_tolerance
-from ..error_systems import column_scaled, sign_vertices, vertex_deviations
+from ..error_systems import column_scaled, error_system, sign_vertices, vertex_deviations
 from ..exceptions import ModelError
 from ..tolerances import HURWITZ_ATOL, HURWITZ_GRID, HURWITZ_RTOL, VERTEX_N_LIMIT
-from .common import resolve_profile
+from .common import check_model, resolve_profile
 
 __all__ = ["ConstantThetaLimit", "constant_theta_limit", "hurwitz_limit"]
 
@@ -52,7 +52,7 @@ class ConstantThetaLimit(Result):
         False when a random sample of vertices was used (then ``scale`` is an
         upper bound of the exhaustive limit).
     model : str
-        The error system: ``"paper"``, (33).
+        The error system: ``"paper"``, (33), or ``"real"``.
     """
 
     profile: np.ndarray
@@ -77,7 +77,16 @@ def _worst_abscissa(Ac, E, s):
     return float(ab[k]), k
 
 
-def hurwitz_limit(problem, d, signs, rtol):
+def _vertex_perturbations(problem, d, delta, model):
+    """``(A, [E_v])``: the nominal matrix and the vertex perturbations ``A + s E_v`` of the
+    etahat block of (33) (``model="paper"``) or of the whole real loop."""
+    if model == "paper":
+        return problem.Ac, [column_scaled(problem.Ag, row, problem.n) for row in delta]
+    system = error_system(problem, d, model)
+    return system.nominal, [system.E @ np.diag(row[system.active]) @ system.Fb for row in delta]
+
+
+def hurwitz_limit(problem, d, signs, rtol, model="paper"):
     """Grid scan and bisection of the worst spectral abscissa over the given vertices (rows of
     ``signs`` over the followers with ``d_k > 0``); returns ``(lo, hi, critical theta)``.
 
@@ -87,8 +96,8 @@ def hurwitz_limit(problem, d, signs, rtol):
     point would be missed).
     """
     delta = vertex_deviations(d, signs)
-    Ac = problem.Ac
-    E = np.stack([column_scaled(problem.Ag, row, problem.n) for row in delta])
+    Ac, E = _vertex_perturbations(problem, d, delta, model)
+    E = np.stack(E)
     lo, hi, k_hi = 0.0, np.inf, None
     for s in (1.0 / d.max()) * np.arange(1, HURWITZ_GRID + 1) / HURWITZ_GRID:
         ab, k = _worst_abscissa(Ac, E, s)
@@ -123,8 +132,13 @@ def _vertex_signs(m, n_samples, seed):
     return signs, False
 
 
-def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=None, seed=0):
-    """The constant-theta vertex limit of (33): every vertex matrix Hurwitz (no SDP).
+def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=None, seed=0,
+                         model="paper"):
+    """The constant-theta vertex limit: every vertex matrix Hurwitz (no SDP).
+
+    ``model="paper"``: the etahat block ``Ac + Ag kron(Theta - I, I_n)`` of (33);
+    ``model="real"``: the whole matrix ``M(Theta)`` of the real loop (docs/conventions.md §8),
+    whose eps block depends on theta.
 
     Parameters
     ----------
@@ -140,6 +154,7 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
         then an upper bound of the exhaustive limit (``exhaustive=False``).
     seed : int
         Seed of the vertex sample.
+    model : {"paper", "real"}
 
     Returns
     -------
@@ -163,11 +178,12 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
     """
     check_problem(problem)
     rtol = relative_tolerance(rtol, "rtol")
+    model = check_model(model)
     d, note = resolve_profile(problem, profile)
     signs, exhaustive = _vertex_signs(int((d > 0).sum()), n_samples, seed)
-    lo, hi, crit = hurwitz_limit(problem, d, signs, rtol)
+    lo, hi, crit = hurwitz_limit(problem, d, signs, rtol, model)
     dmax = float(d.max())
     return ConstantThetaLimit(profile=d, profile_note=note, scale=lo, scale_upper=hi,
                               max_delta_theta=lo * dmax, max_delta_theta_upper=hi * dmax,
                               critical_theta=crit, capped=not np.isfinite(hi),
-                              n_vertices=int(signs.shape[0]), exhaustive=exhaustive)
+                              n_vertices=int(signs.shape[0]), exhaustive=exhaustive, model=model)

@@ -4,8 +4,12 @@ Acl of (33) is block upper triangular and its eps block A0 does not depend on
 theta, so the full robust condition holds for some P0t (large: Schur
 complement) and some b iff the etahat block alone is quadratically stable over
 the box (docs/conventions.md §5.2). :func:`certified_delta_theta` bisects on
-that nN-sized LMI (:class:`~lmi_ptc.robust.forms.EtaBlockLmi`), then builds the
-full design from the certificate (:func:`schur_design`).
+that nN-sized LMI (:class:`~lmi_ptc.robust.forms.QuadraticStabilityLmi`), then builds the
+full design from the certificate (:func:`schur_design`). For the real loop
+(``model="real"``, docs/conventions.md §8) the eps block depends on theta and
+there is no such reduction: the bisection is on the quadratic stability of the
+whole 2nN system, and its certificate P is itself the design's Lyapunov matrix
+(:func:`direct_design`).
 
 References
 ----------
@@ -23,13 +27,14 @@ from .._validation import check_problem, positive_int, positive_real, relative_t
 from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAMMA_B_SLACK,
                           GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
 from .bisection import Bracket, back_off
-from .common import DEFAULT_KAPPA_A, check_method, check_vertex_count, is_strict, resolve_profile
+from .common import (DEFAULT_KAPPA_A, check_model, check_vertex_count, is_strict,
+                     resolve_method, resolve_profile)
 from .common import largest_eigenvalue_or_nan
-from .forms import BisectionStep, EtaBlockLmi, RobustDecayForm
+from .forms import BisectionStep, QuadraticStabilityLmi, RobustDecayForm
 from .gevp import RobustDesign, robust_design
 from .hurwitz import hurwitz_limit
 
-__all__ = ["CertifiedSensitivity", "certified_delta_theta", "schur_design"]
+__all__ = ["CertifiedSensitivity", "certified_delta_theta", "schur_design", "direct_design"]
 
 
 def _gamma_grid_values(form, method, Pc, P0, lam_eta):
@@ -80,6 +85,24 @@ def schur_design(problem, dtheta, Pc, lam_eta, method, kappa_a, t0):
                          gamma=gamma, **sizes)
 
 
+def direct_design(problem, dtheta, P, lam, method, kappa_a, t0):
+    """Full real-loop design from a quadratic-stability certificate P of the real loop: the same
+    P, b the exact pencil threshold of the robust decay LMI for it (finite, since
+    ``He(P M(Theta_v)) < 0``), multipliers ``b lam`` for the S-procedure, kappa_b from Young's
+    inequality."""
+    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"),
+                           model="real")
+    sizes = dict(n_vertices=len(form.Acl) if method == "vertices" else 0,
+                 lmi_size=2 * problem.nN + (form.m if method == "s-procedure" else 0), t0=t0)
+    b = form.threshold_b(method, P, lam)
+    if not np.isfinite(b):
+        return robust_design(form, method, "direct", float("nan"), None, None, failure_note=(
+            "the quadratic-stability certificate P does not make -He(P M) definite"), **sizes)
+    b = max(float(b), problem.T)
+    lam_hat = None if method == "vertices" else b * lam
+    return robust_design(form, method, "direct", b, P, lam_hat, **sizes)
+
+
 @dataclass(frozen=True, repr=False)
 class CertifiedSensitivity(Result):
     """Largest sensitivity error certified by the direct robust LMI of (33).
@@ -110,14 +133,16 @@ class CertifiedSensitivity(Result):
         whose design passes its eigenvalue recheck, at most ``scale`` (NaN
         without a design).
     Pc, P0t : ndarray or None
-        The full design at ``design_scale``: ``P = blockdiag(Pc, P0t)``
+        The paper's model: the full design at ``design_scale``, ``P = blockdiag(Pc, P0t)``
         satisfies ``b He(P Acl) + He(P D2) + kappa_a P <= 0`` over that box
-        (without the design: ``Pc = Pc_stability``, ``P0t = None``).
+        (without the design: ``Pc = Pc_stability``, ``P0t = None``). The real loop: None (its
+        design's P is full, see ``P``).
     b, kappa_b : float
         From the full design (NaN without it).
     Pc_stability : ndarray or None
-        The etahat-block certificate at ``scale``:
-        ``He(Pc (Ac + Ag kron(Theta - I, I_n))) < 0`` over the box.
+        The quadratic-stability certificate at ``scale``: for (33) the etahat block,
+        ``He(Pc (Ac + Ag kron(Theta - I, I_n))) < 0`` over the box; for the real loop the whole
+        ``He(P M(Theta)) < 0`` (2nN).
     multipliers : ndarray or None
         S-procedure multipliers of that certificate.
     design : RobustDesign or None
@@ -129,7 +154,9 @@ class CertifiedSensitivity(Result):
     wall_time : float
         Seconds, the design included.
     model : str
-        The error system certified: ``"paper"``, (33).
+        The error system certified: ``"paper"``, (33), or ``"real"``, the closed loop that runs.
+    P : ndarray or None
+        The design's Lyapunov matrix (``blockdiag(Pc, P0t)`` for (33), full for the real loop).
     """
 
     problem: object
@@ -157,6 +184,7 @@ class CertifiedSensitivity(Result):
     lmi_size: int
     wall_time: float
     model: str = "paper"
+    P: np.ndarray = None
 
     _repr_fields = ("method", "max_delta_theta", "max_delta_theta_upper", "converged", "b",
                     "model")
@@ -231,30 +259,38 @@ class _ScaleSearch:
             self.attempt(self.next_trial())
 
 
-def _upper_end(problem, d, s_cap):
+def _upper_end(problem, d, s_cap, model):
     """``min(1 / max d, 2 s_u)``, ``s_u`` the Hurwitz limit of the two uniform vertices
     ``theta = 1 +- s d`` (necessary, so the factor 2 keeps the SDPs, not this bound, deciding)."""
     m = int((d > 0).sum())
     signs = np.vstack([np.ones((1, m)), -np.ones((1, m))])
-    _, hu, _ = hurwitz_limit(problem, d, signs, HURWITZ_BRACKET_RTOL)
+    _, hu, _ = hurwitz_limit(problem, d, signs, HURWITZ_BRACKET_RTOL, model)
     return min(s_cap, 2.0 * hu) if np.isfinite(hu) else s_cap
 
 
-def _design_near_limit(problem, d, points, method, kappa_a):
+def _design_near_limit(problem, d, points, method, kappa_a, model):
     """The Schur design from the certified trial scales, the largest first, until one passes its
     recheck (at most ``DESIGN_ATTEMPTS``); ``(design or None, its scale)``."""
     rd, design_scale = None, float("nan")
     for s_k, Pc_k, lam_k in reversed(points[-DESIGN_ATTEMPTS:]):
-        rd = schur_design(problem, s_k * d, Pc_k, lam_k, method, kappa_a, time.perf_counter())
+        build = schur_design if model == "paper" else direct_design
+        rd = build(problem, s_k * d, Pc_k, lam_k, method, kappa_a, time.perf_counter())
         design_scale = s_k
         if rd.certified:
             break
     return rd, design_scale
 
 
-def certified_delta_theta(problem, *, method="vertices", profile=None, kappa_a=DEFAULT_KAPPA_A,
-                          rtol=SCALE_RTOL, max_iter=60, design=True, time_limit=None):
-    """Largest delta_theta scale certified by the direct robust LMI of (33), and the design there.
+def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAULT_KAPPA_A,
+                          rtol=SCALE_RTOL, max_iter=60, design=True, time_limit=None,
+                          model="paper"):
+    """Largest delta_theta scale certified by the direct robust LMI, and the design there.
+
+    ``model="paper"`` certifies the paper's error system (33) (below); ``model="real"`` the
+    closed loop that runs (docs/conventions.md §8): the same bisection on the quadratic
+    stability of the whole real-loop matrix ``M(Theta)`` over the box (2nN-sized; 2nN + m with
+    the S-procedure), and the design from its certificate (:func:`direct_design`,
+    ``construction="direct"``).
 
     Bisects on the scale s of the profile d (the box ``|theta_k - 1| <= s d_k``)
     with the etahat-block test ``He(Pc (Ac + Ag kron(Theta - I, I_n))) < 0`` —
@@ -297,7 +333,10 @@ def certified_delta_theta(problem, *, method="vertices", profile=None, kappa_a=D
     Parameters
     ----------
     problem : ConsensusProblem
-    method : {"vertices", "s-procedure"}
+    method : {"auto", "vertices", "s-procedure"}
+        ``"auto"`` (default): the vertices for (33) with at most ``VERTEX_N_LIMIT`` uncertain
+        followers, the S-procedure otherwise and for the real loop
+        (:func:`lmi_ptc.robust.common.resolve_method`); the result's ``method`` says which.
     profile : None, "uniform" or (N,) array_like
         The direction d. Default ``problem.delta_theta``; when that is all
         zero, a uniform profile of ones (with a warning, and said so in
@@ -312,6 +351,8 @@ def certified_delta_theta(problem, *, method="vertices", profile=None, kappa_a=D
         Build the full design at the certified scale.
     time_limit : float, optional
         Clarabel's time limit per solve, seconds.
+    model : {"paper", "real"}
+        The error system certified.
 
     Returns
     -------
@@ -330,25 +371,27 @@ def certified_delta_theta(problem, *, method="vertices", profile=None, kappa_a=D
     """
     t0 = time.perf_counter()
     check_problem(problem)
-    method = check_method(method)
     kappa_a = positive_real(kappa_a, "kappa_a")
     rtol = relative_tolerance(rtol, "rtol")
     max_iter = positive_int(max_iter, "max_iter")
+    model = check_model(model)
     d, note = resolve_profile(problem, profile)
+    method = resolve_method(method, model, int((d > 0).sum()))
     check_vertex_count(int((d > 0).sum()), method)
-    lmi = EtaBlockLmi(problem, d, method)
+    lmi = QuadraticStabilityLmi(problem, d, method, model)
     s_cap = 1.0 / d.max()
-    search = _ScaleSearch(lmi, d, s_cap, _upper_end(problem, d, s_cap), rtol, time_limit)
+    search = _ScaleSearch(lmi, d, s_cap, _upper_end(problem, d, s_cap, model), rtol, time_limit)
     search.run(max_iter)
     lo, hi = search.bracket.certified, search.bracket.outer
     Pc_stab, lam_stab = search.bracket.certificate
-    rd, design_scale = (_design_near_limit(problem, d, search.points, method, kappa_a) if design
-                        else (None, float("nan")))
+    rd, design_scale = (_design_near_limit(problem, d, search.points, method, kappa_a, model)
+                        if design else (None, float("nan")))
     dmax = float(d.max())
-    if rd is not None and rd.Pc is not None:
+    if rd is not None and rd.P is not None:
         Pc_out, P0t_out, b_out, kb_out = rd.Pc, rd.P0t, rd.b, rd.kappa_b
     else:
-        Pc_out, P0t_out, b_out, kb_out = Pc_stab, None, float("nan"), float("nan")
+        Pc_out, P0t_out, b_out, kb_out = (Pc_stab if model == "paper" else None), None, \
+            float("nan"), float("nan")
     return CertifiedSensitivity(
         problem=problem, method=method, profile=d, profile_note=note, scale=float(lo),
         max_delta_theta=float(lo * dmax), scale_upper=float(hi),
@@ -357,4 +400,5 @@ def certified_delta_theta(problem, *, method="vertices", profile=None, kappa_a=D
         design_scale=float(design_scale), design_max_delta_theta=float(design_scale * dmax),
         Pc=Pc_out, P0t=P0t_out, b=float(b_out), kappa_b=float(kb_out), Pc_stability=Pc_stab,
         multipliers=lam_stab, design=rd, statuses=tuple(search.infos), log=tuple(search.log),
-        n_vertices=lmi.n_vertices, lmi_size=lmi.size, wall_time=time.perf_counter() - t0)
+        n_vertices=lmi.n_vertices, lmi_size=lmi.size, wall_time=time.perf_counter() - t0,
+        model=model, P=None if rd is None else rd.P)

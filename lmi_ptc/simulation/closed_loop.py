@@ -160,10 +160,8 @@ class ClosedLoop:
         self._layouts = {}
         self.dev = dev
         self.adversarial = bool(getattr(model, "state_dependent", False)) and self.observer
-        if self.adversarial or kind != "state":
-            self.Pc = np.asarray(design.Pc, dtype=float)
-        if self.observer:
-            self.P0c = float(design.c) * np.asarray(design.P0, dtype=float)
+        if self.adversarial:
+            self.lyapunov = design.lyapunov   # the adversary plays against the design's own V
         self.size = (2 if self.observer else 1) * self.na * n
         self.nfev = 0
         self.njev = 0
@@ -193,8 +191,8 @@ class ClosedLoop:
         M = X.shape[0]
         etahat = (Xh[:, 1:] - Xh[:, :1]) * lam[:, None, :]
         eps = (X[:, 1:] - X[:, :1]) * lam[:, None, :] - etahat
-        w = (etahat.reshape(M, -1) @ self.Pc).reshape(M, self.N, self.n)
-        q = (eps.reshape(M, -1) @ self.P0c).reshape(M, self.N, self.n)
+        w, q = self.lyapunov.weights((etahat.reshape(M, -1), eps.reshape(M, -1)))
+        w, q = w.reshape(M, self.N, self.n), q.reshape(M, self.N, self.n)
         g = np.zeros((M, self.na))
         sc = np.zeros((M, self.na))
         g[:, 1:] = X[:, 1:, 0] * ((w - q) @ self.G)
@@ -454,7 +452,7 @@ def lyapunov_rates(design, observer, alpha, dlog, X, Xd, Xh, Xhd):
 
     Parameters
     ----------
-    design : the run's design (b, Pc; c, P0 with an observer)
+    design : the run's design (its b and its V, ``design.lyapunov``)
     observer : bool
     alpha, dlog : (M,) ndarray
         ``alpha`` and ``dlog r/dt`` at the samples.
@@ -472,23 +470,16 @@ def lyapunov_rates(design, observer, alpha, dlog, X, Xd, Xh, Xhd):
     dl = (dlog[:, None] * pw)[:, None, :]
     eta = (X[:, 1:] - X[:, :1]) * lam
     eta_dot = dl * eta + (Xd[:, 1:] - Xd[:, :1]) * lam
-    Pc = np.asarray(design.Pc, dtype=float)
     if observer:
         eh = (Xh[:, 1:] - Xh[:, :1]) * lam
         eh_dot = dl * eh + (Xhd[:, 1:] - Xhd[:, :1]) * lam
-        ep, ep_dot = (eta - eh).reshape(M, -1), (eta_dot - eh_dot).reshape(M, -1)
-        eh, eh_dot = eh.reshape(M, -1), eh_dot.reshape(M, -1)
-        w1 = eh @ Pc
-        w2 = ep @ (float(design.c) * np.asarray(design.P0, dtype=float))
-        V = np.einsum("ij,ij->i", eh, w1) + np.einsum("ij,ij->i", ep, w2)
-        t1, t2 = 2 * w1 * eh_dot, 2 * w2 * ep_dot
-        dV = (t1.sum(axis=1) + t2.sum(axis=1)) / alpha
-        scale = (np.abs(t1).sum(axis=1) + np.abs(t2).sum(axis=1)) / alpha
+        parts = (eh.reshape(M, -1), (eta - eh).reshape(M, -1))
+        rates = (eh_dot.reshape(M, -1), (eta_dot - eh_dot).reshape(M, -1))
     else:
-        eta, eta_dot = eta.reshape(M, -1), eta_dot.reshape(M, -1)
-        w1 = eta @ Pc
-        V = np.einsum("ij,ij->i", eta, w1)
-        t1 = 2 * w1 * eta_dot
-        dV = t1.sum(axis=1) / alpha
-        scale = np.abs(t1).sum(axis=1) / alpha
+        parts, rates = (eta.reshape(M, -1),), (eta_dot.reshape(M, -1),)
+    weights = design.lyapunov.weights(parts)
+    V = sum(np.einsum("ij,ij->i", x, w) for x, w in zip(parts, weights))
+    terms = [2 * w * xd for w, xd in zip(weights, rates)]
+    dV = sum(t.sum(axis=1) for t in terms) / alpha
+    scale = sum(np.abs(t).sum(axis=1) for t in terms) / alpha
     return V, dV, scale

@@ -112,13 +112,23 @@ class SimulationResult(Result):
     stop_message : str
         A sentence with the numbers.
     success : bool
-        ``stop_reason`` is ``"t_end"`` or ``"prescribed_time"``.
+        The integration succeeded: ``stop_reason`` is ``"t_end"`` or ``"prescribed_time"``.
+        Whether the agents reached consensus is ``consensus``.
+    consensus : bool
+        The final tracking error is at most ``consensus_tolerance``.
+    consensus_tolerance : float
+        ``CONSENSUS_RTOL`` times the initial tracking error (``CONSENSUS_RTOL`` when that is
+        zero).
+    model : str or None
+        The error system the design's certificates are of (``"paper"``: (33); ``"real"``: the
+        closed loop that runs; None for state feedback, which has no such distinction).
     metrics : dict
         ``tracking_error_initial``, ``tracking_error_at_tf`` (Theorem 4: at t_f,
         else None), ``tracking_error_final``, ``peak_abs_u``,
         ``observer_error_at_tf``, ``observer_error_final``, ``observer_error_peak``,
         ``V0``, ``V_final``, ``t_f``, ``T``, ``omega_radius`` (the design's),
-        ``omega_radius_run`` ((omega) with this run's V(0)), ``within_omega``.
+        ``omega_radius_run`` ((omega) with this run's V(0)), ``within_omega`` (None when the
+        radius is below the run's ``atol``, which cannot resolve it).
     info : dict
         Solver, tolerances, counts (nfev, njev, nlu; n_steps, None when CVODE
         integrated a segment: scikit-sundae does not expose its count), wall
@@ -129,7 +139,7 @@ class SimulationResult(Result):
         glue of its callbacks), design constants.
     """
 
-    _repr_fields = ("protocol", "stop_reason", "success", "t_stop", "t")
+    _repr_fields = ("protocol", "stop_reason", "success", "consensus", "t_stop", "model", "t")
 
     protocol: str
     t: np.ndarray
@@ -152,6 +162,9 @@ class SimulationResult(Result):
     success: bool
     metrics: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    consensus: bool = False
+    consensus_tolerance: float = float("nan")
+    model: str = None
 
     # -- analysis --------------------------------------------------------
     def check_lyapunov_decrease(self, rtol=LYAPUNOV_RTOL, t_min=None, t_max=None):
@@ -221,8 +234,14 @@ class SimulationResult(Result):
             check = self.check_lyapunov_decrease().line()
         else:
             check = "Lyapunov check: not computed (simulate with lyapunov=True)"
+        reached = ("consensus reached" if self.consensus else "consensus NOT reached") + (
+            f" (final tracking error {format_value(self.metrics.get('tracking_error_final'))}, "
+            f"tolerance {self.consensus_tolerance:.3g})")
+        certified = "" if self.model is None else (
+            f"; the design's certificates are of the {self.model} error system"
+            + (" (33), not of this loop" if self.model == "paper" else ""))
         return "\n".join([f"simulated to t = {self.t_stop:.6g} ({self.stop_reason})",
-                          format_table(["metric", "value"], rows), check])
+                          format_table(["metric", "value"], rows), check, reached + certified])
 
     def plot(self, *, max_agents=12, figsize=None, show_lyapunov=True):
         """Figure like the paper's Fig. (fig-state-4): :func:`~lmi_ptc.simulation.plot.plot_result`.

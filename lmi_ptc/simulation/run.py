@@ -17,9 +17,11 @@ import numpy as np
 from .._validation import finite_array, one_of, positive_int, positive_real, readonly
 from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from ..exceptions import ModelError, SensitivityError, SimulationWarning
+from ..error_systems import leader_bias_bound
 from ..inequalities import omega_radius
 from ..tolerances import (DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, GAIN_OVERFLOW_CAP,
                           INITIAL_LAYER_START, INITIAL_LAYER_WIDTHS, SENSITIVITY_ATOL,
+                          CONSENSUS_RTOL, LEADER_REST_RTOL,
                           THETA_PROBE_POINTS)
 from .closed_loop import ClosedLoop, GainSchedule, lyapunov_rates
 from .integrators import METHODS, StepControl, choose_integrator, integrate_segment
@@ -79,14 +81,20 @@ class _Stop:
 # -- check inputs ------------------------------------------------------------------------------
 
 def _classify(design):
-    if isinstance(design, PracticalDesign):
+    from ..robust import RobustDesign
+    if isinstance(design, PracticalDesign) or (isinstance(design, RobustDesign)
+                                               and design.is_practical):
         return "practical"
+    if isinstance(design, RobustDesign):
+        if design.P is None:
+            raise ModelError("the robust design has no certified P (design.notes say why)")
+        return "output_feedback"
     if isinstance(design, OutputFeedbackDesign):
         return "output_feedback"
     if isinstance(design, StateFeedbackDesign):
         return "state_feedback"
-    raise ModelError(f"design must be a StateFeedbackDesign, OutputFeedbackDesign or "
-                     f"PracticalDesign; got {type(design).__name__}")
+    raise ModelError(f"design must be a StateFeedbackDesign, OutputFeedbackDesign, "
+                     f"PracticalDesign or a lmi_ptc.robust design; got {type(design).__name__}")
 
 
 def _state_atol(value, n):
@@ -372,17 +380,48 @@ def _check_theta_used(inputs, model, traj):
                             inputs.enforce_bounds, _PHASE_STACKLEVEL)
 
 
+def _check_leader(inputs, traj):
+    """Warn when the leader's first state is not identically zero while some theta_k != 1:
+    exact consensus is then impossible (docs/conventions.md §8)."""
+    if not inputs.observer:
+        return
+    x01 = float(np.abs(traj.X[:, 0, 0]).max())
+    deviation = np.abs(traj.theta[:, 1:] - 1.0).max(axis=0)
+    at_rest = x01 <= LEADER_REST_RTOL * float(np.abs(traj.X).max())
+    if at_rest or not np.any(deviation > SENSITIVITY_ATOL):
+        return
+    below_one = deviation[deviation < 1.0]
+    bound = (np.max(leader_bias_bound(below_one, float(traj.X[-1, 0, 0])))
+             if below_one.size == deviation.size else np.inf)
+    warnings.warn(
+        f"the leader's first state is not identically zero (|x_0,1| up to {x01:.3g}) while "
+        f"theta_k != 1 (|theta_k - 1| up to {deviation.max():.3g}): exact consensus is "
+        "impossible, the followers settle near x_0,1 / theta_k, and the certificates (of the "
+        "leader at rest at the origin) do not cover this run; for constant theta the bias at "
+        f"the end is bounded by |x_0,1| dtheta_k / (1 - dtheta_k) = {bound:.3g} "
+        "(docs/conventions.md §8, lmi_ptc.error_systems.leader_bias_bound)",
+        SimulationWarning, stacklevel=_PHASE_STACKLEVEL)
+
+
+def _consensus(traj):
+    """(reached, tolerance): the final tracking error against CONSENSUS_RTOL times the initial."""
+    e0, e1 = float(traj.tracking[0]), float(traj.tracking[-1])
+    tol = CONSENSUS_RTOL * (e0 if e0 > 0 else 1.0)
+    return bool(np.isfinite(e1) and e1 <= tol), tol
+
+
 def _decay_bound(inputs):
     """(kappa decay, kappa growth, label) of the bound dV/dtau <= -(ka - kb/alpha) V checked."""
     design = inputs.design
     if inputs.kind == "state_feedback":
         return (float(design.kappa_0), float(design.kappa_1),
                 "(dV-2): dV_c/dtau <= -(kappa_0 - kappa_1/alpha) V_c, V_c = eta' Pc eta (12)")
+    V = "V of (35)" if not design.lyapunov.full else "V = xi' P xi (a real-loop certificate)"
     if inputs.kind == "output_feedback":
-        label = "(dV-final): dV/dtau <= -(kappa_a - kappa_b/alpha) V, V of (35)"
+        label = f"(dV-final): dV/dtau <= -(kappa_a - kappa_b/alpha) V, {V}"
     else:
         label = ("(75)/(dV-O-2): dV/dtau <= -(kappa_a - kappa_b/alpha_0) V, alpha_0 of "
-                 "(alpha0-t), V of (35)")
+                 f"(alpha0-t), {V}")
     return float(design.kappa_a), float(design.kappa_b), label
 
 
@@ -390,8 +429,11 @@ def _decay_bound(inputs):
 
 def _omega_radius_of_run(design, V0):
     """The radius of Omega, (omega), with this run's ``V(0)`` (Theorem 4)."""
-    lmin = min(np.linalg.eigvalsh(design.Pc)[0],
-               float(design.c) * np.linalg.eigvalsh(design.P0)[0])
+    if isinstance(design, OutputFeedbackDesign):   # min(lambda_min(Pc), c lambda_min(P0))
+        lmin = min(np.linalg.eigvalsh(design.Pc)[0],
+                   float(design.c) * np.linalg.eigvalsh(design.P0)[0])
+    else:
+        lmin = design.lyapunov.lambda_min()
     return omega_radius(design.delta, design.problem.T, float(design.gamma), float(design.b),
                         V0, lmin)
 
@@ -428,7 +470,9 @@ def _metrics(inputs, traj, lyapunov):
         gamma = float(design.gamma)
         if lyapunov and np.isfinite(gamma) and gamma > 0:
             metrics["omega_radius_run"] = _omega_radius_of_run(design, traj.V[0])
-            if metrics["tracking_error_at_tf"] is not None:
+            # a radius below the integrator's absolute accuracy cannot be checked by this run
+            resolvable = metrics["omega_radius_run"] > float(np.max(inputs.atol))
+            if metrics["tracking_error_at_tf"] is not None and resolvable:
                 metrics["within_omega"] = bool(metrics["tracking_error_at_tf"]
                                                <= metrics["omega_radius_run"])
     return metrics
@@ -574,6 +618,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
                                                             s_bounds, max_step, stop)
     traj = _post_process(loop, inputs, model, gain, S, Z, lyapunov)
     _check_theta_used(inputs, model, traj)
+    _check_leader(inputs, traj)
     bound = _decay_bound(inputs)
     metrics = _metrics(inputs, traj, lyapunov)
     t_margin = inputs.problem.T - t_stop if stop.reason == "prescribed_time" else None
@@ -592,7 +637,10 @@ def _result(inputs, gain, traj, bound, stop, metrics, info):
                   dV_scale=traj.scale, tracking_error=traj.tracking,
                   observer_error=traj.observer_error)
     arrays = {name: readonly(value) for name, value in arrays.items()}
+    reached, tolerance = _consensus(traj)
     return SimulationResult(protocol=inputs.kind, **arrays, t_stop=float(traj.t[-1]),
                             stop_reason=stop.reason, stop_message=stop.message,
                             success=stop.reason in ("t_end", "prescribed_time"),
-                            metrics=metrics, info=info)
+                            metrics=metrics, info=info, consensus=reached,
+                            consensus_tolerance=tolerance,
+                            model=getattr(inputs.design, "model", None))

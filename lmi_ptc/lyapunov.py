@@ -1,0 +1,55 @@
+"""Quadratic Lyapunov functions of the error coordinates (29): ``V = xi' P xi``.
+
+``xi = [etahat; eps]`` for output feedback (35) (``eta`` for state feedback, (12)). The
+paper's V is block diagonal, ``P = blockdiag(Pc, c P0)``; a certificate of the real loop
+needs a full P (docs/conventions.md §8). Both are a :class:`QuadraticLyapunov`, so that the
+simulation evaluates V, dV/dtau and the adversarial sensitivity the same way for any design.
+"""
+
+import numpy as np
+
+__all__ = ["QuadraticLyapunov"]
+
+
+class QuadraticLyapunov:
+    """``V = xi' P xi``, given by its diagonal blocks or in full.
+
+    Parameters
+    ----------
+    blocks : tuple of (m, m) ndarray, optional
+        ``(Pc,)`` (state feedback) or ``(Pc, c P0)``: P is block diagonal.
+    P : (2m, 2m) ndarray, optional
+        A full P over ``[etahat; eps]``.
+    """
+
+    def __init__(self, *, blocks=None, P=None):
+        if (blocks is None) == (P is None):
+            raise ValueError("give either the blocks or the full P")
+        self.blocks = None if blocks is None else tuple(np.asarray(B, dtype=float) for B in blocks)
+        self.P = None if P is None else np.asarray(P, dtype=float)
+
+    @property
+    def full(self):
+        return self.P is not None
+
+    def weights(self, parts):
+        """``P xi`` split like ``xi``: for rows ``parts = (etahat, eps)`` (each (M, m)), the
+        rows of ``(P xi)_etahat`` and ``(P xi)_eps``; for ``parts = (eta,)``, ``P eta``."""
+        if not self.full:
+            return tuple(x @ B for x, B in zip(parts, self.blocks))
+        w = np.concatenate(parts, axis=1) @ self.P
+        m = parts[0].shape[1]
+        return w[:, :m], w[:, m:]
+
+    def matrix(self):
+        """P as a full matrix."""
+        if self.full:
+            return self.P
+        import scipy.linalg as sla
+        return sla.block_diag(*self.blocks)
+
+    def lambda_min(self):
+        """The smallest eigenvalue of P."""
+        if self.full:
+            return float(np.linalg.eigvalsh(self.P)[0])
+        return float(min(np.linalg.eigvalsh(B)[0] for B in self.blocks))

@@ -37,18 +37,19 @@ def _cell(text):
 
 
 def markdown_table(rows):
-    lines = ["| quantity | kind | max_k delta_theta_k | / 0.1015 | reference |",
-             "|---|---|---:|---:|---|"]
+    lines = ["| quantity | kind | error system | max_k delta_theta_k | / 0.1015 | reference |",
+             "|---|---|---|---:|---:|---|"]
     for r in rows:
-        lines.append(f"| {_cell(r.quantity)} | {r.kind} | {r.max_delta_theta:.5f} | {r.ratio_to_published:.3f} | "
-                     f"{_cell(r.reference)} |")
+        lines.append(f"| {_cell(r.quantity)} | {r.kind} | {r.model} | {r.max_delta_theta:.5f} | "
+                     f"{r.ratio_to_published:.3f} | {_cell(r.reference)} |")
     return "\n".join(lines)
 
 
 def design_summary(label, cert):
     d = cert.design
     return {
-        "label": label, "method": cert.method, "certified_max_delta_theta": cert.max_delta_theta,
+        "label": label, "model": cert.model, "method": cert.method,
+        "certified_max_delta_theta": cert.max_delta_theta,
         "not_certified_at": cert.max_delta_theta_upper, "design_max_delta_theta": cert.design_max_delta_theta,
         "b": cert.b, "kappa_b": cert.kappa_b, "kappa_b_tilde": d.kappa_b_tilde if d else float("nan"),
         "gamma": d.gamma if d else float("nan"), "design_certified": bool(d and d.certified),
@@ -70,15 +71,19 @@ def paper_section(rtol):
         md += [f"### {label}", "", markdown_table(rows), "", f"({elapsed:.1f} s)", ""]
         print(f"\n== paper example, {label} ({elapsed:.1f} s)")
         print(markdown_table(rows))
-        for method in ("vertices", "s-procedure"):
-            cert = certified_delta_theta(problem, method=method, profile=profile, kappa_a=kappa_a, rtol=rtol)
+        for model, method in (("paper", "vertices"), ("paper", "s-procedure"),
+                              ("real", "s-procedure")):
+            cert = certified_delta_theta(problem, method=method, profile=profile, kappa_a=kappa_a,
+                                         rtol=rtol, model=model)
             out["designs"].append(design_summary(label, cert))
-    md += ["### Full direct designs at the certified scale (Schur construction, P0t = gamma P0)", "",
-           "| profile | method | certified | design at | b | kappa_b | SDPs | s |",
-           "|---|---|---:|---:|---:|---:|---:|---:|"]
+    md += ["### Full direct designs at the certified scale", "",
+           "(33): the Schur construction, P0t = gamma P0; the real loop: its quadratic-stability "
+           "certificate P itself.", "",
+           "| profile | error system | method | certified | design at | b | kappa_b | SDPs | s |",
+           "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     print("\n== full direct designs at the certified scale")
     for s in out["designs"]:
-        line = (f"| {s['label']} | {s['method']} | {s['certified_max_delta_theta']:.5f} | "
+        line = (f"| {s['label']} | {s['model']} | {s['method']} | {s['certified_max_delta_theta']:.5f} | "
                 f"{s['design_max_delta_theta']:.5f} | {s['b']:.4g} | {s['kappa_b']:.4g} | {s['sdp_solves']} | "
                 f"{s['wall_time_s']:.1f} |")
         md.append(line)
@@ -91,10 +96,11 @@ def paper_section(rtol):
     pencil_sdp = design_output_feedback(problem, c1=c1, kappa_a=kappa_a)
     rows_b = [("pencil (b), (58) with equality", pencil_eq.b_pencil, pencil_eq.certified, pencil_eq.kappa_b, 0.0),
               ("pencil (b), SDP Pc (margin 0.1)", pencil_sdp.b, pencil_sdp.certified, pencil_sdp.kappa_b, 0.0)]
-    for method in ("vertices", "s-procedure"):
+    for model, method in (("paper", "vertices"), ("paper", "s-procedure"), ("real", "s-procedure")):
         t0 = time.perf_counter()
-        g = min_b_gevp(problem, method=method, kappa_a=kappa_a, strict=False)
-        rows_b.append((f"direct LMI GEVP ({method})", g.b, g.certified, g.kappa_b, time.perf_counter() - t0))
+        g = min_b_gevp(problem, method=method, kappa_a=kappa_a, strict=False, model=model)
+        rows_b.append((f"direct LMI GEVP of the {model} error system ({method})", g.b, g.certified,
+                       g.kappa_b, time.perf_counter() - t0))
     md += ["### b at the example's sensitivity delta_theta = (0.08, 0.09, 0.08, 0.09)", "",
            "| design | b | certified | kappa_b | s |", "|---|---:|---|---:|---:|"]
     print("\n== b at the example's sensitivity")
@@ -133,7 +139,8 @@ def n20_section(rtols):
         md.append("")
     finest = min(runs, key=lambda r: r["summary"]["rtol"])["cert"]
     rows = list(conservatism_table(problem, profile="uniform", methods=()))
-    rows.insert(-1, ConservatismRow("direct LMI (s-procedure)", "direct LMI", finest.max_delta_theta,
+    at = next(i for i, r in enumerate(rows) if r.quantity == "constant-theta vertex limit of (33)")
+    rows.insert(at, ConservatismRow("direct LMI of (33) (s-procedure)", "direct LMI", finest.max_delta_theta,
                                     finest.max_delta_theta / PUBLISHED_BOUND, "(33), docs/conventions.md §5.2",
                                     f"rtol {min(rtols):g}"))
     print(markdown_table(rows))

@@ -2,9 +2,11 @@
 
 ``lmi-ptc paper``
     Prints the reproduction table of the paper's example, then a certified
-    Theorem 3 design of the same example with every certificate, then
-    simulates that design on the paper's manipulators (Theorem 3 protocol and
-    the practical protocol of Theorem 4) and saves the figure as PNG.
+    Theorem 3 design of the same example with every certificate, then the
+    model check (what the paper's error system (33) omits of the real loop and
+    what it changes, :func:`lmi_ptc.examples.model_check`), then simulates that
+    design on the paper's manipulators (Theorem 3 protocol and the practical
+    protocol of Theorem 4) and saves the figure as PNG.
 ``lmi-ptc design CONFIG.toml``
     The design a configuration file asks for (see :mod:`lmi_ptc.config`).
 ``lmi-ptc simulate CONFIG.toml``
@@ -33,14 +35,16 @@ DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allo
 
 def _cmd_paper(args):
     from .design import design_output_feedback
-    from .examples import PAPER, paper_problem, reproduce_paper
+    from .examples import PAPER, model_check, paper_problem, reproduce_paper
     rows = reproduce_paper()
     problem = paper_problem()
     design = design_output_feedback(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"],
                                     strict=False)
+    check = model_check(design)
     if args.json:
         json.dump({"reproduction": [r.to_dict() for r in rows],
-                   "design": design.to_dict(matrices=False)}, sys.stdout, indent=2, default=str)
+                   "design": design.to_dict(matrices=False), "model_check": check.to_dict()},
+                  sys.stdout, indent=2, default=str)
         print()
         return 0
     print("Reproduction of the paper's example (Ye, Wen, Song; Section 'Simulations')")
@@ -54,6 +58,8 @@ def _cmd_paper(args):
     print(f"Certified Theorem 3 design of the example (c1 = {PAPER['c1']}, kappa_a = "
           f"{PAPER['kappa_a']}, T = {problem.T:g}, delta_theta = {problem.delta_theta.tolist()})")
     print(design.summary())
+    print()
+    print(check.summary())
     if not args.no_simulate:
         print()
         _simulate_paper(design, args.figure)

@@ -29,6 +29,8 @@ __all__ = [
     "paper_initial_state",
     "ReproductionRow",
     "reproduce_paper",
+    "ModelCheck",
+    "model_check",
 ]
 
 def paper_problem(delta_theta=None):
@@ -159,3 +161,120 @@ def reproduce_paper():
         f"formula the text cites gives {b_B:.4f}; the certified design (margin 0.1) has "
         f"b = {sdp.b:.2f}"))
     return rows
+
+
+@dataclass(frozen=True, repr=False)
+class ModelCheck(Result):
+    """Which model a number of the example belongs to: the paper's (33) against the real loop.
+
+    Attributes
+    ----------
+    omitted_norm : float
+        ``max_v ||M_paper(Theta_v) - M_real(Theta_v)||_2`` over the vertices of the example's
+        box: the two ``-Ag Dl`` terms (33) omits (docs/conventions.md §8).
+    theta_unstable : float
+        The constant sensitivity of every follower in the next three numbers (1.8).
+    abscissa_paper, abscissa_real : float
+        Spectral abscissae of (33)'s etahat block and of the real loop's M at that theta.
+    error_at_T_unstable : float
+        The final tracking error of the certified Theorem 3 design's real loop at that theta
+        (linear plant, relative to the initial one).
+    leader_x01, leader_theta : float
+        A leader at rest at ``x_0 = (leader_x01, 0)`` and a constant ``theta_k = leader_theta``.
+    follower_x1_at_T : float
+        Where the followers' first states end (``x_0,1 / theta``, not ``x_0,1``).
+    leader_bias_bound : float
+        :func:`lmi_ptc.error_systems.leader_bias_bound` of that run.
+    certified_paper, certified_real : float
+        The largest uniform delta_theta certified by the direct robust LMI of each model.
+    """
+
+    omitted_norm: float
+    theta_unstable: float
+    abscissa_paper: float
+    abscissa_real: float
+    error_at_T_unstable: float
+    leader_x01: float
+    leader_theta: float
+    follower_x1_at_T: float
+    leader_bias_bound: float
+    certified_paper: float
+    certified_real: float
+
+    def summary(self):
+        return "\n".join([
+            "Model check: the paper's error system (33) against the loop that runs",
+            f"* (33) omits two terms of the real loop: the -Ag kron(Theta - I, I_n) couplings "
+            f"into eps (up to {self.omitted_norm:.3g} in norm over the example's box).",
+            f"* constant theta = {self.theta_unstable:g} on every follower: (33)'s etahat block "
+            f"has spectral abscissa {self.abscissa_paper:+.3g} (unstable), the real loop "
+            f"{self.abscissa_real:+.3g}; the certified design's real loop converges there "
+            f"(final / initial tracking error {self.error_at_T_unstable:.2g}).",
+            f"* a leader at rest at x_0,1 = {self.leader_x01:g} with theta = "
+            f"{self.leader_theta:g}: every follower ends at {self.follower_x1_at_T:.4g} = "
+            f"x_0,1 / theta, not at the leader (bias bound {self.leader_bias_bound:.4g}); "
+            "exact consensus needs the leader's first state identically zero.",
+            f"* largest uniform delta_theta certified by the direct robust LMI: "
+            f"{self.certified_paper:.4f} for (33), {self.certified_real:.4f} for the real loop.",
+        ])
+
+
+def _abscissa(M):
+    return float(np.linalg.eigvals(M).real.max())
+
+
+def _final_error(design, x0, theta):
+    """The design's run on the linear plant with a constant theta, outside its box allowed."""
+    import warnings
+    from .exceptions import SimulationWarning
+    from .simulation import ConstantSensitivity, IntegratorChain, simulate
+    pb = design.problem
+    with warnings.catch_warnings():
+        # both runs leave the analysis on purpose
+        warnings.simplefilter("ignore", SimulationWarning)
+        return simulate(design, IntegratorChain(pb.n, pb.N), x0=x0,
+                        theta=ConstantSensitivity(theta), t_end=pb.T, enforce_bounds=False,
+                        lyapunov=False, n_points=201)
+
+
+def model_check(design=None, *, theta_unstable=1.8, leader_x01=1.0, leader_theta=1.05):
+    """The example's numbers by model: what (33) omits and what that changes (docs/findings.md).
+
+    Parameters
+    ----------
+    design : OutputFeedbackDesign, optional
+        The certified Theorem 3 design of the example (default: c1 = 0.9, kappa_a = 0.001).
+    theta_unstable, leader_x01, leader_theta : float
+        The constant sensitivity at which (33) is unstable, and the moving-leader run.
+
+    Returns
+    -------
+    ModelCheck
+    """
+    from .error_systems import PaperErrorSystem, RealErrorSystem, leader_bias_bound
+    from .robust import certified_delta_theta
+    problem = paper_problem()
+    design = design or design_output_feedback(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"])
+    box = problem.delta_theta
+    paper, real = PaperErrorSystem(problem, box), RealErrorSystem(problem, box)
+    omitted = max(np.linalg.norm(a - b, 2) for a, b in zip(paper.vertex_matrices(),
+                                                            real.vertex_matrices()))
+    dev = np.full(problem.N, theta_unstable - 1.0)
+    x0 = paper_initial_state()
+    run = _final_error(design, x0, theta_unstable)
+    moving = x0.copy()
+    moving[0] = [leader_x01, 0.0]
+    biased = _final_error(design, moving, leader_theta)
+    uniform = paper_problem(delta_theta=0.0)
+    return ModelCheck(
+        omitted_norm=float(omitted), theta_unstable=float(theta_unstable),
+        abscissa_paper=_abscissa(paper.eta_block(dev)), abscissa_real=_abscissa(real.matrix(dev)),
+        error_at_T_unstable=float(run.metrics["tracking_error_final"]
+                                  / run.metrics["tracking_error_initial"]),
+        leader_x01=float(leader_x01), leader_theta=float(leader_theta),
+        follower_x1_at_T=float(np.mean(biased.x[-1, 1:, 0])),
+        leader_bias_bound=float(leader_bias_bound(abs(leader_theta - 1.0), leader_x01)),
+        certified_paper=certified_delta_theta(uniform, profile="uniform", design=False,
+                                              model="paper").max_delta_theta,
+        certified_real=certified_delta_theta(uniform, profile="uniform", design=False,
+                                             model="real").max_delta_theta)

@@ -11,6 +11,10 @@ def test_paper_command_prints_table_design_and_simulation(capsys, tmp_path):
     assert "certified: yes" in out
     assert "Clarabel status Solved" in out
     assert "prescribed_time" in out and fig.stat().st_size > 10_000
+    # the model check: the omitted terms, (33) unstable where the real loop converges, the
+    # moving-leader bias, and the certified box by model
+    assert "Model check" in out and "omits two terms" in out and "0.9524" in out
+    assert "0.2035 for (33), 0.5091 for the real loop" in out
 
 
 def test_paper_json(capsys):
@@ -18,3 +22,6 @@ def test_paper_json(capsys):
     data = json.loads(capsys.readouterr().out)
     assert len(data["reproduction"]) == 6
     assert data["design"]["certified"] is True
+    check = data["model_check"]
+    assert check["abscissa_paper"] > 0 > check["abscissa_real"] and check["error_at_T_unstable"] < 1e-6
+    assert abs(check["follower_x1_at_T"] - 1 / 1.05) < 1e-6 and check["certified_real"] >= 0.48

@@ -238,9 +238,9 @@ def test_constant_theta_limit_vertex_count_limit():
 def test_conservatism_table_paper_uniform(paper_uniform_table):
     t = paper_uniform_table
     assert all(isinstance(r, ConservatismRow) for r in t.values())
-    vertices = t["direct LMI (vertices)"].max_delta_theta
-    sproc = t["direct LMI (s-procedure)"].max_delta_theta
-    limit = t["constant-theta vertex limit"].max_delta_theta
+    vertices = t["direct LMI of (33) (vertices)"].max_delta_theta
+    sproc = t["direct LMI of (33) (s-procedure)"].max_delta_theta
+    limit = t["constant-theta vertex limit of (33)"].max_delta_theta
     frob = t["paper Pc: Frobenius 1/|Pc Ag|_F"].max_delta_theta
     spec = t["paper Pc: spectral 1/||Pc Ag||_2"].max_delta_theta
     exact = t["paper Pc: exact ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1"].max_delta_theta
@@ -257,8 +257,14 @@ def test_conservatism_table_paper_uniform(paper_uniform_table):
     assert sproc >= 2 * PUBLISHED_BOUND
     assert vertices == pytest.approx(0.2035, abs=2e-4)
     assert limit == pytest.approx(0.2313, abs=2e-4)
-    assert t["direct LMI (vertices)"].ratio_to_published == pytest.approx(vertices / 0.1015)
+    assert t["direct LMI of (33) (vertices)"].ratio_to_published == pytest.approx(vertices / 0.1015)
     assert t["published 1/|Pc Ag|"].ratio_to_published == 1.0
+    # the real loop's rows: every row names its model; the loop that runs is certified further
+    real = t["direct LMI of the real loop (s-procedure)"]
+    real_limit = t["constant-theta vertex limit of the real loop"]
+    assert real.model == real_limit.model == "real" and t["published 1/|Pc Ag|"].model == "published"
+    assert all(r.model == "paper" for q, r in t.items() if "real loop" not in q and "published" not in q)
+    assert vertices < 0.48 <= real.max_delta_theta <= real_limit.max_delta_theta
     json.dumps([r.to_dict() for r in t.values()])
 
 

@@ -114,3 +114,16 @@ def test_empirical_limit_brackets_from_above_the_certified_values(paper_design):
     certified_lmi = certified_delta_theta(paper_design.problem).max_delta_theta
     assert certified_pencil <= certified_lmi <= emp.upper
     assert certified_lmi <= emp.lower  # this adversary does not break what the direct LMI certifies
+
+
+def test_real_loop_measures(paper):
+    """The real-loop measures of a sweep: its certified box beyond (33)'s, within its necessary
+    limit, its design's b, the Theorem 3 design's own V failing along it."""
+    from lmi_ptc.studies import MEASURES, sweep
+    names = ("direct_lmi", "direct_lmi_real", "constant_theta_limit_real", "b_real",
+             "real_loop_residual")
+    assert set(names) <= set(MEASURES)
+    row = sweep(paper, {"c1": [0.9]}, names, executor="serial", progress=False).rows[0]
+    assert row["error"] is None
+    assert row["direct_lmi"] < 0.48 <= row["direct_lmi_real"] <= row["constant_theta_limit_real"]
+    assert row["b_real"] >= paper.T and row["real_loop_residual"] > 0

@@ -79,9 +79,33 @@ def _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note):
     return rows
 
 
+def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limit):
+    """The direct-LMI rows of one model and its constant-theta limit."""
+    where = ("(33), docs/conventions.md §5.2" if model == "paper" else
+             "the real loop, docs/conventions.md §8")
+    what = "(33)" if model == "paper" else "the real loop"
+    rows = []
+    for method in methods:
+        cert = certified_delta_theta(problem, method=method, profile=d, kappa_a=kappa_a, rtol=rtol,
+                                     design=False, time_limit=time_limit, model=model)
+        rows.append(row(f"direct LMI of {what} ({cert.method})", "direct LMI",
+                        cert.max_delta_theta, where,
+                        f"along the profile ({note}); not certified at "
+                        f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
+                        f"{cert.wall_time:.2f} s", model))
+    sampled = (d > 0).sum() > VERTEX_N_LIMIT
+    ct = constant_theta_limit(problem, profile=d, model=model,
+                              n_samples=CONSTANT_THETA_SAMPLES if sampled else None)
+    matrix = "Ac + Ag kron(Theta - I, I_n)" if model == "paper" else "M(Theta) of the real loop"
+    rows.append(row(f"constant-theta vertex limit of {what}", "necessary", ct.max_delta_theta,
+                    where, f"every vertex of {matrix} Hurwitz; along the profile ({note})"
+                    + ("" if ct.exhaustive else "; sampled vertices (upper bound)"), model))
+    return rows
+
+
 def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAULT_MARGIN,
-                       profile=None, published=PUBLISHED_BOUND, methods=METHODS, rtol=SCALE_RTOL,
-                       time_limit=None):
+                       profile=None, published=PUBLISHED_BOUND, methods=METHODS,
+                       real_methods=("s-procedure",), rtol=SCALE_RTOL, time_limit=None):
     """The sensitivity bounds of one problem side by side, as ``max_k delta_theta_k``.
 
     Rows, each with its ratio to the paper's published ``1/|Pc Ag| = 0.1015``:
@@ -95,17 +119,20 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
        (``delta_theta_scale_exact * max(profile)``);
     3. the same three for the SDP-optimized pencil design
        (``objective="allowable"``, strictness margin ``margin``);
-    4. the direct robust LMI for each of ``methods`` (:func:`certified_delta_theta`,
+    4. the direct robust LMI of (33) for each of ``methods`` (:func:`certified_delta_theta`,
        etahat-block bisection only);
-    5. the constant-theta vertex limit (:func:`constant_theta_limit`), necessary
+    5. the constant-theta vertex limit of (33) (:func:`constant_theta_limit`), necessary
        (over ``CONSTANT_THETA_SAMPLES`` random vertices plus the two uniform ones
        when more than ``VERTEX_N_LIMIT`` followers are uncertain: then an upper
-       bound of it).
+       bound of it);
+    6. and 7. the same two for the real closed loop (``real_methods``; docs/conventions.md
+       §8): the certified box of the loop that runs, and its necessary limit.
 
-    Every row but the published one is of the paper's error system (33)
-    (``row.model``). The Frobenius and spectral bounds hold for any profile
-    with that maximum; the exact, direct-LMI and constant-theta values are
-    along ``profile``.
+    ``row.model`` says which error system a row is of: the pencil bounds and rows 4, 5 are of
+    the paper's (33), rows 6, 7 of the real loop. An empirical limit (closed-loop simulation)
+    is :func:`lmi_ptc.studies.empirical_delta_theta_limit`. The Frobenius and spectral bounds
+    hold for any profile with that maximum; the exact, direct-LMI and constant-theta values
+    are along ``profile``.
 
     Parameters
     ----------
@@ -120,7 +147,11 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
         Default ``problem.delta_theta`` (ones when it is all zero).
     published : float
         The reference of the ratios.
-    methods : sequence of {"vertices", "s-procedure"}
+    methods : sequence of {"vertices", "s-procedure", "auto"}
+        The forms of (33)'s direct LMI.
+    real_methods : sequence of {"vertices", "s-procedure", "auto"}
+        The forms of the real loop's (default the S-procedure: its 2nN vertex LMIs cost
+        Clarabel far more).
     rtol : float
         Relative width of the direct-LMI scale bracket.
     time_limit : float, optional
@@ -138,7 +169,7 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     c1 = check_c1(c1)
     kappa_a = positive_real(kappa_a, "kappa_a")
     published = positive_real(published, "published")
-    for method in methods:
+    for method in tuple(methods) + tuple(real_methods):
         check_method(method)
     d, note = resolve_profile(problem, profile)
     # The bounds are scale-invariant along the profile; a valid delta_theta in its direction.
@@ -153,21 +184,8 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
                 "the paper's number; docs/conventions.md §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, "
                 "which violates (58)", model="published")]
     rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
-    for method in methods:
-        cert = certified_delta_theta(problem, method=method, profile=d, kappa_a=kappa_a, rtol=rtol,
-                                     design=False, time_limit=time_limit)
-        rows.append(row(f"direct LMI ({method})", "direct LMI", cert.max_delta_theta,
-                        "(33), docs/conventions.md §5.2",
-                        f"along the profile ({note}); not certified at "
-                        f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
-                        f"{cert.wall_time:.2f} s"))
-    sampled = (d > 0).sum() > VERTEX_N_LIMIT
-    ct = constant_theta_limit(problem, profile=d,
-                              n_samples=CONSTANT_THETA_SAMPLES if sampled else None)
-    rows.append(row("constant-theta vertex limit", "necessary", ct.max_delta_theta,
-                    "(33), docs/conventions.md §5.2",
-                    f"every vertex of Ac + Ag kron(Theta - I, I_n) Hurwitz; along the profile "
-                    f"({note})" + ("" if ct.exhaustive else "; sampled vertices (upper bound)")))
+    for model, forms in (("paper", methods), ("real", real_methods)):
+        rows += _robust_rows(row, problem, d, note, model, forms, kappa_a, rtol, time_limit)
     return tuple(rows)
 
 

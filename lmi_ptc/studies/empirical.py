@@ -34,6 +34,9 @@ class EmpiricalLimit(Result):
         Direction of the sensitivity box (``delta_theta = s * profile``, ``max profile = 1``).
     log : tuple of dict
         Every run: scale, converged, stop reason, final/initial tracking error.
+    model : str
+        The model of the design's certificates, hence of the V the adversary plays against
+        (``"paper"``: (35); ``"real"``: the real-loop V). The runs are always the real loop.
     """
 
     lower: float
@@ -41,8 +44,9 @@ class EmpiricalLimit(Result):
     criterion: str
     profile: np.ndarray
     log: tuple
+    model: str = "paper"
 
-    _repr_fields = ("lower", "upper")
+    _repr_fields = ("lower", "upper", "model")
 
 
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
@@ -52,7 +56,9 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
     prescribed time with :class:`lmi_ptc.simulation.AdversarialSensitivity` of half-widths
-    ``s * profile`` (picking, at every instant, the theta that makes dV/dtau largest).
+    ``s * profile`` (picking, at every instant, the theta that makes the design's own
+    dV/dtau largest: (35) for a design of the paper's model, the real-loop ``V = xi' P xi`` for
+    a design of :func:`lmi_ptc.design_real_loop`).
     A run *converges* when it reaches the prescribed time without diverging and its
     final tracking error is at most ``contraction`` times the initial one. A failing
     run is a counterexample, so ``upper`` brackets the design's true limit from above;
@@ -60,7 +66,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
 
     Parameters
     ----------
-    design : OutputFeedbackDesign
+    design : OutputFeedbackDesign or lmi_ptc.robust.RobustDesign
     plant : IntegratorChain, optional
         Default: the linear chains of integrators (no F).
     x0 : (N + 1, n) array_like, optional
@@ -76,10 +82,11 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     EmpiricalLimit
     """
     from ..design import OutputFeedbackDesign
+    from ..robust import RobustDesign
     from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
-    if not isinstance(design, OutputFeedbackDesign):
-        raise ModelError(f"design must be an OutputFeedbackDesign (Theorem 3 or 4); "
-                         f"got {type(design).__name__}")
+    if not isinstance(design, (OutputFeedbackDesign, RobustDesign)):
+        raise ModelError("design must be an OutputFeedbackDesign (Theorem 3 or 4) or a real-loop "
+                         f"design of lmi_ptc.robust; got {type(design).__name__}")
     pb = design.problem
     plant = plant if plant is not None else IntegratorChain(pb.n, pb.N)
     x0 = default_x0(pb) if x0 is None else np.asarray(x0, dtype=float)
@@ -116,9 +123,10 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                 lo = mid
             else:
                 hi = mid
-    criterion = (f"adversarial theta, Theorem 3 protocol to the prescribed time; converged when "
-                 f"the final tracking error is at most {contraction:g} times the initial one")
+    criterion = (f"adversarial theta against the design's V ({design.model} model), the design's "
+                 "protocol to the prescribed time; converged when the final tracking error is at "
+                 f"most {contraction:g} times the initial one")
     return EmpiricalLimit(lower=float(lo), upper=float(hi), criterion=criterion, profile=prof,
-                          log=tuple(log))
+                          log=tuple(log), model=design.model)
 
 

@@ -88,8 +88,42 @@ def _m_constant_theta(ctx):
                    lambda: float(constant_theta_limit(pb).max_delta_theta))
 
 
+def _m_direct_lmi_real(ctx):
+    from ..robust import certified_delta_theta
+    pb = ctx["problem"]
+    return _cached("direct_lmi_real", pb, lambda: float(
+        certified_delta_theta(pb, model="real", design=False).max_delta_theta))
+
+
+def _m_constant_theta_real(ctx):
+    from ..robust import constant_theta_limit
+    pb = ctx["problem"]
+    return _cached("constant_theta_limit_real", pb,
+                   lambda: float(constant_theta_limit(pb, model="real").max_delta_theta))
+
+
+def _real_design(ctx):
+    if "real_design" not in ctx:
+        from ..robust import design_real_loop
+        ctx["real_design"] = design_real_loop(ctx["problem"], kappa_a=ctx["options"]["kappa_a"],
+                                              strict=False)
+    return ctx["real_design"]
+
+
+def _m_b_real(ctx):
+    return float(_real_design(ctx).b)
+
+
+def _m_real_loop_residual(ctx):
+    return float(_design(ctx).real_loop_check().residual)
+
+
 def _m_empirical(ctx):
     return float(empirical_delta_theta_limit(_design(ctx)).upper)
+
+
+def _m_empirical_real(ctx):
+    return float(empirical_delta_theta_limit(_real_design(ctx)).upper)
 
 
 def _m_error_tf(ctx):
@@ -106,7 +140,9 @@ def _m_error_tf(ctx):
 
 
 #: name -> function(context) -> value. The context holds the problem, the
-#: design options and (computed once, on demand) the Theorem 3 design.
+#: design options and (computed once, on demand) the Theorem 3 design and the real-loop
+#: design. Every measure is of the paper's error system (33) unless its name ends in
+#: ``_real`` (the closed loop that runs); the empirical limits simulate the real loop.
 MEASURES = {
     "c": _m_attr("c"),
     "b": _m_attr("b"),
@@ -120,6 +156,14 @@ MEASURES = {
     "direct_lmi": _m_direct_lmi,
     "constant_theta_limit": _m_constant_theta,
     "empirical_limit": _m_empirical,
+    # the real closed loop (docs/conventions.md §8): its certified box and necessary limit, the
+    # least b of its certified design, that design's empirical limit (the adversary against its
+    # V), and whether the Theorem 3 design's own V decreases along it (residual <= 0)
+    "direct_lmi_real": _m_direct_lmi_real,
+    "constant_theta_limit_real": _m_constant_theta_real,
+    "b_real": _m_b_real,
+    "empirical_limit_real": _m_empirical_real,
+    "real_loop_residual": _m_real_loop_residual,
     "error_tf": _m_error_tf,
     "solver_time": _m_solver_time,
     "design_time": _m_design_time,

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import scale_rows as rows_module
 from _results import RESULTS, run_in_fresh_process, run_meta, save
+from bench_robust import BEGIN, END
 from scale_report import report
 
 HERE = Path(__file__).resolve().parent
@@ -122,7 +123,11 @@ def main(argv=None):
     print(text)
     save("scale", text, meta, rows)
     DOCS.mkdir(exist_ok=True)
-    (DOCS / "benchmarks.md").write_text(text)
+    old = DOCS / "benchmarks.md"
+    if old.exists() and BEGIN in old.read_text():   # keep bench_robust.py's section
+        kept = old.read_text()
+        text = text.rstrip() + "\n\n" + kept[kept.index(BEGIN):kept.index(END) + len(END)] + "\n"
+    old.write_text(text)
     return 0
 
 

@@ -21,7 +21,7 @@ from . import inequalities as ineq
 from ._results import Result
 from .synthesis import lyapunov_equation_pair, synthesize_output_feedback
 from .paper import PAPER
-from .tolerances import NEAR_EQUALITY_MARGIN, REPRODUCTION_HALF_UNITS
+from .tolerances import NEAR_EQUALITY_MARGIN, REPORT_ROUNDING_FLOOR, REPRODUCTION_HALF_UNITS
 
 __all__ = [
     "PAPER",
@@ -208,8 +208,10 @@ class ModelCheck(Result):
             f"into eps (up to {self.omitted_norm:.3g} in norm over the example's box).",
             f"* constant theta = {self.theta_unstable:g} on every follower: (33)'s etahat block "
             f"has spectral abscissa {self.abscissa_paper:+.3g} (unstable), the real loop "
-            f"{self.abscissa_real:+.3g}; the certified design's real loop converges there "
-            f"(final / initial tracking error {self.error_at_T_unstable:.2g}).",
+            f"{self.abscissa_real:+.3g}; the certified design's real loop "
+            + (f"converges there (final / initial tracking error below {REPORT_ROUNDING_FLOOR:g})."
+               if self.error_at_T_unstable < REPORT_ROUNDING_FLOOR else
+               f"ends at final / initial tracking error {self.error_at_T_unstable:.2g}."),
             f"* a leader at rest at x_0,1 = {self.leader_x01:g} with theta = "
             f"{self.leader_theta:g}: every follower ends at {self.follower_x1_at_T:.4g} = "
             f"x_0,1 / theta, not at the leader (bias bound {self.leader_bias_bound:.4g}); "

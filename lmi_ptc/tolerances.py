@@ -31,7 +31,7 @@ __all__ = [
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
     # studies and reproduction
-    "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS",
+    "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
 ]
 
 # -- certificates and definiteness --------------------------------------------------------------
@@ -269,3 +269,7 @@ EMPIRICAL_CONTRACTION = 1e-3
 #: it: ``|recomputed - published| <= REPRODUCTION_HALF_UNITS`` units of the
 #: published value's last digit (0.5 is exact rounding).
 REPRODUCTION_HALF_UNITS = 0.5
+
+#: Reports give relative errors below this as "below" it: their digits are rounding, and vary
+#: with the BLAS threads' summation order.
+REPORT_ROUNDING_FLOOR = 1e-9

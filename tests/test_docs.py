@@ -59,7 +59,9 @@ def test_reproduction_doc_is_current():
     from lmi_ptc.examples import reproduce_paper
     text = (ROOT / "docs" / "reproduction.md").read_text()
     for r in reproduce_paper():
-        row = re.search(rf"^\| {re.escape(r.quantity)} \| {r.published:g} \| ([^|]+) \| (yes|no) \|$", text, re.M)
+        quantity = re.escape(r.quantity.replace("|", "\\|"))
+        row = re.search(rf"^\| {quantity} \| {r.published:g} \| ([^|]+) \| (yes|no) \| \(33\) \|$",
+                        text, re.M)
         assert row, f"docs/reproduction.md misses {r.quantity}; run docs/make_reproduction.py"
         assert float(row.group(1)) == pytest.approx(r.recomputed, rel=1e-4)
         assert (row.group(2) == "yes") == r.reproduced

@@ -11,6 +11,8 @@ remedy (:data:`REMEDIES`); with ``strict=False`` the design comes back with
 ``certified=False``, the failing names in ``failed`` and the reasons in ``notes``.
 """
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from .._results import Result, format_table, format_value
@@ -143,10 +145,39 @@ def solve_threshold(ledger, inequality):
     return value, pencil_value
 
 
+_CERTIFICATE_FIELDS = ("certificates", "failed", "notes", "certified")
+
+
+@dataclass(frozen=True, repr=False, kw_only=True)
 class DesignResult(Result):
-    """Base of the design results: the problem's T, a short repr and the certificate report."""
+    """Base of the design results: their certificates, the problem's T, a short repr and the
+    certificate report.
+
+    Attributes
+    ----------
+    certificates : dict
+        name -> residual of its matrix inequality (see :data:`CERTIFICATES`), computed on the
+        matrices the design returns.
+    failed : tuple of str
+        The certificates that do not hold.
+    notes : dict
+        name -> why it failed.
+    certified : bool
+        Every certificate holds.
+    """
+
+    certificates: dict = field(default_factory=dict)
+    failed: tuple = ()
+    notes: dict = field(default_factory=dict)
+    certified: bool = False
 
     _repr_fields = ("certified",)
+
+    def to_dict(self, matrices=True):
+        """As :meth:`Result.to_dict`, the certificate fields last."""
+        d = super().to_dict(matrices)
+        return {**{k: v for k, v in d.items() if k not in _CERTIFICATE_FIELDS},
+                **{k: d[k] for k in _CERTIFICATE_FIELDS}}
 
     @property
     def T(self):

@@ -1,6 +1,6 @@
 """Theorem 2: state feedback with exact sensitivity, b from (26), kappa_1, kappa_2 from (kappa)."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -42,10 +42,6 @@ class StateFeedbackDesign(DesignResult):
     b_pencil: float
     kappa_2: float
     kappa_1: float
-    certificates: dict = field(default_factory=dict)
-    failed: tuple = ()
-    notes: dict = field(default_factory=dict)
-    certified: bool = False
     synthesis: SynthesisResult = None
 
     _repr_fields = ("b", "kappa_2", "kappa_1", "certified")

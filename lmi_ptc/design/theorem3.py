@@ -1,6 +1,6 @@
 """Theorem 3: observer-based output feedback, prescribed-time exact consensus."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -88,10 +88,6 @@ class OutputFeedbackDesign(DesignResult):
     allowable: bool
     kappa_b_tilde: float
     kappa_b: float
-    certificates: dict = field(default_factory=dict)
-    failed: tuple = ()
-    notes: dict = field(default_factory=dict)
-    certified: bool = False
     synthesis: SynthesisResult = None
     structure: str = "dense"
     model: str = "paper"

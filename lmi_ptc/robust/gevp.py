@@ -13,15 +13,15 @@ Paper (33), (35), (dV-final), (52), (Matrix-K), (kappa-1), (58-1); Boyd et al. 1
 (GEVP) and §5.1.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 import time
 
 import numpy as np
 
-from .._results import Result, format_table, format_value
+from .._results import format_table, format_value
 from .._validation import check_problem, positive_real, relative_tolerance
 from .. import inequalities as ineq
-from ..design.certificates import Ledger, finish, solve_threshold
+from ..design.certificates import DesignResult, Ledger, finish, solve_threshold
 from ..error_systems import certificate_assumption
 from ..exceptions import ModelError, PencilError
 from ..lyapunov import QuadraticLyapunov
@@ -35,7 +35,7 @@ __all__ = ["RobustDesign", "min_b_gevp", "robust_design"]
 
 
 @dataclass(frozen=True, repr=False)
-class RobustDesign(Result):
+class RobustDesign(DesignResult):
     """Direct robust-LMI design at one sensitivity: P, P0t, b and kappa_b.
 
     ``b He(P M(Theta)) + He(P D2) + kappa_a P <= 0`` holds at every vertex of
@@ -121,10 +121,6 @@ class RobustDesign(Result):
     multipliers: np.ndarray
     kappa_b_tilde: float
     kappa_b: float
-    certificates: dict = field(default_factory=dict)
-    failed: tuple = ()
-    notes: dict = field(default_factory=dict)
-    certified: bool = False
     n_vertices: int = 0
     lmi_size: int = 0
     solves: tuple = ()

@@ -17,6 +17,8 @@ naming it)::
 
     [design]
     theorem = 3                  # 2, 3 or 4
+    model = "paper"              # Theorems 3, 4: "paper" (the pencils, certify (33)) or
+                                 # "real" (lmi_ptc.design_real_loop, certifies the loop that runs)
     c1 = 0.9
     kappa_a = 0.001
     kappa_0 = 1.0                # Theorem 2
@@ -70,7 +72,7 @@ SECTIONS = {
                 "rho": _LIST + _NUM, "T": _NUM},
     "design": {"theorem": (int,), "c1": _NUM, "kappa_a": _NUM, "kappa_0": _NUM, "t_f": _NUM,
                "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,),
-               "strict": (bool,)},
+               "strict": (bool,), "model": (str,)},
     "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,),
                    "seed": (int,), "amplitudes": _LIST, "plant": (str,)},
     "grid": None,  # checked against lmi_ptc.studies.AXES
@@ -161,10 +163,15 @@ def problem_from_config(config):
 def design_from_config(config, problem=None):
     """Run the design that a configuration's [design] section asks for."""
     from .design import design_output_feedback, design_practical, design_state_feedback
-    from .examples import PAPER, paper_initial_state
+    from .examples import PAPER
     problem = problem if problem is not None else problem_from_config(config)
     d = dict(config.get("design", {}))
     theorem = d.pop("theorem", 3)
+    model = d.pop("model", "paper")
+    if model == "real":
+        return _real_loop_design(config, problem, d, theorem)
+    if model != "paper":
+        raise ConfigError(f"[design] model must be 'paper' or 'real'; got {model!r}")
     common = {k: d.pop(k) for k in ("margin", "objective", "method", "strict") if k in d}
     if theorem == 2:
         allowed = {"kappa_0"}
@@ -176,15 +183,40 @@ def design_from_config(config, problem=None):
                                       kappa_a=d.get("kappa_a", PAPER["kappa_a"]), **common)
     if theorem == 4:
         _only(d, {"c1", "kappa_a", "t_f", "delta"}, 4)
-        t_f = d.get("t_f", PAPER["t_f"])
-        delta = d.get("delta", PAPER["delta"])
-        x0 = config.get("simulation", {}).get("x0")
-        if x0 is None and problem.N == 4 and problem.n == 2:
-            x0 = paper_initial_state()
+        t_f, delta, x0 = _practical_stage(config, problem, d)
         return design_practical(problem.replace(T=t_f + delta), c1=d.get("c1", PAPER["c1"]),
                                 kappa_a=d.get("kappa_a", PAPER["kappa_a"]), t_f=t_f, delta=delta,
                                 x0=x0, **common)
     raise ConfigError(f"[design] theorem must be 2, 3 or 4; got {theorem!r}")
+
+
+def _practical_stage(config, problem, d):
+    """t_f, delta (the paper's by default) and x0 of a Theorem 4 design."""
+    from .examples import PAPER, paper_initial_state
+    t_f, delta = d.get("t_f", PAPER["t_f"]), d.get("delta", PAPER["delta"])
+    x0 = config.get("simulation", {}).get("x0")
+    if x0 is None and problem.N == 4 and problem.n == 2:
+        x0 = paper_initial_state()
+    return t_f, delta, x0
+
+
+def _real_loop_design(config, problem, d, theorem):
+    """[design] model = "real": lmi_ptc.design_real_loop (Theorem 3, or 4 with t_f, delta)."""
+    from .examples import PAPER
+    from .robust import design_real_loop
+    strict = d.pop("strict", True)
+    method = d.pop("method", "auto")
+    if theorem == 3:
+        _only(d, {"kappa_a"}, "3 for the real loop")
+        return design_real_loop(problem, kappa_a=d.get("kappa_a", PAPER["kappa_a"]),
+                                method=method, strict=strict)
+    if theorem == 4:
+        _only(d, {"kappa_a", "t_f", "delta"}, "4 for the real loop")
+        t_f, delta, x0 = _practical_stage(config, problem, d)
+        return design_real_loop(problem.replace(T=t_f + delta),
+                                kappa_a=d.get("kappa_a", PAPER["kappa_a"]), method=method,
+                                t_f=t_f, delta=delta, x0=x0, strict=strict)
+    raise ConfigError(f"[design] model = 'real' applies to theorem 3 or 4; got {theorem!r}")
 
 
 def _only(d, allowed, theorem):

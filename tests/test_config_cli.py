@@ -108,3 +108,17 @@ plant = "linear"
     data = json.loads(capsys.readouterr().out)
     assert data["stop_reason"] == "prescribed_time"
     assert data["metrics"]["tracking_error_final"] < 1e-3 * data["metrics"]["tracking_error_initial"]
+
+
+def test_real_loop_config_designs_and_simulates(capsys):
+    """[design] model = "real": the real-loop design of Theorem 4, simulated against its own V."""
+    path = str(Path(__file__).resolve().parent.parent / "examples" / "real_loop.toml")
+    assert main(["design", path]) == 0
+    out = capsys.readouterr().out
+    assert "RobustPracticalDesign" in out and "real error system" in out
+    assert "certified: yes" in out and "Theorem 4 for the real loop" in out
+    assert main(["simulate", path, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["design_certified"] and data["lyapunov_check"]["ok"]
+    with pytest.raises(ConfigError, match="model must be"):
+        design_from_config({"design": {"model": "nope"}})

@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .._results import format_value
 from .._validation import check_problem, positive_real
 from .. import inequalities as ineq
 from ..design.certificates import Ledger, finish
@@ -69,6 +70,14 @@ class RobustPracticalDesign(RobustDesign):
 
     is_practical = True
     _repr_fields = ("method", "b", "b_star", "kappa_b", "gamma", "certified", "model")
+
+    def summary(self):
+        """The robust design's report, then the constants of the two stages."""
+        return "\n".join([super().summary(), (
+            f"Theorem 4 for the real loop: b_before = {format_value(self.b_before)}, b_star = "
+            f"{format_value(self.b_star)}, b = {format_value(self.b)}, gamma = "
+            f"{format_value(self.gamma)}, kappa_a_min = {format_value(self.kappa_a_min)}, "
+            f"omega radius = {format_value(self.omega_radius)}")])
 
 
 def _after_tf(base, ledger):

@@ -211,3 +211,26 @@ def test_bad_inputs_of_the_real_loop():
         design_real_loop(PB, t_f=1.98)
     with pytest.raises(ModelError, match="x0"):
         design_real_loop(PB, kappa_a=100.0, t_f=1.98, delta=0.02, x0=np.zeros((4, 2)))
+
+
+def test_simulator_jacobian_in_error_coordinates_is_b_M(d3):
+    """The simulator's analytic Jacobian, restricted to the followers and carried into the
+    error coordinates (29), is b M(Theta) of the real loop (the D2 part comes from the time
+    scaling of Lambda_r, not from the Jacobian)."""
+    from lmi_ptc.simulation.closed_loop import ClosedLoop, GainSchedule
+    theta = np.array([1.0, 1.08, 0.91, 1.0, 1.05])
+    N, n, nN = PB.N, PB.n, PB.nN
+    gain = GainSchedule(d3.b, PB.T)
+    loop = ClosedLoop(d3, IntegratorChain(n, N), ConstantSensitivity(theta), "output_feedback",
+                      gain, None)
+    tau = 0.4
+    J = loop.jac_dense(tau, np.zeros(loop.size))
+    m = (N + 1) * n
+    followers = np.r_[n:m, m + n:2 * m]                       # x_1..x_N, then xhat_1..xhat_N
+    Jf = J[np.ix_(followers, followers)]
+    lam = np.tile((d3.b * gain.at(tau)[1]) ** np.arange(n, 0, -1, dtype=float), N)
+    L, Z = np.diag(lam), np.zeros((nN, nN))
+    T = np.block([[Z, L], [L, -L]])                           # [etahat; eps] = T [x; xhat]
+    expected = d3.b * RealErrorSystem(PB, np.abs(theta[1:] - 1)).matrix(theta[1:] - 1)
+    np.testing.assert_allclose(T @ Jf @ np.linalg.inv(T), expected, rtol=1e-9,
+                               atol=1e-9 * np.abs(expected).max())

@@ -5,8 +5,9 @@ For n = 2 paths and rings of N in {4, 6, 8, 12, 20} followers (the example's K, 
 n = 3 at N = 6: the largest uniform delta_theta certified by the direct robust LMI
 (``certified_delta_theta(..., profile="uniform", model=..., method=...)``, bisection included,
 design excluded), its wall time, the LMI's size and number of SDPs, and the least b (the GEVP,
-``min_b_gevp``) at half the certified box. Each row runs in a fresh process with a time limit;
-the vertex forms are built for at most 12 uncertain followers.
+``min_b_gevp``) at half the certified box. Each part of a row (the certified box, the GEVP)
+runs in a fresh process with its own time limit; the vertex forms are built for at most 12
+uncertain followers.
 
 Targets (issue "Certify the loop that actually runs"): the example's real-loop certified max
 delta_theta, bisection included, <= 5 s warm; N = 8, n = 2 with the S-procedure <= 60 s.
@@ -36,25 +37,44 @@ def problem(n, graph, N):
     return ConsensusProblem(n, getattr(Network, graph)(N, pinned=(0,)), K, G, 0.05, rho, 2.0)
 
 
-def row(n, graph, N, model, method):
-    """One row: the certified uniform box (timed warm: a first call compiles the SDPs), then the
-    least b at half of it."""
-    from lmi_ptc.robust import certified_delta_theta, min_b_gevp
-    pb = problem(n, graph, N)
+def certified_part(n, graph, N, model, method):
+    """The certified uniform box (timed warm: a first call at N = 4 compiles the SDPs)."""
+    from lmi_ptc.robust import certified_delta_theta
     certified_delta_theta(problem(n, graph, 4), profile="uniform", model=model, method=method,
                           design=False)
     t0 = time.perf_counter()
-    cert = certified_delta_theta(pb, profile="uniform", model=model, method=method, design=False)
-    t_cert = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    g = min_b_gevp(pb, delta_theta=0.5 * cert.max_delta_theta, model=model, method=method,
-                   strict=False)
-    t_gevp = time.perf_counter() - t0
-    return {"n": n, "graph": graph, "N": N, "model": model, "method": method,
-            "certified_max_delta_theta": cert.max_delta_theta, "converged": cert.converged,
+    cert = certified_delta_theta(problem(n, graph, N), profile="uniform", model=model,
+                                 method=method, design=False)
+    return {"certified_max_delta_theta": cert.max_delta_theta, "converged": cert.converged,
             "sdps": len(cert.statuses), "lmi_size": cert.lmi_size, "n_vertices": cert.n_vertices,
-            "time_s": t_cert, "gevp_box": 0.5 * cert.max_delta_theta, "least_b": g.b,
-            "gevp_certified": g.certified, "gevp_s": t_gevp, "gevp_sdps": len(g.log)}
+            "time_s": time.perf_counter() - t0}
+
+
+def gevp_part(n, graph, N, model, method, box):
+    """The least b (GEVP) at the uniform box ``box``."""
+    from lmi_ptc.robust import min_b_gevp
+    t0 = time.perf_counter()
+    g = min_b_gevp(problem(n, graph, N), delta_theta=box, model=model, method=method,
+                   strict=False)
+    return {"gevp_box": box, "least_b": g.b, "gevp_certified": g.certified,
+            "gevp_s": time.perf_counter() - t0, "gevp_sdps": len(g.log)}
+
+
+def row(n, graph, N, model, method, timeout):
+    """One row: the certified box and the GEVP at half of it, each in a fresh process with its
+    own time limit (a GEVP that does not finish keeps the certified box)."""
+    key = {"n": n, "graph": graph, "N": N, "model": model, "method": method}
+    cert = run_in_fresh_process(certified_part, n, graph, N, model, method, timeout=timeout)
+    out = dict(key, **cert)
+    if "error" in cert:
+        return out
+    gevp = run_in_fresh_process(gevp_part, n, graph, N, model, method,
+                                0.5 * cert["certified_max_delta_theta"], timeout=timeout)
+    if "error" in gevp:
+        out.update(error=f"GEVP: {gevp['error']}")
+    else:
+        out.update(gevp)
+    return out
 
 
 def _fmt(x, spec):
@@ -105,7 +125,8 @@ def replace_section(text, section):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=int, default=max(NS))
-    parser.add_argument("--row-timeout", type=float, default=300.0)
+    parser.add_argument("--row-timeout", type=float, default=120.0,
+                        help="seconds for each part of a row (certified box, GEVP)")
     args = parser.parse_args(argv)
     rows = []
     for n, graph, N in CASES:
@@ -116,8 +137,7 @@ def main(argv=None):
             if method == "vertices" and N > 12:
                 rows.append(dict(key, error="vertex form not built beyond 12 uncertain followers"))
                 continue
-            r = run_in_fresh_process(row, n, graph, N, model, method, timeout=args.row_timeout,
-                                     key=key)
+            r = row(n, graph, N, model, method, args.row_timeout)
             rows.append(r)
             print(f"  {key}: {r.get('time_s', float('nan')):.3g} s {r.get('error', '')}",
                   flush=True)

@@ -22,7 +22,8 @@ __all__ = [
     "LMI_AGREEMENT_RTOL", "BALANCE_RATIO", "VERTEX_N_LIMIT", "SCALE_RTOL", "B_RTOL", "B_MAX",
     "B_GROWTH", "MAX_B_STEPS", "HURWITZ_GRID", "HURWITZ_RTOL", "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
-    "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_STEPS", "SUMMARY_VERTEX_LIMIT",
+    "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_DECADES", "PHI_WEIGHT_STEPS",
+    "SUMMARY_VERTEX_LIMIT",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
@@ -173,8 +174,10 @@ GAIN_FACTOR = 2.0
 #: inside its own limit.
 ANALYTIC_START_BACKOFF = 1e-3
 
-#: Golden-section steps of the weight of Young's inequality behind the real loop's kappa_b
-#: (over 16 decades: the weight to about 1e-5 relative).
+#: Golden-section search for the weight of Young's inequality behind the real loop's kappa_b:
+#: over ``||A_rho||_2`` times 10^(+-PHI_WEIGHT_DECADES), in PHI_WEIGHT_STEPS steps (the weight
+#: to about 1e-15 relative).
+PHI_WEIGHT_DECADES = 8
 PHI_WEIGHT_STEPS = 80
 
 #: A design's summary checks its V along the real loop (2^m vertex inequalities) up to this

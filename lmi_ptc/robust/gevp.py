@@ -25,7 +25,8 @@ from ..design.certificates import DesignResult, Ledger, finish, solve_threshold
 from ..error_systems import certificate_assumption
 from ..exceptions import ModelError, PencilError
 from ..lyapunov import QuadraticLyapunov
-from ..tolerances import B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, PHI_WEIGHT_STEPS, VERTEX_N_LIMIT
+from ..tolerances import (B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, PHI_WEIGHT_DECADES,
+                          PHI_WEIGHT_STEPS, VERTEX_N_LIMIT)
 from .bisection import Bracket, back_off
 from .common import (DEFAULT_KAPPA_A, check_model, check_vertex_count, is_strict,
                      resolve_method, resolve_sensitivity)
@@ -189,15 +190,15 @@ def _young_kappa(problem, system, P, ledger):
     with the weight that minimizes it (golden-section search in log w, kappa_b(w) convex),
     recorded; ``(kappa_b, weight)``."""
     rho_norm = float(np.linalg.norm(problem.A_rho, 2))
-    if rho_norm == 0:
-        ledger.record("kappa_b_young", -1.0)   # no nonlinearity: kappa_b = 0 holds strictly
+    if rho_norm == 0:   # rho = 0: Phi vanishes (Assumption 1), kappa_b = 0 with nothing to bound
         return 0.0, float("nan")
 
     def value(logw):
         t = ineq.phi_young(P, system, rho_norm, float(np.exp(logw))).blocks[0].threshold()
         return t.value if t.certified else np.inf
 
-    lo, hi = np.log(1e-8 * rho_norm), np.log(1e8 * rho_norm)
+    span = PHI_WEIGHT_DECADES * np.log(10.0)
+    lo, hi = np.log(rho_norm) - span, np.log(rho_norm) + span
     golden = (np.sqrt(5.0) - 1.0) / 2.0
     a, b_ = hi - golden * (hi - lo), lo + golden * (hi - lo)
     fa, fb = value(a), value(b_)

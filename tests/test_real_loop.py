@@ -234,3 +234,14 @@ def test_simulator_jacobian_in_error_coordinates_is_b_M(d3):
     expected = d3.b * RealErrorSystem(PB, np.abs(theta[1:] - 1)).matrix(theta[1:] - 1)
     np.testing.assert_allclose(T @ Jf @ np.linalg.inv(T), expected, rtol=1e-9,
                                atol=1e-9 * np.abs(expected).max())
+
+
+def test_real_loop_design_without_nonlinearity_has_kappa_b_zero():
+    """rho = 0: Phi vanishes, kappa_b = 0 and no Young certificate is needed; the run's V decays
+    at the rate kappa_a along the real loop."""
+    linear = PB.replace(rho=0.0)
+    d = design_real_loop(linear, kappa_a=0.5)
+    assert d.certified and d.kappa_b == 0.0 and "kappa_b_young" not in d.certificates
+    r = simulate(d, IntegratorChain(PB.n, PB.N), x0=X0, theta=AdversarialSensitivity(),
+                 t_end=PB.T, n_points=301)
+    assert r.consensus and r.check_lyapunov_decrease().ok

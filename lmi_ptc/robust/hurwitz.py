@@ -27,7 +27,8 @@ __all__ = ["ConstantThetaLimit", "constant_theta_limit", "hurwitz_limit"]
 
 @dataclass(frozen=True, repr=False)
 class ConstantThetaLimit(Result):
-    """Largest scale at which every vertex of ``Ac + Ag kron(Theta - I, I_n)`` is Hurwitz.
+    """Largest scale at which every vertex matrix is Hurwitz: ``Ac + Ag kron(Theta - I, I_n)``
+    of (33), or the real loop's ``M(Theta)`` (``model``).
 
     Attributes
     ----------

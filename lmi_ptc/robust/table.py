@@ -99,7 +99,9 @@ def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limi
     matrix = "Ac + Ag kron(Theta - I, I_n)" if model == "paper" else "M(Theta) of the real loop"
     rows.append(row(f"constant-theta vertex limit of {what}", "necessary", ct.max_delta_theta,
                     where, f"every vertex of {matrix} Hurwitz; along the profile ({note})"
-                    + ("" if ct.exhaustive else "; sampled vertices (upper bound)"), model))
+                    + ("" if ct.exhaustive else "; sampled vertices (upper bound)")
+                    + ("; capped: Hurwitz up to the end of the range" if ct.capped else ""),
+                    model))
     return rows
 
 

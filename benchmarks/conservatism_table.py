@@ -165,8 +165,9 @@ def main(argv=None):
     result["paper"] = paper
     md = ["# Conservatism of the sensitivity bounds (docs/conventions.md §5.2)", "",
           "All bounds as max_k delta_theta_k; ratios to the paper's published 1/|Pc Ag| = 0.1015. "
-          "A constant-theta vertex limit of 1 means that every vertex stays Hurwitz up to "
-          "delta_theta = 1, the end of the range.", ""] + md
+          "A constant-theta vertex limit shown as 1 means that every vertex stays Hurwitz up to "
+          "delta_theta = 1 to the digits shown (at theta_k = 0 a follower reads nothing of its "
+          "output and stability is lost).", ""] + md
     if not args.skip_n20:
         n20, md20 = n20_section([float(x) for x in args.n20_rtol.split(",")])
         result["n20"] = n20

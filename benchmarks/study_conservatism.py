@@ -45,8 +45,9 @@ def main():
           "max_k delta_theta_k. Each bound names its error system: the paper's (33) (every pencil "
           "bound and the rows marked paper) or the real closed loop (rows and columns marked real, "
           "docs/conventions.md §8); the empirical limits simulate the real loop. A constant-theta "
-          "vertex limit of 1 means that every vertex stays Hurwitz up to delta_theta = 1, the end "
-          "of the range.\n"]
+          "vertex limit shown as 1 means that every vertex stays Hurwitz up to delta_theta = 1 to "
+          "the digits shown (at theta_k = 0 a follower reads nothing of its output and stability "
+          "is lost).\n"]
 
     md.append("## 1. The paper example: every bound side by side\n")
     for label, kw in (("uniform profile", {"profile": [1.0, 1.0, 1.0, 1.0]}),

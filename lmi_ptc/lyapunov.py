@@ -7,6 +7,9 @@ simulation evaluates V, dV/dtau and the adversarial sensitivity the same way for
 """
 
 import numpy as np
+import scipy.linalg as sla
+
+from .exceptions import ModelError
 
 __all__ = ["QuadraticLyapunov"]
 
@@ -24,7 +27,7 @@ class QuadraticLyapunov:
 
     def __init__(self, *, blocks=None, P=None):
         if (blocks is None) == (P is None):
-            raise ValueError("give either the blocks or the full P")
+            raise ModelError("QuadraticLyapunov: give either blocks= or P=, not both or neither")
         self.blocks = None if blocks is None else tuple(np.asarray(B, dtype=float) for B in blocks)
         self.P = None if P is None else np.asarray(P, dtype=float)
 
@@ -45,7 +48,6 @@ class QuadraticLyapunov:
         """P as a full matrix."""
         if self.full:
             return self.P
-        import scipy.linalg as sla
         return sla.block_diag(*self.blocks)
 
     def lambda_min(self):

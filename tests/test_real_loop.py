@@ -17,6 +17,7 @@ from lmi_ptc.error_systems import (LEADER_ASSUMPTION, PaperErrorSystem, RealErro
                                    error_system, leader_bias_bound, vertex_deviations)
 from lmi_ptc.examples import paper_initial_state, paper_problem
 from lmi_ptc.exceptions import ModelError, SensitivityError
+from lmi_ptc.lyapunov import QuadraticLyapunov
 from lmi_ptc.model import he
 from lmi_ptc.robust import certified_delta_theta, constant_theta_limit
 from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
@@ -211,6 +212,8 @@ def test_bad_inputs_of_the_real_loop():
         design_real_loop(PB, t_f=1.98)
     with pytest.raises(ModelError, match="x0"):
         design_real_loop(PB, kappa_a=100.0, t_f=1.98, delta=0.02, x0=np.zeros((4, 2)))
+    with pytest.raises(ModelError, match="blocks= or P="):
+        QuadraticLyapunov(blocks=(np.eye(2),), P=np.eye(2))
 
 
 def test_simulator_jacobian_in_error_coordinates_is_b_M(d3):

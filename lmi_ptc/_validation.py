@@ -10,12 +10,14 @@ import numbers
 
 import numpy as np
 
-from .exceptions import ModelError
-from .tolerances import DEFINITENESS_RTOL, SYMMETRY_RTOL, TINY
+from .exceptions import ModelError, SensitivityError
+from .tolerances import DEFINITENESS_RTOL, SYMMETRY_RTOL, T_MATCH_RTOL, TINY
 
 __all__ = [
     "finite_array",
     "per_follower",
+    "sensitivity_errors",
+    "prescribed_time_split",
     "positive_int",
     "positive_real",
     "nonnegative_real",
@@ -60,6 +62,35 @@ def per_follower(value, name, N):
         raise ModelError(f"{name} must be a scalar or have shape ({N},), one value per follower; "
                          f"got {arr.shape}")
     return arr
+
+
+def sensitivity_errors(value, name="delta_theta", N=None):
+    """Sensor-sensitivity errors ``delta_theta_k`` in [0, 1) (Assumption 2): one per follower
+    (shape (N,), a scalar broadcast) when ``N`` is given, any shape otherwise.
+
+    Raises
+    ------
+    SensitivityError
+        A value outside [0, 1) (naming the first one).
+    """
+    d = finite_array(value, name) if N is None else per_follower(value, name, N)
+    bad = np.flatnonzero((d < 0) | (d >= 1))
+    if bad.size:
+        k = int(bad[0])
+        where = f"{name}[{k}]" if d.ndim else name
+        raise SensitivityError(f"{name} must lie in [0, 1) for every follower; "
+                               f"{where} = {d.ravel()[k]:g}")
+    return d
+
+
+def prescribed_time_split(problem, t_f, delta):
+    """``(t_f, delta)``, both > 0, with ``problem.T = t_f + delta`` (Theorem 4's saturated gain
+    (alpha0-t)), to ``T_MATCH_RTOL``."""
+    t_f, delta = positive_real(t_f, "t_f"), positive_real(delta, "delta")
+    if abs(problem.T - (t_f + delta)) > T_MATCH_RTOL * max(1.0, problem.T):
+        raise ModelError(f"problem.T = {problem.T:g} must equal t_f + delta = {t_f + delta:g} "
+                         "(Theorem 4)")
+    return t_f, delta
 
 
 def _is_real_number(value):

@@ -15,10 +15,13 @@ References
 Paper (33), (30), (Ag), (29), (observer), (32).
 """
 
+from functools import cached_property
 import itertools
 
 import numpy as np
 import scipy.linalg as sla
+
+from ._validation import finite_array, one_of, sensitivity_errors
 
 __all__ = ["sign_vertices", "column_scaled", "vertex_deviations", "uncertainty_factors",
            "ErrorSystem", "PaperErrorSystem", "RealErrorSystem", "ERROR_SYSTEMS", "MODELS",
@@ -88,15 +91,32 @@ class ErrorSystem:
     def __init__(self, problem, delta_theta):
         self.problem = problem
         self.delta_theta = np.asarray(delta_theta, dtype=float)
-        nN = problem.nN
         self.active = self.delta_theta > 0
         self.m = int(self.active.sum())
         self.H, self.F = uncertainty_factors(problem, self.active)
-        self.E = self._uncertainty_columns()
-        self.Fb = np.hstack([self.F, self.F])
-        self.D2 = sla.block_diag(problem.D, problem.D)
-        self.nominal = np.block([[problem.Ac, problem.Ag], [np.zeros((nN, nN)), problem.A0]])
-        self.E_phi = np.vstack([np.zeros((nN, nN)), np.eye(nN)])
+
+    # The 2nN-sized matrices are built on first use: (33)'s etahat-block tests never need them.
+    @cached_property
+    def E(self):
+        return self._uncertainty_columns()
+
+    @cached_property
+    def Fb(self):
+        return np.hstack([self.F, self.F])
+
+    @cached_property
+    def D2(self):
+        return sla.block_diag(self.problem.D, self.problem.D)
+
+    @cached_property
+    def nominal(self):
+        pb = self.problem
+        return np.block([[pb.Ac, pb.Ag], [np.zeros((pb.nN, pb.nN)), pb.A0]])
+
+    @cached_property
+    def E_phi(self):
+        nN = self.problem.nN
+        return np.vstack([np.zeros((nN, nN)), np.eye(nN)])
 
     def _uncertainty_columns(self):
         raise NotImplementedError
@@ -116,8 +136,14 @@ class ErrorSystem:
         """``M(Theta_v)`` at every vertex of the box."""
         return [self.matrix(dev) for dev in vertex_deviations(self.delta_theta)]
 
-    def vertex_deviations(self, signs=None):
-        return vertex_deviations(self.delta_theta, signs)
+    def stability_system(self):
+        """``(A, H, F)`` of the matrix whose quadratic stability over the box the robust LMIs
+        test, ``A + H diag(theta - 1) F``: the whole system, ``(M(I), E, Fb)``."""
+        return self.nominal, self.E, self.Fb
+
+    def stability_perturbation(self, deviation):
+        """``H diag(deviation) F`` of :meth:`stability_system` (deviation of shape (N,))."""
+        return self.E @ np.diag(deviation[self.active]) @ self.Fb
 
 
 class PaperErrorSystem(ErrorSystem):
@@ -138,8 +164,16 @@ class PaperErrorSystem(ErrorSystem):
 
     def eta_block(self, deviation):
         """``Ac + Ag kron(Theta - I, I_n)``, the etahat block of (33)."""
+        return self.problem.Ac + self.stability_perturbation(deviation)
+
+    def stability_system(self):
+        """The etahat block, ``(Ac, H, F)``: (33)'s eps block ``A0`` does not depend on theta."""
+        return self.problem.Ac, self.H, self.F
+
+    def stability_perturbation(self, deviation):
+        """``Ag kron(diag(deviation), I_n)`` (equal to ``H diag(deviation) F``)."""
         pb = self.problem
-        return pb.Ac + column_scaled(pb.Ag, deviation, pb.n)
+        return column_scaled(pb.Ag, deviation, pb.n)
 
 
 class RealErrorSystem(ErrorSystem):
@@ -169,7 +203,6 @@ MODELS = tuple(ERROR_SYSTEMS)
 
 def error_system(problem, delta_theta, model="paper"):
     """The :class:`ErrorSystem` of ``model`` (``"paper"``, (33), or ``"real"``) over a box."""
-    from ._validation import one_of
     return ERROR_SYSTEMS[one_of(model, "model", MODELS)](problem, delta_theta)
 
 
@@ -208,11 +241,7 @@ def leader_bias_bound(delta_theta, x01):
     >>> round(float(leader_bias_bound(0.05, 1.0)), 4)
     0.0526
     """
-    from ._validation import finite_array
-    from .exceptions import SensitivityError
-    d = finite_array(delta_theta, "delta_theta")
-    if np.any(d < 0) or np.any(d >= 1):
-        raise SensitivityError(f"delta_theta must lie in [0, 1); got {d.tolist()}")
+    d = sensitivity_errors(delta_theta)
     x = float(finite_array(x01, "x01"))
     out = abs(x) * d / (1.0 - d)
     return float(out) if out.ndim == 0 else out

@@ -495,6 +495,13 @@ def robust_decay_vertex(P, M, D2, kappa_a):
     return he(P @ M), he(P @ D2) + kappa_a * P
 
 
+def robust_decay_residuals(P, matrices, D2, kappa_a, b):
+    """The residual (:func:`lmi_ptc.eigen.inequality_residual`) of the robust decay LMI
+    :func:`robust_decay_vertex` at b for each vertex matrix ``M(Theta_v)`` in ``matrices``."""
+    return [inequality_residual(b * t0, t1) for t0, t1 in
+            (robust_decay_vertex(P, M, D2, kappa_a) for M in matrices)]
+
+
 def robust_decay_sprocedure(P, system, kappa_a, lam, D2=None):
     """The direct robust decay LMI in S-procedure form (diagonal multipliers ``Lam = diag(lam)``)
     for ``M(Theta) = M(I) + E diag(theta - 1) Fb`` over the box ``|theta - 1| <= delta_theta``:

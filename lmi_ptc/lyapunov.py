@@ -44,6 +44,11 @@ class QuadraticLyapunov:
         m = parts[0].shape[1]
         return w[:, :m], w[:, m:]
 
+    def value(self, parts):
+        """``V = xi' P xi`` at one state, ``parts = (etahat, eps)`` (or ``(eta,)``), 1-D each."""
+        rows = tuple(np.asarray(x, dtype=float)[None, :] for x in parts)
+        return float(sum(float(x[0] @ w[0]) for x, w in zip(rows, self.weights(rows))))
+
     def matrix(self):
         """P as a full matrix."""
         if self.full:

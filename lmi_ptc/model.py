@@ -18,9 +18,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ._validation import (check_symmetric, finite_array, per_follower, positive_int,
-                          positive_real)
-from .exceptions import GraphError, ModelError, NotHurwitzError, SensitivityError
+from ._validation import (check_symmetric, finite_array, positive_int, positive_real,
+                          sensitivity_errors)
+from .exceptions import GraphError, ModelError, NotHurwitzError
 from .tolerances import HURWITZ_ATOL, SYMMETRY_RTOL
 
 __all__ = [
@@ -324,12 +324,7 @@ class ConsensusProblem:
         N = self.network.N
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
-        dth = per_follower(self.delta_theta, "delta_theta", N)
-        bad = np.flatnonzero((dth < 0) | (dth >= 1))
-        if bad.size:
-            k = int(bad[0])
-            raise SensitivityError(f"delta_theta must lie in [0, 1) for every follower; "
-                                   f"delta_theta[{k}] = {dth[k]:g}")
+        dth = sensitivity_errors(self.delta_theta, "delta_theta", N)
         rho = finite_array(self.rho, "rho")
         if rho.ndim == 0:
             rho = np.full((N, n), float(rho))

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._results import Result, format_table, format_value
+from ..error_systems import certificate_assumption
 from ..exceptions import NotCertifiedError, PencilError
 from ..tolerances import CERTIFICATE_RTOL
 
@@ -49,8 +50,6 @@ CERTIFICATES = {
     "robust_decay_vertices": ("(dV-final)", "the vertex form at the S-procedure's P", False),
     "kappa_b_young": ("(52)", "Q_phi(w) - kappa_b P <= 0  (Young's inequality, real loop)",
                       False),
-    "real_loop_decay": ("(dV-final)", "b He(P M_real(Theta_v)) + He(P D2) + kappa_a P <= 0 at "
-                        "the vertices, P = blockdiag(Pc, c P0) (the real loop)", False),
 }
 
 #: name -> what to do when the certificate fails
@@ -205,7 +204,6 @@ class DesignResult(Result):
     @property
     def assumption(self):
         """What the certificates assume (the error system and the leader), as a sentence."""
-        from ..error_systems import certificate_assumption
         return certificate_assumption(getattr(self, "model", "paper"))
 
     def certified_line(self):

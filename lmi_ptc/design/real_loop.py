@@ -13,7 +13,6 @@ import numpy as np
 
 from .._results import Result
 from .. import inequalities as ineq
-from ..eigen import inequality_residual
 from ..error_systems import error_system, vertex_deviations
 from ..exceptions import ModelError
 from ..tolerances import CERTIFICATE_RTOL, VERTEX_N_LIMIT
@@ -67,12 +66,10 @@ def real_loop_check(design):
         raise ModelError(f"{m} uncertain followers give 2^{m} vertices; the real-loop check is "
                          f"built for at most {VERTEX_N_LIMIT}")
     system = error_system(pb, dtheta, "real")
-    P = design.lyapunov.matrix()
-    deviations = vertex_deviations(dtheta)
-    residuals = [inequality_residual(design.b * t0, t1) for t0, t1 in
-                 (ineq.robust_decay_vertex(P, system.matrix(dev), system.D2, design.kappa_a)
-                  for dev in deviations)]
+    residuals = ineq.robust_decay_residuals(design.lyapunov.matrix(), system.vertex_matrices(),
+                                            system.D2, design.kappa_a, design.b)
     k = int(np.argmax(residuals))
     return RealLoopCheck(residual=float(residuals[k]),
                          holds=bool(residuals[k] <= CERTIFICATE_RTOL),
-                         worst_theta=1.0 + deviations[k], n_vertices=len(residuals))
+                         worst_theta=1.0 + vertex_deviations(dtheta)[k],
+                         n_vertices=len(residuals))

@@ -1,6 +1,7 @@
 """Theorem 2: state feedback with exact sensitivity, b from (26), kappa_1, kappa_2 from (kappa)."""
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class StateFeedbackDesign(DesignResult):
 
     _repr_fields = ("b", "kappa_2", "kappa_1", "certified")
 
-    @property
+    @cached_property
     def lyapunov(self):
         """``V_c = eta' Pc eta`` (12) as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
         return QuadraticLyapunov(blocks=(self.Pc,))

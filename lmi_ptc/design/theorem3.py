@@ -1,6 +1,7 @@
 """Theorem 3: observer-based output feedback, prescribed-time exact consensus."""
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -13,6 +14,7 @@ from ..synthesis import SynthesisResult, synthesize_output_feedback
 from ..tolerances import DEFAULT_MARGIN, SUMMARY_VERTEX_LIMIT
 from .certificates import DesignResult, Ledger, finish
 from .constants import theorem3_constants
+from .real_loop import real_loop_check
 
 __all__ = ["OutputFeedbackDesign", "design_output_feedback", "initial_lyapunov_value",
            "initial_error_state"]
@@ -97,10 +99,9 @@ class OutputFeedbackDesign(DesignResult):
     def real_loop_check(self):
         """Whether this design's own V also decreases along the real loop (it certifies (33)):
         :func:`lmi_ptc.design.real_loop.real_loop_check`."""
-        from .real_loop import real_loop_check
         return real_loop_check(self)
 
-    @property
+    @cached_property
     def lyapunov(self):
         """``V = etahat' Pc etahat + c eps' P0 eps`` (35) as a
         :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
@@ -223,11 +224,12 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, synthesis=
 
 
 def initial_lyapunov_value(design, x0, xhat0=None):
-    """``V(0) = etahat' Pc etahat + c eps' P0 eps`` at t = 0, (35) with (29).
+    """``V(0) = etahat' Pc etahat + c eps' P0 eps`` at t = 0, (35) with (29) (the design's own
+    V, ``design.lyapunov``).
 
     Parameters
     ----------
-    design : OutputFeedbackDesign
+    design : OutputFeedbackDesign or RobustDesign
     x0 : (N + 1, n) array_like
         Initial states, leader first.
     xhat0 : (N + 1, n) array_like, optional
@@ -237,8 +239,7 @@ def initial_lyapunov_value(design, x0, xhat0=None):
     -------
     float
     """
-    etahat, eps = initial_error_state(design.problem, design.b, x0, xhat0)
-    return float(etahat @ design.Pc @ etahat + design.c * eps @ design.P0 @ eps)
+    return design.lyapunov.value(initial_error_state(design.problem, design.b, x0, xhat0))
 
 
 def initial_error_state(problem, b, x0, xhat0=None):

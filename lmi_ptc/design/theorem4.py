@@ -5,12 +5,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .._results import format_value
-from .._validation import check_problem, positive_real
+from .._validation import check_problem, positive_real, prescribed_time_split
 from .. import inequalities as ineq
 from ..eigenbasis import Eigenbasis
-from ..exceptions import ModelError
 from ..model import he
-from ..tolerances import DEFAULT_MARGIN, T_MATCH_RTOL
+from ..tolerances import DEFAULT_MARGIN
 from .certificates import Ledger, finish
 from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
 
@@ -112,12 +111,8 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
     ----------
     Paper, Theorem 4: (alpha0-t), (b), (B) with (47-1), (Kp), (omega), (59-1).
     """
-    t_f = positive_real(t_f, "t_f")
-    delta = positive_real(delta, "delta")
     check_problem(problem)
-    if abs(problem.T - (t_f + delta)) > T_MATCH_RTOL * max(1.0, problem.T):
-        raise ModelError(f"problem.T = {problem.T:g} must equal t_f + delta = {t_f + delta:g} "
-                         "(Theorem 4)")
+    t_f, delta = prescribed_time_split(problem, t_f, delta)
     base = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0,
                                   synthesis=synthesis, margin=margin, objective=objective,
                                   method=method, strict=False, time_limit=time_limit)

@@ -8,7 +8,7 @@ import warnings
 
 import numpy as np
 
-from .._validation import one_of, per_follower
+from .._validation import one_of, per_follower, sensitivity_errors
 from ..error_systems import MODELS
 from ..exceptions import ModelError
 from ..tolerances import CERTIFICATE_RTOL, DEFINITENESS_RTOL, TINY, VERTEX_N_LIMIT
@@ -78,10 +78,7 @@ def resolve_sensitivity(problem, delta_theta):
     """An explicit delta_theta (default the problem's), checked to lie in [0, 1)."""
     if delta_theta is None:
         return np.array(problem.delta_theta, dtype=float)
-    d = per_follower(delta_theta, "delta_theta", problem.N)
-    if np.any(d < 0) or np.any(d >= 1):
-        raise ModelError(f"delta_theta must lie in [0, 1) for every follower; got {d.tolist()}")
-    return d
+    return sensitivity_errors(delta_theta, "delta_theta", problem.N)
 
 
 def is_strict(residual):

@@ -25,6 +25,7 @@ Control Theory*, SIAM 1994, §5.1.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cvxpy as cp
 import numpy as np
@@ -33,12 +34,11 @@ import scipy.linalg as sla
 from .._results import Result
 from .. import inequalities as ineq
 from ..eigen import inequality_residual
-from ..error_systems import column_scaled, error_system, vertex_deviations
+from ..error_systems import error_system, vertex_deviations
 from ..exceptions import PencilError
 from ..pencil import threshold
 from ..solver import ACCEPTED, solve_sdp
 from ..synthesis import lyapunov_equation_pair
-from ..tolerances import VERTEX_N_LIMIT
 from .common import is_strict, largest_eigenvalue_or_nan, positive_definite, symmetric_value
 
 __all__ = ["BisectionStep", "QuadraticStabilityLmi", "RobustDecayForm", "GevpLmi"]
@@ -115,13 +115,9 @@ class QuadraticStabilityLmi:
         system = error_system(problem, d, model)
         self.m = system.m
         self.d2 = d[system.active] ** 2
-        if model == "paper":
-            self.A, self.H, self.F = problem.Ac, system.H, system.F
-            self.E = [column_scaled(problem.Ag, dev, problem.n) for dev in vertex_deviations(d)]
-        else:
-            self.A, self.H, self.F = system.nominal, system.E, system.Fb
-            self.E = [system.E @ np.diag(dev[system.active]) @ system.Fb
-                      for dev in vertex_deviations(d)] if method == "vertices" else []
+        self.A, self.H, self.F = system.stability_system()
+        self.E = ([system.stability_perturbation(dev) for dev in vertex_deviations(d)]
+                  if method == "vertices" else [])
         size = self.A.shape[0]
         self.P = P = cp.Variable((size, size), symmetric=True)
         self.s = cp.Parameter(nonneg=True)
@@ -215,50 +211,56 @@ class RobustDecayForm:
     ``M(Theta_v)``, its S-procedure form :func:`lmi_ptc.inequalities.robust_decay_sprocedure`.
     """
 
-    def __init__(self, problem, delta_theta, kappa_a, *, vertices=True, model="paper",
-                 constant_gain=False):
+    def __init__(self, problem, delta_theta, kappa_a, *, model="paper"):
         self.problem, self.kappa_a, self.model = problem, kappa_a, model
         self.delta_theta = delta_theta
         self.system = error_system(problem, delta_theta, model)
-        # after t_f the gain of (alpha0-t) is constant: d Lambda_r / dt = 0, no D terms ((47-1))
-        self.D2 = np.zeros_like(self.system.D2) if constant_gain else self.system.D2
+        self.D2 = self.system.D2
         self.m = self.system.m
-        self.Acl = None
-        if vertices and self.m <= VERTEX_N_LIMIT:
-            self.Acl = self.system.vertex_matrices()
 
+    @cached_property
     def vertex_matrices(self):
-        if self.Acl is None:
-            self.Acl = self.system.vertex_matrices()
-        return self.Acl
+        """``M(Theta_v)`` at every vertex (built on first use: only the vertex form needs it)."""
+        return self.system.vertex_matrices()
 
-    def residual(self, method, b, P, lam_hat):
+    def n_vertices(self, method):
+        """The number of vertex LMIs of ``method`` (0 for the S-procedure)."""
+        return len(self.vertex_matrices) if method == "vertices" else 0
+
+    def constant_gain_D2(self):
+        """D2 after t_f: the gain of (alpha0-t) is constant, d Lambda_r / dt = 0, no D terms
+        ((47-1))."""
+        return np.zeros_like(self.D2)
+
+    def residual(self, method, b, P, lam_hat, D2=None):
         """Recheck of the robust decay LMI at b (``<= CERTIFICATE_RTOL`` holds,
         ``< -CERTIFICATE_RTOL`` strictly): vertices, the largest over the vertices;
-        s-procedure, ``inequality_residual(b U, K_decay + K_lam)``."""
+        s-procedure, ``inequality_residual(b U, K_decay + K_lam)``. ``D2`` defaults to the
+        system's (:meth:`constant_gain_D2` after t_f)."""
+        D2 = self.D2 if D2 is None else D2
         if method == "vertices":
-            return max(inequality_residual(b * t0, t1) for t0, t1 in
-                       (ineq.robust_decay_vertex(P, M, self.D2, self.kappa_a)
-                        for M in self.vertex_matrices()))
+            return max(ineq.robust_decay_residuals(P, self.vertex_matrices, D2, self.kappa_a, b))
         U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam_hat,
-                                                         self.D2)
+                                                         D2)
         return inequality_residual(b * U, K_decay + K_lam)
 
-    def threshold_b(self, method, P, lam):
+    def threshold_b(self, method, P, lam, D2=None):
         """Least b with the robust decay LMI for fixed P (and, S-procedure, multipliers
-        ``b lam``): the pencil threshold; inf when the definite side is not definite."""
+        ``b lam``): the pencil threshold; inf when the definite side is not definite. ``D2`` as
+        for :meth:`residual`."""
+        D2 = self.D2 if D2 is None else D2
         try:
             if method == "vertices":
                 vals = []
-                for M in self.vertex_matrices():
-                    t0, t1 = ineq.robust_decay_vertex(P, M, self.D2, self.kappa_a)
+                for M in self.vertex_matrices:
+                    t0, t1 = ineq.robust_decay_vertex(P, M, D2, self.kappa_a)
                     t = threshold(t1, -t0)
                     if not t.certified:
                         return np.inf
                     vals.append(t.value)
                 return float(max(vals))
             U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, self.system, self.kappa_a, lam,
-                                                             self.D2)
+                                                             D2)
             t = threshold(K_decay, -(U + K_lam))
             return float(t.value) if t.certified else np.inf
         except PencilError:
@@ -292,10 +294,10 @@ class GevpLmi:
             P = self.Pc
             cons = [P >> np.eye(2 * nN)]
         if method == "vertices":
-            for M in form.vertex_matrices():
+            for M in form.vertex_matrices:
                 HX, AP = ineq.robust_decay_vertex(P, M, form.D2, form.kappa_a)
                 cons += [HX + self.beta * AP << -np.eye(2 * nN), HX << 0]
-            self.lam, self.size, self.n_vertices = None, 2 * nN, len(form.Acl)
+            self.lam, self.size, self.n_vertices = None, 2 * nN, len(form.vertex_matrices)
         else:
             self.lam = cp.Variable(m)
             U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, form.system, form.kappa_a,

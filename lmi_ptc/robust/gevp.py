@@ -14,6 +14,7 @@ Paper (33), (35), (dV-final), (52), (Matrix-K), (kappa-1), (58-1); Boyd et al. 1
 """
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 import time
 
 import numpy as np
@@ -22,8 +23,7 @@ from .._results import format_table, format_value
 from .._validation import check_problem, positive_real, relative_tolerance
 from .. import inequalities as ineq
 from ..design.certificates import DesignResult, Ledger, finish, solve_threshold
-from ..error_systems import certificate_assumption
-from ..exceptions import ModelError, PencilError
+from ..exceptions import ModelError
 from ..lyapunov import QuadraticLyapunov
 from ..tolerances import (B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, PHI_WEIGHT_DECADES,
                           PHI_WEIGHT_STEPS, VERTEX_N_LIMIT)
@@ -140,11 +140,6 @@ class RobustDesign(DesignResult):
     #: The gain r = b / (T - t) of Theorem 3 (the practical counterpart saturates it).
     is_practical = False
 
-    @property
-    def assumption(self):
-        """What the certificates assume (the error system and the leader), as a sentence."""
-        return certificate_assumption(self.model)
-
     def summary(self):
         """The certificates, the constants and the assumption, as text."""
         rows = [[name, format_value(value), "holds" if name not in self.failed else "FAILS"]
@@ -154,11 +149,9 @@ class RobustDesign(DesignResult):
                 f"b = {format_value(self.b)}, kappa_b = {format_value(self.kappa_b)}, "
                 f"kappa_a = {format_value(self.kappa_a)}")
         return "\n".join([head, format_table(["certificate", "residual", ""], rows),
-                          f"assumes: {self.assumption}",
-                          "certified: " + ("yes" if self.certified else
-                                           "NO — " + "; ".join(self.notes.values()))])
+                          f"assumes: {self.assumption}", self.certified_line()])
 
-    @property
+    @cached_property
     def lyapunov(self):
         """``V = xi' P xi`` as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov` (block diagonal for
         the paper's model, full for the real loop); None without a certified P."""
@@ -175,13 +168,7 @@ def _direct_kappa(problem, Pc, P0t, ledger):
     if not np.isfinite(kbt):
         ledger.fail("kappa_b", "kappa_b_tilde is not defined")
         return kbt, float("nan")
-    matrix_k = ineq.matrix_k(Pc, P0t, 1.0, kbt)
-    try:
-        kb = matrix_k.combine([t.value for t in matrix_k.thresholds()])
-    except PencilError as exc:
-        ledger.fail("kappa_b", f"(Matrix-K) pencil not defined: {exc}")
-        return kbt, float("nan")
-    ledger.record("kappa_b", matrix_k.residual(kb))
+    kb, _ = solve_threshold(ledger, ineq.matrix_k(Pc, P0t, 1.0, kbt))
     return float(kbt), float(kb)
 
 
@@ -378,8 +365,7 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         method = "vertices"  # exact sensors: both forms are the single LMI at theta = 1
     if b_max < problem.T:
         raise ModelError(f"b_max = {b_max:g} must be at least T = {problem.T:g}")
-    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"),
-                           model=model)
+    form = RobustDecayForm(problem, dtheta, kappa_a, model=model)
     lmi = GevpLmi(form, method)
     search = _LeastB(form, lmi, method, problem.T, time_limit)
     search.run(b_max, b_rtol)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .._results import Result
 from .._validation import check_problem, positive_int, relative_tolerance
-from ..error_systems import column_scaled, error_system, sign_vertices, vertex_deviations
+from ..error_systems import error_system, sign_vertices, vertex_deviations
 from ..exceptions import ModelError
 from ..tolerances import HURWITZ_ATOL, HURWITZ_GRID, HURWITZ_RTOL, VERTEX_N_LIMIT
 from .common import check_model, resolve_profile
@@ -81,10 +81,8 @@ def _worst_abscissa(Ac, E, s):
 def _vertex_perturbations(problem, d, delta, model):
     """``(A, [E_v])``: the nominal matrix and the vertex perturbations ``A + s E_v`` of the
     etahat block of (33) (``model="paper"``) or of the whole real loop."""
-    if model == "paper":
-        return problem.Ac, [column_scaled(problem.Ag, row, problem.n) for row in delta]
     system = error_system(problem, d, model)
-    return system.nominal, [system.E @ np.diag(row[system.active]) @ system.Fb for row in delta]
+    return system.stability_system()[0], [system.stability_perturbation(row) for row in delta]
 
 
 def hurwitz_limit(problem, d, signs, rtol, model="paper"):

@@ -22,15 +22,14 @@ Paper (dV-final), (alpha0-t), (47-1), (B), (Kp), (omega); docs/conventions.md §
 
 from dataclasses import dataclass, fields
 
-import numpy as np
 
 from .._results import format_value
-from .._validation import check_problem, positive_real
+from .._validation import check_problem, positive_real, prescribed_time_split
 from .. import inequalities as ineq
 from ..design.certificates import Ledger, finish
 from ..design.theorem3 import initial_error_state
 from ..exceptions import ModelError
-from ..tolerances import B_MAX, B_RTOL, T_MATCH_RTOL
+from ..tolerances import B_MAX, B_RTOL
 from .common import DEFAULT_KAPPA_A
 from .forms import RobustDecayForm
 from .gevp import RobustDesign, min_b_gevp
@@ -84,17 +83,15 @@ def _after_tf(base, ledger):
     """b_star of the constant-gain stage for the design's P (multipliers scaled with b), and the
     certificates of both stages at ``b = max(b_before, b_star)``."""
     pb = base.problem
-    form_after = RobustDecayForm(pb, base.delta_theta, base.kappa_a, model=base.model,
-                                 vertices=base.method == "vertices", constant_gain=True)
+    form = RobustDecayForm(pb, base.delta_theta, base.kappa_a, model=base.model)
+    after = form.constant_gain_D2()
     lam = None if base.multipliers is None else base.multipliers / base.b
-    b_star = max(float(form_after.threshold_b(base.method, base.P, lam)), pb.T)
+    b_star = max(float(form.threshold_b(base.method, base.P, lam, D2=after)), pb.T)
     b = max(base.b, b_star)
     lam_b = None if lam is None else b * lam
-    form_before = RobustDecayForm(pb, base.delta_theta, base.kappa_a, model=base.model,
-                                  vertices=base.method == "vertices")
-    ledger.record("robust_decay", form_before.residual(base.method, b, base.P, lam_b),
+    ledger.record("robust_decay", form.residual(base.method, b, base.P, lam_b),
                   f"method {base.method}, model {base.model}, before t_f")
-    ledger.record("b_star", form_after.residual(base.method, b, base.P, lam_b),
+    ledger.record("b_star", form.residual(base.method, b, base.P, lam_b, D2=after),
                   "(47-1) for the real loop: b He(P M) + kappa_a P <= 0 after t_f")
     return b, b_star, lam_b
 
@@ -106,14 +103,13 @@ def _practical(base, t_f, delta, x0, xhat0, V0, strict):
     ledger.record("Kp", kp, f"kappa_a = {base.kappa_a:g} but kappa_b (t_f + delta) = "
                             f"{kappa_a_min:.6g}; choose kappa_a > {kappa_a_min:.6g}")
     if V0 is None and x0 is not None:
-        xi = np.concatenate(initial_error_state(base.problem, b, x0, xhat0))
-        V0 = float(xi @ base.P @ xi)
+        V0 = base.lyapunov.value(initial_error_state(base.problem, b, x0, xhat0))
     elif V0 is not None:
         V0 = positive_real(V0, "V0")
     radius = None
     if V0 is not None and gamma > 0:
         radius = ineq.omega_radius(delta, base.problem.T, gamma, b, V0,
-                                   float(np.linalg.eigvalsh(base.P)[0]))
+                                   base.lyapunov.lambda_min())
     inherited = {f.name: getattr(base, f.name) for f in fields(RobustDesign)}
     inherited.update(b=b, multipliers=lam_b, gamma=gamma, **ledger.fields())
     design = RobustPracticalDesign(**inherited, t_f=t_f, delta=delta, b_before=base.b,
@@ -165,10 +161,7 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
     if (t_f is None) != (delta is None):
         raise ModelError("give both t_f and delta (the saturated gain of (alpha0-t)), or neither")
     if t_f is not None:
-        t_f, delta = positive_real(t_f, "t_f"), positive_real(delta, "delta")
-        if abs(problem.T - (t_f + delta)) > T_MATCH_RTOL * max(1.0, problem.T):
-            raise ModelError(f"problem.T = {problem.T:g} must equal t_f + delta = "
-                             f"{t_f + delta:g} (Theorem 4)")
+        t_f, delta = prescribed_time_split(problem, t_f, delta)
     base = min_b_gevp(problem, delta_theta=delta_theta, kappa_a=kappa_a, method=method,
                       b_rtol=b_rtol, b_max=b_max, strict=strict and t_f is None,
                       time_limit=time_limit, model="real")

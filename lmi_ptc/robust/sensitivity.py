@@ -53,6 +53,12 @@ def _gamma_grid_values(form, method, Pc, P0, lam_eta):
     return gammas, values
 
 
+def _sizes(form, method, t0):
+    """The size fields of a design built from a certificate (no SDP of its own)."""
+    lmi_size = 2 * form.problem.nN + (form.m if method == "s-procedure" else 0)
+    return dict(n_vertices=form.n_vertices(method), lmi_size=lmi_size, t0=t0)
+
+
 def schur_design(problem, dtheta, Pc, lam_eta, method, kappa_a, t0):
     """Full design from the etahat-block certificate: ``P = blockdiag(Pc, gamma P0)``, b the exact
     threshold.
@@ -64,12 +70,11 @@ def schur_design(problem, dtheta, Pc, lam_eta, method, kappa_a, t0):
     smallest grid value whose b is within ``GAMMA_B_SLACK`` of the least b on
     the grid.
     """
-    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"))
+    form = RobustDecayForm(problem, dtheta, kappa_a)
     p0 = sla.solve_continuous_lyapunov(problem.observer_block.T, -np.eye(problem.n))
     P0 = np.kron(np.eye(problem.N), 0.5 * (p0 + p0.T))
     gammas, values = _gamma_grid_values(form, method, Pc, P0, lam_eta)
-    sizes = dict(n_vertices=len(form.Acl) if method == "vertices" else 0,
-                 lmi_size=2 * problem.nN + (form.m if method == "s-procedure" else 0), t0=t0)
+    sizes = _sizes(form, method, t0)
     if not np.any(np.isfinite(values)):
         note = ("no P0t = gamma P0 makes -He(P Acl) definite for the etahat-block certificate Pc "
                 f"(gamma / (||Pc|| / ||P0||) from 1e{GAMMA_DECADES[0]:g} to "
@@ -90,10 +95,8 @@ def direct_design(problem, dtheta, P, lam, method, kappa_a, t0):
     P, b the exact pencil threshold of the robust decay LMI for it (finite, since
     ``He(P M(Theta_v)) < 0``), multipliers ``b lam`` for the S-procedure, kappa_b from Young's
     inequality."""
-    form = RobustDecayForm(problem, dtheta, kappa_a, vertices=(method == "vertices"),
-                           model="real")
-    sizes = dict(n_vertices=len(form.Acl) if method == "vertices" else 0,
-                 lmi_size=2 * problem.nN + (form.m if method == "s-procedure" else 0), t0=t0)
+    form = RobustDecayForm(problem, dtheta, kappa_a, model="real")
+    sizes = _sizes(form, method, t0)
     b = form.threshold_b(method, P, lam)
     if not np.isfinite(b):
         return robust_design(form, method, "direct", float("nan"), None, None, failure_note=(

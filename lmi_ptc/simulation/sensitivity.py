@@ -8,7 +8,8 @@ a callable, a constant) into a model.
 
 import numpy as np
 
-from .._validation import finite_array, nonnegative_real, positive_int, positive_real, readonly
+from .._validation import (finite_array, nonnegative_real, positive_int, positive_real, readonly,
+                           sensitivity_errors)
 from ..exceptions import ModelError, SensitivityError
 from ..paper import PAPER
 
@@ -41,14 +42,6 @@ def _per_agent(value, N, name, leader_default):
         return arr.copy()
     raise ModelError(f"{name} must be a scalar, ({N},) (followers) or ({N + 1},) "
                      f"(agents 0..N, leader first); got shape {arr.shape}")
-
-
-def _half_widths(delta_theta):
-    """``delta_theta`` as a checked array of half-widths in [0, 1)."""
-    dth = finite_array(delta_theta, "delta_theta")
-    if np.any(dth < 0) or np.any(dth >= 1):
-        raise SensitivityError(f"delta_theta must lie in [0, 1); got {dth.tolist()}")
-    return dth
 
 
 class SensitivityModel:
@@ -195,7 +188,7 @@ class PiecewiseConstantSensitivity(SensitivityModel):
     _BLOCK = 1024
 
     def __init__(self, delta_theta, period=0.1, seed=0):
-        self._dth = _half_widths(delta_theta)
+        self._dth = sensitivity_errors(delta_theta)
         self.period = positive_real(period, "period")
         self.seed = positive_int(seed, "seed", minimum=0)
         self._cache = {}
@@ -259,7 +252,7 @@ class AdversarialSensitivity(SensitivityModel):
     state_dependent = True
 
     def __init__(self, delta_theta=None, smoothing=0.0):
-        self._dth = None if delta_theta is None else _half_widths(delta_theta)
+        self._dth = None if delta_theta is None else sensitivity_errors(delta_theta)
         self.smoothing = nonnegative_real(smoothing, "smoothing")
 
     def deviation(self, N, default):

@@ -126,7 +126,10 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
         # CVXPY warns about inaccurate solutions; the status is handled below.
         warnings.simplefilter("ignore", UserWarning)
         try:
-            problem.solve(solver=_SOLVER, **opts)
+            # warm_start=False: a new Clarabel solver per solve, equilibrated for this data.
+            # CVXPY's warm start would update the previous solver's data in place and keep
+            # its equilibration, so results would depend on what was solved before.
+            problem.solve(solver=_SOLVER, warm_start=False, **opts)
         except cp.error.SolverError as exc:
             if raise_on_failure:
                 raise SolverError(f"Clarabel failed on {name}: {exc}", status=UNSOLVED,

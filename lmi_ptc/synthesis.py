@@ -27,6 +27,7 @@ positive definite, so the SDPs impose ``c1 He(Pc Ac) <= -(2 + mu) I`` and
 """
 
 from dataclasses import dataclass, field
+import threading
 import time
 
 import cvxpy as cp
@@ -192,16 +193,25 @@ def _lyapunov_blocks(problem, rhs_c, rhs_0):
 
 # -- the per-block SDPs (DPP, compiled once per (n, kind, objective)) ----------
 
+# A compiled CVXPY problem holds its parameter and variable values: one lock makes "set the
+# parameters, solve, read P" atomic, so designs can run from threads. Measured against a
+# per-thread cache (docs/benchmarks.md): the lock costs less, as Clarabel and CVXPY hold the
+# GIL and threads would not solve in parallel anyway.
 _BLOCK_PROBLEMS = {}
+_BLOCK_LOCK = threading.Lock()
 
 
 def clear_cache():
     """Forget the compiled per-block SDPs (they are compiled again on next use)."""
-    _BLOCK_PROBLEMS.clear()
+    with _BLOCK_LOCK:
+        _BLOCK_PROBLEMS.clear()
 
 
 def _block_problem(n, kind, objective):
-    """Cached n×n SDP: ``He(P Acl) <= -rhs I`` (+ ``He(P Dc) >= rhs_d I`` for (17))."""
+    """Cached n×n SDP: ``He(P Acl) <= -rhs I`` (+ ``He(P Dc) >= rhs_d I`` for (17)).
+
+    Call with ``_BLOCK_LOCK`` held.
+    """
     key = (n, kind, objective)
     if key in _BLOCK_PROBLEMS:
         return _BLOCK_PROBLEMS[key]
@@ -228,12 +238,19 @@ def _block_problem(n, kind, objective):
     return _BLOCK_PROBLEMS[key]
 
 
+def _solve_block(n, kind, objective, values, name, time_limit):
+    """Solve the cached block SDP with the given parameter values; P's value and the SolveInfo."""
+    with _BLOCK_LOCK:
+        prob, P, params = _block_problem(n, kind, objective)
+        for key, value in values.items():
+            params[key].value = value
+        info = solve_sdp(prob, name, time_limit=time_limit)
+        return np.array(P.value), info
+
+
 def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time_limit):
     """Solve one block SDP per distinct closed loop; return blocks and SolveInfos."""
     n = problem.n
-    prob, P, params = _block_problem(n, kind, objective)
-    params["rhs"].value = rhs
-    params["g"].value = problem.G.ravel()
     blocks, infos = [], []
     Dc = problem.Dc
     for label, Acl in closed_loops:
@@ -243,11 +260,12 @@ def _solve_blocks(problem, kind, objective, closed_loops, rhs, rhs_d, name, time
         # reports a feasible block as infeasible without it).
         det = abs(np.linalg.det(Acl))
         scale = det ** (-1.0 / n) if det > 0 and np.isfinite(det ** (-1.0 / n)) else 1.0
-        params["Acl"].value = scale * Acl
+        values = {"rhs": rhs, "g": problem.G.ravel(), "Acl": scale * Acl}
         if kind == "17":
-            params["rhs_d"].value = rhs_d / scale
-        infos.append(solve_sdp(prob, f"{name} {label}", time_limit=time_limit))
-        Pi = scale * 0.5 * (P.value + P.value.T)
+            values["rhs_d"] = rhs_d / scale
+        Ps, info = _solve_block(n, kind, objective, values, f"{name} {label}", time_limit)
+        infos.append(info)
+        Pi = scale * 0.5 * (Ps + Ps.T)
         # The constraints are homogeneous in P: a block that meets its margin only to the
         # solver's accuracy (large P_i for small eigenvalues of Lbar) is scaled up to meet
         # it exactly; a scaling beyond BLOCK_RESCALE_MAX means an inaccurate solve.

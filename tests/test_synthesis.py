@@ -128,3 +128,41 @@ def test_nearly_marginal_block_is_solved():
     # for this block the optimum of min ||P g|| is the Lyapunov solution itself
     assert s.objective_value == pytest.approx(lyap.objective_value, rel=1e-5)
     assert s.Pc_blocks.shape == (1, 2, 2) and s.P0_block.shape == (2, 2)
+
+
+def _path_problem(N):
+    return ConsensusProblem(n=2, network=Network.path(N), K=[8, 9], G=[2, 2],
+                            delta_theta=0.001, rho=0.1, T=1.0)
+
+
+def test_designs_from_threads_equal_the_serial_ones():
+    # One compiled block SDP is shared by every design: without its lock, eight threads fail
+    # with Clarabel's "Already mutably borrowed" or read each other's parameters.
+    import concurrent.futures as cf
+    from lmi_ptc import design_output_feedback
+    problems = [_path_problem(N) for N in range(3, 19)]
+
+    def design(p):
+        return design_output_feedback(p, c1=0.9, kappa_a=0.001, strict=False)
+
+    serial = [design(p) for p in problems]
+    with cf.ThreadPoolExecutor(8) as pool:
+        threaded = list(pool.map(design, problems))
+    for s, t in zip(serial, threaded):
+        assert t.b == s.b
+        np.testing.assert_array_equal(t.Pc, s.Pc)
+        np.testing.assert_array_equal(t.P0, s.P0)
+
+
+def test_a_design_does_not_depend_on_what_was_solved_before():
+    # CVXPY's warm start would reuse the previous Clarabel solver and its equilibration:
+    # the path of 30 then gave b = 47145.91519210 before and 47145.91519194 after another
+    # problem. Every solve now starts a new solver.
+    from lmi_ptc import design_output_feedback
+    from lmi_ptc.synthesis import clear_cache
+    clear_cache()  # as in a fresh process
+    first = design_output_feedback(_path_problem(30), c1=0.9, kappa_a=0.001, strict=False)
+    design_output_feedback(_path_problem(5), c1=0.9, kappa_a=0.001, strict=False)
+    again = design_output_feedback(_path_problem(30), c1=0.9, kappa_a=0.001, strict=False)
+    assert again.b == first.b
+    np.testing.assert_array_equal(again.Pc, first.Pc)

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .eigen import block_inequality_residual, extreme_eigenvalue, inequality_residual
+from .eigen import (block_inequality_residual, extreme_eigenvalue, inequality_residual,
+                    threshold_residual)
 from .eigenbasis import he_blocks
 from .model import he
 from .pencil import block_threshold, threshold
@@ -128,6 +129,13 @@ class PencilBlock:
             return block_inequality_residual(s * self.F1, self.F0, counts=self.counts)
         return inequality_residual(s * self.F1, self.F0)
 
+    def threshold_residual(self, s):
+        """The residual at a threshold s, or a rigorous upper bound where that is cheaper
+        (:func:`lmi_ptc.eigen.threshold_residual`)."""
+        if self.stacked:
+            return block_inequality_residual(s * self.F1, self.F0, counts=self.counts)
+        return threshold_residual(s * self.F1, self.F0)
+
 
 @dataclass(frozen=True)
 class ThresholdInequality:
@@ -167,6 +175,11 @@ class ThresholdInequality:
     def residual(self, s):
         """The largest certificate residual over the blocks at s."""
         return max(blk.residual(s) for blk in self.blocks)
+
+    def threshold_residual(self, s):
+        """:meth:`residual` at a threshold s, or a rigorous upper bound on it (cheaper on large
+        blocks, :meth:`PencilBlock.threshold_residual`)."""
+        return max(blk.threshold_residual(s) for blk in self.blocks)
 
     def lmi_blocks(self):
         """``((F0, F1), ...)`` as dense matrices, for an SDP in s."""

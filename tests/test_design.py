@@ -395,3 +395,44 @@ def test_lmi_module_is_a_deprecated_alias_of_robust():
     import lmi_ptc.robust as robust
     assert any(issubclass(w.category, DeprecationWarning) for w in caught)
     assert lmi.certified_delta_theta is robust.certified_delta_theta
+
+
+def _weighted_pinned_path(N, seed=0):
+    rng = np.random.default_rng(seed)
+    w = rng.uniform(0.5, 2.0, N - 1)
+    pinning = np.zeros(N)
+    pinning[0] = 1.0
+    return ConsensusProblem(n=2, network=Network(np.diag(w, 1) + np.diag(w, -1), pinning),
+                            K=[8, 9], G=[2, 2], delta_theta=1e-6, rho=0.1, T=1.0)
+
+
+def test_b_is_certified_on_the_returned_matrices():
+    # On this path of 120 the eigenbasis blocks certify b = 90577123.67 (residual 1e-17), but on
+    # the assembled Pc the design returns, b Q_b1 + Q_b2 <= 0 failed by 1.4e-8; b is now the
+    # returned matrices' own threshold, and both Theorem 3's and Theorem 4's b hold on them.
+    from lmi_ptc import inequalities as ineq
+    pb = _weighted_pinned_path(120)
+    d = design_output_feedback(pb, c1=0.9, kappa_a=0.001, margin=0.01, strict=False)
+    assert d.structure == "eigenbasis"
+    returned = dict(Pc=d.Pc, P0=d.P0, HcA=he(pb.times_Ac(d.Pc)), H0A=he(d.P0 @ pb.A0))
+    exact = ineq.matrix_b(pb, 0.9, 0.001, **returned).residual(d.b)
+    assert exact <= CERTIFICATE_RTOL and "b" not in d.failed
+    assert d.b >= d.b_pencil
+    p = design_practical(pb, c1=0.9, kappa_a=0.001, t_f=0.98, delta=0.02, margin=0.01,
+                         strict=False)
+    assert ineq.matrix_b_star(pb, 0.9, 0.001, **returned).residual(p.b) <= CERTIFICATE_RTOL
+    assert ineq.matrix_b(pb, 0.9, 0.001, **returned).residual(p.b) <= CERTIFICATE_RTOL
+
+
+@pytest.mark.parametrize("excess, allowable", [(5e-10, False), (-5e-10, True)])
+def test_allowable_is_the_exact_condition(paper, excess, allowable):
+    # With Pc fixed, ||Pc Ag kron(I_dtheta, I_n)||_2 is linear in delta_theta: scaled to
+    # 1 + excess it is allowable only when the norm is at most 1 (a 1e-9 slack once let
+    # 1 + 5e-10 through).
+    d = design_output_feedback(paper, c1=0.9, kappa_a=0.001)
+    scaled = paper.replace(delta_theta=paper.delta_theta * d.delta_theta_scale_exact
+                                * (1.0 + excess))
+    e = design_output_feedback(scaled, c1=0.9, kappa_a=0.001, Pc=d.Pc, P0=d.P0, strict=False)
+    assert abs(e.certificates["allowable"] - excess) < 1e-14
+    assert e.allowable is allowable
+    assert ("allowable" in e.failed) is not allowable

@@ -4,7 +4,8 @@ Every constant that comes out of a pencil is the threshold of a matrix
 inequality (:mod:`lmi_ptc.inequalities`); a design records that inequality's
 residual under the constant's name in ``certificates``. A residual counts as
 holding when it is at most ``CERTIFICATE_RTOL`` (non-strict inequalities) or
-below ``-CERTIFICATE_RTOL`` (the strict ones, marked in :data:`CERTIFICATES`).
+below ``-CERTIFICATE_RTOL`` (the strict ones, marked in :data:`CERTIFICATES`);
+the allowable condition (49-2) is decided without slack (:data:`EXACT_CERTIFICATES`).
 With ``strict=True`` a certificate that fails raises
 :class:`~lmi_ptc.exceptions.NotCertifiedError` naming the inequality and the
 remedy (:data:`REMEDIES`); with ``strict=False`` the design comes back with
@@ -20,8 +21,8 @@ from ..error_systems import certificate_assumption
 from ..exceptions import NotCertifiedError, PencilError
 from ..tolerances import CERTIFICATE_RTOL
 
-__all__ = ["CERTIFICATES", "REMEDIES", "holds", "Ledger", "finish", "solve_threshold",
-           "DesignResult"]
+__all__ = ["CERTIFICATES", "EXACT_CERTIFICATES", "REMEDIES", "holds", "Ledger", "finish",
+           "solve_threshold", "certify_on_returned", "DesignResult"]
 
 #: name -> (equation label, inequality whose residual is reported, strict?)
 CERTIFICATES = {
@@ -63,11 +64,20 @@ REMEDIES = {
 }
 
 
+#: Certificates decided without slack: the allowable condition ``||Pc Ag kron(I_dtheta, I_n)||_2
+#: <= 1`` is a norm computed to rounding, not a threshold met with equality, so a norm of
+#: ``1 + 5e-10`` is not allowable.
+EXACT_CERTIFICATES = frozenset({"allowable"})
+
+
 def holds(name, residual):
-    """Does the residual of certificate ``name`` hold (strictly where :data:`CERTIFICATES` says)?"""
+    """Does the residual of certificate ``name`` hold (strictly where :data:`CERTIFICATES` says,
+    without slack for :data:`EXACT_CERTIFICATES`)?"""
     strict = CERTIFICATES[name][2]
     if not np.isfinite(residual):
         return False
+    if name in EXACT_CERTIFICATES:
+        return residual <= 0.0
     return residual < -CERTIFICATE_RTOL if strict else residual <= CERTIFICATE_RTOL
 
 
@@ -77,16 +87,25 @@ class Ledger:
     def __init__(self, residuals=None, notes=None):
         self.residuals = dict(residuals or {})
         self.notes = dict(notes or {})
+        # the reason part of each note (a note is "<label> <inequality>: residual r; <reason>")
+        self.reasons = {name: note.partition("; ")[2] for name, note in self.notes.items()}
 
     def record(self, name, residual, reason="", certified=True):
         """Record a residual; it fails when it does not hold or ``certified`` is False."""
         self.residuals[name] = float(residual)
         self.notes.pop(name, None)
+        self.reasons.pop(name, None)
         if certified and holds(name, residual):
             return
         label, ineq, _ = CERTIFICATES[name]
         why = reason or REMEDIES.get(name, "")
         self.notes[name] = f"{label} {ineq}: residual {residual:.3g}" + (f"; {why}" if why else "")
+        self.reasons[name] = why
+
+    def recheck(self, name, residual):
+        """Record ``name``'s residual again (on other matrices, or at a larger constant); a
+        certificate that failed already keeps failing, for its reason."""
+        self.record(name, residual, self.reasons.get(name, ""), name not in self.notes)
 
     def fail(self, name, reason):
         """Record a certificate that could not be computed (residual NaN) and why."""
@@ -142,6 +161,34 @@ def solve_threshold(ledger, inequality):
     ledger.record(name, residual, "; ".join(t.reason for t in results if t.reason),
                   all(t.certified for t in results))
     return value, pencil_value
+
+
+def certify_on_returned(ledger, value, returned):
+    """A constant solved in another form (block by block in the eigenbasis), certified on
+    ``returned``: its inequality built from the matrices the design hands over.
+
+    The assembled ``Pc = W blockdiag(P_i) W'`` is that product in floating point, and where
+    the pencil is ill-conditioned (b of order 1e8 on long weighted paths) its own threshold
+    differs from the blocks' in the seventh digit. When the residual on ``returned`` does not
+    hold, the constant is moved to ``returned``'s own threshold (never below ``value``), so the
+    certificate is of the returned matrices. The residual recorded is ``returned``'s.
+
+    Returns
+    -------
+    float
+        The constant, certified on ``returned`` when the ledger says so.
+    """
+    name = returned.variable
+    if not np.isfinite(value):
+        return value
+    residual = returned.threshold_residual(value)
+    if not holds(name, residual):
+        own = [t.value for t in returned.thresholds() if np.isfinite(t.value)]
+        if own:
+            value = (min if returned.maximize else max)(value, returned.combine(own))
+            residual = returned.threshold_residual(value)
+    ledger.recheck(name, residual)
+    return value
 
 
 _CERTIFICATE_FIELDS = ("certificates", "failed", "notes", "certified")

@@ -5,12 +5,13 @@ with the structure of the problem where it replaces a dense eigensolver:
 
 * With an :class:`~lmi_ptc.eigenbasis.Eigenbasis` of Pc and P0 (the default
   decomposed synthesis keeps one) the inequalities that are block diagonal in
-  it are solved and certified block by block (docs/conventions.md §6): (58),
-  (59-A) for P0, (b), (B), kappa_b_tilde and the eps block of (Matrix-K). For
-  those built from P0 alone, or per agent, the block residual is exactly that
-  of the full matrix; for (58)'s Pc part and (b)'s eta block it is the
-  residual of the block-diagonal form ``W' M W`` (W orthogonal, so the same
-  eigenvalues, equilibrated in that basis).
+  it are solved block by block (docs/conventions.md §6): (58), (59-A) for P0,
+  (b), (B), kappa_b_tilde and the eps block of (Matrix-K). For those built
+  from P0 alone, or per agent, the block residual is that of the full matrix.
+  (58)'s Pc part, (b) and (B) are certified on the returned (assembled)
+  matrices: ``W blockdiag(P_i) W'`` in floating point is not exactly the block
+  form, and on ill-conditioned pencils b's threshold moves in the seventh
+  digit (:func:`~lmi_ptc.design.certificates.certify_on_returned`).
 * (59-A) for Pc, (c) and the eta block of (Matrix-K) involve ``diag{}`` or
   ``|.|_e`` and are always checked on the full matrices: (c) through the
   Schur complement of (Matrix-C)'s etahat block (an N x N Gram matrix), and
@@ -31,8 +32,8 @@ from .. import inequalities as ineq
 from ..eigen import extreme_eigenvalue, largest_eigenvalue_operator, threshold_residual
 from ..model import he
 from ..pencil import threshold
-from ..tolerances import CERTIFICATE_RTOL, DENSE_EIGEN_MAX_SIZE, SMALL_EIGEN_SIZE
-from .certificates import REMEDIES, solve_threshold
+from ..tolerances import DENSE_EIGEN_MAX_SIZE, SMALL_EIGEN_SIZE
+from .certificates import REMEDIES, certify_on_returned, holds, solve_threshold
 
 __all__ = ["theorem3_constants", "c_constant", "sensitivity_bounds"]
 
@@ -61,6 +62,9 @@ def theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
                    delta_Ac, c1, ledger)
     b, b_pencil = solve_threshold(ledger, ineq.matrix_b(problem, c1, kappa_a, Pc=Pc, P0=P0,
                                                         HcA=HcA, H0A=H0A, basis=basis))
+    if basis is not None:
+        b = certify_on_returned(ledger, b, ineq.matrix_b(problem, c1, kappa_a, Pc=Pc, P0=P0,
+                                                         HcA=HcA, H0A=he(P0 @ problem.A0)))
     kbt, kb = _kappa_constants(problem, Pc, P0, c, ledger, basis)
     bounds = sensitivity_bounds(problem, Pc, ledger)
     return dict(delta_Ac=delta_Ac, delta_A0=delta_A0, c=c, b=b, b_pencil=b_pencil,
@@ -79,7 +83,8 @@ def _lyapunov_and_delta_A0(problem, HcA, P0, c1, ledger, basis):
         diag_H0A = np.diagonal(H0A).copy()
     else:
         H0A, h0 = None, basis.H0A_block
-        lyap_pc, lyap_p0 = ineq.lyapunov_58(basis.HcA_blocks, h0[None], c1, counts_P0=[problem.N])
+        # (58) for Pc on the returned Pc (the blocks' residual is that of W' Pc W, not of Pc)
+        lyap_pc, lyap_p0 = ineq.lyapunov_58(HcA, h0[None], c1, counts_P0=[problem.N])
         delta_A0_ineq = ineq.delta_59A(h0[None], "delta_A0", counts=[problem.N])
         diag_H0A = np.tile(np.diagonal(h0), problem.N)
     ledger.record("lyapunov_Pc", lyap_pc.residual())
@@ -204,4 +209,4 @@ def sensitivity_bounds(problem, Pc, ledger):
     ledger.record("allowable", exact - 1.0,
                   f"||Pc Ag kron(I_dtheta, I_n)||_2 = {exact:.6g} > 1 (delta_theta may be at most "
                   f"{scale:.4g} times the given profile); " + REMEDIES["allowable"])
-    return 1.0 / fro, 1.0 / spec, scale, bool(exact - 1.0 <= CERTIFICATE_RTOL)
+    return 1.0 / fro, 1.0 / spec, scale, holds("allowable", exact - 1.0)

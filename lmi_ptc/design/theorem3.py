@@ -67,8 +67,8 @@ class OutputFeedbackDesign(DesignResult):
     structure : str
         ``"eigenbasis"`` when Pc and P0 came with their Laplacian-eigenbasis
         blocks: (58), (59-A) for P0, (b) and (Matrix-K)'s eps block are then
-        solved and certified block by block (for He(Pc Ac) and (b)'s eta
-        block, with the residual of the block-diagonal form in that basis);
+        solved block by block; (58) for Pc and (b) are certified on the
+        returned Pc and P0 all the same (docs/conventions.md §4);
         ``"dense"`` when every inequality was handled as a full matrix.
     model : str
         The error system the certificates are of: ``"paper"``, (33).

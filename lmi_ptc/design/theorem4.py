@@ -10,7 +10,7 @@ from .. import inequalities as ineq
 from ..eigenbasis import Eigenbasis
 from ..model import he
 from ..tolerances import DEFAULT_MARGIN
-from .certificates import Ledger, finish
+from .certificates import Ledger, certify_on_returned, finish
 from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
 
 __all__ = ["PracticalDesign", "design_practical"]
@@ -62,12 +62,12 @@ class PracticalDesign(OutputFeedbackDesign):
 
 def _b_both_stages(problem, base, basis, ledger):
     """b valid before t_f, (b), and after it, (B) with (47-1): ``(b, b_star)``, both certified
-    at b."""
-    dense = basis is None
-    args = dict(Pc=base.Pc, P0=base.P0, basis=basis,
-                HcA=he(problem.times_Ac(base.Pc)) if dense else None,
-                H0A=he(base.P0 @ problem.A0) if dense else None)
-    star = ineq.matrix_b_star(problem, base.c1, base.kappa_a, **args)
+    at b on the returned matrices."""
+    returned = dict(Pc=base.Pc, P0=base.P0, HcA=he(problem.times_Ac(base.Pc)),
+                    H0A=he(base.P0 @ problem.A0))
+    star_returned = ineq.matrix_b_star(problem, base.c1, base.kappa_a, **returned)
+    star = (star_returned if basis is None
+            else ineq.matrix_b_star(problem, base.c1, base.kappa_a, **returned, basis=basis))
     b_star = float("nan")
     if np.isfinite(base.c):
         vals = [t.value for t in star.thresholds() if np.isfinite(t.value)]
@@ -75,9 +75,9 @@ def _b_both_stages(problem, base, basis, ledger):
     b = max(base.b, b_star) if np.isfinite(base.b) and np.isfinite(b_star) else float("nan")
     if np.isfinite(b):
         # b only grows from each stage's threshold, and Q_b1 <= 0, so both inequalities hold at b.
-        before = ineq.matrix_b(problem, base.c1, base.kappa_a, **args)
-        ledger.record("b", before.residual(b), base.notes.get("b", ""), "b" not in base.notes)
-        ledger.record("b_star", star.residual(b))
+        b = certify_on_returned(ledger, b, star_returned)
+        before = ineq.matrix_b(problem, base.c1, base.kappa_a, **returned)
+        ledger.recheck("b", before.threshold_residual(b))
     else:
         ledger.fail("b_star", "(B) is not defined")
     return b, b_star

@@ -13,13 +13,21 @@ tables) is a frozen dataclass deriving from :class:`Result`, declared with
 * ``repr`` -- the class name and the scalar fields named by ``_repr_fields``
   (a problem as its own short repr), never a matrix.
 * ``summary()`` -- a plain-text report (the command line prints exactly this).
+
+Every JSON file or stream the toolbox writes goes through :func:`to_json`: strict JSON
+(RFC 8259, no ``NaN`` or ``Infinity``). A non-finite float becomes ``null`` and, when it is the
+value of a key ``name`` in an object, a sibling key ``name_reason`` says what it was: ``"inf"``,
+``"-inf"`` or ``"nan"`` for a number, or for a list a list of the same nesting with those strings
+where the value was not finite and ``null`` elsewhere.
 """
 
 from dataclasses import fields
+import json
+import math
 
 import numpy as np
 
-__all__ = ["Result", "to_plain", "format_table", "format_value"]
+__all__ = ["Result", "to_plain", "to_json", "format_table", "format_value"]
 
 _DROP = object()   # marker: leave this entry out of the dict
 
@@ -44,6 +52,52 @@ def to_plain(value, matrices=True):
     if isinstance(value, (tuple, list)):
         return [v for v in (to_plain(v, matrices) for v in value) if v is not _DROP]
     return value
+
+
+def _nonfinite_reason(value):
+    """``(value with non-finite floats as None, reason or None)`` of a plain value; the reason
+    of a list is a list of the same nesting (None where finite), None when all is finite."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None, "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return _null_nonfinite(value), None
+    if isinstance(value, list):
+        pairs = [_nonfinite_reason(v) for v in value]
+        reasons = [r for _, r in pairs]
+        return [v for v, _ in pairs], (reasons if any(r is not None for r in reasons) else None)
+    return value, None
+
+
+def _null_nonfinite(obj):
+    """A plain dict with every non-finite float as None, and its ``<key>_reason`` sibling."""
+    out = {}
+    for key, value in obj.items():
+        clean, reason = _nonfinite_reason(value)
+        out[key] = clean
+        if reason is not None:
+            out[f"{key}_reason"] = reason
+    return out
+
+
+def to_json(value, *, matrices=True, indent=2):
+    """``value`` as strict JSON text: through :func:`to_plain`, every non-finite float as ``null``
+    with a ``<key>_reason`` sibling (``"inf"``, ``"-inf"``, ``"nan"``; module docstring).
+
+    Parameters
+    ----------
+    value : object
+        A result, a dict or list of plain values and results.
+    matrices : bool
+        As for :func:`to_plain` (False leaves out arrays of ndim >= 2).
+    indent : int or None
+
+    Returns
+    -------
+    str
+        JSON text that any strict parser accepts (written with ``allow_nan=False``).
+    """
+    plain, _ = _nonfinite_reason(to_plain(value, matrices))
+    return json.dumps(plain, indent=indent, allow_nan=False, default=str)
 
 
 def format_value(x):

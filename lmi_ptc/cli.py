@@ -15,37 +15,47 @@
 ``lmi-ptc sweep STUDY.toml``
     A conservatism study: writes the table (CSV, JSON) and figures into ``--out``.
 
-Bad input ends with exit status 2 and a one-line reason on stderr.
+Bad input (a configuration, an option, an output path that cannot be written) ends with exit
+status 2 and a one-line reason on stderr, and output paths are checked before any work starts;
+an interrupt (Ctrl-C) ends with status 130 and one line. An unexpected exception is a bug in
+lmi_ptc: one line saying so and status 1; with ``--debug`` (or the environment variable
+``LMI_PTC_DEBUG=1``) its traceback is shown instead. JSON output (``--json``, a study's
+``table.json``) is strict JSON: a non-finite number is ``null`` with a sibling key
+``<name>_reason`` saying ``"inf"``, ``"-inf"`` or ``"nan"``.
 
 The library never prints; this module does.
 """
 
 import argparse
-import json
+import os
 import sys
 
-from ._results import format_table, format_value
+from ._outputs import output_file, output_folder
+from ._results import format_table, format_value, to_json
+from .config import DEFAULT_MEASURES
 from .exceptions import ConfigError, LmiPtcError
 
 __all__ = ["main", "format_table"]
 
-#: The measures a study evaluates when its [sweep] section names none.
-DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"]
+
+def _print_json(value):
+    """Strict JSON on stdout (non-finite numbers as null with a reason: lmi_ptc._results)."""
+    print(to_json(value))
 
 
 def _cmd_paper(args):
     from .design import design_output_feedback
     from .examples import PAPER, model_check, paper_problem, reproduce_paper
+    figure = None if args.json or args.no_simulate else output_file(args.figure, "--figure",
+                                                                      figure=True)
     rows = reproduce_paper()
     problem = paper_problem()
     design = design_output_feedback(problem, c1=PAPER["c1"], kappa_a=PAPER["kappa_a"],
                                     strict=False)
     check = model_check(design)
     if args.json:
-        json.dump({"reproduction": [r.to_dict() for r in rows],
-                   "design": design.to_dict(matrices=False), "model_check": check.to_dict()},
-                  sys.stdout, indent=2, default=str)
-        print()
+        _print_json({"reproduction": [r.to_dict() for r in rows],
+                     "design": design.to_dict(matrices=False), "model_check": check.to_dict()})
         return 0
     print("Reproduction of the paper's example (Ye, Wen, Song; Section 'Simulations')")
     print(format_table(["quantity", "published", "recomputed", "reproduced"],
@@ -62,7 +72,7 @@ def _cmd_paper(args):
     print(check.summary())
     if not args.no_simulate:
         print()
-        _simulate_paper(design, args.figure)
+        _simulate_paper(design, figure)
     return 0
 
 
@@ -71,8 +81,7 @@ def _lyapunov_cell(check):
     return said + ("" if check.design_certified else " (design not certified: no bound claimed)")
 
 
-def _simulate_paper(design, figure_path):
-    from pathlib import Path
+def _simulate_paper(design, path):
     from .design import design_practical
     from .examples import PAPER, paper_initial_state
     from .simulation import paper_sensitivity, robot_manipulators, simulate
@@ -97,8 +106,6 @@ def _simulate_paper(design, figure_path):
                         "dV/dtau bound"], rows))
     if not practical.certified:
         print("Theorem 4 design not certified: " + "; ".join(practical.notes.values()))
-    path = Path(figure_path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     results[1].plot().savefig(path, dpi=110)
     print(f"figure: {path.resolve()}")
 
@@ -111,14 +118,11 @@ def _cmd_design(args):
         design = design_from_config(config)
     except NotCertifiedError as exc:
         if args.json:
-            json.dump({"certified": False, "error": str(exc),
-                       "design": exc.design.to_dict(matrices=False) if exc.design else None},
-                      sys.stdout, indent=2, default=str)
-            print()
+            _print_json({"certified": False, "error": str(exc),
+                         "design": exc.design.to_dict(matrices=False) if exc.design else None})
         raise
     if args.json:
-        json.dump(design.to_dict(matrices=args.matrices), sys.stdout, indent=2, default=str)
-        print()
+        _print_json(design.to_dict(matrices=args.matrices))
         return 0
     pb = design.problem
     print(f"{type(design).__name__} for {pb.N} followers, n = {pb.n}, T = {pb.T:g}")
@@ -129,22 +133,21 @@ def _cmd_design(args):
 def _cmd_simulate(args):
     from .config import design_from_config, load_config, simulation_from_config
     config = load_config(args.config)
+    figure = output_file(args.figure, "--figure", figure=True) if args.figure else None
     cfg_design = dict(config.get("design", {}))
     cfg_design.setdefault("strict", False)  # simulate non-certified designs too, and say so
     design = design_from_config(dict(config, design=cfg_design))
     result = simulation_from_config(config, design)
-    if args.figure:
-        result.plot().savefig(args.figure, dpi=110)
+    if figure:
+        result.plot().savefig(figure, dpi=110)
     if args.json:
         check = result.check_lyapunov_decrease()
-        json.dump({"design_certified": design.certified, "design_failed": list(design.failed),
-                   "stop_reason": result.stop_reason, "t_stop": result.t_stop,
-                   "metrics": result.metrics,
-                   "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed,
-                                      "n_checked": check.n_checked,
-                                      "worst_violation": check.worst_violation}},
-                  sys.stdout, indent=2, default=str)
-        print()
+        _print_json({"design_certified": design.certified, "design_failed": list(design.failed),
+                     "stop_reason": result.stop_reason, "t_stop": result.t_stop,
+                     "metrics": result.metrics,
+                     "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed,
+                                        "n_checked": check.n_checked,
+                                        "worst_violation": check.worst_violation}})
         return 0
     certified = "yes" if design.certified else "NO: " + ", ".join(design.failed)
     # the summary begins "simulated to t = ... (stop reason)", then the metrics and the check
@@ -155,7 +158,6 @@ def _cmd_simulate(args):
 
 
 def _cmd_sweep(args):
-    from pathlib import Path
     from .config import load_config, problem_from_config
     from .studies import plot_allowable_vs_n, plot_sweep, sweep
     config = load_config(args.config)
@@ -169,10 +171,9 @@ def _cmd_sweep(args):
         raise ConfigError("[sweep] executor must be 'process' or 'serial'; "
                           f"got {opts.get('executor')!r}")
     measures = opts.get("measures", DEFAULT_MEASURES)
+    out = output_folder(args.out, "--out")
     table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
                   max_workers=opts.get("max_workers"))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "table.csv")
     table.to_json(out / "table.json")
     written = [out / "table.csv", out / "table.json"]
@@ -196,6 +197,8 @@ def _cmd_sweep(args):
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="lmi-ptc", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error (also LMI_PTC_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("paper", help="reproduce the paper's example and print a certified design")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -212,7 +215,7 @@ def build_parser():
                        help="design, then simulate the closed loop, from a configuration file")
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--figure", help="save the plot to this PNG file")
+    p.add_argument("--figure", help="save the plot to this file (png, pdf, svg, ...)")
     p.set_defaults(func=_cmd_simulate)
     p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
@@ -222,14 +225,36 @@ def build_parser():
     return parser
 
 
+#: Exit status of bad input, of an interrupt (128 + SIGINT) and of a bug in lmi_ptc.
+EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_BUG = 2, 130, 1
+
+
+def _say(message):
+    print("lmi-ptc: " + message.replace("\n", " "), file=sys.stderr)
+
+
 def main(argv=None):
+    """Run the command line; returns the exit status (module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = args.debug or os.environ.get("LMI_PTC_DEBUG", "") not in ("", "0")
     try:
         return args.func(args)
     except LmiPtcError as exc:
-        print(f"lmi-ptc: error: {type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
-        return 2
+        _say(f"error: {type(exc).__name__}: {exc}")
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file the checks could not foresee (a full disk, a removed folder)
+        _say(f"error: {type(exc).__name__}: {exc}")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _say("interrupted")
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if debug:
+            raise
+        _say(f"internal error (a bug in lmi_ptc; please report it with the traceback that "
+             f"--debug or LMI_PTC_DEBUG=1 shows): {type(exc).__name__}: {exc}")
+        return EXIT_BUG
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -38,21 +38,26 @@ naming it)::
     c1 = [0.5, 0.9]
 
     [sweep]
-    measures = ["c", "b"]
+    measures = ["c", "b"]        # default: DEFAULT_MEASURES
     executor = "process"         # process | serial
+    max_workers = 2              # an integer >= 1 (default: the number of CPUs)
 
     [plots]
-    x = "c1"
-    y = "b"
-    hue = ""
-    allowable_vs_n = false
+    x = "c1"                     # a [grid] axis, a measure or "time" (default: the first axis)
+    y = "b"                      # a measure or "time" (default: one figure per measure)
+    hue = ""                     # a [grid] axis, or "" for none
+    allowable_vs_n = false       # needs an N axis in [grid]
+
+A file that cannot be read (missing, a folder, not UTF-8, not TOML) and a value outside its
+range are refused alike, before any work, by a ConfigError naming the file.
 """
 
 import sys
 
 import numpy as np
 
-from .exceptions import ConfigError
+from ._validation import positive_int
+from .exceptions import ConfigError, ModelError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -60,7 +65,10 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config",
-           "SECTIONS"]
+           "SECTIONS", "DEFAULT_MEASURES"]
+
+#: The measures a study evaluates when its [sweep] section names none.
+DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"]
 
 _NUM = (int, float)
 _LIST = (list,)
@@ -108,16 +116,68 @@ def _check(data, source):
                 names = "/".join(t.__name__ for t in types)
                 raise ConfigError(f"{source}: [{section}] {key} must be of type {names}; "
                                   f"got {type(value).__name__} {value!r}")
+    _check_study(data, source)
     return data
 
 
+def _check_study(data, source):
+    """The values of [sweep] and [plots] that the types alone do not settle."""
+    sweep_opts, plots = data.get("sweep", {}), data.get("plots", {})
+    measures = list(sweep_opts.get("measures", DEFAULT_MEASURES))
+    if "measures" in sweep_opts:
+        from .studies import MEASURES
+        unknown = [m for m in measures if not isinstance(m, str) or m not in MEASURES]
+        if unknown:
+            raise ConfigError(f"{source}: [sweep] measures {unknown} are not measures; "
+                              f"known measures are {list(MEASURES)}")
+    if "max_workers" in sweep_opts:
+        try:
+            positive_int(sweep_opts["max_workers"], "[sweep] max_workers")
+        except ModelError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    if not plots or "grid" not in data:
+        return
+    axes = list(data["grid"])
+    allowed = {"x": axes + measures + ["time"], "y": measures + ["time"], "hue": axes + [""]}
+    for key, choices in allowed.items():
+        if key in plots and plots[key] not in choices:
+            raise ConfigError(f"{source}: [plots] {key} = {plots[key]!r} is not a column of this "
+                              f"study; choose one of {choices}")
+    if plots.get("allowable_vs_n") and "N" not in axes:
+        raise ConfigError(f"{source}: [plots] allowable_vs_n = true needs an N axis in [grid]; "
+                          f"the axes are {axes}")
+
+
 def load_config(path):
-    """Read and check a TOML configuration file; returns a dict."""
+    """Read and check a TOML configuration file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, a folder, unreadable, not UTF-8 or not TOML, or a section, key,
+        type or value is not one this module accepts; the message names the file.
+    """
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError as exc:
-        raise ConfigError(f"configuration file {path!r} not found") from exc
+        raise ConfigError(f"configuration file {str(path)!r} not found") from exc
+    except IsADirectoryError as exc:
+        raise ConfigError(f"configuration file {str(path)!r} is a folder, not a file") from exc
+    except OSError as exc:
+        raise ConfigError(f"configuration file {str(path)!r} cannot be read: "
+                          f"{exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file in UTF-8 (byte {exc.start}: "
+                          f"{exc.reason}); a configuration is TOML text") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
     return _check(data, str(path))

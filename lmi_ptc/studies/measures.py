@@ -40,8 +40,14 @@ def _m_attr(name):
 
 
 def _m_allowable_exact(ctx):
+    """``max_k delta_theta_k`` allowed by the exact condition along the problem's profile; a
+    profile of zeros has no direction, so the uniform profile is used (as the robust measures
+    do), along which the exact bound is the spectral one, ``1/||Pc Ag||_2``."""
     d = _design(ctx)
-    return float(d.delta_theta_scale_exact * d.problem.delta_theta.max())
+    dmax = float(d.problem.delta_theta.max())
+    if dmax == 0.0:  # the scale of a zero profile is unbounded (inf); inf * 0 means nothing
+        return float(d.delta_theta_bound_spectral)
+    return float(d.delta_theta_scale_exact * dmax)
 
 
 def _m_solver_time(ctx):
@@ -143,6 +149,9 @@ def _m_error_tf(ctx):
 #: design options and (computed once, on demand) the Theorem 3 design and the real-loop
 #: design. Every measure is of the paper's error system (33) unless its name ends in
 #: ``_real`` (the closed loop that runs); the empirical limits simulate the real loop.
+#: The bounds "along the profile" (allowable_exact, direct_lmi, constant_theta_limit and their
+#: _real forms) take the uniform profile when delta_theta is zero for every follower; for
+#: allowable_exact that is ``allowable_spectral``.
 MEASURES = {
     "c": _m_attr("c"),
     "b": _m_attr("b"),

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from .._results import Result, format_table, format_value, to_plain
+from .._results import Result, format_table, format_value, to_json, to_plain
 from .._validation import check_problem
 from ..exceptions import ModelError
 from ..model import Network
@@ -163,7 +163,9 @@ class SweepTable(Result):
                 "rows": [dict(r) for r in self.rows]}
 
     def to_json(self, path=None):
-        text = json.dumps(self.to_dict(), indent=2, default=str)
+        """The table as strict JSON (a non-finite value is null with a ``<name>_reason`` key:
+        :func:`lmi_ptc._results.to_json`), written to ``path`` when given; returns the text."""
+        text = to_json(self.to_dict())
         if path is not None:
             with open(path, "w") as fh:
                 fh.write(text)

@@ -17,3 +17,14 @@ def paper():
 def paper_design(paper):
     from lmi_ptc import design_output_feedback
     return design_output_feedback(paper, c1=0.9, kappa_a=0.001)
+
+
+@pytest.fixture
+def strict_json():
+    """``json.loads`` that refuses ``NaN`` and ``Infinity``: strict JSON (RFC 8259)."""
+    import json
+
+    def refuse(constant):
+        raise ValueError(f"not strict JSON: {constant}")
+
+    return lambda text: json.loads(text, parse_constant=refuse)

@@ -1,13 +1,17 @@
 """The bad-input matrix: every bad input raises its typed error with a clear message, never an
 IndexError, a LinAlgError or a traceback from inside a dependency."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import lmi_ptc
 from lmi_ptc import (ConsensusProblem, GraphError, InfeasibleError, ModelError, Network,
                      NotCertifiedError, NotHurwitzError, PencilError, SensitivityError, SolverError)
+from lmi_ptc._outputs import output_file, output_folder
 from lmi_ptc.cli import main
+from lmi_ptc.config import load_config
 from lmi_ptc.examples import paper_initial_state, paper_problem
 
 PB = paper_problem()
@@ -104,6 +108,19 @@ CASES = [
     ("x0 wrong shape", lambda: _simulate(x0=np.zeros((4, 2))), ModelError, "x0"),
     ("t_end <= 0", lambda: _simulate(t_end=0.0), ModelError, "t_end"),
     ("theta outside its bound", lambda: _simulate(theta=lambda t: np.full(5, 1.5)), SensitivityError, "bound"),
+    # command-line files, refused before any work (lmi_ptc._outputs, lmi_ptc.config.load_config)
+    ("config file is a folder", lambda: load_config(Path(__file__).parent), lmi_ptc.ConfigError,
+     "is a folder, not a file"),
+    ("figure format unknown", lambda: output_file("f.xyz", "--figure", figure=True), lmi_ptc.ConfigError,
+     "unknown figure format 'xyz'"),
+    ("figure without extension", lambda: output_file("f", "--figure", figure=True), lmi_ptc.ConfigError,
+     "no extension"),
+    ("output file is a folder", lambda: output_file(Path(__file__).parent, "--figure"), lmi_ptc.ConfigError,
+     "is a folder; give a file name"),
+    ("output folder is a file", lambda: output_folder(__file__, "--out"), lmi_ptc.ConfigError,
+     "is a file, not a folder"),
+    ("output folder under a file", lambda: output_folder(Path(__file__) / "out", "--out"), lmi_ptc.ConfigError,
+     "lies under"),
 ]
 
 

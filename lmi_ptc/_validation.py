@@ -11,16 +11,26 @@ import numbers
 import numpy as np
 
 from .exceptions import ModelError, SensitivityError
-from .tolerances import DEFINITENESS_RTOL, SYMMETRY_RTOL, T_MATCH_RTOL, TINY
+from .tolerances import (DEFINITENESS_RTOL, DENSE_MEMORY_MAX_BYTES, MAGNITUDE_MAX,
+                         SYMMETRY_RTOL, T_MATCH_RTOL, TINY)
 
 __all__ = [
+    "real_array",
     "finite_array",
     "per_follower",
     "sensitivity_errors",
     "prescribed_time_split",
+    "integer",
     "positive_int",
+    "real_number",
     "positive_real",
     "nonnegative_real",
+    "optional_time_limit",
+    "flag",
+    "follower_indices",
+    "dense_memory",
+    "memory_budget",
+    "magnitude",
     "relative_tolerance",
     "one_of",
     "check_problem",
@@ -31,23 +41,66 @@ __all__ = [
 ]
 
 
-def finite_array(value, name, *, ndim=None, shape=None, writable=False):
-    """A float array of ``value``, checked numeric and real, of the given ndim or shape, and finite.
+def _refusal(kind, name):
+    """Why an array of numpy dtype kind ``kind`` is not an array of real numbers (or None)."""
+    if kind == "c":
+        return f"{name} must be real; got a complex value"
+    if kind == "b":
+        return f"{name} must be numeric; got a bool (True/False is not a number)"
+    if kind in "USO":
+        return f"{name} must be numeric; got text or other objects"
+    if kind not in "iuf":
+        return f"{name} must be numeric; got an array of dtype kind {kind!r}"
+    return None
 
-    Read-only unless ``writable`` (then a copy the caller owns).
+
+def _element_kind(types):
+    """The dtype kind that the Python types of a nested sequence's elements stand for."""
+    for kind, test in (("c", lambda t: issubclass(t, numbers.Complex)
+                        and not issubclass(t, numbers.Real)),
+                       ("b", lambda t: issubclass(t, (bool, np.bool_))),
+                       ("O", lambda t: not issubclass(t, numbers.Real))):
+        if any(test(t) for t in types):
+            return kind
+    return "f"
+
+
+def real_array(value, name, error=ModelError):
+    """A float array of ``value``, whose entries are real numbers (NaN and inf allowed).
+
+    Refused with ``error`` naming ``name``: complex values, bools (also inside a list of
+    numbers, which numpy would turn into 0/1), strings (numpy would parse ``'8'``), other objects.
     """
-    if np.iscomplexobj(value):
-        raise ModelError(f"{name} must be real; got a complex value")
+    if isinstance(value, np.ndarray) and value.dtype.kind != "O":
+        kind = value.dtype.kind
+    else:
+        try:
+            obj = np.array(value, dtype=object)
+        except (TypeError, ValueError) as exc:
+            raise error(f"{name} must be a numeric array; got {value!r}") from exc
+        kind = _element_kind({type(x) for x in obj.flat})
+    why = _refusal(kind, name)
+    if why:
+        raise error(why)
     try:
-        arr = np.array(value, dtype=float)
+        return np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name} must be numeric; got {value!r}") from exc
+        raise error(f"{name} must be a numeric array of one shape; got {value!r}") from exc
+
+
+def finite_array(value, name, *, ndim=None, shape=None, writable=False, error=ModelError):
+    """A float array of ``value`` (:func:`real_array`), of the given ndim or shape, and finite.
+
+    Read-only unless ``writable`` (then a copy the caller owns). ``error`` is the class of the
+    NaN/inf refusal (shape and type errors are ModelErrors unless ``error`` is given).
+    """
+    arr = real_array(value, name, error)
     if ndim is not None and arr.ndim != ndim:
-        raise ModelError(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
+        raise error(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
     if shape is not None and arr.shape != shape:
-        raise ModelError(f"{name} must have shape {shape}; got {arr.shape}")
+        raise error(f"{name} must have shape {shape}; got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ModelError(f"{name} must be finite; it contains NaN or inf")
+        raise error(f"{name} must be finite; it contains NaN or inf")
     if not writable:
         arr.setflags(write=False)
     return arr
@@ -94,20 +147,44 @@ def prescribed_time_split(problem, t_f, delta):
 
 
 def _is_real_number(value):
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    """int, float, a numpy integer or floating scalar, a 0-d real array; not a bool."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return True
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def integer(value, name, minimum=None, error=ModelError):
+    """An ``int`` (a Python or numpy integer; not a bool, not a float such as 2.0 or 2.5)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        bound = "" if minimum is None else f" >= {minimum}"
+        raise error(f"{name} must be an integer{bound}; got {value!r}")
+    if minimum is not None and value < minimum:
+        raise error(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return int(value)
 
 
 def positive_int(value, name, minimum=1):
     """An ``int >= minimum`` (a bool or a float such as 2.0 is refused)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ModelError(f"{name} must be an integer >= {minimum}; got {value!r}")
-    return int(value)
+    return integer(value, name, minimum)
 
 
-def positive_real(value, name):
-    """A finite real number ``> 0`` as a float."""
-    if not _is_real_number(value) or not np.isfinite(value) or value <= 0:
-        raise ModelError(f"{name} must be a finite number > 0; got {value!r}")
+def real_number(value, name, *, allow_inf=False, error=ModelError):
+    """A real number as a float: int, float or a numpy real scalar; finite unless ``allow_inf``
+    (NaN never). A bool, a string or a complex number is refused."""
+    if not _is_real_number(value):
+        raise error(f"{name} must be a real number; got {value!r} ({type(value).__name__})")
+    x = float(value)
+    if np.isnan(x) or (np.isinf(x) and not allow_inf):
+        raise error(f"{name} must be a finite number; got {value!r}")
+    return x
+
+
+def positive_real(value, name, *, allow_inf=False):
+    """A real number ``> 0`` as a float (finite unless ``allow_inf``)."""
+    if not _is_real_number(value) or np.isnan(value) or value <= 0 or (
+            np.isinf(value) and not allow_inf):
+        what = "a number > 0 (inf allowed)" if allow_inf else "a finite number > 0"
+        raise ModelError(f"{name} must be {what}; got {value!r}")
     return float(value)
 
 
@@ -116,6 +193,71 @@ def nonnegative_real(value, name):
     if not _is_real_number(value) or not np.isfinite(value) or value < 0:
         raise ModelError(f"{name} must be a finite number >= 0; got {value!r}")
     return float(value)
+
+
+def optional_time_limit(value, name="time_limit"):
+    """None (no limit) or a solver time limit in seconds, a finite number > 0."""
+    return None if value is None else positive_real(value, name)
+
+
+def flag(value, name):
+    """``value`` as a bool if it is one (``True``/``False`` or a numpy bool); nothing else
+    (1, ``"no"``, None) stands for a flag."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ModelError(f"{name} must be True or False; got {value!r}")
+    return bool(value)
+
+
+def follower_indices(value, name, N, *, permutation=False, error=ModelError):
+    """A 1-d int array of follower indices in ``0..N-1`` (a scalar is one index); with
+    ``permutation`` it must list each of them exactly once."""
+    idx = np.atleast_1d(np.asarray(value, dtype=object if isinstance(value, (list, tuple))
+                                   else None))
+    if idx.size == 0:
+        idx = idx.astype(int)
+    ok_types = all(isinstance(k, numbers.Integral) and not isinstance(k, (bool, np.bool_))
+                   for k in idx.flat)
+    if idx.ndim != 1 or not ok_types or np.any(idx < 0) or np.any(idx >= N):
+        raise error(f"{name} must list follower indices (integers) in 0..{N - 1}; "
+                    f"got {value!r}")
+    idx = idx.astype(int)
+    if permutation and (idx.size != N or np.unique(idx).size != N):
+        raise error(f"{name} must be a permutation of 0..{N - 1} (each follower once); "
+                    f"got {idx.tolist()}")
+    return idx
+
+
+def dense_memory(count, size, who, which):
+    """Refuse (ModelError quoting the estimate) ``count`` dense float ``(size, size)`` matrices
+    beyond ``DENSE_MEMORY_MAX_BYTES``, before they are built; ``who`` is what needs them (e.g.
+    ``"N = 1000000 followers"``), ``which`` names them."""
+    memory_budget(8.0 * count * float(size) ** 2,
+                  f"{who}: the {count} dense ({size} x {size}) matrices ({which})")
+
+
+def memory_budget(need, what):
+    """Refuse (ModelError quoting the estimate) ``need`` bytes beyond ``DENSE_MEMORY_MAX_BYTES``;
+    ``what`` says what asks for them."""
+    if need > DENSE_MEMORY_MAX_BYTES:
+        raise ModelError(f"{what} need ~{_bytes(need)}, beyond the "
+                         f"{_bytes(DENSE_MEMORY_MAX_BYTES)} budget "
+                         "(lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES)")
+
+
+def _bytes(n):
+    for unit, size in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n:.0f} B"
+
+
+def magnitude(arr, name, error=ModelError):
+    """Refuse an array whose largest entry in magnitude exceeds ``MAGNITUDE_MAX`` (its products
+    would overflow)."""
+    top = float(np.max(np.abs(arr))) if arr.size else 0.0
+    if top > MAGNITUDE_MAX:
+        raise error(f"{name} has an entry of magnitude {top:.3g}, beyond {MAGNITUDE_MAX:.0e} "
+                    "(lmi_ptc.tolerances.MAGNITUDE_MAX): products of it overflow; rescale it")
 
 
 def relative_tolerance(value, name):
@@ -143,7 +285,7 @@ def check_problem(problem, name="problem"):
 
 def check_c1(c1):
     """``c1`` in (0, 1) of (58)."""
-    if not _is_real_number(c1) or not (0 < c1 < 1):
+    if not _is_real_number(c1) or not (0 < float(c1) < 1):
         raise ModelError(f"c1 must be a number in (0, 1) (it splits He(Pc Ac) in (42) and (47)); "
                          f"got {c1!r}")
     return float(c1)
@@ -168,6 +310,11 @@ def given_spd_matrix(M, name, size):
     asym = np.linalg.norm(M - M.T)
     if asym > SYMMETRY_RTOL * max(np.linalg.norm(M), TINY):
         raise ModelError(f"{name} must be symmetric; ||{name} - {name}'||_F = {asym:.3g}")
+    top = float(np.max(np.abs(M)))
+    if not (1.0 / MAGNITUDE_MAX <= top <= MAGNITUDE_MAX):
+        raise ModelError(f"{name}'s largest entry is {top:.3g}, outside [{1 / MAGNITUDE_MAX:.0e}, "
+                         f"{MAGNITUDE_MAX:.0e}] (lmi_ptc.tolerances.MAGNITUDE_MAX): products of "
+                         "it under- or overflow; rescale it")
     M = 0.5 * (M + M.T)
     lmin = np.linalg.eigvalsh(M)[0]
     if lmin <= DEFINITENESS_RTOL * np.linalg.norm(M, 2):

@@ -18,8 +18,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ._validation import (check_symmetric, finite_array, positive_int, positive_real,
-                          sensitivity_errors)
+from ._validation import (check_symmetric, dense_memory, finite_array, follower_indices,
+                          magnitude, positive_int, positive_real, real_number, sensitivity_errors)
 from .exceptions import GraphError, ModelError, NotHurwitzError
 from .tolerances import HURWITZ_ATOL, SYMMETRY_RTOL
 
@@ -56,6 +56,19 @@ def chain_of_integrators(n):
     C = np.zeros((1, n))
     C[0, 0] = 1.0
     return A, B, C
+
+
+#: Dense (N x N) matrices a Network keeps: adjacency, Laplacian, Lbar, its eigenvectors, and the
+#: workspace of the eigendecomposition.
+_NETWORK_MATRICES = 5
+#: Dense (nN x nN) matrices of a problem and its design: Ac, A0, D, Ag, A_rho, Pc, P0 and a
+#: product of two of them.
+_DESIGN_MATRICES = 8
+
+
+def _network_memory(N):
+    dense_memory(_NETWORK_MATRICES, N, f"N = {N} followers",
+                 "adjacency, Laplacian, Lbar, its eigenvectors, workspace")
 
 
 class Network:
@@ -97,6 +110,7 @@ class Network:
             raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
         if N < 1:
             raise GraphError("adjacency must describe at least one follower; got an empty matrix")
+        _network_memory(N)
         pinning = finite_array(pinning, "pinning")
         if pinning.ndim == 0:
             pinning = np.full(N, float(pinning))
@@ -112,10 +126,12 @@ class Network:
             i, j = np.argwhere(adjacency < 0)[0]
             raise GraphError(f"adjacency weights must be >= 0; "
                              f"adjacency[{i}, {j}] = {adjacency[i, j]:g}")
+        magnitude(adjacency, "adjacency", GraphError)
         check_symmetric(adjacency, "adjacency (an undirected graph)", GraphError)
         if np.any(pinning < 0):
             k = int(np.flatnonzero(pinning < 0)[0])
             raise GraphError(f"pinning weights must be >= 0; pinning[{k}] = {pinning[k]:g}")
+        magnitude(pinning, "pinning", GraphError)
         n_comp, labels = connected_components(adjacency > 0, directed=False)
         if n_comp > 1:
             comps = "; ".join(
@@ -141,6 +157,9 @@ class Network:
         lbar = finite_array(lbar, "lbar", ndim=2)
         if lbar.shape[0] != lbar.shape[1]:
             raise GraphError(f"lbar must be square; got shape {lbar.shape}")
+        if lbar.size == 0:
+            raise GraphError("lbar must describe at least one follower; got an empty matrix")
+        magnitude(lbar, "lbar", GraphError)
         check_symmetric(lbar, "lbar (an undirected graph)", GraphError)
         adjacency = -(lbar - np.diag(np.diag(lbar)))
         if np.any(adjacency < 0):
@@ -158,27 +177,29 @@ class Network:
 
     @staticmethod
     def _pinning_vector(N, pinned, pin_weight):
-        pinned = np.atleast_1d(np.asarray(pinned))
-        if pinned.size == 0:
-            pinned = pinned.astype(int)
-        if pinned.dtype.kind not in "iu" or np.any(pinned < 0) or np.any(pinned >= N):
-            raise GraphError(f"pinned must list follower indices in 0..{N - 1}; "
-                             f"got {pinned.tolist()}")
+        pinned = follower_indices(pinned, "pinned", N, error=GraphError)
         p = np.zeros(N)
-        p[pinned] = pin_weight
+        p[pinned] = real_number(pin_weight, "pin_weight", error=GraphError)
         return p
+
+    @staticmethod
+    def _size_and_weight(N, weight):
+        """N (checked, and its dense matrices within the memory budget) and the edge weight."""
+        N = positive_int(N, "N")
+        _network_memory(N)
+        return N, real_number(weight, "weight", error=GraphError)
 
     @classmethod
     def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Path 0 - 1 - ... - (N-1), ``pinned`` followers (0-based) hear the leader."""
-        N = positive_int(N, "N")
+        N, weight = cls._size_and_weight(N, weight)
         adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
 
     @classmethod
     def ring(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Cycle on N followers (a path for N <= 2)."""
-        N = positive_int(N, "N")
+        N, weight = cls._size_and_weight(N, weight)
         adj = np.eye(N, k=1) + np.eye(N, k=-1)
         if N > 2:
             adj[0, -1] = adj[-1, 0] = 1.0
@@ -187,7 +208,7 @@ class Network:
     @classmethod
     def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Star with follower 0 at the centre."""
-        N = positive_int(N, "N")
+        N, weight = cls._size_and_weight(N, weight)
         adj = np.zeros((N, N))
         adj[0, 1:] = adj[1:, 0] = weight
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
@@ -195,7 +216,7 @@ class Network:
     @classmethod
     def complete(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Complete graph on N followers."""
-        N = positive_int(N, "N")
+        N, weight = cls._size_and_weight(N, weight)
         adj = weight * (np.ones((N, N)) - np.eye(N))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
 
@@ -240,8 +261,9 @@ class Network:
         return self._eig[1]
 
     def permuted(self, order):
-        """The same network with followers relabelled: new follower k is old ``order[k]``."""
-        order = np.asarray(order)
+        """The same network with followers relabelled: new follower k is old ``order[k]``
+        (``order`` a permutation of 0..N-1)."""
+        order = follower_indices(order, "order", self.N, permutation=True, error=GraphError)
         return Network(self._adjacency[np.ix_(order, order)], self._pinning[order])
 
     def to_dict(self):
@@ -322,6 +344,8 @@ class ConsensusProblem:
             raise ModelError(f"network must be a lmi_ptc.Network; "
                              f"got {type(self.network).__name__}")
         N = self.network.N
+        dense_memory(_DESIGN_MATRICES, n * N, f"N = {N} followers, n = {n}",
+                     "Ac, A0, D, Ag, A_rho, a design's Pc and P0, a product")
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
         dth = sensitivity_errors(self.delta_theta, "delta_theta", N)

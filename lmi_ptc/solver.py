@@ -14,6 +14,7 @@ import cvxpy.settings as cps
 from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
 
 from ._results import Result
+from ._validation import optional_time_limit
 from .exceptions import InfeasibleError, SolverError
 
 __all__ = [
@@ -120,7 +121,7 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
     SolveInfo
     """
     opts = {}
-    if time_limit is not None:
+    if optional_time_limit(time_limit) is not None:
         opts["time_limit"] = float(time_limit)
     with warnings.catch_warnings():
         # CVXPY warns about inaccurate solutions; the status is handled below.

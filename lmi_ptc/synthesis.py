@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._results import Result
-from ._validation import check_c1, check_problem, one_of
+from ._validation import check_c1, check_problem, one_of, optional_time_limit, real_number
 from .eigen import lambda_max
 from .eigenbasis import assemble_from_eigenbasis
 from .exceptions import ModelError, SolverError
@@ -149,11 +149,11 @@ def _check_common(problem, objective, method, margin, allow_zero_margin):
     check_problem(problem)
     one_of(objective, "objective", OBJECTIVES)
     one_of(method, "method", METHODS)
-    margin_ok = np.isfinite(margin) and (margin >= 0 if allow_zero_margin else margin > 0)
-    if not isinstance(margin, (int, float)) or isinstance(margin, bool) or not margin_ok:
+    mu = real_number(margin, "margin (strictness mu)")
+    if not (mu >= 0 if allow_zero_margin else mu > 0):
         need = ">= 0" if allow_zero_margin else "> 0"
         raise ModelError(f"margin (strictness mu) must be a finite number {need}; got {margin!r}")
-    return float(margin)
+    return mu
 
 
 # -- eigenbasis assembly ------------------------------------------------------
@@ -315,6 +315,7 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
     """
     c1 = check_c1(c1)
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
+    time_limit = optional_time_limit(time_limit)
     t0 = time.perf_counter()
     N = problem.N
     U = problem.network.eigenvectors
@@ -431,6 +432,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
     Paper, (17).
     """
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
+    time_limit = optional_time_limit(time_limit)
     t0 = time.perf_counter()
     n = problem.n
     U = problem.network.eigenvectors

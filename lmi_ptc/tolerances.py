@@ -10,6 +10,8 @@ them for convenience (``lmi_ptc.simulation.LYAPUNOV_RTOL`` is this module's).
 import numpy as np
 
 __all__ = [
+    # input budgets
+    "DENSE_MEMORY_MAX_BYTES", "MAGNITUDE_MAX", "MAX_RESTARTS",
     # certificates and definiteness
     "CERTIFICATE_RTOL", "DEFINITENESS_RTOL", "RANK_RTOL", "SYMMETRY_RTOL", "HURWITZ_ATOL", "TINY",
     # pencils and eigenvalues
@@ -34,6 +36,22 @@ __all__ = [
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
 ]
+
+# -- input budgets ----------------------------------------------------------------------------
+
+#: Largest memory, in bytes, that the dense matrices of one request may need: a network's
+#: (N x N) matrices, a problem's and its design's (nN x nN) ones, a simulation's samples. A
+#: larger request is refused before anything is allocated, with the estimate (numpy would raise
+#: MemoryError, or the machine would swap); 16 GiB, raise it here on a larger machine.
+DENSE_MEMORY_MAX_BYTES = 16 * 2 ** 30
+
+#: Largest magnitude of an entry of Lbar (graph weights) and of a given Lyapunov matrix (whose
+#: largest entry must also be at least the inverse): products of a few such factors stay far
+#: inside the range of doubles (1e+-308), outside which eigenvalue routines fail or divide by 0.
+MAGNITUDE_MAX = 1e100
+
+#: Largest number of integrator restarts (jumps of a piecewise-constant sensitivity) in one run.
+MAX_RESTARTS = 100_000
 
 # -- certificates and definiteness --------------------------------------------------------------
 

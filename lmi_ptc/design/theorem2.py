@@ -5,7 +5,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .._validation import check_problem, given_spd_matrix, positive_real
+from .._validation import check_problem, flag, given_spd_matrix, optional_time_limit, positive_real
 from .. import inequalities as ineq
 from ..lyapunov import QuadraticLyapunov
 from ..model import he
@@ -86,6 +86,7 @@ def design_state_feedback(problem, *, kappa_0, Pc=None, margin=DEFAULT_MARGIN, o
     """
     check_problem(problem)
     kappa_0 = positive_real(kappa_0, "kappa_0")
+    strict, time_limit = flag(strict, "strict"), optional_time_limit(time_limit)
     if Pc is None:
         synth = synthesize_state_feedback(problem, margin=margin, objective=objective,
                                           method=method, time_limit=time_limit)

@@ -6,7 +6,8 @@ from functools import cached_property
 import numpy as np
 
 from .._results import format_table, format_value
-from .._validation import check_c1, check_problem, finite_array, given_spd_matrix, positive_real
+from .._validation import (check_c1, check_problem, finite_array, flag, given_spd_matrix,
+                           optional_time_limit, positive_real)
 from ..eigenbasis import Eigenbasis
 from ..exceptions import ModelError
 from ..lyapunov import QuadraticLyapunov
@@ -212,6 +213,7 @@ def design_output_feedback(problem, *, c1, kappa_a, Pc=None, P0=None, synthesis=
     check_problem(problem)
     c1 = check_c1(c1)
     kappa_a = positive_real(kappa_a, "kappa_a")
+    strict, time_limit = flag(strict, "strict"), optional_time_limit(time_limit)
     Pc, P0, synth = lyapunov_pair(problem, c1, Pc, P0, margin, objective, method, time_limit,
                                   synthesis)
     basis = Eigenbasis.of(problem, synth)

@@ -5,7 +5,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .._results import format_value
-from .._validation import check_problem, positive_real, prescribed_time_split
+from .._validation import check_problem, flag, positive_real, prescribed_time_split
 from .. import inequalities as ineq
 from ..eigenbasis import Eigenbasis
 from ..model import he
@@ -113,6 +113,7 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
     """
     check_problem(problem)
     t_f, delta = prescribed_time_split(problem, t_f, delta)
+    strict = flag(strict, "strict")
     base = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0,
                                   synthesis=synthesis, margin=margin, objective=objective,
                                   method=method, strict=False, time_limit=time_limit)

@@ -24,6 +24,7 @@ import cvxpy as cp
 import numpy as np
 
 from .._results import Result
+from .._validation import optional_time_limit
 from .. import inequalities as ineq
 from ..design import (CERTIFICATES, OutputFeedbackDesign, PracticalDesign,
                       StateFeedbackDesign)
@@ -323,6 +324,7 @@ def compare_pencil_lmi(design, *, time_limit=None):
     else:
         raise ModelError("design must be an OutputFeedbackDesign, PracticalDesign or "
                          f"StateFeedbackDesign; got {type(design).__name__}")
+    time_limit = optional_time_limit(time_limit)
     rows = []
     for inequality, pencil, undefined in inequalities:
         if undefined:

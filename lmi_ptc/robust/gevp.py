@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from .._results import format_table, format_value
-from .._validation import check_problem, positive_real, relative_tolerance
+from .._validation import (check_problem, flag, optional_time_limit, positive_real,
+                           relative_tolerance)
 from .. import inequalities as ineq
 from ..design.certificates import DesignResult, Ledger, finish, solve_threshold
 from ..exceptions import ModelError
@@ -357,6 +358,7 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
     kappa_a = positive_real(kappa_a, "kappa_a")
     b_rtol = relative_tolerance(b_rtol, "b_rtol")
     b_max = positive_real(b_max, "b_max")
+    strict, time_limit = flag(strict, "strict"), optional_time_limit(time_limit)
     dtheta = resolve_sensitivity(problem, delta_theta)
     m = int((dtheta > 0).sum())
     method = resolve_method(method, model, m)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 
 
 from .._results import format_value
-from .._validation import check_problem, positive_real, prescribed_time_split
+from .._validation import check_problem, flag, positive_real, prescribed_time_split
 from .. import inequalities as ineq
 from ..design.certificates import Ledger, finish
 from ..design.theorem3 import initial_error_state
@@ -158,6 +158,7 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
     ('real', True, 's-procedure')
     """
     check_problem(problem)
+    strict = flag(strict, "strict")
     if (t_f is None) != (delta is None):
         raise ModelError("give both t_f and delta (the saturated gain of (alpha0-t)), or neither")
     if t_f is not None:

@@ -23,7 +23,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._results import Result
-from .._validation import check_problem, positive_int, positive_real, relative_tolerance
+from .._validation import (check_problem, flag, optional_time_limit, positive_int, positive_real,
+                           relative_tolerance)
 from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAMMA_B_SLACK,
                           GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
 from .bisection import Bracket, back_off
@@ -377,6 +378,7 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     kappa_a = positive_real(kappa_a, "kappa_a")
     rtol = relative_tolerance(rtol, "rtol")
     max_iter = positive_int(max_iter, "max_iter")
+    design, time_limit = flag(design, "design"), optional_time_limit(time_limit)
     model = check_model(model)
     d, note = resolve_profile(problem, profile)
     method = resolve_method(method, model, int((d > 0).sum()))

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 
 from .._results import Result, format_table, format_value
-from .._validation import check_c1, check_problem, positive_real
+from .._validation import check_c1, check_problem, optional_time_limit, positive_real
 from ..design import design_output_feedback
 from ..synthesis import lyapunov_equation_pair
 from ..tolerances import CONSTANT_THETA_SAMPLES, DEFAULT_MARGIN, SCALE_RTOL, VERTEX_N_LIMIT
@@ -171,6 +171,7 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     c1 = check_c1(c1)
     kappa_a = positive_real(kappa_a, "kappa_a")
     published = positive_real(published, "published")
+    time_limit = optional_time_limit(time_limit)
     for method in tuple(methods) + tuple(real_methods):
         check_method(method)
     d, note = resolve_profile(problem, profile)

@@ -7,7 +7,7 @@ paper's example plant (model-robot), with its data from :mod:`lmi_ptc.paper`.
 
 import numpy as np
 
-from .._validation import finite_array, positive_int, readonly
+from .._validation import finite_array, positive_int, readonly, real_array
 from ..exceptions import ModelError
 from ..paper import PAPER
 from ..tolerances import FINITE_DIFFERENCE_STEP
@@ -85,7 +85,7 @@ class IntegratorChain:
                 raise ModelError(f"functions[{k}] must be callable f(t, x_k)")
 
         def F(t, X):
-            return np.array([np.asarray(f(t, X[k]), dtype=float).reshape(n)
+            return np.array([real_array(f(t, X[k]), f"functions[{k}](t, x_k)").reshape(n)
                              for k, f in enumerate(functions)])
 
         return cls(n, len(functions) - 1, F=F, name=name)
@@ -98,10 +98,11 @@ class IntegratorChain:
         """``F(t, X)``, shape (N + 1, n) (zeros without F)."""
         if self.F is None:
             return np.zeros((self.N + 1, self.n))
-        out = np.asarray(self.F(t, X), dtype=float)
+        out = real_array(self.F(t, X), "F(t, X)")
         if out.shape != (self.N + 1, self.n):
             raise ModelError(f"F(t, X) must return shape ({self.N + 1}, {self.n}) "
                              f"(agents x states); got {out.shape}")
+        _check_not_nan(out, X, t, f"the plant's F ({self.name})")
         return out
 
     def nonlinearity_jacobian(self, t, X, F0=None):
@@ -109,7 +110,7 @@ class IntegratorChain:
         if self.F is None:
             return np.zeros((self.N + 1, self.n, self.n))
         if self.jacobian is not None:
-            Jf = np.asarray(self.jacobian(t, X), dtype=float)
+            Jf = real_array(self.jacobian(t, X), "jacobian(t, X)")
             if Jf.shape != (self.N + 1, self.n, self.n):
                 raise ModelError(f"jacobian(t, X) must return shape "
                                  f"({self.N + 1}, {self.n}, {self.n}); got {Jf.shape}")
@@ -125,6 +126,16 @@ class IntegratorChain:
 
     def __repr__(self):
         return f"IntegratorChain(n={self.n}, N={self.N}, name={self.name!r})"
+
+
+def _check_not_nan(out, X, t, what):
+    """A NaN that ``what`` returned at a finite state is its own fault, not a divergence."""
+    bad = np.isnan(out)
+    if np.any(bad):
+        k, j = (int(i) for i in np.argwhere(bad)[0])
+        if np.all(np.isfinite(X[k])):
+            raise ModelError(f"{what} returned NaN at t = {t:.6g} for agent {k} (leader = 0), "
+                             f"state {j}, at the finite state x_{k} = {np.asarray(X[k]).tolist()}")
 
 
 def _agent_parameters(J, B, h, m):

@@ -14,7 +14,8 @@ import warnings
 
 import numpy as np
 
-from .._validation import finite_array, one_of, positive_int, positive_real, readonly
+from .._validation import (finite_array, flag, memory_budget, one_of, positive_int, positive_real,
+                           readonly)
 from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from ..exceptions import ModelError, SensitivityError, SimulationWarning
 from ..tolerances import (DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, GAIN_OVERFLOW_CAP,
@@ -51,7 +52,9 @@ class _Inputs:
     atol: object
     n_points: int
     max_steps: int
+    max_step: float
     enforce_bounds: bool
+    lyapunov: bool
 
     @property
     def observer(self):
@@ -60,6 +63,15 @@ class _Inputs:
     @property
     def problem(self):
         return self.design.problem
+
+    def check_memory(self, n_samples, what):
+        """Refuse ``n_samples`` samples whose arrays would not fit in the memory budget."""
+        N, n = self.problem.N, self.problem.n
+        states = (N + 1) * n * (2 if self.observer else 1)
+        # z per sample, gathered and copied into the result's x (and xhat); u, theta; scalars
+        per_sample = 8 * (3 * states + 2 * (N + 1) + 16)
+        memory_budget(float(n_samples) * per_sample,
+                      f"{what}: ~{n_samples:.3g} samples of {states} states each")
 
     def initial_state(self):
         """z(0) = [x0; xhat0] (agent-major), or x0 for state feedback."""
@@ -130,9 +142,10 @@ def _check_design_and_plant(design, plant):
     return kind, b
 
 
-def _check_inputs(design, plant, x0, xhat0, t_end, method, rtol, atol, n_points, max_steps,
-                  enforce_bounds):
-    """simulate's arguments checked, in the order of its documentation."""
+def _check_inputs(design, plant, x0, xhat0, t_end, method, rtol, atol, n_points, steps,
+                  flags):
+    """simulate's arguments checked, in the order of its documentation (``steps`` is
+    ``(max_step, max_steps)``, ``flags`` ``(enforce_bounds, lyapunov)``)."""
     kind, b = _check_design_and_plant(design, plant)
     N, n = design.problem.N, design.problem.n
     x0 = _agent_states(x0, "x0", N, n, "agents 0..N, leader first, n states")
@@ -143,12 +156,17 @@ def _check_inputs(design, plant, x0, xhat0, t_end, method, rtol, atol, n_points,
         warnings.warn("xhat0 is ignored: state feedback (u_k_1) has no observer",
                       SimulationWarning, stacklevel=_PHASE_STACKLEVEL)
         xhat0 = None
-    return _Inputs(design=design, plant=plant, kind=kind, b=b, x0=x0, xhat0=xhat0,
-                   t_end=positive_real(t_end, "t_end"), method=one_of(method, "method", METHODS),
-                   rtol=positive_real(rtol, "rtol"), atol=_state_atol(atol, n),
-                   n_points=positive_int(n_points, "n_points", minimum=2),
-                   max_steps=positive_int(max_steps, "max_steps"),
-                   enforce_bounds=enforce_bounds)
+    inputs = _Inputs(design=design, plant=plant, kind=kind, b=b, x0=x0, xhat0=xhat0,
+                     t_end=positive_real(t_end, "t_end"), method=one_of(method, "method", METHODS),
+                     rtol=positive_real(rtol, "rtol"), atol=_state_atol(atol, n),
+                     n_points=positive_int(n_points, "n_points", minimum=2),
+                     max_step=positive_real(steps[0], "max_step", allow_inf=True),
+                     max_steps=positive_int(steps[1], "max_steps"),
+                     enforce_bounds=flag(flags[0], "enforce_bounds"),
+                     lyapunov=flag(flags[1], "lyapunov"))
+    # the default grid: n_points in t, n_points // 2 in tau, n_points // 4 in the initial layer
+    inputs.check_memory(1.75 * inputs.n_points, f"n_points = {inputs.n_points}")
+    return inputs
 
 
 # -- stop time and gain schedule ---------------------------------------------------------------
@@ -167,6 +185,10 @@ def _stop_time(inputs, t_margin):
     # keep r^{n+1} and its products far from overflow
     r_cap = GAIN_OVERFLOW_CAP ** (1.0 / (n + 1))
     t_margin = max(t_margin, b / r_cap)
+    if T - t_margin == T:
+        raise ModelError(f"t_margin = {t_margin:.3g} is below the resolution of T = {T:g} "
+                         f"(T - t_margin rounds to T; doubles near T are {np.spacing(T):.3g} "
+                         "apart); give a larger t_margin")
     if t_end < T - t_margin:
         return gain, t_end, _Stop("t_end", f"reached t_end = {t_end:g}")
     msg = (f"stopped at t = T - {t_margin:.3g} = {T - t_margin:.16g} "
@@ -264,6 +286,7 @@ def _samples(inputs, gain, model, t_stop, t_eval):
         te = finite_array(t_eval, "t_eval")
         if te.ndim != 1 or te.size < 1 or np.any(np.diff(te) <= 0) or te[0] < 0 or te[-1] > t_stop:
             raise ModelError(f"t_eval must be strictly increasing in [0, {t_stop:.12g}]")
+        inputs.check_memory(te.size, f"t_eval of {te.size} times")
         s_stop = gain.s_of(t_stop)
         s_samples = np.unique(np.concatenate([[gain.s_of(t) for t in te], [0.0, s_stop],
                                               [gain.s_of(t) for t in extra]]))
@@ -289,13 +312,14 @@ def _early_stop(segment, plan, gain, max_steps, note):
                  f"{segment.message}")
 
 
-def _integrate(plan, inputs, gain, s_samples, s_bounds, max_step, stop):
+def _integrate(plan, inputs, gain, s_samples, s_bounds, stop):
     """Integrate segment by segment (restarting at each bound); stop at the first that fails.
 
     Returns the samples S and states Z (agent-major, z(0) included, no duplicate times), the
     step and LU counts, the stop and the seconds spent integrating.
     """
-    control = StepControl(inputs.rtol, plan.state_atol(inputs.atol, inputs.problem.n), max_step)
+    control = StepControl(inputs.rtol, plan.state_atol(inputs.atol, inputs.problem.n),
+                          inputs.max_step)
     z = inputs.initial_state()
     S_out, Z_out, nlu, n_steps = [], [], 0, 0
     started = time.perf_counter()
@@ -518,7 +542,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     """
     wall0 = time.perf_counter()
     inputs = _check_inputs(design, plant, x0, xhat0, t_end, method, rtol, atol, n_points,
-                           max_steps, enforce_bounds)
+                           (max_step, max_steps), (enforce_bounds, lyapunov))
     gain, t_stop, stop = _stop_time(inputs, t_margin)
     model, dev = _sensitivity(inputs, theta, t_stop)
     loop_kind = "state" if inputs.kind == "state_feedback" else inputs.kind
@@ -526,12 +550,12 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     s_samples, s_bounds, restarts = _samples(inputs, gain, model, t_stop, t_eval)
     plan = choose_integrator(loop, inputs.method)
     S, Z, n_steps, nlu, stop, integration_time = _integrate(plan, inputs, gain, s_samples,
-                                                            s_bounds, max_step, stop)
-    traj = _post_process(loop, inputs, model, gain, S, Z, lyapunov)
+                                                            s_bounds, stop)
+    traj = _post_process(loop, inputs, model, gain, S, Z, inputs.lyapunov)
     _check_theta_used(inputs, model, traj)
     check_leader(inputs, traj, _PHASE_STACKLEVEL)
     bound = decay_bound(inputs)
-    metrics = run_metrics(inputs, traj, lyapunov)
+    metrics = run_metrics(inputs, traj, inputs.lyapunov)
     t_margin = inputs.problem.T - t_stop if stop.reason == "prescribed_time" else None
     info = _info(inputs, plan, loop, gain, bound, (n_steps, nlu),
                  (time.perf_counter() - wall0, integration_time), restarts, model, t_margin)

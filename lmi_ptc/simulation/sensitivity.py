@@ -8,10 +8,11 @@ a callable, a constant) into a model.
 
 import numpy as np
 
-from .._validation import (finite_array, nonnegative_real, positive_int, positive_real, readonly,
-                           sensitivity_errors)
+from .._validation import (finite_array, nonnegative_real, positive_int, positive_real,
+                           readonly, real_array, sensitivity_errors)
 from ..exceptions import ModelError, SensitivityError
 from ..paper import PAPER
+from ..tolerances import MAX_RESTARTS
 
 __all__ = [
     "SensitivityModel",
@@ -212,6 +213,13 @@ class PiecewiseConstantSensitivity(SensitivityModel):
         return np.abs(_per_agent(self._dth, N, "delta_theta", 0.0))
 
     def breakpoints(self, t0, t1):
+        """The jumps in (t0, t1); at most ``MAX_RESTARTS`` (the integrator restarts at each)."""
+        pieces = (t1 - t0) / self.period
+        if pieces > MAX_RESTARTS:
+            raise SensitivityError(
+                f"period = {self.period:.3g} makes ~{pieces:.3g} constant pieces over "
+                f"[{t0:g}, {t1:g}], each an integrator restart; at most {MAX_RESTARTS} "
+                "(lmi_ptc.tolerances.MAX_RESTARTS): choose a longer period")
         i0 = int(np.floor(t0 / self.period)) + 1
         i1 = int(np.ceil(t1 / self.period))
         pts = np.arange(i0, i1) * self.period
@@ -287,7 +295,11 @@ class _CallableSensitivity(SensitivityModel):
         self._func = func
 
     def values(self, t, N):
-        out = np.asarray(self._func(t), dtype=float)
+        out = real_array(self._func(t), "theta(t)", SensitivityError)
+        if not np.all(np.isfinite(out)):
+            k = int(np.flatnonzero(~np.isfinite(out.ravel()))[0])
+            raise SensitivityError(f"theta(t) returned {out.ravel()[k]} at t = {t:.6g} "
+                                   f"(entry {k}); a sensitivity must be a finite number")
         if out.shape != (N + 1,):
             raise ModelError(f"theta(t) must return shape ({N + 1},) (agents 0..N, leader first); "
                              f"got {out.shape}")

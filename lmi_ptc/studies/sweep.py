@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from .._results import Result, format_table, format_value, to_plain
-from .._validation import check_problem
+from .._validation import (check_problem, dense_memory, follower_indices, nonnegative_real,
+                           positive_int, real_number)
 from ..exceptions import ModelError
 from ..model import Network
 from .measures import DEFAULT_DESIGN, MEASURES
@@ -63,14 +64,18 @@ def build_problem(base, config):
         raise ModelError(f"unknown sweep axes {sorted(unknown)}; known axes are {list(AXES)}")
     changes = {}
     if any(k in config for k in NETWORK_AXES):
-        N = int(config.get("N", base.N))
+        N = positive_int(config.get("N", base.N), "N")
         topology = config.get("topology", "path")
-        pinned = tuple(config.get("pinned", (0,)))
+        pinned = follower_indices(config.get("pinned", (0,)), "pinned", N)
         if topology == "random":
-            adj = _random_connected(N, int(config.get("seed", 0)),
-                                    float(config.get("edge_probability", 0.2)))
+            probability = real_number(config.get("edge_probability", 0.2), "edge_probability")
+            if not 0 <= probability <= 1:
+                raise ModelError(f"edge_probability must lie in [0, 1]; got {probability!r}")
+            dense_memory(1, N, f"N = {N} followers", "the random graph's adjacency")
+            adj = _random_connected(N, positive_int(config.get("seed", 0), "seed", minimum=0),
+                                    probability)
             p = np.zeros(N)
-            p[list(pinned)] = 1.0
+            p[pinned] = 1.0
             net = Network(adj, p)
         elif topology in ("path", "ring", "star", "complete"):
             net = getattr(Network, topology)(N, pinned=pinned)
@@ -87,7 +92,8 @@ def build_problem(base, config):
             changes[key] = config[key]
     if "delta_theta_scale" in config:
         profile = np.asarray(changes.get("delta_theta", base.delta_theta), dtype=float)
-        changes["delta_theta"] = profile * float(config["delta_theta_scale"])
+        changes["delta_theta"] = profile * nonnegative_real(config["delta_theta_scale"],
+                                                            "delta_theta_scale")
     return base.replace(**changes) if changes else base
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "dense_memory",
     "memory_budget",
     "magnitude",
+    "fraction",
     "relative_tolerance",
     "one_of",
     "check_problem",
@@ -258,6 +259,14 @@ def magnitude(arr, name, error=ModelError):
     if top > MAGNITUDE_MAX:
         raise error(f"{name} has an entry of magnitude {top:.3g}, beyond {MAGNITUDE_MAX:.0e} "
                     "(lmi_ptc.tolerances.MAGNITUDE_MAX): products of it overflow; rescale it")
+
+
+def fraction(value, name):
+    """A real number in the open interval (0, 1), as a float."""
+    x = real_number(value, name)
+    if not 0 < x < 1:
+        raise ModelError(f"{name} must lie in (0, 1); got {value!r}")
+    return x
 
 
 def relative_tolerance(value, name):

@@ -9,6 +9,7 @@ simulation evaluates V, dV/dtau and the adversarial sensitivity the same way for
 import numpy as np
 import scipy.linalg as sla
 
+from ._validation import real_array
 from .exceptions import ModelError
 
 __all__ = ["QuadraticLyapunov"]
@@ -28,8 +29,9 @@ class QuadraticLyapunov:
     def __init__(self, *, blocks=None, P=None):
         if (blocks is None) == (P is None):
             raise ModelError("QuadraticLyapunov: give either blocks= or P=, not both or neither")
-        self.blocks = None if blocks is None else tuple(np.asarray(B, dtype=float) for B in blocks)
-        self.P = None if P is None else np.asarray(P, dtype=float)
+        self.blocks = None if blocks is None else tuple(real_array(B, f"blocks[{i}]")
+                                                        for i, B in enumerate(blocks))
+        self.P = None if P is None else real_array(P, "P")
 
     @property
     def full(self):

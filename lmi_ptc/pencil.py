@@ -41,6 +41,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._results import Result
+from ._validation import real_array
 from .eigen import (block_counts, block_inequality_residual, cholesky_upper_bound,
                     extreme_eigenvalue, frobenius, inequality_residual, is_diagonal, lambda_max,
                     largest_eigenvalue_operator, threshold_residual, tril_inverse)
@@ -133,8 +134,8 @@ class PencilThreshold(Result):
 
 
 def _check_pair(Q1, Q2):
-    Q1 = np.asarray(Q1, dtype=float)
-    Q2 = np.asarray(Q2, dtype=float)
+    Q1 = real_array(Q1, "Q1", PencilError)
+    Q2 = real_array(Q2, "Q2", PencilError)
     if Q1.ndim != 2 or Q1.shape[0] != Q1.shape[1]:
         raise PencilError(f"Q1 must be a square matrix; got shape {Q1.shape}")
     if Q2.shape != Q1.shape:
@@ -483,7 +484,7 @@ def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
 # -- block-diagonal pencils (docs/conventions.md §6): split into their blocks ----------------
 
 def _check_stack(Q, name, shape=None):
-    Q = np.asarray(Q, dtype=float)
+    Q = real_array(Q, name, PencilError)
     if Q.ndim != 3 or Q.shape[1] != Q.shape[2]:
         raise PencilError(f"{name} must be a stack of square blocks, shape (m, k, k); "
                           f"got {Q.shape}")

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 
 from .._results import Result
+from .._validation import fraction, positive_int, real_array, relative_tolerance
 from ..exceptions import ModelError
 from ..tolerances import EMPIRICAL_CONTRACTION
 
@@ -89,14 +90,16 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                          f"design of lmi_ptc.robust; got {type(design).__name__}")
     pb = design.problem
     plant = plant if plant is not None else IntegratorChain(pb.n, pb.N)
-    x0 = default_x0(pb) if x0 is None else np.asarray(x0, dtype=float)
-    prof = np.asarray(pb.delta_theta if profile is None else profile, dtype=float)
+    x0 = default_x0(pb) if x0 is None else x0  # checked by simulate
+    prof = real_array(pb.delta_theta if profile is None else profile, "profile")
     if prof.shape != (pb.N,) or np.any(prof < 0) or not np.all(np.isfinite(prof)):
         raise ModelError(f"profile must have shape ({pb.N},) with entries >= 0; "
                          f"got {prof.tolist()}")
     prof = np.ones(pb.N) if prof.max() == 0 else prof / prof.max()
-    if not (0 < upper_start < 1):
-        raise ModelError(f"upper_start must lie in (0, 1); got {upper_start!r}")
+    upper_start = fraction(upper_start, "upper_start")
+    contraction = fraction(contraction, "contraction")
+    rtol = relative_tolerance(rtol, "rtol")
+    max_runs = positive_int(max_runs, "max_runs")
     log = []
 
     def converges(s):

@@ -316,14 +316,14 @@ def given_spd_matrix(M, name, size):
     if M.shape != (size, size):
         raise ModelError(f"{name} must have shape ({size}, {size}) (nN for this problem); "
                          f"got {M.shape}")
-    asym = np.linalg.norm(M - M.T)
-    if asym > SYMMETRY_RTOL * max(np.linalg.norm(M), TINY):
-        raise ModelError(f"{name} must be symmetric; ||{name} - {name}'||_F = {asym:.3g}")
     top = float(np.max(np.abs(M)))
     if not (1.0 / MAGNITUDE_MAX <= top <= MAGNITUDE_MAX):
         raise ModelError(f"{name}'s largest entry is {top:.3g}, outside [{1 / MAGNITUDE_MAX:.0e}, "
                          f"{MAGNITUDE_MAX:.0e}] (lmi_ptc.tolerances.MAGNITUDE_MAX): products of "
                          "it under- or overflow; rescale it")
+    asym = np.linalg.norm(M - M.T)
+    if asym > SYMMETRY_RTOL * max(np.linalg.norm(M), TINY):
+        raise ModelError(f"{name} must be symmetric; ||{name} - {name}'||_F = {asym:.3g}")
     M = 0.5 * (M + M.T)
     lmin = np.linalg.eigvalsh(M)[0]
     if lmin <= DEFINITENESS_RTOL * np.linalg.norm(M, 2):

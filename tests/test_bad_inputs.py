@@ -9,6 +9,7 @@ from lmi_ptc import (ConsensusProblem, GraphError, InfeasibleError, ModelError, 
                      NotCertifiedError, NotHurwitzError, PencilError, SensitivityError, SolverError)
 from lmi_ptc.cli import main
 from lmi_ptc.examples import paper_initial_state, paper_problem
+from lmi_ptc.studies import empirical_delta_theta_limit
 
 PB = paper_problem()
 NN = PB.nN
@@ -48,6 +49,43 @@ def _simulate(**kw):
 
 
 ASYM = np.eye(NN) + np.eye(NN, k=1)
+_DESIGNS = {}
+
+
+def _paper_design():
+    if "d" not in _DESIGNS:
+        _DESIGNS["d"] = lmi_ptc.design_output_feedback(PB, c1=0.9, kappa_a=0.001)
+    return _DESIGNS["d"]
+
+
+def _run(plant=None, **kw):
+    """A short run of the example's design (the design computed once)."""
+    from lmi_ptc.simulation import paper_sensitivity, robot_manipulators, simulate
+    args = dict(x0=paper_initial_state(), theta=paper_sensitivity(), t_end=0.1, n_points=20)
+    args.update(kw)
+    return simulate(_paper_design(), plant or robot_manipulators(), **args)
+
+
+def _given(scale):
+    d = _paper_design()
+    return lmi_ptc.design_output_feedback(PB, c1=0.9, kappa_a=0.001, Pc=d.Pc * scale,
+                                          P0=d.P0 * scale)
+
+
+def _nan_plant():
+    from lmi_ptc.simulation import IntegratorChain
+    return IntegratorChain(2, PB.N, F=lambda t, X: np.where(t > 0.01, np.nan, 0.0) * X,
+                           name="nan plant")
+
+
+def _sweep_problem(config):
+    from lmi_ptc.studies.sweep import build_problem
+    return build_problem(PB, config)
+
+
+def _piecewise(period):
+    from lmi_ptc.simulation import PiecewiseConstantSensitivity
+    return PiecewiseConstantSensitivity(0.05, period=period)
 
 CASES = [
     # graphs
@@ -104,6 +142,103 @@ CASES = [
     ("x0 wrong shape", lambda: _simulate(x0=np.zeros((4, 2))), ModelError, "x0"),
     ("t_end <= 0", lambda: _simulate(t_end=0.0), ModelError, "t_end"),
     ("theta outside its bound", lambda: _simulate(theta=lambda t: np.full(5, 1.5)), SensitivityError, "bound"),
+    # no silent coercion (#17 item 7): integers, real numbers, flags, each where it is meant
+    ("sweep axis N = 2.5", lambda: _sweep_problem({"N": 2.5}), ModelError, "N must be an integer"),
+    ("sweep axis N = True", lambda: _sweep_problem({"N": True}), ModelError, "N must be an integer"),
+    ("sweep axis N = '3'", lambda: _sweep_problem({"N": "3"}), ModelError, "N must be an integer"),
+    ("sweep axis seed = 1.5", lambda: _sweep_problem({"topology": "random", "seed": 1.5}), ModelError,
+     "seed must be an integer"),
+    ("sweep axis edge_probability = 2", lambda: _sweep_problem({"topology": "random", "edge_probability": 2}),
+     ModelError, "edge_probability"),
+    ("sweep axis pinned out of range", lambda: _sweep_problem({"N": 3, "pinned": (5,)}), ModelError, "pinned"),
+    ("sweep axis delta_theta_scale = 'x'", lambda: _sweep_problem({"delta_theta_scale": "x"}), ModelError,
+     "delta_theta_scale"),
+    ("n = 2.5", lambda: _problem(n=2.5), ModelError, "n must be an integer"),
+    ("n = True", lambda: _problem(n=True), ModelError, "n must be an integer"),
+    ("Network.path(2.0)", lambda: Network.path(2.0), ModelError, "N must be an integer"),
+    ("complex adjacency", lambda: Network(np.array([[0, 1 + 1j], [1 + 1j, 0]]), [1, 0]), ModelError, "real"),
+    ("complex K", lambda: _problem(K=np.array([8, 9 + 1j])), ModelError, "K must be real"),
+    ("complex entry in a list", lambda: _problem(K=[8, 9 + 1j]), ModelError, "K must be real"),
+    ("complex delta_theta", lambda: _problem(delta_theta=np.full(3, 0.01 + 0.1j)), ModelError, "real"),
+    ("complex Pc", lambda: _given(1 + 1e-3j), ModelError, "Pc must be real"),
+    ("complex x0", lambda: _run(x0=paper_initial_state() + 1j), ModelError, "x0 must be real"),
+    ("complex profile", lambda: lmi_ptc.robust.constant_theta_limit(PB, profile=np.full(PB.N, 1 + 1j)),
+     ModelError, "profile must be real"),
+    ("complex theta(t)", lambda: _run(theta=lambda t: np.full(PB.N + 1, 1 + 1j)), SensitivityError,
+     "theta"),
+    ("complex pencil side", lambda: lmi_ptc.pencil.sigma(np.eye(2), np.eye(2) * (1 + 1j)), PencilError, "real"),
+    ("numeric strings as K", lambda: _problem(K=["8", "9"]), ModelError, "K must be numeric"),
+    ("bool in K", lambda: _problem(K=[True, 9]), ModelError, "K must be numeric"),
+    ("numeric string delta_theta", lambda: _problem(delta_theta="0.01"), ModelError, "delta_theta must be numeric"),
+    ("bool delta_theta", lambda: _problem(delta_theta=False), ModelError, "delta_theta must be numeric"),
+    ("numeric string rho", lambda: _problem(rho="0.1"), ModelError, "rho must be numeric"),
+    ("bool rho", lambda: _problem(rho=True), ModelError, "rho must be numeric"),
+    ("string pinning", lambda: Network([[0, 1], [1, 0]], ["1", "0"]), ModelError, "pinning must be numeric"),
+    ("bool pinning", lambda: Network([[0, 1], [1, 0]], [True, False]), ModelError, "pinning must be numeric"),
+    ("bool adjacency", lambda: Network([[False, True], [True, False]], [1, 0]), ModelError, "numeric"),
+    ("string Pc", lambda: lmi_ptc.design_output_feedback(PB, c1=0.9, kappa_a=0.001,
+                                                        Pc=_paper_design().Pc.astype(str),
+                                                        P0=_paper_design().P0),
+     ModelError, "Pc must be numeric"),
+    ("string x0", lambda: _run(x0=paper_initial_state().astype(str)), ModelError, "x0 must be numeric"),
+    ("T = '2'", lambda: _problem(T="2"), ModelError, "T"),
+    ("T = True", lambda: _problem(T=True), ModelError, "T"),
+    ("permuted with a repeat", lambda: Network.path(3).permuted([0, 0, 1]), GraphError, "permutation"),
+    ("permuted too short", lambda: Network.path(3).permuted([0, 1]), GraphError, "permutation"),
+    ("permuted with floats", lambda: Network.path(3).permuted([0.0, 1.0, 2.0]), GraphError, "integers"),
+    ("pinned as floats", lambda: Network.path(3, pinned=[0.0]), GraphError, "pinned"),
+    ("c1 = '0.9'", lambda: _design(c1="0.9"), ModelError, "c1"),
+    ("c1 = nan", lambda: _design(c1=np.nan), ModelError, "c1"),
+    ("kappa_a = True", lambda: _design(kappa_a=True), ModelError, "kappa_a"),
+    ("margin = 'x'", lambda: _design(margin="x"), ModelError, "margin"),
+    ("time_limit = nan", lambda: _design(time_limit=np.nan), ModelError, "time_limit"),
+    ("time_limit = -5", lambda: _design(time_limit=-5), ModelError, "time_limit"),
+    ("time_limit = '1'", lambda: _design(time_limit="1"), ModelError, "time_limit"),
+    ("time_limit = -5, certified search", lambda: lmi_ptc.robust.certified_delta_theta(
+        PB, design=False, time_limit=-5), ModelError, "time_limit"),
+    ("time_limit = -5, least b", lambda: lmi_ptc.robust.min_b_gevp(PB, time_limit=-5), ModelError, "time_limit"),
+    ("time_limit = 0, solve_sdp", lambda: lmi_ptc.solver.solve_sdp(None, "toy", time_limit=0), ModelError,
+     "time_limit"),
+    ("strict = 'no'", lambda: _design(strict="no"), ModelError, "strict must be True or False"),
+    ("strict = 0", lambda: lmi_ptc.design_state_feedback(PB, kappa_0=1.0, strict=0), ModelError, "strict"),
+    ("strict = None, Theorem 4", lambda: _practical(strict=None), ModelError, "strict"),
+    ("strict = 1, real loop", lambda: lmi_ptc.design_real_loop(PB, strict=1), ModelError, "strict"),
+    ("design = 'yes', certified search", lambda: lmi_ptc.robust.certified_delta_theta(PB, design="yes"),
+     ModelError, "design must be True or False"),
+    ("enforce_bounds = 'no'", lambda: _run(enforce_bounds="no"), ModelError, "enforce_bounds"),
+    ("lyapunov = 1", lambda: _run(lyapunov=1), ModelError, "lyapunov"),
+    ("pin_weight = 'x'", lambda: Network.path(3, pin_weight="x"), GraphError, "pin_weight must be a real"),
+    ("pin_weight = True", lambda: Network.path(3, pin_weight=True), GraphError, "pin_weight"),
+    ("weight = 'x'", lambda: Network.ring(3, weight="x"), GraphError, "weight must be a real"),
+    ("upper_start = '0.5'", lambda: empirical_delta_theta_limit(_paper_design(),
+                                                                                upper_start="0.5"),
+     ModelError, "upper_start"),
+    # bad values fail fast, with a reason (#17 item 8)
+    ("10^6 followers", lambda: Network.path(10 ** 6), ModelError, r"need ~36.4 TiB"),
+    ("10^6 followers, complete", lambda: Network.complete(10 ** 6), ModelError, "DENSE_MEMORY_MAX_BYTES"),
+    ("n so large the matrices cannot fit", lambda: ConsensusProblem(10 ** 5, Network.path(1), np.ones(10  ** 5),
+                                                                    np.ones(10 ** 5)),
+     ModelError, r"n = 100000: the 8 dense \(100000 x 100000\) matrices"),
+    ("sweep to 10^6 random followers", lambda: _sweep_problem({"N": 10 ** 6, "topology": "random"}), ModelError,
+     "random graph"),
+    ("n_points = 10^9", lambda: _run(n_points=10 ** 9), ModelError, "n_points = 1000000000"),
+    ("piecewise theta with period 1e-9", lambda: _run(theta=_piecewise(1e-9)), SensitivityError,
+     "period = 1e-09"),
+    ("t_margin below the resolution of T", lambda: _run(t_end=2.0, t_margin=1e-20), ModelError,
+     "resolution of T"),
+    ("max_step = 0", lambda: _run(max_step=0.0), ModelError, "max_step"),
+    ("max_step = -1", lambda: _run(max_step=-1.0), ModelError, "max_step"),
+    ("max_step = nan", lambda: _run(max_step=np.nan), ModelError, "max_step"),
+    ("Pc scaled by 1e200", lambda: _given(1e200), ModelError, "rescale"),
+    ("Pc scaled by 1e-300", lambda: _given(1e-300), ModelError, "rescale"),
+    ("weights of 1e308", lambda: Network.path(3, weight=1e308), GraphError, "MAGNITUDE_MAX"),
+    ("pinning of 1e308", lambda: Network.path(3, pin_weight=1e308), GraphError, "pinning"),
+    ("Lbar of 1e308", lambda: Network.from_lbar([[1e308]]), GraphError, "lbar"),
+    ("empty Lbar", lambda: Network.from_lbar(np.zeros((0, 0))), GraphError, "at least one follower"),
+    ("theta(t) returns NaN", lambda: _run(theta=lambda t: np.full(PB.N + 1, np.nan if t > 0.05 else 1.0)),
+     SensitivityError, r"theta\(t\) returned nan at t = "),
+    ("the plant's F returns NaN", lambda: _run(plant=_nan_plant()), ModelError,
+     r"the plant's F \(nan plant\) returned NaN at t = "),
 ]
 
 
@@ -116,7 +251,7 @@ def test_bad_input(name, call, error, match):
 
 
 def test_matrix_size():
-    assert len(CASES) >= 30
+    assert len(CASES) >= 110
 
 
 CLI_CASES = [
@@ -149,3 +284,26 @@ def test_valid_edge_cases_work():
     assert lmi_ptc.design_output_feedback(one, c1=0.9, kappa_a=0.01).certified
     first_order = ConsensusProblem(1, Network.ring(4), [2.0], [3.0], 0.01, 0.1, 1.0)
     assert lmi_ptc.design_output_feedback(first_order, c1=0.9, kappa_a=0.01).certified
+
+
+def test_numpy_scalars_and_lists_are_accepted():
+    """The strict rule keeps the valid spellings: numpy integers where ints are meant, numpy
+    floats (float32 too) where reals are meant, numpy bools as flags, lists as arrays."""
+    from lmi_ptc.studies.sweep import build_problem
+    net = Network.path(np.int64(3), pinned=np.array([0]), weight=np.float32(1.0),
+                       pin_weight=np.float64(1.0))
+    pb = ConsensusProblem(np.int64(2), net, [np.float32(8), 9], (2, 2), np.float32(0.01),
+                          [0.1, 0.1], np.float32(1.0))
+    assert (pb.n, pb.N, pb.T) == (2, 3, 1.0) and isinstance(pb.n, int)
+    d = lmi_ptc.design_output_feedback(pb, c1=np.float32(0.9), kappa_a=np.float64(0.01),
+                                       margin=np.float32(0.1), strict=np.bool_(True),
+                                       time_limit=np.float32(30))
+    assert d.certified and d.c1 == pytest.approx(0.9)
+    flipped = net.permuted(np.array([2, 1, 0]))
+    assert flipped.pinning.tolist() == [0.0, 0.0, 1.0]
+    assert build_problem(PB, {"N": np.int64(4), "pinned": [np.int64(1)]}).N == 4
+    from lmi_ptc.simulation import robot_manipulators, simulate
+    res = simulate(_paper_design(), robot_manipulators(), x0=paper_initial_state().tolist(),
+                   t_end=np.float32(0.05), n_points=np.int64(20), max_step=np.float32(0.5),
+                   enforce_bounds=np.bool_(True))
+    assert res.success

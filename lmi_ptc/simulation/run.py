@@ -475,13 +475,15 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         ``min(t_end, T - t_margin)``.
     t_margin : float, optional
         Distance to T at which runs with the unbounded gain stop (default
-        ``DEFAULT_T_MARGIN * T``).
+        ``DEFAULT_T_MARGIN * T``); it must be resolved at T (``T - t_margin < T`` in floating
+        point).
     n_points : int
         Number of uniform output samples in t. Runs in tau add ``n_points // 2``
         samples uniform in tau (they resolve the approach to T); every run adds
         ``n_points // 4`` log-spaced samples over the initial layer
         ``t <~ 100 T / b`` where the observers converge. t_f and restart times
-        are always samples. Metrics such as ``peak_abs_u`` are over the samples.
+        are always samples. Metrics such as ``peak_abs_u`` are over the samples. A grid whose
+        arrays would exceed ``DENSE_MEMORY_MAX_BYTES`` is refused with the estimate.
     t_eval : array_like, optional
         Explicit sample times in [0, t_stop] instead of the default grid.
     method : {"auto", "LSODA", "BDF", "Radau", "CVODE"}
@@ -508,14 +510,16 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         (``docs/benchmarks.md``: about half the steps for 1000 followers, at
         1.1 to 2 times the global position error of ``atol = a``).
     max_step : float
-        Largest step in the integration variable (tau for Theorems 2, 3; t for 4).
+        Largest step in the integration variable (tau for Theorems 2, 3; t for 4), > 0
+        (``inf``: no limit).
     max_steps : int
         Stop (``stop_reason = "max_steps"``) after this many steps (on the
         ODEPACK and CVODE paths: per interval between samples; a segment that
         exceeds it is repeated step by step, where the limit is global).
     enforce_bounds : bool
-        True (default): a follower's theta outside ``[1 - dtheta_k, 1 + dtheta_k]``
-        (the design's ``problem.delta_theta``), on the model's declared range
+        A flag (True/False, not a truthy value). True (default): a follower's theta
+        outside ``[1 - dtheta_k, 1 + dtheta_k]`` (the design's ``problem.delta_theta``), on
+        the model's declared range
         or on sampled values, raises :class:`~lmi_ptc.exceptions.SensitivityError`.
         False: a :class:`SimulationWarning` instead (to study designs outside
         their certified range).
@@ -531,9 +535,14 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     ------
     ModelError
         Wrong design or plant type, n or N mismatch, wrong x0 / xhat0 shape,
-        NaN, ``t_end <= 0``, unknown method, non-finite design gain b.
+        NaN, bool, text or complex entries, ``t_end <= 0``, ``max_step <= 0``, a
+        ``t_margin`` below the resolution of T, a flag that is not a bool, unknown method,
+        non-finite design gain b, samples beyond the memory budget; the plant's F returning
+        NaN at a finite state (named with the time and agent).
     SensitivityError
-        theta outside its bound (with ``enforce_bounds=True``).
+        theta outside its bound (with ``enforce_bounds=True``), a theta(t) that returns NaN
+        or inf (named with the time), a piecewise-constant theta with more than
+        ``MAX_RESTARTS`` pieces.
 
     References
     ----------

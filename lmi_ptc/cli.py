@@ -13,7 +13,11 @@
     The design, then its closed-loop simulation ([simulation]), the Lyapunov
     check and, with ``--figure``, the plot.
 ``lmi-ptc sweep STUDY.toml``
-    A conservatism study: writes the table (CSV, JSON) and figures into ``--out``.
+    A conservatism study: writes the table (CSV, JSON) and figures into ``--out``. Rows are
+    journaled to ``--out``/journal.jsonl as they finish; Ctrl-C stops at once, keeps them and
+    names the ``--resume`` command (exit status 130); ``--resume`` computes only the missing
+    rows. An ``--out`` holding another study's results (or this study's journal) is refused
+    unless ``--resume`` or ``--overwrite`` is given.
 
 Bad input ends with exit status 2 and a one-line reason on stderr.
 
@@ -22,6 +26,7 @@ The library never prints; this module does.
 
 import argparse
 import json
+import shlex
 import sys
 
 from ._results import format_table, format_value
@@ -157,7 +162,9 @@ def _cmd_simulate(args):
 def _cmd_sweep(args):
     from pathlib import Path
     from .config import load_config, problem_from_config
-    from .studies import plot_allowable_vs_n, plot_sweep, sweep
+    from .exceptions import SweepInterrupted
+    from .studies import sweep
+    from .studies.sweep import study_fingerprint
     config = load_config(args.config)
     problem = problem_from_config(config)
     grid = config.get("grid", {})
@@ -169,10 +176,66 @@ def _cmd_sweep(args):
         raise ConfigError("[sweep] executor must be 'process' or 'serial'; "
                           f"got {opts.get('executor')!r}")
     measures = opts.get("measures", DEFAULT_MEASURES)
-    table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
-                  max_workers=opts.get("max_workers"))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    journal = out / SWEEP_JOURNAL
+    kept = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures), args)
+    try:
+        table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
+                      max_workers=opts.get("max_workers"), journal=journal,
+                      resume=journal.exists())
+        written = _write_sweep_outputs(table, out, config, grid, measures)
+    except KeyboardInterrupt as exc:
+        done = (f"{len(exc.table)} of {exc.total} rows" if isinstance(exc, SweepInterrupted)
+                else "every row")
+        print(f"lmi-ptc: interrupted: {done} kept in {journal}; finish with: lmi-ptc sweep "
+              f"{shlex.quote(args.config)} --out {shlex.quote(str(out))} --resume",
+              file=sys.stderr)
+        return 130
+    errors = sum(1 for r in table if r["error"])
+    resumed = f" ({kept} from the journal)" if kept else ""
+    print(f"{len(table)} configurations{resumed}, {errors} with errors; wrote "
+          + ", ".join(str(p) for p in written))
+    return 0
+
+
+#: The sweep command's journal in ``--out`` (lmi_ptc.studies.read_journal reads it).
+SWEEP_JOURNAL = "journal.jsonl"
+#: The result files of the sweep command besides the journal (PNGs: ``{y}_vs_{x}.png``).
+SWEEP_RESULTS = ("table.csv", "table.json", "*_vs_*.png")
+
+
+def _prepare_sweep_out(out, fingerprint, args):
+    """Refuse an ``--out`` holding another study's results (or this study's, unless resuming);
+    ``--overwrite`` removes them. Returns the number of rows the journal already holds."""
+    from .exceptions import JournalError
+    from .studies.sweep import read_journal
+    journal = out / SWEEP_JOURNAL
+    results = sorted(p.name for pattern in SWEEP_RESULTS for p in out.glob(pattern))
+    if args.overwrite:
+        for name in results + ([SWEEP_JOURNAL] if journal.exists() else []):
+            (out / name).unlink()
+        return 0
+    if not journal.exists():
+        if results:
+            raise JournalError(f"--out {out} holds results of another sweep ({', '.join(results)}"
+                               ") and no journal; pass --overwrite to replace them, or another "
+                               "--out")
+        return 0
+    held = read_journal(journal)
+    if held["header"].get("fingerprint") != fingerprint:
+        raise JournalError(f"--out {out} holds another study's results (its journal's "
+                           "fingerprint differs); pass --overwrite to replace them, or another "
+                           "--out")
+    done = len(held["rows"]) - len(held["lost"])
+    if not args.resume:
+        raise JournalError(f"--out {out} holds this study's journal ({done} of "
+                           f"{held['header']['n_rows']} rows); pass --resume to finish it, or "
+                           "--overwrite to start again")
+    return done
+
+
+def _write_sweep_outputs(table, out, config, grid, measures):
+    from .studies import plot_allowable_vs_n, plot_sweep
     table.to_csv(out / "table.csv")
     table.to_json(out / "table.json")
     written = [out / "table.csv", out / "table.json"]
@@ -188,10 +251,7 @@ def _cmd_sweep(args):
         path = out / "allowable_vs_N.png"
         plot_allowable_vs_n(table).savefig(path, dpi=120)
         written.append(path)
-    errors = sum(1 for r in table if r["error"])
-    print(f"{len(table)} configurations, {errors} with errors; wrote "
-          + ", ".join(str(p) for p in written))
-    return 0
+    return written
 
 
 def build_parser():
@@ -218,6 +278,11 @@ def build_parser():
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
     p.add_argument("--out", default="study-out", help="output folder (default: study-out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="finish the study whose journal is in --out (only its missing rows)")
+    again.add_argument("--overwrite", action="store_true",
+                       help="discard the results (journal, tables, figures) already in --out")
     p.set_defaults(func=_cmd_sweep)
     return parser
 

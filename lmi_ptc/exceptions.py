@@ -17,6 +17,9 @@ __all__ = [
     "InfeasibleError",
     "NotCertifiedError",
     "ConfigError",
+    "JournalError",
+    "ExecutorError",
+    "SweepInterrupted",
     "SimulationWarning",
 ]
 
@@ -88,6 +91,38 @@ class NotCertifiedError(LmiPtcError, RuntimeError):
 
 class ConfigError(LmiPtcError, ValueError):
     """A configuration file has an unknown section or key, or a value of the wrong type."""
+
+
+class JournalError(LmiPtcError, ValueError):
+    """A sweep journal cannot be used: it belongs to another study (another fingerprint), it is
+    not a sweep journal, or it exists and neither resuming nor overwriting was asked for."""
+
+
+class ExecutorError(LmiPtcError, RuntimeError):
+    """The local process pool cannot run a sweep: its workers die before they start a row, most
+    often because the calling script lacks the ``if __name__ == "__main__":`` guard."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by an interrupt (SIGINT, Ctrl-C), its finished rows kept.
+
+    A :class:`KeyboardInterrupt`, so that code which stops on Ctrl-C still stops.
+
+    Attributes
+    ----------
+    table : SweepTable
+        The rows finished before the interrupt (a subset of the grid, in its order).
+    total : int
+        The number of configurations of the sweep.
+    journal : str or None
+        The journal holding the finished rows (resume from it), if the sweep had one.
+    """
+
+    def __init__(self, message, *, table, total, journal=None):
+        super().__init__(message)
+        self.table = table
+        self.total = total
+        self.journal = journal
 
 
 class SimulationWarning(UserWarning):

@@ -33,6 +33,7 @@ __all__ = [
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
+    "SWEEP_WORKER_RETRIES", "ORPHAN_POLL_SECONDS",
 ]
 
 # -- certificates and definiteness --------------------------------------------------------------
@@ -276,3 +277,14 @@ REPRODUCTION_HALF_UNITS = 0.5
 #: Reports give relative errors below this as "below" it: their digits are rounding, and vary
 #: with the BLAS threads' summation order.
 REPORT_ROUNDING_FLOOR = 1e-9
+
+#: Search budget of a sweep on the local process pool: a row that was running when a worker died
+#: (the pool then stops every worker) is rerun on a rebuilt pool at most this many times before it
+#: is recorded as failed; rows that had not started are rerun without counting. Rounds in which
+#: the workers die before starting any row count against the same budget, then the sweep stops
+#: with an ExecutorError (most often a script without the ``__main__`` guard).
+SWEEP_WORKER_RETRIES = 2
+
+#: A local-pool worker checks every this many seconds that the process that started it is alive,
+#: and exits when it is gone (a parent killed by SIGKILL leaves no worker computing).
+ORPHAN_POLL_SECONDS = 0.2

@@ -1,4 +1,4 @@
-"""Sweeps: measures evaluated over a grid of configurations, on any executor.
+"""Sweeps: measures evaluated over a grid of configurations, on any executor; nothing is lost.
 
 Each row keeps its configuration, so a row can be rerun alone with
 :func:`run_configuration`; a configuration that fails becomes a row with an
@@ -6,30 +6,59 @@ Each row keeps its configuration, so a row can be rerun alone with
 any :class:`concurrent.futures.Executor`: a local process pool by default (one
 BLAS thread per worker), or Dask (``dask.distributed.Client`` is accepted as the
 executor; Dask is an optional extra).
+
+What a sweep guarantees (``lmi-ptc sweep`` builds on it, docs/tutorial.md §9):
+
+* With ``journal=PATH`` every row is appended to a JSON-lines journal, fsynced, as it finishes;
+  ``resume=True`` computes only the rows the journal lacks. The journal's header holds the
+  study's :func:`study_fingerprint`; a journal of another study is refused (JournalError).
+* SIGINT (Ctrl-C) cancels the queued rows and stops the workers at once (no waiting for running
+  rows); :class:`~lmi_ptc.exceptions.SweepInterrupted` carries the finished rows.
+* A local-pool worker that dies breaks the pool: the pool is rebuilt and the unfinished rows
+  rerun; a row that was running counts a retry (row entry ``retries``), and beyond
+  ``SWEEP_WORKER_RETRIES`` it is recorded as failed, its ``error`` saying so. Dask reruns the tasks
+  of a worker it lost by itself.
+* Local-pool workers exit when the process that started them is gone (SIGKILL included).
+* A script that calls :func:`sweep` with the local pool at module level, without the
+  ``if __name__ == "__main__":`` guard, gets an ExecutorError saying so (spawned workers re-run
+  the script).
 """
 
 from dataclasses import dataclass
+from pathlib import Path
+import ast
 import concurrent.futures as cf
 import contextlib
 import csv
+import hashlib
+import inspect
 import io
 import itertools
 import json
 import math
 import multiprocessing as mp
 import os
+import signal
+import sys
+import tempfile
+import threading
 import time
 
 import numpy as np
 
 from .._results import Result, format_table, format_value, to_plain
 from .._validation import check_problem
-from ..exceptions import ModelError
+from ..exceptions import ExecutorError, JournalError, ModelError, SweepInterrupted
 from ..model import Network
+from ..tolerances import ORPHAN_POLL_SECONDS, SWEEP_WORKER_RETRIES
 from .measures import DEFAULT_DESIGN, MEASURES
 
 __all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "SweepTable", "sweep",
-           "run_configuration", "build_problem"]
+           "run_configuration", "build_problem", "study_fingerprint", "read_journal",
+           "JOURNAL_FORMAT"]
+
+#: Version of the journal format (the header's ``lmi_ptc_sweep_journal`` entry).
+JOURNAL_FORMAT = 1
 
 #: Axes that rebuild the network: ``N`` (followers), ``topology`` (path, ring,
 #: star, complete or random), ``seed`` (random graphs), ``pinned`` (follower
@@ -123,7 +152,9 @@ def run_configuration(base, config, measures):
     return row
 
 
-def _run_chunk(base, configs, measures):
+def _run_chunk(base, configs, measures, started=None):
+    if started is not None:  # tells the local pool which chunks were running if it breaks
+        open(started, "w").close()
     return [run_configuration(base, cfg, measures) for cfg in configs]
 
 
@@ -153,7 +184,7 @@ class SweepTable(Result):
 
     @property
     def columns(self):
-        return list(self.axes) + list(self.measures) + ["time", "error"]
+        return list(self.axes) + list(self.measures) + ["time", "error", "retries"]
 
     def column(self, name):
         return [r.get(name) for r in self.rows]
@@ -231,32 +262,350 @@ def _check_sweep(base_problem, grid, measures):
     return measures, keys, configs
 
 
-def _run_on_executor(executor, base_problem, configs, measures, workers, bar):
-    """Rows of ``configs`` computed in chunks on ``executor``; a chunk whose worker died still
-    leaves its rows, with the error."""
-    rows = [None] * len(configs)
-    size = max(1, len(configs) // (4 * workers))
-    chunks = [list(range(i, min(i + size, len(configs)))) for i in range(0, len(configs), size)]
+# -- the journal: finished rows on disk as they finish ------------------------------------------
+
+def study_fingerprint(base_problem, grid, measures):
+    """A hash of what a sweep computes: its base problem, its configurations and its measures.
+
+    Two sweeps with the same fingerprint compute the same rows, so a journal may be resumed only
+    by a sweep of its own fingerprint. How the rows are computed (executor, workers, progress)
+    and how they are shown (plots) are not part of it.
+
+    Returns
+    -------
+    str
+        A SHA-256 hex digest.
+    """
+    measures, _, configs = _check_sweep(base_problem, grid, measures)
+    return _fingerprint(base_problem, configs, measures)
+
+
+def _fingerprint(base_problem, configs, measures):
+    study = {"format": JOURNAL_FORMAT, "problem": to_plain(base_problem),
+             "configurations": to_plain(configs), "measures": list(measures)}
+    text = json.dumps(study, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def read_journal(path):
+    """The contents of a sweep journal (``journal=`` of :func:`sweep`).
+
+    A journal is a JSON-lines file: a header line ``{"lmi_ptc_sweep_journal": 1, "fingerprint":
+    ..., "n_rows": ..., "axes": [...], "measures": [...]}``, then one line per finished row,
+    ``{"index": i, "row": {...}, "lost": false}``, appended and fsynced as rows finish. A row is
+    *lost* when the executor could not run it (its worker died beyond the retry budget); resuming
+    reruns lost rows. A later line for an index replaces an earlier one. A last line cut short (the
+    writer killed mid-line) is ignored.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    dict
+        ``header`` (the header line), ``rows`` (index -> row of every finished row, lost rows
+        included), ``lost`` (set of the lost indices) and ``valid_bytes`` (the length of the
+        complete lines).
+
+    Raises
+    ------
+    JournalError
+        The file is not a sweep journal, or a line other than the last is not valid.
+    """
+    data = Path(path).read_bytes()
+    lines = data.split(b"\n")
+    complete = lines[:-1]  # what follows the last newline is a line cut short, or nothing
+    header = _journal_line(complete[0], path, 1) if complete else None
+    if not (isinstance(header, dict) and header.get("lmi_ptc_sweep_journal") == JOURNAL_FORMAT
+            and isinstance(header.get("fingerprint"), str)
+            and isinstance(header.get("n_rows"), int)):
+        raise JournalError(f"{path} is not a sweep journal (format {JOURNAL_FORMAT})")
+    rows, lost = {}, set()
+    for number, line in enumerate(complete[1:], start=2):
+        entry = _journal_line(line, path, number)
+        index = entry.get("index") if isinstance(entry, dict) else None
+        if not isinstance(index, int) or not 0 <= index < header["n_rows"]:
+            raise JournalError(f"{path}, line {number}: not a row of this journal")
+        rows[index] = entry["row"]
+        (lost.add if entry.get("lost") else lost.discard)(index)
+    return {"header": header, "rows": rows, "lost": lost,
+            "valid_bytes": len(data) - len(lines[-1])}
+
+
+def _journal_line(line, path, number):
+    try:
+        return json.loads(line)
+    except ValueError as exc:
+        raise JournalError(f"{path}, line {number}: not valid JSON ({exc})") from None
+
+
+class _Journal:
+    """Appends finished rows to a journal file, each batch flushed and fsynced."""
+
+    def __init__(self, path, header, keep_bytes=None):
+        self.path = path
+        if keep_bytes is None:
+            self._fh = open(path, "w")
+            self._write([header])
+        else:
+            self._fh = open(path, "r+")
+            self._fh.truncate(keep_bytes)  # drop a line cut short before appending
+            self._fh.seek(keep_bytes)
+
+    def append(self, items, lost):
+        self._write([{"index": i, "row": row, "lost": lost} for i, row in items])
+
+    def _write(self, entries):
+        self._fh.write("".join(json.dumps(e, default=repr) + "\n" for e in entries))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self):
+        self._fh.close()
+
+
+def _open_journal(path, resume, fingerprint, keys, measures, n_rows):
+    """The journal of a sweep and the rows it already holds (index -> row, lost rows left out)."""
+    if path is None:
+        if resume:
+            raise JournalError("resume=True needs journal=PATH, the journal to resume")
+        return None, {}
+    path = Path(path)
+    header = {"lmi_ptc_sweep_journal": JOURNAL_FORMAT, "fingerprint": fingerprint,
+              "n_rows": n_rows, "axes": list(keys), "measures": list(measures)}
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return _Journal(path, header), {}
+    if not resume:
+        raise JournalError(f"journal {path} exists; pass resume=True to finish it, or another "
+                           "journal path")
+    old = read_journal(path)
+    if old["header"].get("fingerprint") != fingerprint:
+        raise JournalError(f"journal {path} belongs to another study (fingerprint "
+                           f"{str(old['header'].get('fingerprint'))[:12]}, this study "
+                           f"{fingerprint[:12]}); use another journal path")
+    done = {i: row for i, row in old["rows"].items() if i not in old["lost"]}
+    return _Journal(path, header, keep_bytes=old["valid_bytes"]), done
+
+
+class _Collector:
+    """The rows of a sweep as they finish: in grid order, in the journal, on the progress bar."""
+
+    def __init__(self, n_rows, done, journal, bar):
+        self.rows = [None] * n_rows
+        for i, row in done.items():
+            self.rows[i] = row
+        self.journal = journal
+        self.bar = bar
+        if bar:
+            bar.update(len(done))
+
+    def add(self, items, lost=False):
+        for i, row in items:
+            self.rows[i] = row
+        if self.journal is not None:
+            self.journal.append(items, lost)
+        if self.bar:
+            self.bar.update(len(items))
+
+    def missing(self, indices):
+        return [i for i in indices if self.rows[i] is None]
+
+    def finished(self):
+        return tuple(r for r in self.rows if r is not None)
+
+
+def _failed_row(config, measures, error, retries=0):
+    return dict(config, **{m: None for m in measures}, error=error, time=math.nan,
+                retries=retries)
+
+
+def _chunks(indices):
+    """One row per task: each row reaches the journal as it finishes, and an interrupt or a dead
+    worker costs the running rows only (a task costs ~1 ms beside a row's SDPs)."""
+    return [[i] for i in indices]
+
+
+# -- executors ------------------------------------------------------------------------------------
+
+def _run_serial(base_problem, configs, measures, todo, collect):
+    for i in todo:
+        collect.add([(i, dict(run_configuration(base_problem, configs[i], measures), retries=0))])
+
+
+def _run_on_executor(executor, base_problem, configs, measures, todo, collect):
+    """Rows of ``configs[todo]`` computed in chunks on any executor (Dask reruns the tasks of a
+    worker it lost); a chunk whose future fails leaves its rows, lost, with the error."""
     futures = {executor.submit(_run_chunk, base_problem, [configs[i] for i in idx], measures): idx
-               for idx in chunks}
+               for idx in _chunks(todo)}
+    try:
+        for fut in cf.as_completed(futures):
+            idx = futures[fut]
+            try:
+                results = fut.result()
+            except Exception as exc:  # the executor lost the chunk: its rows say so
+                error = f"{type(exc).__name__}: {exc}"
+                collect.add([(i, _failed_row(configs[i], measures, error)) for i in idx],
+                            lost=True)
+            else:
+                collect.add([(i, dict(row, retries=0)) for i, row in zip(idx, results)])
+    finally:
+        for fut in futures:
+            fut.cancel()
+
+
+def _run_local_pool(base_problem, configs, measures, todo, workers, collect):
+    """Rows of ``configs[todo]`` on local process pools: a pool that breaks (a worker died) is
+    replaced, and its unfinished rows rerun, within the budget ``SWEEP_WORKER_RETRIES``."""
+    _check_main_guard()
+    retries = dict.fromkeys(todo, 0)
+    idle_rounds = 0
+    while todo:
+        todo, started_any = _pool_round(base_problem, configs, measures, todo, workers, collect,
+                                        retries)
+        idle_rounds = 0 if started_any else idle_rounds + 1
+        if todo and idle_rounds > SWEEP_WORKER_RETRIES:
+            raise ExecutorError(
+                f"the local process pool's workers died {idle_rounds} times before starting any "
+                "row. If a script calls sweep(), put the call under "
+                "'if __name__ == \"__main__\":' (spawned workers re-run the script), or pass "
+                "executor='serial'")
+
+
+def _pool_round(base_problem, configs, measures, todo, workers, collect, retries):
+    """One local pool over the rows ``todo``. Returns the rows still to run (none unless the pool
+    broke) and whether any chunk started. Rows that were running when it broke count a retry."""
+    ctx = mp.get_context("spawn")
+    with tempfile.TemporaryDirectory(prefix="lmi_ptc-sweep-") as started_dir:
+        chunks = _chunks(todo)
+        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
+                                      initializer=_worker_init, initargs=(os.getpid(),))
+        broken = None  # unknown until every chunk is back (an interrupt leaves it so)
+        try:
+            # workers start at submit: one BLAS thread each, SIGINT ignored (inherited)
+            with _single_thread_blas(), _sigint_ignored():
+                futures = {pool.submit(_run_chunk, base_problem, [configs[i] for i in idx],
+                                       measures, os.path.join(started_dir, str(k))): (k, idx)
+                           for k, idx in enumerate(chunks)}
+            broken = _collect_pool(futures, configs, measures, collect, retries)
+        finally:
+            _stop_pool(pool, wait=broken is False)
+        started = {int(name) for name in os.listdir(started_dir)}
+    if not broken:
+        return [], True
+    remaining = []
+    for k, idx in enumerate(chunks):
+        for i in collect.missing(idx):
+            if k in started:
+                retries[i] += 1
+            if retries[i] > SWEEP_WORKER_RETRIES:
+                error = (f"BrokenProcessPool: a worker process died while this row was running, "
+                         f"{retries[i]} times (budget SWEEP_WORKER_RETRIES = "
+                         f"{SWEEP_WORKER_RETRIES} reruns)")
+                collect.add([(i, _failed_row(configs[i], measures, error, retries[i] - 1))],
+                            lost=True)
+            else:
+                remaining.append(i)
+    return remaining, bool(started)
+
+
+def _collect_pool(futures, configs, measures, collect, retries):
+    """Record the finished chunks of a local pool; True when the pool broke."""
+    broken = False
     for fut in cf.as_completed(futures):
-        idx = futures[fut]
+        _, idx = futures[fut]
         try:
             results = fut.result()
-        except Exception as exc:  # a worker that died still leaves its rows
-            results = [dict(configs[i], **{m: None for m in measures},
-                            error=f"{type(exc).__name__}: {exc}", time=math.nan) for i in idx]
-        for i, row in zip(idx, results):
-            rows[i] = row
-        if bar:
-            bar.update(len(idx))
-    return rows
+        except cf.process.BrokenProcessPool:
+            broken = True  # its rows are rerun on a new pool
+        except Exception as exc:  # e.g. a row that cannot be pickled: its rows say so
+            error = f"{type(exc).__name__}: {exc}"
+            collect.add([(i, _failed_row(configs[i], measures, error, retries[i])) for i in idx],
+                        lost=True)
+        else:
+            collect.add([(i, dict(row, retries=retries[i])) for i, row in zip(idx, results)])
+    return broken
 
+
+def _stop_pool(pool, wait):
+    """Shut a local pool down; unless ``wait``, cancel what is queued and stop the workers now
+    (an interrupt or a broken pool must not wait for rows still running)."""
+    if wait:
+        pool.shutdown(wait=True)
+        return
+    # CPython keeps the worker processes there (Python 3.14 has terminate_workers())
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in workers:
+        if process.is_alive():
+            process.terminate()
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while workers are spawned: they inherit it, so a Ctrl-C (sent to the whole
+    process group) reaches this process only, which stops them (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _worker_init(parent_pid):
+    """Initializer of a local-pool worker: SIGINT is the parent's to handle, and the worker exits
+    when its parent is gone (killed, say), instead of computing on as an orphan."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True,
+                     name="lmi_ptc-sweep-parent-watch").start()
+
+
+def _exit_with_parent(parent_pid):
+    while os.getppid() == parent_pid:
+        time.sleep(ORPHAN_POLL_SECONDS)
+    os._exit(1)
+
+
+def _check_main_guard():
+    """Refuse a local pool started by a script's unguarded module-level code.
+
+    Spawned workers import the main script again; if the code that called :func:`sweep` is at
+    its module level, not under an ``if`` (``if __name__ == "__main__":``), every worker would
+    call it again and die, and every row would come back as BrokenProcessPool.
+    """
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    frame = inspect.currentframe()
+    while frame is not None and not (frame.f_code.co_name == "<module>"
+                                     and frame.f_globals is getattr(main, "__dict__", None)):
+        frame = frame.f_back
+    if path is None or frame is None:
+        return  # interactive, python -c, or not called from the main script's module level
+    line = frame.f_lineno
+    try:
+        tree = ast.parse(Path(path).read_text(), filename=path)
+    except (OSError, SyntaxError, UnicodeDecodeError, ValueError):
+        return
+    for stmt in tree.body:
+        if stmt.lineno <= line <= stmt.end_lineno:
+            if not any(isinstance(node, ast.If) for node in ast.walk(stmt)):
+                raise ExecutorError(
+                    f"sweep() with the local process pool was called at module level of {path} "
+                    f"(line {line}): its spawned workers re-run the script. Put the call under "
+                    "'if __name__ == \"__main__\":', or pass executor='serial'")
+            return
+
+
+# -- the sweep -------------------------------------------------------------------------------------
 
 def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowable_spectral",
                                         "allowable_exact"), *, executor=None, progress=True,
-          max_workers=None):
-    """Evaluate measures over a grid of configurations.
+          max_workers=None, journal=None, resume=False):
+    """Evaluate measures over a grid of configurations; no finished row is lost.
 
     Parameters
     ----------
@@ -268,41 +617,71 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     measures : sequence of str
         Names from :data:`lmi_ptc.studies.MEASURES`.
     executor : concurrent.futures.Executor, dask.distributed.Client, "serial" or None
-        None: a local process pool (spawned workers, one BLAS thread each).
-        "serial": in this process.
+        None: a local process pool (spawned workers, one BLAS thread each). A worker that dies
+        (killed, out of memory) breaks the pool: it is rebuilt and the unfinished rows rerun;
+        a row that was running counts a retry, and after ``SWEEP_WORKER_RETRIES``
+        (:mod:`lmi_ptc.tolerances`) reruns it is recorded as failed (``error`` says so). Workers
+        exit when this process is gone. Called from a script, the call must be under
+        ``if __name__ == "__main__":`` (ExecutorError otherwise). "serial": in this process.
+        Other executors (Dask reruns the tasks of a worker it lost) run as they are.
     progress : bool
         A tqdm progress bar when tqdm is installed.
     max_workers : int, optional
         Workers of the local pool (default: the number of CPUs).
+    journal : str or path-like, optional
+        A JSON-lines file (see :func:`read_journal`) to which every row is appended, fsynced, as
+        it finishes. It must not exist, unless ``resume``.
+    resume : bool
+        Finish the sweep of ``journal``: only its missing (or lost) rows are computed. The journal
+        must be of this study (:func:`study_fingerprint`).
 
     Returns
     -------
     SweepTable
-        Rows in the order of the configurations.
+        Rows in the order of the configurations. Besides the axes and the measures, each row has
+        ``time`` (seconds), ``error`` (None or ``"ErrorType: message"``) and ``retries`` (how
+        often the row was rerun because its worker died).
+
+    Raises
+    ------
+    SweepInterrupted
+        On SIGINT (Ctrl-C): queued rows are cancelled and workers stopped without waiting for
+        running rows; the exception carries the finished rows (and the journal holds them).
+    JournalError
+        ``journal`` exists and ``resume`` is false, or it belongs to another study.
+    ExecutorError
+        The local pool's workers die before starting any row (e.g. a missing ``__main__`` guard).
     """
     measures, keys, configs = _check_sweep(base_problem, grid, measures)
+    store, done = _open_journal(journal, resume, _fingerprint(base_problem, configs, measures),
+                                keys, measures, len(configs))
     bar = _progress(len(configs)) if progress else None
+    collect = _Collector(len(configs), done, store, bar)
+    todo = collect.missing(range(len(configs)))
     workers = max_workers or os.cpu_count() or 1
     try:
-        if executor == "serial":
-            rows = []
-            for cfg in configs:
-                rows.append(run_configuration(base_problem, cfg, measures))
-                if bar:
-                    bar.update(1)
+        if not todo:
+            pass
+        elif executor == "serial":
+            _run_serial(base_problem, configs, measures, todo, collect)
         elif executor is None:
-            with _single_thread_blas(), cf.ProcessPoolExecutor(
-                    max_workers=max_workers or os.cpu_count(),
-                    mp_context=mp.get_context("spawn")) as pool:
-                rows = _run_on_executor(pool, base_problem, configs, measures, workers, bar)
+            _run_local_pool(base_problem, configs, measures, todo, workers, collect)
         else:
             if hasattr(executor, "get_executor"):  # dask.distributed.Client
                 executor = executor.get_executor()
-            rows = _run_on_executor(executor, base_problem, configs, measures, workers, bar)
+            _run_on_executor(executor, base_problem, configs, measures, todo, collect)
+    except KeyboardInterrupt:
+        finished = collect.finished()
+        raise SweepInterrupted(
+            f"sweep interrupted: {len(finished)} of {len(configs)} rows finished",
+            table=SweepTable(rows=finished, axes=tuple(keys), measures=measures),
+            total=len(configs), journal=None if store is None else str(store.path)) from None
     finally:
         if bar:
             bar.close()
-    return SweepTable(rows=tuple(rows), axes=tuple(keys), measures=measures)
+        if store is not None:
+            store.close()
+    return SweepTable(rows=tuple(collect.rows), axes=tuple(keys), measures=measures)
 
 
 def _progress(total):

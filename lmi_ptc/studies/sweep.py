@@ -152,10 +152,13 @@ def run_configuration(base, config, measures):
     return row
 
 
-def _run_chunk(base, configs, measures, started=None):
-    if started is not None:  # tells the local pool which chunks were running if it breaks
-        open(started, "w").close()
-    return [run_configuration(base, cfg, measures) for cfg in configs]
+def _run_row(base, config, measures, started=None):
+    # One row per task (the local pool and _run_on_executor): each row reaches the journal as it
+    # finishes, and an interrupt or a dead worker costs the running rows only.
+    if started is not None:  # tells the local pool which rows ran on which worker if it breaks
+        with open(started, "w") as fh:
+            fh.write(str(os.getpid()))
+    return run_configuration(base, config, measures)
 
 
 @dataclass(frozen=True, repr=False)
@@ -421,12 +424,6 @@ def _failed_row(config, measures, error, retries=0):
                 retries=retries)
 
 
-def _chunks(indices):
-    """One row per task: each row reaches the journal as it finishes, and an interrupt or a dead
-    worker costs the running rows only (a task costs ~1 ms beside a row's SDPs)."""
-    return [[i] for i in indices]
-
-
 # -- executors ------------------------------------------------------------------------------------
 
 def _run_serial(base_problem, configs, measures, todo, collect):
@@ -435,21 +432,19 @@ def _run_serial(base_problem, configs, measures, todo, collect):
 
 
 def _run_on_executor(executor, base_problem, configs, measures, todo, collect):
-    """Rows of ``configs[todo]`` computed in chunks on any executor (Dask reruns the tasks of a
-    worker it lost); a chunk whose future fails leaves its rows, lost, with the error."""
-    futures = {executor.submit(_run_chunk, base_problem, [configs[i] for i in idx], measures): idx
-               for idx in _chunks(todo)}
+    """Rows of ``configs[todo]`` on any executor (Dask reruns the tasks of a worker it lost); a
+    row whose future fails is recorded, lost, with the error."""
+    futures = {executor.submit(_run_row, base_problem, configs[i], measures): i for i in todo}
     try:
         for fut in cf.as_completed(futures):
-            idx = futures[fut]
+            i = futures[fut]
             try:
-                results = fut.result()
-            except Exception as exc:  # the executor lost the chunk: its rows say so
+                row = fut.result()
+            except Exception as exc:  # the executor lost the row: the row says so
                 error = f"{type(exc).__name__}: {exc}"
-                collect.add([(i, _failed_row(configs[i], measures, error)) for i in idx],
-                            lost=True)
+                collect.add([(i, _failed_row(configs[i], measures, error))], lost=True)
             else:
-                collect.add([(i, dict(row, retries=0)) for i, row in zip(idx, results)])
+                collect.add([(i, dict(row, retries=0))])
     finally:
         for fut in futures:
             fut.cancel()
@@ -457,89 +452,100 @@ def _run_on_executor(executor, base_problem, configs, measures, todo, collect):
 
 def _run_local_pool(base_problem, configs, measures, todo, workers, collect):
     """Rows of ``configs[todo]`` on local process pools: a pool that breaks (a worker died) is
-    replaced, and its unfinished rows rerun, within the budget ``SWEEP_WORKER_RETRIES``."""
+    replaced and its unfinished rows rerun, within the budget ``SWEEP_WORKER_RETRIES``."""
     _check_main_guard()
     retries = dict.fromkeys(todo, 0)
-    idle_rounds = 0
+    stalled, started_ever = 0, False
     while todo:
-        todo, started_any = _pool_round(base_problem, configs, measures, todo, workers, collect,
-                                        retries)
-        idle_rounds = 0 if started_any else idle_rounds + 1
-        if todo and idle_rounds > SWEEP_WORKER_RETRIES:
-            raise ExecutorError(
-                f"the local process pool's workers died {idle_rounds} times before starting any "
-                "row. If a script calls sweep(), put the call under "
-                "'if __name__ == \"__main__\":' (spawned workers re-run the script), or pass "
-                "executor='serial'")
+        remaining, started = _pool_round(base_problem, configs, measures, todo, workers,
+                                          collect, retries)
+        started_ever = started_ever or bool(started)
+        stalled = stalled + 1 if len(remaining) == len(todo) else 0
+        todo = remaining
+        if todo and stalled > SWEEP_WORKER_RETRIES:
+            _give_up(todo, configs, measures, collect, retries, stalled, started_ever)
+            return
+
+
+def _give_up(todo, configs, measures, collect, retries, stalled, started_ever):
+    """The pool broke ``stalled`` rounds in a row without finishing a row: with no row ever
+    started, the workers cannot start (ExecutorError); otherwise the rows are recorded as lost."""
+    if not started_ever:
+        raise ExecutorError(
+            f"the local process pool's workers died {stalled} times before starting any row. If "
+            "a script calls sweep(), put the call under 'if __name__ == \"__main__\":' (spawned "
+            "workers re-run the script), or pass executor='serial'")
+    error = (f"BrokenProcessPool: the pool broke {stalled} times in a row before this row started "
+             f"(budget SWEEP_WORKER_RETRIES = {SWEEP_WORKER_RETRIES})")
+    collect.add([(i, _failed_row(configs[i], measures, error, retries[i])) for i in todo],
+                lost=True)
 
 
 def _pool_round(base_problem, configs, measures, todo, workers, collect, retries):
     """One local pool over the rows ``todo``. Returns the rows still to run (none unless the pool
-    broke) and whether any chunk started. Rows that were running when it broke count a retry."""
-    ctx = mp.get_context("spawn")
+    broke) and the rows that started. A row left unfinished by a worker that died counts a retry;
+    one left by a worker the pool stopped (SIGTERM) because another died does not."""
     with tempfile.TemporaryDirectory(prefix="lmi_ptc-sweep-") as started_dir:
-        chunks = _chunks(todo)
-        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
+        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                      mp_context=mp.get_context("spawn"),
                                       initializer=_worker_init, initargs=(os.getpid(),))
-        broken = None  # unknown until every chunk is back (an interrupt leaves it so)
+        broken = None  # unknown until every row is back (an interrupt leaves it so)
         try:
             # workers start at submit: one BLAS thread each, SIGINT ignored (inherited)
             with _single_thread_blas(), _sigint_ignored():
-                futures = {pool.submit(_run_chunk, base_problem, [configs[i] for i in idx],
-                                       measures, os.path.join(started_dir, str(k))): (k, idx)
-                           for k, idx in enumerate(chunks)}
+                futures = {pool.submit(_run_row, base_problem, configs[i], measures,
+                                       os.path.join(started_dir, str(i))): i for i in todo}
             broken = _collect_pool(futures, configs, measures, collect, retries)
         finally:
-            _stop_pool(pool, wait=broken is False)
-        started = {int(name) for name in os.listdir(started_dir)}
-    if not broken:
-        return [], True
+            exit_codes = _stop_pool(pool, broken)
+        started = {int(name): int(Path(started_dir, name).read_text() or 0)
+                   for name in os.listdir(started_dir)}
     remaining = []
-    for k, idx in enumerate(chunks):
-        for i in collect.missing(idx):
-            if k in started:
-                retries[i] += 1
-            if retries[i] > SWEEP_WORKER_RETRIES:
-                error = (f"BrokenProcessPool: a worker process died while this row was running, "
-                         f"{retries[i]} times (budget SWEEP_WORKER_RETRIES = "
-                         f"{SWEEP_WORKER_RETRIES} reruns)")
-                collect.add([(i, _failed_row(configs[i], measures, error, retries[i] - 1))],
-                            lost=True)
-            else:
-                remaining.append(i)
-    return remaining, bool(started)
+    for i in collect.missing(todo):
+        if i in started and exit_codes.get(started[i], None) != -signal.SIGTERM:
+            retries[i] += 1
+        if retries[i] > SWEEP_WORKER_RETRIES:
+            error = (f"BrokenProcessPool: a worker process died while this row was running, "
+                     f"{retries[i]} times (budget SWEEP_WORKER_RETRIES = {SWEEP_WORKER_RETRIES} "
+                     "reruns)")
+            collect.add([(i, _failed_row(configs[i], measures, error, retries[i] - 1))],
+                        lost=True)
+        else:
+            remaining.append(i)
+    return remaining, started
 
 
 def _collect_pool(futures, configs, measures, collect, retries):
-    """Record the finished chunks of a local pool; True when the pool broke."""
+    """Record the rows of a local pool as they finish; True when the pool broke."""
     broken = False
     for fut in cf.as_completed(futures):
-        _, idx = futures[fut]
+        i = futures[fut]
         try:
-            results = fut.result()
+            row = fut.result()
         except cf.process.BrokenProcessPool:
-            broken = True  # its rows are rerun on a new pool
-        except Exception as exc:  # e.g. a row that cannot be pickled: its rows say so
+            broken = True  # the row is rerun on a new pool
+        except Exception as exc:  # e.g. a row that cannot be pickled: the row says so
             error = f"{type(exc).__name__}: {exc}"
-            collect.add([(i, _failed_row(configs[i], measures, error, retries[i])) for i in idx],
-                        lost=True)
+            collect.add([(i, _failed_row(configs[i], measures, error, retries[i]))], lost=True)
         else:
-            collect.add([(i, dict(row, retries=retries[i])) for i, row in zip(idx, results)])
+            collect.add([(i, dict(row, retries=retries[i]))])
     return broken
 
 
-def _stop_pool(pool, wait):
-    """Shut a local pool down; unless ``wait``, cancel what is queued and stop the workers now
-    (an interrupt or a broken pool must not wait for rows still running)."""
-    if wait:
+def _stop_pool(pool, broken):
+    """Shut a local pool down. Unless every row came back (``broken`` False), cancel the queued
+    rows and stop the workers now: an interrupt must not wait for rows still running. Returns the
+    workers' exit codes (pid -> code) when the pool broke, else (or if unknown) an empty dict."""
+    if broken is False:
         pool.shutdown(wait=True)
-        return
+        return {}
     # CPython keeps the worker processes there (Python 3.14 has terminate_workers())
     workers = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
     for process in workers:
-        if process.is_alive():
-            process.terminate()
+        process.terminate()
+    # a broken pool's own thread reaps its workers at once: wait for it, for the exit codes
+    pool.shutdown(wait=bool(broken), cancel_futures=True)
+    return {process.pid: process.exitcode for process in workers} if broken else {}
 
 
 @contextlib.contextmanager

@@ -1,0 +1,280 @@
+"""Sweeps lose nothing: interrupts, dead workers, orphaned workers, two studies in one folder, a
+script without the ``__main__`` guard. Real processes are started and stopped (``python -m
+lmi_ptc.cli sweep``, small scripts); rows are tiny (one Theorem 3 design, ~30 ms)."""
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from lmi_ptc.cli import main
+from lmi_ptc.exceptions import JournalError, SweepInterrupted
+from lmi_ptc.studies import MEASURES, sweep
+from lmi_ptc.studies.sweep import read_journal, study_fingerprint
+from lmi_ptc.tolerances import SWEEP_WORKER_RETRIES
+
+ROOT = Path(__file__).resolve().parent.parent
+linux_only = pytest.mark.skipif(not Path("/proc/self/task").exists(),
+                                reason="finds worker processes through /proc")
+
+#: 5 x 8 = 40 rows of the paper's example, one design each, on 2 local-pool workers
+STUDY = """[problem]
+example = "paper"
+[grid]
+c1 = [0.5, 0.6, 0.7, 0.8, 0.9]
+margin = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0]
+[sweep]
+measures = ["c"]
+executor = "process"
+max_workers = 2
+[plots]
+x = "margin"
+y = "c"
+"""
+N_ROWS = 40
+
+
+def _env():
+    return dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+
+
+def _start_sweep(study, out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "lmi_ptc.cli", "sweep", str(study), "--out",
+                             str(out), "--quiet", *extra], env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _journal_lines(out):
+    path = Path(out) / "journal.jsonl"
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def _wait_for_rows(proc, out, n, timeout=30):
+    """Wait until the journal of a running sweep holds ``n`` rows."""
+    t0 = time.monotonic()
+    while len(_journal_lines(out)) < n + 1:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "the sweep journaled no rows"
+        time.sleep(0.02)
+
+
+def _workers(pid):
+    """The local-pool workers (spawned children) of process ``pid``."""
+    kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return [int(k) for k in kids if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes()]
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _wait_gone(pids, timeout):
+    t0 = time.monotonic()
+    while any(_alive(p) for p in pids) and time.monotonic() - t0 < timeout:
+        time.sleep(0.02)
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.fixture
+def study(tmp_path):
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY)
+    return path
+
+
+@linux_only
+def test_sigint_stops_at_once_keeps_rows_and_resume_runs_only_the_missing(study, tmp_path):
+    out = tmp_path / "out"
+    proc = _start_sweep(study, out)
+    _wait_for_rows(proc, out, 3)
+    workers = _workers(proc.pid)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole process group
+    _, err = proc.communicate(timeout=30)
+    stopped = time.monotonic() - t0
+    assert proc.returncode == 130 and stopped < 5
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert f"--out {out} --resume" in err and "rows kept in" in err
+    assert workers and not _wait_gone(workers, 3)
+    kept = _journal_lines(out)
+    assert 3 <= len(kept) - 1 < N_ROWS
+    resumed = _start_sweep(study, out, "--resume")
+    text, err = resumed.communicate(timeout=60)
+    assert resumed.returncode == 0, err
+    assert f"({len(kept) - 1} from the journal)" in text
+    lines = _journal_lines(out)
+    assert lines[:len(kept)] == kept  # the finished rows are kept as they were ...
+    indices = [json.loads(line)["index"] for line in lines[1:]]
+    assert sorted(indices) == list(range(N_ROWS))  # ... and only the missing rows were run
+    rows = json.loads((out / "table.json").read_text())["rows"]
+    assert len(rows) == N_ROWS and not any(r["error"] for r in rows)
+
+
+@linux_only
+def test_a_killed_worker_loses_no_row(study, tmp_path):
+    out = tmp_path / "out"
+    proc = _start_sweep(study, out)
+    _wait_for_rows(proc, out, 3)
+    os.kill(_workers(proc.pid)[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    rows = json.loads((out / "table.json").read_text())["rows"]
+    assert len(rows) == N_ROWS and not any(r["error"] for r in rows)
+    # only the row on the killed worker (if it was running one) counts a retry
+    assert sum(r["retries"] for r in rows) <= 1
+
+
+@linux_only
+def test_workers_exit_when_the_parent_is_killed(study, tmp_path):
+    out = tmp_path / "out"
+    proc = _start_sweep(study, out)
+    _wait_for_rows(proc, out, 2)
+    workers = _workers(proc.pid)
+    proc.kill()  # SIGKILL: no chance to stop its workers
+    proc.communicate()
+    left = _wait_gone(workers, 3)
+    for pid in left:  # do not leave them computing if the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert workers and not left
+
+
+def test_two_studies_into_one_out(tmp_path, capsys):
+    first, second = tmp_path / "first.toml", tmp_path / "second.toml"
+    first.write_text('[grid]\nc1 = [0.6, 0.9]\n[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
+    second.write_text('[grid]\nmargin = [0.1, 0.5]\n[sweep]\nmeasures = ["c"]\n'
+                      'executor = "serial"\n')
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "lmi_ptc.cli", "sweep", str(first), "--out",
+                           str(out), "--quiet"], env=_env(), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    table = (out / "table.csv").read_bytes()
+    refused = subprocess.run([sys.executable, "-m", "lmi_ptc.cli", "sweep", str(second), "--out",
+                              str(out), "--quiet"], env=_env(), capture_output=True, text=True)
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1
+    assert "another study's results" in refused.stderr and "--overwrite" in refused.stderr
+    assert (out / "table.csv").read_bytes() == table
+    assert main(["sweep", str(second), "--out", str(out), "--quiet", "--resume"]) == 2
+    # asked to overwrite: the first study's results are gone, its figure included
+    assert main(["sweep", str(second), "--out", str(out), "--quiet", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["c_vs_margin.png", "journal.jsonl",
+                                                      "table.csv", "table.json"]
+    capsys.readouterr()
+    assert main(["sweep", str(second), "--out", str(out), "--quiet"]) == 2  # this study's journal
+    assert "--resume" in capsys.readouterr().err
+    assert main(["sweep", str(second), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert "(2 from the journal)" in capsys.readouterr().out
+    (out / "journal.jsonl").unlink()  # results without a journal: not resumable, not replaced
+    assert main(["sweep", str(second), "--out", str(out), "--quiet", "--resume"]) == 2
+    assert "no journal" in capsys.readouterr().err
+
+
+def test_script_without_main_guard_gets_one_clear_error(tmp_path):
+    script = tmp_path / "study_script.py"
+    script.write_text("from lmi_ptc.examples import paper_problem\n"
+                      "from lmi_ptc.studies import sweep\n"
+                      "table = sweep(paper_problem(), {'c1': [0.6, 0.9]}, ('c',), max_workers=2,\n"
+                      "              progress=False)\n"
+                      "print([row['error'] for row in table])\n")
+    done = subprocess.run([sys.executable, str(script)], env=_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 1 and done.stdout == ""
+    assert done.stderr.count("Traceback") == 1  # the script's own; no worker started
+    assert "ExecutorError" in done.stderr and "if __name__ == \"__main__\":" in done.stderr
+
+
+class _KillsItsWorker:
+    """A delta_theta_scale that kills the worker process using it (1.0 elsewhere)."""
+
+    def __float__(self):
+        if mp.parent_process() is not None:
+            os._exit(1)
+        return 1.0
+
+
+def test_a_row_that_kills_its_worker_fails_alone_within_the_budget(paper):
+    grid = [{"delta_theta_scale": 1.0}, {"delta_theta_scale": _KillsItsWorker()},
+            {"delta_theta_scale": 0.5}]
+    rows = sweep(paper, grid, ("c",), max_workers=2, progress=False).rows
+    assert rows[1]["retries"] == SWEEP_WORKER_RETRIES
+    assert "worker process died" in rows[1]["error"] and "SWEEP_WORKER_RETRIES" in rows[1]["error"]
+    # the rows on the healthy worker, stopped by the broken pool, were rerun without counting
+    assert [r["error"] for r in (rows[0], rows[2])] == [None, None]
+    assert rows[0]["retries"] == rows[2]["retries"] == 0
+
+
+def test_local_pool_from_a_thread(paper):
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(
+        rows=sweep(paper, {"c1": [0.6, 0.9]}, ("c",), max_workers=2, progress=False).rows))
+    thread.start()
+    thread.join(60)
+    assert [r["error"] for r in result["rows"]] == [None, None]
+
+
+def test_dask_survives_a_killed_worker(paper, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    grid = {"c1": [0.5, 0.6, 0.7, 0.8, 0.9], "margin": [0.05, 0.1, 0.2, 0.5]}
+    journal, result = tmp_path / "journal.jsonl", {}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        thread = threading.Thread(target=lambda: result.update(table=sweep(
+            paper, grid, ("c",), executor=client, progress=False, journal=journal)))
+        thread.start()
+        t0 = time.monotonic()
+        while len(journal.read_text().splitlines() if journal.exists() else []) < 3:
+            assert time.monotonic() - t0 < 30 and thread.is_alive()
+            time.sleep(0.02)
+        os.kill(pids[0], signal.SIGKILL)
+        thread.join(60)
+    rows = result["table"].rows
+    assert len(rows) == 20 and not any(r["error"] for r in rows)
+
+
+# -- the journal of the Python API (serial: in this process) --------------------------------------
+
+def test_interrupt_keeps_the_journal_and_resume_finishes_it(paper, tmp_path, monkeypatch):
+    calls = []
+
+    def flaky(ctx):  # the third row is interrupted (Ctrl-C)
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return ctx["options"]["c1"]
+
+    monkeypatch.setitem(MEASURES, "flaky", flaky)
+    grid, journal = {"c1": [0.5, 0.6, 0.7, 0.8]}, tmp_path / "j.jsonl"
+    with pytest.raises(SweepInterrupted) as info:
+        sweep(paper, grid, ("flaky",), executor="serial", progress=False, journal=journal)
+    assert len(info.value.table) == 2 and info.value.total == 4
+    assert info.value.journal == str(journal)
+    with pytest.raises(JournalError, match="resume=True"):
+        sweep(paper, grid, ("flaky",), executor="serial", progress=False, journal=journal)
+    with pytest.raises(JournalError, match="another study"):
+        sweep(paper, {"c1": [0.5]}, ("flaky",), executor="serial", journal=journal, resume=True)
+    with journal.open("a") as fh:
+        fh.write('{"index": 2, "ro')  # a line cut short by a killed writer: ignored, replaced
+    table = sweep(paper, grid, ("flaky",), executor="serial", progress=False, journal=journal,
+                  resume=True)
+    assert [r["flaky"] for r in table] == [0.5, 0.6, 0.7, 0.8] and len(calls) == 5
+    held = read_journal(journal)
+    assert sorted(held["rows"]) == [0, 1, 2, 3] and not held["lost"]
+    assert held["header"]["fingerprint"] == study_fingerprint(paper, grid, ("flaky",))
+
+
+def test_journal_that_is_not_one_is_refused(tmp_path):
+    path = tmp_path / "j.jsonl"
+    path.write_text('{"something": "else"}\n')
+    with pytest.raises(JournalError, match="not a sweep journal"):
+        read_journal(path)

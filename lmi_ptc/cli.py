@@ -163,8 +163,7 @@ def _cmd_sweep(args):
     from pathlib import Path
     from .config import load_config, problem_from_config
     from .exceptions import SweepInterrupted
-    from .studies import sweep
-    from .studies.sweep import study_fingerprint
+    from .studies import study_fingerprint, sweep
     config = load_config(args.config)
     problem = problem_from_config(config)
     grid = config.get("grid", {})
@@ -208,7 +207,7 @@ def _prepare_sweep_out(out, fingerprint, args):
     """Refuse an ``--out`` holding another study's results (or this study's, unless resuming);
     ``--overwrite`` removes them. Returns the number of rows the journal already holds."""
     from .exceptions import JournalError
-    from .studies.sweep import read_journal
+    from .studies import read_journal
     journal = out / SWEEP_JOURNAL
     results = sorted(p.name for pattern in SWEEP_RESULTS for p in out.glob(pattern))
     if args.overwrite:

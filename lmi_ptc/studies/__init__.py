@@ -11,7 +11,8 @@ The conservatism table of one problem is :func:`lmi_ptc.robust.conservatism_tabl
 from .empirical import EmpiricalLimit, empirical_delta_theta_limit
 from .measures import MEASURES
 from .plots import plot_allowable_vs_n, plot_sweep
-from .sweep import AXES, SweepTable, build_problem, run_configuration, sweep
+from .sweep import (AXES, SweepTable, build_problem, read_journal, run_configuration,
+                    study_fingerprint, sweep)
 
 __all__ = [
     "MEASURES",
@@ -20,6 +21,8 @@ __all__ = [
     "sweep",
     "run_configuration",
     "build_problem",
+    "study_fingerprint",
+    "read_journal",
     "plot_sweep",
     "plot_allowable_vs_n",
     "EmpiricalLimit",

@@ -192,6 +192,17 @@ def test_script_without_main_guard_gets_one_clear_error(tmp_path):
     assert "ExecutorError" in done.stderr and "if __name__ == \"__main__\":" in done.stderr
 
 
+def test_python_m_lmi_ptc_runs_the_local_pool(tmp_path):
+    """``python -m lmi_ptc``: multiprocessing does not re-run a package's __main__.py, whose
+    module-level call is therefore not refused."""
+    study = tmp_path / "study.toml"
+    study.write_text('[grid]\nc1 = [0.6, 0.9]\n[sweep]\nmeasures = ["c"]\nmax_workers = 2\n')
+    done = subprocess.run([sys.executable, "-m", "lmi_ptc", "sweep", str(study), "--out",
+                           str(tmp_path / "out"), "--quiet"], env=_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0 and "2 configurations, 0 with errors" in done.stdout, done.stderr
+
+
 class _KillsItsWorker:
     """A delta_theta_scale that kills the worker process using it (1.0 elsewhere)."""
 

@@ -331,7 +331,10 @@ def read_journal(path):
         if not isinstance(index, int) or not 0 <= index < header["n_rows"]:
             raise JournalError(f"{path}, line {number}: not a row of this journal")
         rows[index] = entry["row"]
-        (lost.add if entry.get("lost") else lost.discard)(index)
+        if entry.get("lost"):
+            lost.add(index)
+        else:
+            lost.discard(index)
     return {"header": header, "rows": rows, "lost": lost,
             "valid_bytes": len(data) - len(lines[-1])}
 
@@ -420,8 +423,9 @@ class _Collector:
 
 
 def _failed_row(config, measures, error, retries=0):
-    return dict(config, **{m: None for m in measures}, error=error, time=math.nan,
-                retries=retries)
+    """The row of a configuration the executor could not run."""
+    return dict({k: to_plain(v) for k, v in config.items()}, **{m: None for m in measures},
+                error=error, time=math.nan, retries=retries)
 
 
 # -- executors ------------------------------------------------------------------------------------
@@ -585,6 +589,9 @@ def _check_main_guard():
     """
     main = sys.modules.get("__main__")
     path = getattr(main, "__file__", None)
+    name = getattr(getattr(main, "__spec__", None), "name", None) or ""
+    if name == "__main__" or name.endswith(".__main__"):
+        return  # multiprocessing does not re-run a package's __main__ (python -m package)
     frame = inspect.currentframe()
     while frame is not None and not (frame.f_code.co_name == "<module>"
                                      and frame.f_globals is getattr(main, "__dict__", None)):

@@ -26,9 +26,9 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 ``robust.common``, ``robust.bisection``) are shared internals: their names may change.
 """
 
-from .exceptions import (ConfigError, GraphError, InfeasibleError, LmiPtcError, ModelError,
-                         NotCertifiedError, NotHurwitzError, PencilError, SensitivityError,
-                         SimulationWarning, SolverError)
+from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
+                         LmiPtcError, ModelError, NotCertifiedError, NotHurwitzError, PencilError,
+                         SensitivityError, SimulationWarning, SolverError, SweepInterrupted)
 from .model import ConsensusProblem, Network
 from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
@@ -52,4 +52,5 @@ __all__ = [
     "conservatism_table", "design_real_loop",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
+    "JournalError", "ExecutorError", "SweepInterrupted",
 ]

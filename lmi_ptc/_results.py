@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Result", "to_plain", "to_json", "format_table", "format_value"]
+__all__ = ["Result", "to_plain", "to_json", "from_plain_json", "format_table", "format_value"]
 
 _DROP = object()   # marker: leave this entry out of the dict
 
@@ -98,6 +98,30 @@ def to_json(value, *, matrices=True, indent=2):
     """
     plain, _ = _nonfinite_reason(to_plain(value, matrices))
     return json.dumps(plain, indent=indent, allow_nan=False, default=str)
+
+
+def _restore_nonfinite(value, reason):
+    """Inverse of :func:`_nonfinite_reason`: ``value`` with its reason's floats put back."""
+    if isinstance(reason, str) and value is None:
+        return float(reason)
+    if isinstance(reason, list) and isinstance(value, list) and len(reason) == len(value):
+        return [_restore_nonfinite(v, r) for v, r in zip(value, reason)]
+    return from_plain_json(value)
+
+
+def from_plain_json(value):
+    """A value parsed from :func:`to_json`'s text with its non-finite floats restored: a
+    ``null`` with a ``<key>_reason`` sibling becomes that float again, the sibling dropped."""
+    if isinstance(value, list):
+        return [from_plain_json(v) for v in value]
+    if not isinstance(value, dict):
+        return value
+    out = {}
+    for key, item in value.items():
+        if key.endswith("_reason") and key[:-len("_reason")] in value:
+            continue
+        out[key] = _restore_nonfinite(item, value.get(f"{key}_reason"))
+    return out
 
 
 def format_value(x):

@@ -1,7 +1,6 @@
 """What every benchmark script records about the run, how it saves a table, and how it runs a
 row in a fresh process (shared by the benchmark scripts)."""
 
-import json
 import multiprocessing as mp
 import platform
 import time
@@ -10,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import scipy
+
+from lmi_ptc import to_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -25,7 +26,8 @@ def save(name, text, meta, rows):
     """Write ``results/<name>.md`` (the printed table) and ``results/<name>.json`` (meta and rows)."""
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{name}.md").write_text(text if text.endswith("\n") else text + "\n")
-    (RESULTS / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2, default=str))
+    # strict JSON: a non-finite number is null with a "<name>_reason" sibling (lmi_ptc.to_json)
+    (RESULTS / f"{name}.json").write_text(to_json({"meta": meta, "rows": rows}))
 
 
 def _child(conn, fn, args):

@@ -29,10 +29,10 @@ Prints Markdown tables and saves ``benchmarks/results/scale.{json,md}`` and ``do
 """
 
 import argparse
-import json
 from pathlib import Path
 
 import scale_rows as rows_module
+from lmi_ptc import from_json, to_json
 from _results import RESULTS, run_in_fresh_process, run_meta, save
 from bench_robust import BEGIN, END
 from scale_report import report
@@ -72,7 +72,7 @@ def main(argv=None):
     done = {}
     if args.resume and journal.exists():
         for line in journal.read_text().splitlines():
-            row = json.loads(line)
+            row = from_json(line)
             done[_key(row)] = row
     elif journal.exists():
         journal.unlink()
@@ -86,7 +86,7 @@ def main(argv=None):
         row = run_in_fresh_process(fn, *fargs, timeout=timeout, key=key)
         rows.append(row)
         with journal.open("a") as fh:
-            fh.write(json.dumps(row, default=str) + "\n")
+            fh.write(to_json(row, indent=None) + "\n")
         print(f"  {k}: {row.get('time_s', float('nan')):.3g} s" + (f" -- {row['error']}" if "error" in row else ""),
               flush=True)
 

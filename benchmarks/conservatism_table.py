@@ -17,13 +17,12 @@ Usage::
 """
 
 import argparse
-import json
 import os
 import platform
 import time
 
 
-from lmi_ptc import ConsensusProblem, Network, design_output_feedback
+from lmi_ptc import ConsensusProblem, Network, design_output_feedback, to_json
 from lmi_ptc.examples import PAPER, paper_problem
 from lmi_ptc.robust import (PUBLISHED_BOUND, ConservatismRow, certified_delta_theta, conservatism_table,
                          min_b_gevp)
@@ -173,7 +172,7 @@ def main(argv=None):
         result["n20"] = n20
         md += md20
     with open(os.path.join(args.out, "conservatism_table.json"), "w") as fh:
-        json.dump(result, fh, indent=2, default=float)
+        fh.write(to_json(result))
     with open(os.path.join(args.out, "conservatism_table.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
     print(f"\nsaved {args.out}/conservatism_table.md and .json")

@@ -29,6 +29,7 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
                          LmiPtcError, ModelError, NotCertifiedError, NotHurwitzError, PencilError,
                          SensitivityError, SimulationWarning, SolverError, SweepInterrupted)
+from ._results import from_json, to_json
 from .model import ConsensusProblem, Network
 from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
 from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
@@ -41,7 +42,7 @@ from .robust import (certified_delta_theta, compare_pencil_lmi, conservatism_tab
 __version__ = "0.1.0"
 
 __all__ = [
-    "Network", "ConsensusProblem",
+    "Network", "ConsensusProblem", "to_json", "from_json",
     "SynthesisResult", "synthesize_output_feedback", "synthesize_state_feedback",
     "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
     "design_output_feedback", "design_state_feedback", "design_practical",

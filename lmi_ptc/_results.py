@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-__all__ = ["Result", "to_plain", "to_json", "from_plain_json", "format_table", "format_value"]
+__all__ = ["Result", "to_plain", "to_json", "from_json", "from_plain_json", "format_table",
+           "format_value"]
 
 _DROP = object()   # marker: leave this entry out of the dict
 
@@ -122,6 +123,20 @@ def from_plain_json(value):
             continue
         out[key] = _restore_nonfinite(item, value.get(f"{key}_reason"))
     return out
+
+
+def from_json(text):
+    """The value of :func:`to_json`'s text, its non-finite floats restored (inf, -inf, NaN).
+
+    Examples
+    --------
+    >>> from lmi_ptc import from_json, to_json
+    >>> to_json({"b": float("inf")}, indent=None)
+    '{"b": null, "b_reason": "inf"}'
+    >>> from_json(to_json({"b": float("inf")}))
+    {'b': inf}
+    """
+    return from_plain_json(json.loads(text))
 
 
 def format_value(x):

@@ -72,6 +72,15 @@ def test_docstring_examples_run():
     import doctest
     import importlib
     for name in ("lmi_ptc.design.theorem3", "lmi_ptc.inequalities", "lmi_ptc.robust.hurwitz",
-                 "lmi_ptc.error_systems", "lmi_ptc.robust.real_loop"):
+                 "lmi_ptc.error_systems", "lmi_ptc.robust.real_loop", "lmi_ptc._results"):
         result = doctest.testmod(importlib.import_module(name))
         assert result.failed == 0, name
+
+
+def test_saved_benchmark_results_are_strict_json(strict_json):
+    from pathlib import Path
+    results = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+    files = sorted(results.glob("*.json"))
+    assert files
+    for path in files:
+        strict_json(path.read_text())

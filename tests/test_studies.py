@@ -127,3 +127,16 @@ def test_real_loop_measures(paper):
     assert row["error"] is None
     assert row["direct_lmi"] < 0.48 <= row["direct_lmi_real"] <= row["constant_theta_limit_real"]
     assert row["b_real"] >= paper.T and row["real_loop_residual"] > 0
+
+
+def test_a_row_does_not_depend_on_the_rows_before_it(paper):
+    # Rows no longer clear the compiled SDPs: every solve starts a new Clarabel solver, so the
+    # same configuration gives the same row after another one (as on a fresh worker).
+    from lmi_ptc.synthesis import clear_cache
+    a, b = {"N": 30, "topology": "ring", "c1": 0.9}, {"N": 7, "topology": "path", "c1": 0.5}
+    clear_cache()
+    first = run_configuration(paper, a, ("c", "b", "kappa_b"))
+    run_configuration(paper, b, ("c", "b", "kappa_b"))
+    again = run_configuration(paper, a, ("c", "b", "kappa_b"))
+    assert first["error"] is None
+    assert [first[m] for m in ("c", "b", "kappa_b")] == [again[m] for m in ("c", "b", "kappa_b")]

@@ -1,6 +1,9 @@
 """Conservatism studies: sweeps over design choices, empirical limits, plots.
 
-``sweep``      grids of configurations on any executor, the table of rows
+``sweep``      grids of configurations on any executor, the table of rows (the driver)
+``rows``       one configuration's problem and measures
+``journal``    finished rows on disk as they finish; resuming
+``executors``  serial, any executor, local pools that survive a dead worker (internal)
 ``measures``   the named measures a sweep evaluates
 ``empirical``  the empirical sensitivity limit of a design (adversarial simulation)
 ``plots``      figures of a sweep

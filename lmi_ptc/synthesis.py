@@ -194,9 +194,9 @@ def _lyapunov_blocks(problem, rhs_c, rhs_0):
 # -- the per-block SDPs (DPP, compiled once per (n, kind, objective)) ----------
 
 # A compiled CVXPY problem holds its parameter and variable values: one lock makes "set the
-# parameters, solve, read P" atomic, so designs can run from threads. Measured against a
-# per-thread cache (docs/benchmarks.md): the lock costs less, as Clarabel and CVXPY hold the
-# GIL and threads would not solve in parallel anyway.
+# parameters, solve, read P" atomic, so designs can run from threads. A per-thread cache cost
+# more (16 designs on 8 new threads: 0.64 s against 0.43 s with the lock), as Clarabel and
+# CVXPY hold the GIL and threads do not solve in parallel anyway (benchmarks/bench_threads.py).
 _BLOCK_PROBLEMS = {}
 _BLOCK_LOCK = threading.Lock()
 

@@ -43,9 +43,11 @@ class OutputFeedbackDesign(DesignResult):
     c : float
         (c).
     b_pencil : float
-        Largest finite eigenvalue of the (b) pencil ``sigma(Q_b2, -Q_b1)``.
+        Largest finite eigenvalue of the (b) pencil ``sigma(Q_b2, -Q_b1)`` (with the eigenbasis,
+        of its blocks).
     b : float
-        ``max(b_pencil, T)``, (b).
+        ``max(b_pencil, T)``, (b); raised to the returned matrices' own threshold when the
+        blocks' value does not hold on them (docs/conventions.md §4).
     delta_theta_bound : float
         The paper's bound ``1 / |Pc Ag|`` with the Frobenius norm, (allowable).
     delta_theta_bound_spectral : float

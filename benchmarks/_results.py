@@ -2,28 +2,23 @@
 row in a fresh process (shared by the benchmark scripts)."""
 
 import multiprocessing as mp
-import platform
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
-import numpy as np
-import scipy
-
-from lmi_ptc import to_json
+from lmi_ptc import provenance, to_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def run_meta(**extra):
-    """Date (UTC), machine, Python, numpy and scipy versions, and any extra fields."""
-    return {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {mp.cpu_count()} cores, {platform.platform()}",
-            "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__, **extra}
+    """What produced the results (lmi_ptc.provenance: the toolbox's version and git commit, the
+    versions of Python, numpy, scipy, cvxpy, clarabel and matplotlib, the machine, the date in
+    UTC), and any extra fields."""
+    return {**provenance(), **extra}
 
 
 def save(name, text, meta, rows):
-    """Write ``results/<name>.md`` (the printed table) and ``results/<name>.json`` (meta and rows)."""
+    """Write ``results/<name>.md`` (the printed table) and ``results/<name>.json`` (meta, rows)."""
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{name}.md").write_text(text if text.endswith("\n") else text + "\n")
     # strict JSON: a non-finite number is null with a "<name>_reason" sibling (lmi_ptc.to_json)

@@ -26,22 +26,16 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 ``robust.common``, ``robust.bisection``) are shared internals: their names may change.
 """
 
+import importlib
+
 from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
                          LmiPtcError, ModelError, NotCertifiedError, NotHurwitzError, PencilError,
                          SensitivityError, SimulationWarning, SolverError, SweepInterrupted)
-from ._results import from_json, to_json
-from .model import ConsensusProblem, Network
-from .synthesis import SynthesisResult, synthesize_output_feedback, synthesize_state_feedback
-from .design import (OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign,
-                     design_output_feedback, design_practical, design_state_feedback)
-from . import inequalities, pencil, robust, simulation
-from .simulation import SimulationResult, robot_manipulators, simulate
-from .robust import (certified_delta_theta, compare_pencil_lmi, conservatism_table,
-                     constant_theta_limit, design_real_loop, min_b_gevp)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "provenance",
     "Network", "ConsensusProblem", "to_json", "from_json",
     "SynthesisResult", "synthesize_output_feedback", "synthesize_state_feedback",
     "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
@@ -55,3 +49,40 @@ __all__ = [
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
     "JournalError", "ExecutorError", "SweepInterrupted",
 ]
+
+#: Where each public name lives; it is imported on first use (PEP 562), so that
+#: ``import lmi_ptc`` and ``lmi-ptc --help`` load neither cvxpy nor scipy nor matplotlib.
+_LAZY = {
+    "provenance": "._provenance",
+    "to_json": "._results", "from_json": "._results",
+    "Network": ".model", "ConsensusProblem": ".model",
+    "SynthesisResult": ".synthesis", "synthesize_output_feedback": ".synthesis",
+    "synthesize_state_feedback": ".synthesis",
+    "OutputFeedbackDesign": ".design", "PracticalDesign": ".design",
+    "StateFeedbackDesign": ".design", "design_output_feedback": ".design",
+    "design_practical": ".design", "design_state_feedback": ".design",
+    "SimulationResult": ".simulation", "robot_manipulators": ".simulation",
+    "simulate": ".simulation",
+    "certified_delta_theta": ".robust", "compare_pencil_lmi": ".robust",
+    "conservatism_table": ".robust", "constant_theta_limit": ".robust",
+    "design_real_loop": ".robust", "min_b_gevp": ".robust",
+}
+#: Subpackages and modules reachable as attributes (``lmi_ptc.robust``), imported on first use.
+_SUBMODULES = ("inequalities", "pencil", "robust", "simulation", "design", "studies", "model",
+               "synthesis", "examples", "config", "cli", "eigen", "eigenbasis", "error_systems",
+               "lyapunov", "paper", "solver", "tolerances", "exceptions")
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value   # the next look-up is a plain attribute
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))

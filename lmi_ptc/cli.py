@@ -35,20 +35,35 @@ import os
 import shlex
 import sys
 
+from . import __version__
 from ._outputs import output_file, output_folder
-from ._results import format_table, format_value, to_json
-from .config import DEFAULT_MEASURES
 from .exceptions import ConfigError, LmiPtcError
 
-__all__ = ["main", "format_table"]
+__all__ = ["main", "format_table"]  # noqa: F822 (format_table: module __getattr__)
+
+# numpy, scipy, cvxpy and matplotlib are imported by the commands, not here: ``lmi-ptc --help``
+# and ``--version`` load argparse and the exceptions only.
+
+
+def __getattr__(name):
+    if name == "format_table":   # re-exported (lmi_ptc._results), imported on first use
+        from ._results import format_table
+        return format_table
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _print_json(value):
-    """Strict JSON on stdout (non-finite numbers as null with a reason: lmi_ptc._results)."""
+    """Strict JSON on stdout (non-finite numbers as null with a reason: lmi_ptc._results), with
+    the provenance of the result (:func:`lmi_ptc.provenance`) when ``value`` is a dict."""
+    from ._provenance import provenance
+    from ._results import to_json
+    if isinstance(value, dict):
+        value = {**value, "provenance": provenance()}
     print(to_json(value))
 
 
 def _cmd_paper(args):
+    from ._results import format_table, format_value
     from .design import design_output_feedback
     from .examples import PAPER, model_check, paper_problem, reproduce_paper
     figure = None if args.json or args.no_simulate else output_file(args.figure, "--figure",
@@ -87,6 +102,7 @@ def _lyapunov_cell(check):
 
 
 def _simulate_paper(design, path):
+    from ._results import format_table, format_value
     from .design import design_practical
     from .examples import PAPER, paper_initial_state
     from .simulation import paper_sensitivity, robot_manipulators, simulate
@@ -163,7 +179,7 @@ def _cmd_simulate(args):
 
 
 def _cmd_sweep(args):
-    from .config import load_config, problem_from_config
+    from .config import DEFAULT_MEASURES, load_config, problem_from_config
     from .exceptions import SweepInterrupted
     from .studies import study_fingerprint, sweep
     config = load_config(args.config)
@@ -172,14 +188,14 @@ def _cmd_sweep(args):
     if not grid:
         raise ConfigError(f"{args.config}: a study needs a [grid] section with at least one axis")
     opts = config.get("sweep", {})
-    executor = {"serial": "serial", "process": None}.get(opts.get("executor", "process"), "invalid")
-    if executor == "invalid":
-        raise ConfigError("[sweep] executor must be 'process' or 'serial'; "
-                          f"got {opts.get('executor')!r}")
+    where = ("--executor", args.executor) if args.executor else (
+        "[sweep] executor", opts.get("executor", "process"))
+    kind, address = _parse_executor(*where)
     measures = opts.get("measures", DEFAULT_MEASURES)
     out = output_folder(args.out, "--out")
     journal = out / SWEEP_JOURNAL
     kept = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures), args)
+    executor = _open_executor(kind, address, where[0])
     try:
         table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
                       max_workers=opts.get("max_workers"), journal=journal,
@@ -192,11 +208,54 @@ def _cmd_sweep(args):
               f"{shlex.quote(args.config)} --out {shlex.quote(str(out))} --resume",
               file=sys.stderr)
         return 130
+    finally:
+        if kind == "dask":
+            executor.close()
+    if args.json:
+        _print_json(table.to_dict())
+        return 0
     errors = sum(1 for r in table if r["error"])
     resumed = f" ({kept} from the journal)" if kept else ""
     print(f"{len(table)} configurations{resumed}, {errors} with errors; wrote "
           + ", ".join(str(p) for p in written))
     return 0
+
+
+#: The executors of ``lmi-ptc sweep`` (``--executor`` or ``[sweep] executor``).
+SWEEP_EXECUTORS = ("process", "serial", "dask://HOST:PORT")
+
+
+def _parse_executor(source, spec):
+    """``(kind, address)`` of an executor named by ``source`` (the option or the TOML key):
+    ``"process"`` (local processes), ``"serial"`` or ``"dask://HOST:PORT"`` (a Dask scheduler)."""
+    if spec in ("process", "serial"):
+        return spec, None
+    if isinstance(spec, str) and spec.startswith("dask://"):
+        host, _, port = spec[len("dask://"):].rpartition(":")
+        if not host or not port.isdigit():
+            raise ConfigError(f"{source} {spec!r}: a Dask scheduler is dask://HOST:PORT "
+                              "(e.g. dask://127.0.0.1:8786)")
+        return "dask", f"tcp://{host}:{port}"
+    raise ConfigError(f"{source} must be one of {', '.join(SWEEP_EXECUTORS)}; got {spec!r}")
+
+
+def _open_executor(kind, address, source):
+    """What :func:`lmi_ptc.studies.sweep` takes as ``executor`` for a parsed executor: a
+    ``dask.distributed.Client`` connected to ``address`` for Dask (the caller closes it)."""
+    if kind != "dask":
+        return "serial" if kind == "serial" else None
+    from .exceptions import ExecutorError
+    from .tolerances import DASK_CONNECT_SECONDS
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ConfigError(f"{source} {address}: a Dask executor needs dask.distributed, which is "
+                          "not installed (pip install 'lmi_ptc[dask]')") from None
+    try:
+        return Client(address, timeout=DASK_CONNECT_SECONDS)
+    except OSError as exc:
+        raise ExecutorError(f"{source}: cannot connect to the Dask scheduler at {address} "
+                            f"within {DASK_CONNECT_SECONDS:g} s ({exc})") from None
 
 
 #: The sweep command's journal in ``--out`` (lmi_ptc.studies.read_journal reads it).
@@ -237,8 +296,11 @@ def _prepare_sweep_out(out, fingerprint, args):
 
 def _write_sweep_outputs(table, out, config, grid, measures):
     from .studies import plot_allowable_vs_n, plot_sweep
+    from ._provenance import provenance
+    from ._results import to_json
     table.to_csv(out / "table.csv")
-    table.to_json(out / "table.json")
+    # the table (SweepTable.to_dict) and what produced it: what ``--json`` prints too
+    (out / "table.json").write_text(to_json({**table.to_dict(), "provenance": provenance()}))
     written = [out / "table.csv", out / "table.json"]
     plots = config.get("plots", {})
     axes = list(grid)
@@ -255,8 +317,34 @@ def _write_sweep_outputs(table, out, config, grid, measures):
     return written
 
 
+#: The top-level help's examples (``lmi-ptc --help``).
+EXAMPLES = """\
+examples:
+  lmi-ptc paper                         reproduce the paper's example, certify and simulate it
+  lmi-ptc paper --json --no-simulate    the same as strict JSON, without the simulation
+  lmi-ptc design examples/paper_design.toml --json
+                                        the design a configuration asks for, as JSON
+  lmi-ptc simulate examples/paper_simulate.toml --figure run.png
+                                        design, simulate, check the Lyapunov bound, plot
+  lmi-ptc sweep examples/study_paper.toml --out study --executor serial
+                                        a conservatism study: table.csv, table.json, figures
+  lmi-ptc sweep examples/study_paper.toml --out study --resume
+                                        finish an interrupted study (only its missing rows)
+  lmi-ptc sweep STUDY.toml --executor dask://127.0.0.1:8786 --json
+                                        on a Dask cluster, the table as JSON on stdout
+
+Followers are numbered 1..N in every message and table (the leader is agent 0); the Python API
+indexes them from 0 (docs/conventions.md). Bad input ends with status 2 and one line on stderr,
+Ctrl-C with status 130; --debug shows the traceback of an unexpected error.
+"""
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog="lmi-ptc", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="lmi-ptc", epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Design, certify and simulate prescribed-time leader-following consensus\n"
+                    "(matrix pencils and LMIs), and run conservatism studies.")
+    parser.add_argument("--version", action="version", version=f"lmi_ptc {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an unexpected error (also LMI_PTC_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -281,6 +369,11 @@ def build_parser():
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
     p.add_argument("--out", default="study-out", help="output folder (default: study-out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true",
+                   help="print the table (as in table.json) as strict JSON on stdout")
+    p.add_argument("--executor", metavar="process|serial|dask://HOST:PORT",
+                   help="where the rows run (overrides [sweep] executor; default: process, a "
+                        "local process pool)")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
                        help="finish the study whose journal is in --out (only its missing rows)")

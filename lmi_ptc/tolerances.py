@@ -36,6 +36,8 @@ __all__ = [
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
     "SWEEP_WORKER_RETRIES", "ORPHAN_POLL_SECONDS",
+    # provenance
+    "GIT_TIMEOUT_SECONDS", "DASK_CONNECT_SECONDS",
 ]
 
 # -- input budgets ----------------------------------------------------------------------------
@@ -306,3 +308,11 @@ SWEEP_WORKER_RETRIES = 2
 #: A local-pool worker checks every this many seconds that the process that started it is alive,
 #: and exits when it is gone (a parent killed by SIGKILL leaves no worker computing).
 ORPHAN_POLL_SECONDS = 0.2
+
+#: Budget of each ``git`` call that records a result's commit (lmi_ptc.provenance): a slow or
+#: hung git (a network file system, a lock) gives ``git_commit = None``, never a delay.
+GIT_TIMEOUT_SECONDS = 2.0
+
+#: Budget of ``lmi-ptc sweep --executor dask://HOST:PORT`` to reach the Dask scheduler: beyond
+#: it the command ends with one line (exit status 2) instead of Dask's 30 s default wait.
+DASK_CONNECT_SECONDS = 10.0

@@ -12,6 +12,7 @@ import hashlib
 import json
 import os
 
+from .._provenance import provenance
 from .._results import from_plain_json, to_json, to_plain
 from ..exceptions import JournalError
 
@@ -120,7 +121,8 @@ def open_journal(path, resume, fingerprint, keys, measures, n_rows):
         return None, {}
     path = Path(path)
     header = {"lmi_ptc_sweep_journal": JOURNAL_FORMAT, "fingerprint": fingerprint,
-              "n_rows": n_rows, "axes": list(keys), "measures": list(measures)}
+              "n_rows": n_rows, "axes": list(keys), "measures": list(measures),
+              "provenance": provenance()}
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         return Journal(path, header), {}

@@ -26,8 +26,7 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 ``robust.common``, ``robust.bisection``) are shared internals: their names may change.
 """
 
-import importlib
-
+from ._lazy import lazy_names
 from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
                          LmiPtcError, ModelError, NotCertifiedError, NotHurwitzError, PencilError,
                          SensitivityError, SimulationWarning, SolverError, SweepInterrupted)
@@ -73,16 +72,4 @@ _SUBMODULES = ("inequalities", "pencil", "robust", "simulation", "design", "stud
                "lyapunov", "paper", "solver", "tolerances", "exceptions")
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
-    elif name in _SUBMODULES:
-        value = importlib.import_module(f".{name}", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value   # the next look-up is a plain attribute
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, _SUBMODULES)

@@ -7,11 +7,8 @@ that records it, and maps each status explicitly to an outcome here.
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 import warnings
-
-import cvxpy as cp
-import cvxpy.settings as cps
-from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
 
 from ._results import Result
 from ._validation import optional_time_limit
@@ -61,19 +58,23 @@ OUTCOME = {
 }
 
 
-class _RecordingClarabel(_CvxpyClarabel):
-    """CVXPY's Clarabel interface, keeping Clarabel's own status string."""
+@lru_cache(maxsize=1)
+def _recording_clarabel():
+    """CVXPY's Clarabel interface, keeping Clarabel's own status string (built on first use:
+    cvxpy loads in about a second, which ``import lmi_ptc`` does not pay)."""
+    import cvxpy.settings as cps
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
-    def name(self):
-        return "LMI_PTC_CLARABEL"
+    class RecordingClarabel(CLARABEL):
+        def name(self):
+            return "LMI_PTC_CLARABEL"
 
-    def invert(self, solution, inverse_data):
-        result = super().invert(solution, inverse_data)
-        result.attr[cps.EXTRA_STATS] = {"clarabel_status": str(solution.status)}
-        return result
+        def invert(self, solution, inverse_data):
+            result = super().invert(solution, inverse_data)
+            result.attr[cps.EXTRA_STATS] = {"clarabel_status": str(solution.status)}
+            return result
 
-
-_SOLVER = _RecordingClarabel()
+    return RecordingClarabel()
 
 
 @dataclass(frozen=True, repr=False)
@@ -120,6 +121,7 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
     -------
     SolveInfo
     """
+    import cvxpy as cp
     opts = {}
     if optional_time_limit(time_limit) is not None:
         opts["time_limit"] = float(time_limit)
@@ -130,7 +132,7 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
             # warm_start=False: a new Clarabel solver per solve, equilibrated for this data.
             # CVXPY's warm start would update the previous solver's data in place and keep
             # its equilibration, so results would depend on what was solved before.
-            problem.solve(solver=_SOLVER, warm_start=False, **opts)
+            problem.solve(solver=_recording_clarabel(), warm_start=False, **opts)
         except cp.error.SolverError as exc:
             if raise_on_failure:
                 raise SolverError(f"Clarabel failed on {name}: {exc}", status=UNSOLVED,

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 import threading
 import time
 
-import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
@@ -212,6 +211,7 @@ def _block_problem(n, kind, objective):
 
     Call with ``_BLOCK_LOCK`` held.
     """
+    import cvxpy as cp   # on first use: import lmi_ptc does not load cvxpy
     key = (n, kind, objective)
     if key in _BLOCK_PROBLEMS:
         return _BLOCK_PROBLEMS[key]
@@ -411,6 +411,7 @@ def _lyapunov_58_constraint(H, q):
 
 
 def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
+    import cvxpy as cp   # on first use: import lmi_ptc does not load cvxpy
     nN = problem.nN
     Pc = cp.Variable((nN, nN), symmetric=True)
     PA = Pc @ problem.Ac
@@ -449,6 +450,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
     ----------
     Paper, (17).
     """
+    import cvxpy as cp   # on first use: import lmi_ptc does not load cvxpy
     mu = _check_common(problem, objective, method, margin, allow_zero_margin=(method == "lyapunov"))
     time_limit = optional_time_limit(time_limit)
     t0 = time.perf_counter()

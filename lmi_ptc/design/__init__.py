@@ -14,12 +14,17 @@ certificate that fails raises :class:`~lmi_ptc.exceptions.NotCertifiedError`.
 The certificates of Theorems 3 and 4 are of the paper's error system (33)
 (``design.model == "paper"``).
 """
+from .._lazy import lazy_names
 
-from .certificates import CERTIFICATES, REMEDIES
-from .theorem2 import StateFeedbackDesign, design_state_feedback
-from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
-from .real_loop import RealLoopCheck, real_loop_check
-from .theorem4 import PracticalDesign, design_practical
+#: Where each public name lives, imported on first use (lmi_ptc._lazy).
+_WHERE = {
+    "CERTIFICATES": ".certificates", "REMEDIES": ".certificates",
+    "StateFeedbackDesign": ".theorem2", "design_state_feedback": ".theorem2",
+    "OutputFeedbackDesign": ".theorem3", "design_output_feedback": ".theorem3",
+    "initial_lyapunov_value": ".theorem3",
+    "RealLoopCheck": ".real_loop", "real_loop_check": ".real_loop",
+    "PracticalDesign": ".theorem4", "design_practical": ".theorem4",
+}
 
 __all__ = [
     "CERTIFICATES",
@@ -34,3 +39,5 @@ __all__ = [
     "RealLoopCheck",
     "real_loop_check",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)

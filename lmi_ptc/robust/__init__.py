@@ -29,16 +29,21 @@ References
    Inequalities in System and Control Theory*, SIAM 1994: §5.1 (quadratic
    stability of polytopic and norm-bound systems), §2.3 (GEVP).
 """
+from .._lazy import lazy_names
 
-from ..tolerances import LMI_AGREEMENT_RTOL, VERTEX_N_LIMIT
-from .common import METHODS
-from .compare import PencilLmiRow, compare_pencil_lmi
-from .forms import BisectionStep
-from .gevp import RobustDesign, min_b_gevp
-from .hurwitz import ConstantThetaLimit, constant_theta_limit
-from .real_loop import RobustPracticalDesign, design_real_loop
-from .sensitivity import CertifiedSensitivity, certified_delta_theta
-from .table import PUBLISHED_BOUND, ConservatismRow, conservatism_table, format_conservatism
+#: Where each public name lives, imported on first use (lmi_ptc._lazy).
+_WHERE = {
+    "LMI_AGREEMENT_RTOL": "..tolerances", "VERTEX_N_LIMIT": "..tolerances",
+    "METHODS": ".common",
+    "PencilLmiRow": ".compare", "compare_pencil_lmi": ".compare",
+    "BisectionStep": ".forms",
+    "RobustDesign": ".gevp", "min_b_gevp": ".gevp",
+    "ConstantThetaLimit": ".hurwitz", "constant_theta_limit": ".hurwitz",
+    "RobustPracticalDesign": ".real_loop", "design_real_loop": ".real_loop",
+    "CertifiedSensitivity": ".sensitivity", "certified_delta_theta": ".sensitivity",
+    "PUBLISHED_BOUND": ".table", "ConservatismRow": ".table", "conservatism_table": ".table",
+    "format_conservatism": ".table",
+}
 
 __all__ = [
     "LMI_AGREEMENT_RTOL",
@@ -60,3 +65,5 @@ __all__ = [
     "conservatism_table",
     "format_conservatism",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)

@@ -55,16 +55,21 @@ Paper equations (model), (alpha-t), (time-transformation), (u_k_1), (observer),
 (29), (30), (32), (33), (35), (dV-2), (dV-final), (alpha0-t), (dV-O), (dV-O-2),
 (omega), (59-1), (model-robot).
 """
+from .._lazy import lazy_names
 
-from ..exceptions import SimulationWarning
-from ..tolerances import DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, LYAPUNOV_RTOL, SENSITIVITY_ATOL
-from .benchmark import benchmark_inputs, benchmark_row
-from .plants import IntegratorChain, robot_manipulators
-from .result import LyapunovCheck, SimulationResult
-from .run import simulate
-from .sensitivity import (AdversarialSensitivity, ConstantSensitivity,
-                          PiecewiseConstantSensitivity, SensitivityModel, SinusoidalSensitivity,
-                          paper_sensitivity)
+#: Where each public name lives, imported on first use (lmi_ptc._lazy).
+_WHERE = {
+    "SimulationWarning": "..exceptions",
+    "DEFAULT_T_MARGIN": "..tolerances", "DIVERGENCE_LIMIT": "..tolerances",
+    "LYAPUNOV_RTOL": "..tolerances", "SENSITIVITY_ATOL": "..tolerances",
+    "benchmark_inputs": ".benchmark", "benchmark_row": ".benchmark",
+    "IntegratorChain": ".plants", "robot_manipulators": ".plants",
+    "LyapunovCheck": ".result", "SimulationResult": ".result",
+    "simulate": ".run",
+    "AdversarialSensitivity": ".sensitivity", "ConstantSensitivity": ".sensitivity",
+    "PiecewiseConstantSensitivity": ".sensitivity", "SensitivityModel": ".sensitivity",
+    "SinusoidalSensitivity": ".sensitivity", "paper_sensitivity": ".sensitivity",
+}
 
 __all__ = [
     "LYAPUNOV_RTOL",
@@ -86,3 +91,5 @@ __all__ = [
     "benchmark_inputs",
     "benchmark_row",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)

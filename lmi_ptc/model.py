@@ -71,6 +71,59 @@ def _network_memory(N):
                  "adjacency, Laplacian, Lbar, its eigenvectors, workspace")
 
 
+def _adjacency_array(adjacency):
+    """``adjacency`` as a float array: a scipy sparse matrix made dense once its dense matrices
+    are known to fit; a networkx graph refused with the constructor that takes it."""
+    if type(adjacency).__module__.split(".")[0] == "networkx":
+        raise GraphError("adjacency is a networkx graph; build the network with "
+                         "Network.from_networkx(graph, pinning=...)")
+    if sp.issparse(adjacency):
+        if adjacency.ndim != 2 or adjacency.shape[0] != adjacency.shape[1]:
+            raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
+        _network_memory(adjacency.shape[0])
+        adjacency = adjacency.toarray()
+    return finite_array(adjacency, "adjacency", ndim=2)
+
+
+def _graph_adjacency(graph, weight):
+    """The dense adjacency of an undirected networkx graph, in the order of ``graph.nodes``."""
+    import networkx as nx
+    if not isinstance(graph, nx.Graph):
+        raise GraphError(f"graph must be a networkx Graph; got {type(graph).__name__}")
+    if graph.is_directed() or graph.is_multigraph():
+        raise GraphError(f"graph must be an undirected simple graph (networkx.Graph); got a "
+                         f"{type(graph).__name__}, whose edges lmi_ptc would have to merge")
+    nodes = list(graph.nodes)
+    if not nodes:
+        raise GraphError("graph must have at least one node (follower); it is empty")
+    _network_memory(len(nodes))
+    index = {node: k for k, node in enumerate(nodes)}
+    adjacency = np.zeros((len(nodes), len(nodes)))
+    edges = (((u, v, 1.0) for u, v in graph.edges) if weight is None
+             else graph.edges(data=weight, default=1.0))
+    for u, v, w in edges:
+        if u == v:
+            raise GraphError(f"graph has a self-loop at node {u!r}; followers have none")
+        w = real_number(w, f"the weight {weight!r} of edge ({u!r}, {v!r})", error=GraphError)
+        adjacency[index[u], index[v]] = adjacency[index[v], index[u]] = w
+    return adjacency, nodes
+
+
+def _graph_pinning(pinning, nodes):
+    """Pinning weights in node order from a mapping ``{node: weight}`` (others 0) or a sequence
+    or scalar (as for :class:`Network`)."""
+    if not isinstance(pinning, dict):
+        return pinning
+    index = {node: k for k, node in enumerate(nodes)}
+    unknown = [node for node in pinning if node not in index]
+    if unknown:
+        raise GraphError(f"pinning names nodes that are not in the graph: {unknown[:5]!r}")
+    p = np.zeros(len(nodes))
+    for node, w in pinning.items():
+        p[index[node]] = real_number(w, f"pinning[{node!r}]", error=GraphError)
+    return p
+
+
 class Network:
     """Weighted undirected graph of N followers with pinning to the leader.
 
@@ -79,8 +132,11 @@ class Network:
 
     Parameters
     ----------
-    adjacency : (N, N) array_like
-        Symmetric non-negative weights ``a[k, j]`` with zero diagonal.
+    adjacency : (N, N) array_like or scipy sparse matrix
+        Symmetric non-negative weights ``a[k, j]`` with zero diagonal. A sparse matrix is made
+        dense (the toolbox's matrices are dense) after checking that the network's dense
+        matrices fit the memory budget (:data:`~lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`).
+        A networkx graph goes through :meth:`from_networkx`.
     pinning : (N,) array_like
         Pinning weights ``p[k] >= 0``; ``p[k] > 0`` when follower k hears the leader.
 
@@ -100,11 +156,13 @@ class Network:
 
     Notes
     -----
-    Followers are indexed from 0 in this API (the paper numbers them from 1).
+    Followers are indexed from 0 in this API (Python indices: ``adjacency[k]``, ``pinned=(0,)``);
+    every message, legend and table numbers them 1..N as the paper does, the leader being agent
+    0 (docs/conventions.md §1).
     """
 
     def __init__(self, adjacency, pinning):
-        adjacency = finite_array(adjacency, "adjacency", ndim=2)
+        adjacency = _adjacency_array(adjacency)
         N = adjacency.shape[0]
         if adjacency.shape != (N, N):
             raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
@@ -174,6 +232,49 @@ class Network:
             raise GraphError(f"lbar row sums are the pinning weights and must be >= 0; "
                              f"row {k} sums to {pinning[k]:g}")
         return cls(adjacency, pinning)
+
+    @classmethod
+    def from_networkx(cls, graph, pinning, weight="weight"):
+        """The network of an undirected networkx graph (networkx is an optional extra).
+
+        Follower k (0-based, follower k + 1 in messages) is the k-th node of ``graph.nodes``
+        (insertion order): ``list(graph.nodes)`` maps followers back to the graph's nodes.
+
+        Parameters
+        ----------
+        graph : networkx.Graph
+            Undirected, without parallel edges or self-loops, connected.
+        pinning : dict, (N,) array_like or float
+            ``{node: weight}`` (nodes left out are not pinned), or the weights in node order,
+            or one weight for every node.
+        weight : str or None
+            The edge attribute holding the weight (an edge without it weighs 1, as in
+            networkx); None gives every edge weight 1.
+
+        Returns
+        -------
+        Network
+
+        Raises
+        ------
+        GraphError
+            A directed graph or multigraph, a self-loop, an empty graph, a weight that is not a
+            real number, pinning naming nodes not in the graph; then as :class:`Network`.
+        ImportError
+            networkx is not installed.
+
+        Examples
+        --------
+        >>> import networkx as nx                                  # doctest: +SKIP
+        >>> net = Network.from_networkx(nx.path_graph(4), pinning={0: 1.0})  # doctest: +SKIP
+        """
+        try:
+            import networkx  # noqa: F401  (the graph's package, for the clear error)
+        except ImportError:
+            raise ImportError("Network.from_networkx needs networkx: pip install networkx "
+                              "(or lmi_ptc[networkx])") from None
+        adjacency, nodes = _graph_adjacency(graph, weight)
+        return cls(adjacency, _graph_pinning(pinning, nodes))
 
     @staticmethod
     def _pinning_vector(N, pinned, pin_weight):

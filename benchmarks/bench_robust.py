@@ -23,6 +23,8 @@ from pathlib import Path
 
 from _results import run_in_fresh_process, run_meta, save
 
+from lmi_ptc._results import markdown_cell
+
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
 BEGIN, END = "<!-- robust LMIs: benchmarks/bench_robust.py -->", "<!-- end of robust LMIs -->"
 NS = (4, 6, 8, 12, 20)
@@ -91,7 +93,7 @@ def table(rows):
             f"{_fmt(r.get('certified_max_delta_theta'), '.4f')} | {r.get('sdps', '-')} | "
             f"{r.get('lmi_size', '-')} | {r.get('n_vertices', '-')} | "
             f"{_fmt(r.get('time_s'), '.2f')} | {_fmt(r.get('least_b'), '.4g')} | "
-            f"{_fmt(r.get('gevp_s'), '.2f')} | {r.get('error', '')} |")
+            f"{_fmt(r.get('gevp_s'), '.2f')} | {markdown_cell(r.get('error', ''))} |")
     return "\n".join(lines)
 
 

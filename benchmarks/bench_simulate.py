@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lmi_ptc._results import format_table
+
 from _results import run_meta, save
 
 HERE = Path(__file__).resolve().parent
@@ -164,9 +166,9 @@ def markdown(rows, meta):
            f"scipy {meta['scipy']}. Times are wall-clock seconds of `simulate` (best of the repeats; the "
            f"design is timed separately). Robot manipulators, leader at rest at the origin, "
            f"theta_k = 1 + kappa_k |sin(10 t)|.", "",
-           "| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        out.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in cols) + " |")
+           # Markdown cells escaped: "peak |u|" holds a "|"
+           format_table([h for _, h in cols], [[_fmt(r.get(k)) for k, _ in cols] for r in rows],
+                        markdown=True)]
     out.append("")
     for r in rows:
         if r.get("note") or "Lyapunov" in r.get("design_route", ""):

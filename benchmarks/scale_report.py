@@ -8,17 +8,20 @@ from pathlib import Path
 
 import numpy as np
 
+from lmi_ptc._results import format_table
+
 from scale_rows import C1, KAPPA_A, SYMBOLIC_PENCILS, default_atol, integrators
 
 NOTES = Path(__file__).resolve().parent.parent / "docs" / "benchmarks_notes.md"
 
 
 def markdown_table(rows, cols, title):
-    out = [f"### {title}", "", "| " + " | ".join(c for c, _, _ in cols) + " |",
-           "|" + "---|" * len(cols)]
-    for r in rows:
-        out.append("| " + " | ".join(fmt(r.get(k)) if r.get(k) is not None else "-" for _, k, fmt in cols) + " |")
-    return "\n".join(out) + "\n"
+    # Markdown cells escaped (format_table): a header such as 1/|Pc Ag|_F or an error message
+    # holds a "|"
+    table = format_table([c for c, _, _ in cols],
+                         [[fmt(r.get(k)) if r.get(k) is not None else "-" for _, k, fmt in cols]
+                          for r in rows], markdown=True)
+    return f"### {title}\n\n{table}\n"
 
 
 def targets(rows):

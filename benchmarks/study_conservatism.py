@@ -17,6 +17,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 import platform
 
+from lmi_ptc._results import format_table
+
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 FIGS = DOCS / "figures"
 BOUNDS = ("allowable_frobenius", "allowable_spectral", "allowable_exact", "direct_lmi", "constant_theta_limit")
@@ -29,9 +31,8 @@ def _fmt(x):
 
 
 def _table(rows, cols):
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    out += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rows]
-    return "\n".join(out)
+    # Markdown cells escaped: a quantity such as 1/|Pc Ag| holds a "|"
+    return format_table(cols, [[_fmt(r.get(c)) for c in cols] for r in rows], markdown=True)
 
 
 def main():

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 __all__ = ["Result", "to_plain", "to_json", "from_json", "from_plain_json", "format_table",
-           "format_value"]
+           "format_value", "markdown_cell"]
 
 _DROP = object()   # marker: leave this entry out of the dict
 
@@ -150,8 +150,22 @@ def format_value(x):
     return str(x)
 
 
-def format_table(header, rows):
-    """Plain-text table with columns sized to their contents."""
+def markdown_cell(value):
+    """``value`` as the text of a Markdown table cell: ``|`` escaped (``\\|``; a bare one would
+    end the cell) and line breaks as spaces (a table row is one line)."""
+    text = " ".join(str(value).splitlines())
+    return text.replace("|", "\\|")
+
+
+def format_table(header, rows, *, markdown=False):
+    """A table of ``header`` and ``rows`` (cells as given, through ``str``): plain text with
+    columns sized to their contents, or with ``markdown=True`` a Markdown (GFM) table whose
+    cells are escaped by :func:`markdown_cell`."""
+    if markdown:
+        def md_line(cells):
+            return "| " + " | ".join(markdown_cell(c) for c in cells) + " |"
+        return "\n".join([md_line(header), "|" + "---|" * len(header)]
+                         + [md_line(r) for r in rows])
     cells = [[str(h) for h in header]] + [[str(c) for c in r] for r in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
 

@@ -63,9 +63,8 @@ def _print_json(value):
 
 
 def _cmd_paper(args):
-    from ._results import format_table, format_value
     from .design import design_output_feedback
-    from .examples import PAPER, model_check, paper_problem, reproduce_paper
+    from .examples import PAPER, format_reproduction, model_check, paper_problem, reproduce_paper
     figure = None if args.json or args.no_simulate else output_file(args.figure, "--figure",
                                                                       figure=True)
     rows = reproduce_paper()
@@ -78,12 +77,7 @@ def _cmd_paper(args):
                      "design": design.to_dict(matrices=False), "model_check": check.to_dict()})
         return 0
     print("Reproduction of the paper's example (Ye, Wen, Song; Section 'Simulations')")
-    print(format_table(["quantity", "published", "recomputed", "reproduced"],
-                       [[r.quantity, format_value(r.published), format_value(r.recomputed),
-                         format_value(r.reproduced)] for r in rows]))
-    print()
-    for r in rows:
-        print(f"* {r.quantity}: {r.note}")
+    print(format_reproduction(rows))
     print()
     print(f"Certified Theorem 3 design of the example (c1 = {PAPER['c1']}, kappa_a = "
           f"{PAPER['kappa_a']}, T = {problem.T:g}, delta_theta = {problem.delta_theta.tolist()})")

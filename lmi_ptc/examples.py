@@ -18,7 +18,7 @@ import numpy as np
 from .design import design_output_feedback
 from .model import ConsensusProblem, Network, he
 from . import inequalities as ineq
-from ._results import Result
+from ._results import Result, format_table, format_value
 from .synthesis import lyapunov_equation_pair, synthesize_output_feedback
 from .paper import PAPER
 from .tolerances import NEAR_EQUALITY_MARGIN, REPORT_ROUNDING_FLOOR, REPRODUCTION_HALF_UNITS
@@ -29,6 +29,7 @@ __all__ = [
     "paper_initial_state",
     "ReproductionRow",
     "reproduce_paper",
+    "format_reproduction",
     "ModelCheck",
     "model_check",
 ]
@@ -64,6 +65,15 @@ class ReproductionRow(Result):
     note: str
 
     _repr_fields = ("quantity", "published", "recomputed", "reproduced")
+
+
+def format_reproduction(rows):
+    """The reproduction table of :func:`reproduce_paper`'s rows as plain text, then each row's
+    note: what ``lmi-ptc paper`` prints."""
+    table = format_table(["quantity", "published", "recomputed", "reproduced"],
+                         [[r.quantity, format_value(r.published), format_value(r.recomputed),
+                           format_value(r.reproduced)] for r in rows])
+    return "\n".join([table, ""] + [f"* {r.quantity}: {r.note}" for r in rows])
 
 
 def _rounds_to(recomputed, published_text):

@@ -193,11 +193,11 @@ class Network:
         n_comp, labels = connected_components(adjacency > 0, directed=False)
         if n_comp > 1:
             comps = "; ".join(
-                "{" + ", ".join(str(k) for k in np.flatnonzero(labels == c)) + "}"
+                "{" + ", ".join(str(k + 1) for k in np.flatnonzero(labels == c)) + "}"
                 for c in range(n_comp))
             raise GraphError(
                 f"the follower graph (adjacency) must be connected; it has {n_comp} "
-                f"components (followers indexed from 0): {comps}")
+                f"components (followers numbered 1..{N}): {comps}")
         if not np.any(pinning > 0):
             raise GraphError("pinning must pin at least one follower to the leader; "
                              "all pinning weights are 0")
@@ -292,7 +292,8 @@ class Network:
 
     @classmethod
     def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Path 0 - 1 - ... - (N-1), ``pinned`` followers (0-based) hear the leader."""
+        """Path of followers 1 - 2 - ... - N; the followers of Python indices ``pinned``
+        (0-based: ``(0,)`` is follower 1) hear the leader."""
         N, weight = cls._size_and_weight(N, weight)
         adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
@@ -308,7 +309,7 @@ class Network:
 
     @classmethod
     def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Star with follower 0 at the centre."""
+        """Star with follower 1 (index 0) at the centre."""
         N, weight = cls._size_and_weight(N, weight)
         adj = np.zeros((N, N))
         adj[0, 1:] = adj[1:, 0] = weight
@@ -478,9 +479,10 @@ class ConsensusProblem:
             abscissa = np.linalg.eigvals(A - lam * B @ self.K).real.max()
             if abscissa >= -HURWITZ_ATOL:
                 raise NotHurwitzError(
-                    f"Ac is not Hurwitz: its block A - lambda_{i} B K with lambda_{i} = {lam:.6g} "
-                    f"(eigenvalue {i} of Lbar, ascending) has an eigenvalue with real part "
-                    f"{abscissa:.3g}; choose K = {self.K.ravel().tolist()} differently")
+                    f"Ac is not Hurwitz: its block A - lambda_{i + 1} B K with lambda_{i + 1} = "
+                    f"{lam:.6g} (eigenvalue {i + 1} of the {self.N} of Lbar, ascending) has an "
+                    f"eigenvalue with real part {abscissa:.3g}; choose "
+                    f"K = {self.K.ravel().tolist()} differently")
         abscissa = np.linalg.eigvals(A - self.G.T @ C).real.max()
         if abscissa >= -HURWITZ_ATOL:
             raise NotHurwitzError(

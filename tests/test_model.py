@@ -115,7 +115,8 @@ def test_disconnected_graph_names_components():
     adj = np.zeros((4, 4))
     adj[0, 1] = adj[1, 0] = 1
     adj[2, 3] = adj[3, 2] = 1
-    with pytest.raises(GraphError, match=r"2 components.*\{0, 1\}; \{2, 3\}"):
+    with pytest.raises(GraphError,
+                       match=r"2 components \(followers numbered 1..4\): \{1, 2\}; \{3, 4\}"):
         Network(adj, [1, 0, 0, 0])
 
 
@@ -175,7 +176,7 @@ def test_bad_T(T):
 
 
 def test_non_hurwitz_Ac_names_block():
-    with pytest.raises(NotHurwitzError, match=r"Ac is not Hurwitz: its block A - lambda_0 B K"):
+    with pytest.raises(NotHurwitzError, match=r"Ac is not Hurwitz: its block A - lambda_1 B K"):
         _problem(K=[-1.0, 1.0])
 
 

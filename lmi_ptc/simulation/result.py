@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._results import Result, format_table, format_value
-from .._validation import nonnegative_real, readonly
+from .._validation import nonnegative_real, one_of, readonly
 from ..exceptions import ModelError
 from ..tolerances import LYAPUNOV_RTOL
 from .plot import plot_result
@@ -242,6 +242,60 @@ class SimulationResult(Result):
             + (" (33), not of this loop" if self.model == "paper" else ""))
         return "\n".join([f"simulated to t = {self.t_stop:.6g} ({self.stop_reason})",
                           format_table(["metric", "value"], rows), check, reached + certified])
+
+    def to_pandas(self, kind="states"):
+        """The trajectory as a tidy pandas DataFrame (pandas is optional: ``lmi_ptc[pandas]``).
+
+        Agents are numbered as everywhere a user reads them: 0 is the leader, 1..N the
+        followers (the index into ``x[:, agent]``); states are numbered 1..n as in the paper's
+        ``x_{k,j}`` (``x[:, agent, state - 1]``).
+
+        Parameters
+        ----------
+        kind : {"states", "agents", "time"}
+            ``"states"``: one row per (t, agent, state), columns ``t, agent, state, x`` and
+            ``xhat`` (output feedback only). ``"agents"``: one row per (t, agent), columns
+            ``t, agent, u, theta``. ``"time"``: one row per sample, columns ``t, tau, alpha, r,
+            V, dV_dtau, V_bound_rate, tracking_error`` and ``observer_error`` (output feedback).
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        ImportError
+            pandas is not installed.
+        ModelError
+            An unknown ``kind``.
+
+        Examples
+        --------
+        >>> df = result.to_pandas()                                  # doctest: +SKIP
+        >>> df[df.state == 1].pivot(index="t", columns="agent", values="x")  # doctest: +SKIP
+        """
+        kind = one_of(kind, "kind", ("states", "agents", "time"))
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimulationResult.to_pandas needs pandas: pip install pandas "
+                              "(or lmi_ptc[pandas])") from None
+        M, agents, n = self.x.shape
+        if kind == "states":
+            columns = {"t": np.repeat(self.t, agents * n),
+                       "agent": np.tile(np.repeat(np.arange(agents), n), M),
+                       "state": np.tile(np.arange(1, n + 1), M * agents), "x": self.x.ravel()}
+            if self.xhat is not None:
+                columns["xhat"] = self.xhat.ravel()
+        elif kind == "agents":
+            columns = {"t": np.repeat(self.t, agents), "agent": np.tile(np.arange(agents), M),
+                       "u": self.u.ravel(), "theta": self.theta.ravel()}
+        else:
+            names = ("t", "tau", "alpha", "r", "V", "dV_dtau", "V_bound_rate", "tracking_error",
+                     "observer_error")
+            columns = {name: getattr(self, name) for name in names
+                       if getattr(self, name) is not None}
+        return pd.DataFrame(columns)
 
     def plot(self, *, max_agents=12, figsize=None, show_lyapunov=True):
         """Figure like the paper's Fig. (fig-state-4): :func:`~lmi_ptc.simulation.plot.plot_result`.

@@ -17,7 +17,15 @@
     journaled to ``--out``/journal.jsonl as they finish; Ctrl-C stops at once, keeps them and
     names the ``--resume`` command (exit status 130); ``--resume`` computes only the missing
     rows. An ``--out`` holding another study's results (or this study's journal) is refused
-    unless ``--resume`` or ``--overwrite`` is given.
+    unless ``--resume`` or ``--overwrite`` is given. ``--json`` prints the table (``table.json``)
+    on stdout; ``--executor process|serial|dask://HOST:PORT`` (or ``[sweep] executor``) chooses
+    where the rows run.
+``lmi-ptc --version``
+    The toolbox's version. ``lmi-ptc --help`` lists the commands with examples.
+
+Every JSON output (``--json``, ``table.json``, the journal's header) carries ``"provenance"``,
+:func:`lmi_ptc.provenance`: the toolbox's version and git commit, its dependencies' versions,
+the machine and the date. Followers are numbered 1..N in everything printed, the leader 0.
 
 Bad input (a configuration, an option, an output path that cannot be written) ends with exit
 status 2 and a one-line reason on stderr, and output paths are checked before any work starts;

@@ -266,7 +266,7 @@ class Network:
         Examples
         --------
         >>> import networkx as nx                                  # doctest: +SKIP
-        >>> net = Network.from_networkx(nx.path_graph(4), pinning={0: 1.0})  # doctest: +SKIP
+        >>> net = Network.from_networkx(nx.cycle_graph(5), pinning={0: 1.0})  # doctest: +SKIP
         """
         try:
             import networkx  # noqa: F401  (the graph's package, for the clear error)

@@ -71,6 +71,59 @@ def _network_memory(N):
                  "adjacency, Laplacian, Lbar, its eigenvectors, workspace")
 
 
+def _adjacency_array(adjacency):
+    """``adjacency`` as a float array: a scipy sparse matrix made dense once its dense matrices
+    are known to fit; a networkx graph refused with the constructor that takes it."""
+    if type(adjacency).__module__.split(".")[0] == "networkx":
+        raise GraphError("adjacency is a networkx graph; build the network with "
+                         "Network.from_networkx(graph, pinning=...)")
+    if sp.issparse(adjacency):
+        if adjacency.ndim != 2 or adjacency.shape[0] != adjacency.shape[1]:
+            raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
+        _network_memory(adjacency.shape[0])
+        adjacency = adjacency.toarray()
+    return finite_array(adjacency, "adjacency", ndim=2)
+
+
+def _graph_adjacency(graph, weight):
+    """The dense adjacency of an undirected networkx graph, in the order of ``graph.nodes``."""
+    import networkx as nx
+    if not isinstance(graph, nx.Graph):
+        raise GraphError(f"graph must be a networkx Graph; got {type(graph).__name__}")
+    if graph.is_directed() or graph.is_multigraph():
+        raise GraphError(f"graph must be an undirected simple graph (networkx.Graph); got a "
+                         f"{type(graph).__name__}, whose edges lmi_ptc would have to merge")
+    nodes = list(graph.nodes)
+    if not nodes:
+        raise GraphError("graph must have at least one node (follower); it is empty")
+    _network_memory(len(nodes))
+    index = {node: k for k, node in enumerate(nodes)}
+    adjacency = np.zeros((len(nodes), len(nodes)))
+    edges = (((u, v, 1.0) for u, v in graph.edges) if weight is None
+             else graph.edges(data=weight, default=1.0))
+    for u, v, w in edges:
+        if u == v:
+            raise GraphError(f"graph has a self-loop at node {u!r}; followers have none")
+        w = real_number(w, f"the weight {weight!r} of edge ({u!r}, {v!r})", error=GraphError)
+        adjacency[index[u], index[v]] = adjacency[index[v], index[u]] = w
+    return adjacency, nodes
+
+
+def _graph_pinning(pinning, nodes):
+    """Pinning weights in node order from a mapping ``{node: weight}`` (others 0) or a sequence
+    or scalar (as for :class:`Network`)."""
+    if not isinstance(pinning, dict):
+        return pinning
+    index = {node: k for k, node in enumerate(nodes)}
+    unknown = [node for node in pinning if node not in index]
+    if unknown:
+        raise GraphError(f"pinning names nodes that are not in the graph: {unknown[:5]!r}")
+    p = np.zeros(len(nodes))
+    for node, w in pinning.items():
+        p[index[node]] = real_number(w, f"pinning[{node!r}]", error=GraphError)
+    return p
+
+
 class Network:
     """Weighted undirected graph of N followers with pinning to the leader.
 
@@ -79,8 +132,11 @@ class Network:
 
     Parameters
     ----------
-    adjacency : (N, N) array_like
-        Symmetric non-negative weights ``a[k, j]`` with zero diagonal.
+    adjacency : (N, N) array_like or scipy sparse matrix
+        Symmetric non-negative weights ``a[k, j]`` with zero diagonal. A sparse matrix is made
+        dense (the toolbox's matrices are dense) after checking that the network's dense
+        matrices fit the memory budget (:data:`~lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`).
+        A networkx graph goes through :meth:`from_networkx`.
     pinning : (N,) array_like
         Pinning weights ``p[k] >= 0``; ``p[k] > 0`` when follower k hears the leader.
 
@@ -100,11 +156,13 @@ class Network:
 
     Notes
     -----
-    Followers are indexed from 0 in this API (the paper numbers them from 1).
+    Followers are indexed from 0 in this API (Python indices: ``adjacency[k]``, ``pinned=(0,)``);
+    every message, legend and table numbers them 1..N as the paper does, the leader being agent
+    0 (docs/conventions.md §1).
     """
 
     def __init__(self, adjacency, pinning):
-        adjacency = finite_array(adjacency, "adjacency", ndim=2)
+        adjacency = _adjacency_array(adjacency)
         N = adjacency.shape[0]
         if adjacency.shape != (N, N):
             raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
@@ -135,11 +193,11 @@ class Network:
         n_comp, labels = connected_components(adjacency > 0, directed=False)
         if n_comp > 1:
             comps = "; ".join(
-                "{" + ", ".join(str(k) for k in np.flatnonzero(labels == c)) + "}"
+                "{" + ", ".join(str(k + 1) for k in np.flatnonzero(labels == c)) + "}"
                 for c in range(n_comp))
             raise GraphError(
                 f"the follower graph (adjacency) must be connected; it has {n_comp} "
-                f"components (followers indexed from 0): {comps}")
+                f"components (followers numbered 1..{N}): {comps}")
         if not np.any(pinning > 0):
             raise GraphError("pinning must pin at least one follower to the leader; "
                              "all pinning weights are 0")
@@ -175,6 +233,49 @@ class Network:
                              f"row {k} sums to {pinning[k]:g}")
         return cls(adjacency, pinning)
 
+    @classmethod
+    def from_networkx(cls, graph, pinning, weight="weight"):
+        """The network of an undirected networkx graph (networkx is an optional extra).
+
+        Follower k (0-based, follower k + 1 in messages) is the k-th node of ``graph.nodes``
+        (insertion order): ``list(graph.nodes)`` maps followers back to the graph's nodes.
+
+        Parameters
+        ----------
+        graph : networkx.Graph
+            Undirected, without parallel edges or self-loops, connected.
+        pinning : dict, (N,) array_like or float
+            ``{node: weight}`` (nodes left out are not pinned), or the weights in node order,
+            or one weight for every node.
+        weight : str or None
+            The edge attribute holding the weight (an edge without it weighs 1, as in
+            networkx); None gives every edge weight 1.
+
+        Returns
+        -------
+        Network
+
+        Raises
+        ------
+        GraphError
+            A directed graph or multigraph, a self-loop, an empty graph, a weight that is not a
+            real number, pinning naming nodes not in the graph; then as :class:`Network`.
+        ImportError
+            networkx is not installed.
+
+        Examples
+        --------
+        >>> import networkx as nx                                  # doctest: +SKIP
+        >>> net = Network.from_networkx(nx.cycle_graph(5), pinning={0: 1.0})  # doctest: +SKIP
+        """
+        try:
+            import networkx  # noqa: F401  (the graph's package, for the clear error)
+        except ImportError:
+            raise ImportError("Network.from_networkx needs networkx: pip install networkx "
+                              "(or lmi_ptc[networkx])") from None
+        adjacency, nodes = _graph_adjacency(graph, weight)
+        return cls(adjacency, _graph_pinning(pinning, nodes))
+
     @staticmethod
     def _pinning_vector(N, pinned, pin_weight):
         pinned = follower_indices(pinned, "pinned", N, error=GraphError)
@@ -191,7 +292,8 @@ class Network:
 
     @classmethod
     def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Path 0 - 1 - ... - (N-1), ``pinned`` followers (0-based) hear the leader."""
+        """Path of followers 1 - 2 - ... - N; the followers of Python indices ``pinned``
+        (0-based: ``(0,)`` is follower 1) hear the leader."""
         N, weight = cls._size_and_weight(N, weight)
         adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
@@ -207,7 +309,7 @@ class Network:
 
     @classmethod
     def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Star with follower 0 at the centre."""
+        """Star with follower 1 (index 0) at the centre."""
         N, weight = cls._size_and_weight(N, weight)
         adj = np.zeros((N, N))
         adj[0, 1:] = adj[1:, 0] = weight
@@ -377,9 +479,10 @@ class ConsensusProblem:
             abscissa = np.linalg.eigvals(A - lam * B @ self.K).real.max()
             if abscissa >= -HURWITZ_ATOL:
                 raise NotHurwitzError(
-                    f"Ac is not Hurwitz: its block A - lambda_{i} B K with lambda_{i} = {lam:.6g} "
-                    f"(eigenvalue {i} of Lbar, ascending) has an eigenvalue with real part "
-                    f"{abscissa:.3g}; choose K = {self.K.ravel().tolist()} differently")
+                    f"Ac is not Hurwitz: its block A - lambda_{i + 1} B K with lambda_{i + 1} = "
+                    f"{lam:.6g} (eigenvalue {i + 1} of the {self.N} of Lbar, ascending) has an "
+                    f"eigenvalue with real part {abscissa:.3g}; choose "
+                    f"K = {self.K.ravel().tolist()} differently")
         abscissa = np.linalg.eigvals(A - self.G.T @ C).real.max()
         if abscissa >= -HURWITZ_ATOL:
             raise NotHurwitzError(

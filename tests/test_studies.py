@@ -80,7 +80,12 @@ def test_exports(tmp_path, paper):
     table = sweep(paper, {"c1": [0.6, 0.9]}, ("c", "certified"), executor="serial", progress=False)
     table.to_csv(tmp_path / "t.csv")
     text = (tmp_path / "t.csv").read_text().splitlines()
-    assert text[0] == "c1,c,certified,time,error,retries" and len(text) == 3
+    assert (text[0] == "c1,c,certified,failed,delta_theta_used,time,error,retries"
+            and len(text) == 3)
+    import csv
+    rows = list(csv.DictReader(text))   # c1 = 0.6 fails (allowable); the profile is the base's
+    assert [r["failed"] for r in rows] == ["allowable", ""]
+    assert json.loads(rows[0]["delta_theta_used"]) == [0.08, 0.09, 0.08, 0.09]
     data = json.loads(table.to_json(tmp_path / "t.json"))
     assert data["rows"][1]["c1"] == 0.9
     pd = pytest.importorskip("pandas")

@@ -12,13 +12,15 @@ The conservatism table of one problem is :func:`lmi_ptc.robust.conservatism_tabl
 """
 
 from .empirical import EmpiricalLimit, empirical_delta_theta_limit
-from .measures import MEASURES
+from .measures import MEASURE_INFO, MEASURES, ROBUST_METHODS
 from .plots import plot_allowable_vs_n, plot_sweep
 from .sweep import (AXES, SweepTable, build_problem, read_journal, run_configuration,
                     study_fingerprint, sweep)
 
 __all__ = [
     "MEASURES",
+    "MEASURE_INFO",
+    "ROBUST_METHODS",
     "AXES",
     "SweepTable",
     "sweep",

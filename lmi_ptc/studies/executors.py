@@ -63,7 +63,8 @@ class Collector:
 def _failed_row(config, measures, error, retries=0):
     """The row of a configuration the executor could not run."""
     return dict({k: to_plain(v) for k, v in config.items()}, **{m: None for m in measures},
-                error=error, time=math.nan, retries=retries)
+                failed=None, delta_theta_used=None, error=error, time=math.nan,
+                retries=retries)
 
 
 def run_serial(base_problem, configs, measures, todo, collect):

@@ -11,12 +11,15 @@ import time
 
 import numpy as np
 
+from .._validation import one_of
 from .empirical import default_x0, empirical_delta_theta_limit
 
-__all__ = ["MEASURES", "DEFAULT_DESIGN", "clear_problem_cache"]
+__all__ = ["MEASURES", "MEASURE_INFO", "DEFAULT_DESIGN", "ROBUST_METHODS", "robust_method_for",
+           "clear_problem_cache"]
 
+#: The options of a row that no axis sets: the Theorem 3 design's and the direct LMI's form.
 DEFAULT_DESIGN = {"c1": 0.9, "kappa_a": 0.001, "margin": 0.1, "objective": "allowable",
-                  "method": "decomposed"}
+                  "method": "decomposed", "robust_method": "auto"}
 
 
 def _design(ctx):
@@ -60,9 +63,34 @@ def _m_design_time(ctx):
     return ctx["design_time"]
 
 
-#: Per-process cache of the measures that depend on the problem only (not on
-#: the design options): a grid over c1 or the margin computes them once.
+#: The forms of the direct robust LMI a study may ask for (``robust_method``); ``"auto"`` is
+#: :func:`robust_method_for`'s choice.
+ROBUST_METHODS = ("auto", "vertices", "s-procedure")
+
+
+def robust_method_for(method):
+    """The form of the direct robust LMI a study's ``robust_method`` stands for.
+
+    ``"auto"`` is the S-procedure, for both error models: one LMI of size nN + m instead of
+    2^m vertex LMIs of size nN, so it is the faster of the two certified forms at every size
+    (rings and stars of 4 to 6 followers: 0.1-0.3 s against 0.7-9 s, the same limit to 1e-5;
+    at 8 followers 0.8 s against 180-284 s), and it has no follower limit
+    (``VERTEX_N_LIMIT`` bounds the vertices). Both are sufficient conditions; the vertices are
+    exact for quadratic stability, the S-procedure (diagonal multipliers) may certify less, so a
+    study that needs the exact limit asks for ``"vertices"``.
+    """
+    method = one_of(method, "robust_method", ROBUST_METHODS)
+    return "s-procedure" if method == "auto" else method
+
+
+#: Per-process cache of the measures that depend on part of the problem only (not on the
+#: design options): a grid over c1 or the margin computes them once.
 _PROBLEM_CACHE = {}
+
+#: The problem fields the direct LMI and the constant-theta limit read: Ac (n, the network, K),
+#: Ag and the uncertainty factors (G) and the box's direction (delta_theta); neither T nor rho
+#: enters the quadratic-stability test or the vertex matrices.
+_ROBUST_FIELDS = ("n", "network", "K", "G", "delta_theta")
 
 
 def clear_problem_cache():
@@ -70,42 +98,47 @@ def clear_problem_cache():
     _PROBLEM_CACHE.clear()
 
 
-def _problem_key(problem):
-    return json.dumps(problem.to_dict(), sort_keys=True)
+def _robust_key(problem):
+    fields = problem.to_dict()
+    return json.dumps({k: fields[k] for k in _ROBUST_FIELDS}, sort_keys=True)
 
 
-def _cached(name, problem, compute):
-    key = (name, _problem_key(problem))
+def _cached(key, compute):
     if key not in _PROBLEM_CACHE:
         _PROBLEM_CACHE[key] = compute()
     return _PROBLEM_CACHE[key]
 
 
-def _m_direct_lmi(ctx):
+def _direct_lmi(ctx, model):
     from ..robust import certified_delta_theta
     pb = ctx["problem"]
-    return _cached("direct_lmi", pb, lambda: float(certified_delta_theta(pb).max_delta_theta))
+    method = robust_method_for(ctx["options"]["robust_method"])
+    # design=False: the certified scale does not depend on the design built at it (nor on T)
+    return _cached(("direct_lmi", model, method, _robust_key(pb)), lambda: float(
+        certified_delta_theta(pb, method=method, model=model, design=False).max_delta_theta))
+
+
+def _constant_theta(ctx, model):
+    from ..robust import constant_theta_limit
+    pb = ctx["problem"]
+    return _cached(("constant_theta_limit", model, _robust_key(pb)), lambda: float(
+        constant_theta_limit(pb, model=model).max_delta_theta))
+
+
+def _m_direct_lmi(ctx):
+    return _direct_lmi(ctx, "paper")
 
 
 def _m_constant_theta(ctx):
-    from ..robust import constant_theta_limit
-    pb = ctx["problem"]
-    return _cached("constant_theta_limit", pb,
-                   lambda: float(constant_theta_limit(pb).max_delta_theta))
+    return _constant_theta(ctx, "paper")
 
 
 def _m_direct_lmi_real(ctx):
-    from ..robust import certified_delta_theta
-    pb = ctx["problem"]
-    return _cached("direct_lmi_real", pb, lambda: float(
-        certified_delta_theta(pb, model="real", design=False).max_delta_theta))
+    return _direct_lmi(ctx, "real")
 
 
 def _m_constant_theta_real(ctx):
-    from ..robust import constant_theta_limit
-    pb = ctx["problem"]
-    return _cached("constant_theta_limit_real", pb,
-                   lambda: float(constant_theta_limit(pb, model="real").max_delta_theta))
+    return _constant_theta(ctx, "real")
 
 
 def _real_design(ctx):
@@ -179,3 +212,44 @@ MEASURES = {
 }
 
 
+
+
+#: name -> (label, unit, description) of every measure: readable names for plots and docs. The
+#: label is short enough for an axis; the unit is "" for a dimensionless value.
+MEASURE_INFO = {
+    "c": ("c", "", "Theorem 3's constant c, (c)"),
+    "b": ("gain b", "", "Theorem 3's gain b = max(b_pencil, T), (b)"),
+    "kappa_b": ("kappa_b", "", "the decay rate kappa_b of (kappa-1)"),
+    "delta_Ac": ("delta_Ac", "", "(59-A) for Pc"),
+    "delta_A0": ("delta_A0", "", "(59-A) for P0"),
+    "certified": ("certified", "", "every certificate of the Theorem 3 design holds"),
+    "allowable_frobenius": ("allowable delta_theta (Frobenius)", "",
+                            "the paper's bound 1 / |Pc Ag|_F, (allowable)"),
+    "allowable_spectral": ("allowable delta_theta (spectral)", "", "1 / ||Pc Ag||_2"),
+    "allowable_exact": ("allowable delta_theta (exact)", "",
+                        "max_k delta_theta_k allowed by the exact condition of (49-2) along the "
+                        "profile"),
+    "direct_lmi": ("certified delta_theta (direct LMI)", "",
+                   "largest max_k delta_theta_k certified by the direct robust LMI of (33)"),
+    "constant_theta_limit": ("constant-theta limit", "",
+                             "largest max_k delta_theta_k with every vertex of (33)'s etahat "
+                             "block Hurwitz (necessary)"),
+    "empirical_limit": ("empirical delta_theta limit", "",
+                        "least max_k delta_theta_k at which an adversarial simulation of the "
+                        "design diverges (upper end)"),
+    "direct_lmi_real": ("certified delta_theta (direct LMI, real loop)", "",
+                        "largest max_k delta_theta_k certified by the direct robust LMI of the "
+                        "real loop"),
+    "constant_theta_limit_real": ("constant-theta limit (real loop)", "",
+                                  "largest max_k delta_theta_k with every vertex of the real "
+                                  "loop Hurwitz (necessary)"),
+    "b_real": ("gain b (real loop)", "", "the least b of the certified real-loop design"),
+    "empirical_limit_real": ("empirical delta_theta limit (real loop)", "",
+                             "the real-loop design's empirical limit (upper end)"),
+    "real_loop_residual": ("real-loop residual", "",
+                           "the Theorem 3 design's V along the real loop (<= 0: it decreases)"),
+    "error_tf": ("tracking error at T", "",
+                 "tracking error at the end of the Theorem 3 run (linear plant)"),
+    "solver_time": ("solver time", "s", "Clarabel's time for the Theorem 3 synthesis"),
+    "design_time": ("design time", "s", "wall time of the Theorem 3 design"),
+}

@@ -18,25 +18,27 @@ from ..exceptions import ModelError
 from ..model import Network
 from .measures import DEFAULT_DESIGN, MEASURES
 
-__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "build_problem",
-           "run_configuration", "run_row"]
+__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES",
+           "build_problem", "run_configuration", "run_row"]
 
 
 #: Axes that rebuild the network: ``N`` (followers), ``topology`` (path, ring,
 #: star, complete or random), ``seed`` (random graphs), ``pinned`` (follower
-#: indices). Problem fields: ``K``, ``G``, ``rho``, ``T``, ``delta_theta``,
-#: ``delta_theta_scale`` (scales the base profile). Design options: ``c1``,
-#: ``kappa_a``, ``margin``, ``objective``, ``method``.
+#: indices), ``edge_probability`` (random graphs).
 NETWORK_AXES = ("N", "topology", "seed", "pinned", "edge_probability")
 
-
+#: Problem fields: ``K``, ``G``, ``rho``, ``T``, ``delta_theta``, ``delta_theta_scale`` (scales
+#: the profile).
 PROBLEM_AXES = ("K", "G", "rho", "T", "delta_theta", "delta_theta_scale")
 
-
+#: Options of the Theorem 3 design (:func:`lmi_ptc.design_output_feedback`).
 DESIGN_AXES = ("c1", "kappa_a", "margin", "objective", "method")
 
+#: Options of the measures: ``robust_method``, the form of the direct robust LMI
+#: (:data:`~lmi_ptc.studies.measures.ROBUST_METHODS`; default ``"auto"``, the S-procedure).
+MEASURE_AXES = ("robust_method",)
 
-AXES = NETWORK_AXES + PROBLEM_AXES + DESIGN_AXES
+AXES = NETWORK_AXES + PROBLEM_AXES + DESIGN_AXES + MEASURE_AXES
 
 
 def _random_connected(N, seed, p):
@@ -54,35 +56,28 @@ def _random_connected(N, seed, p):
 
 
 def build_problem(base, config):
-    """The ConsensusProblem of one configuration: ``base`` with the config's axes applied."""
+    """The ConsensusProblem of one configuration: ``base`` with the config's axes applied.
+
+    A configuration with a network axis rebuilds the network, whose follower k need not be the
+    base's follower k (nor exist). Its per-follower fields then come from the base as follows,
+    for every N (the base's own N included, so that a curve over N or over topologies has one
+    rule, without a kink where N equals the base's): ``delta_theta``, unless the configuration
+    gives it, is uniform at the base's largest ``delta_theta_k`` (the box holds every base
+    follower's error); ``rho``, unless given, is the elementwise largest growth rate over the base's
+    followers (the base's own when they share it). ``delta_theta_scale`` then scales the
+    profile.
+
+    Raises
+    ------
+    ModelError
+        An unknown axis or a bad value (named).
+    """
     unknown = set(config) - set(AXES)
     if unknown:
         raise ModelError(f"unknown sweep axes {sorted(unknown)}; known axes are {list(AXES)}")
     changes = {}
     if any(k in config for k in NETWORK_AXES):
-        N = positive_int(config.get("N", base.N), "N")
-        topology = config.get("topology", "path")
-        pinned = follower_indices(config.get("pinned", (0,)), "pinned", N)
-        if topology == "random":
-            probability = real_number(config.get("edge_probability", 0.2), "edge_probability")
-            if not 0 <= probability <= 1:
-                raise ModelError(f"edge_probability must lie in [0, 1]; got {probability!r}")
-            dense_memory(1, N, f"N = {N} followers", "the random graph's adjacency")
-            adj = _random_connected(N, positive_int(config.get("seed", 0), "seed", minimum=0),
-                                    probability)
-            p = np.zeros(N)
-            p[pinned] = 1.0
-            net = Network(adj, p)
-        elif topology in ("path", "ring", "star", "complete"):
-            net = getattr(Network, topology)(N, pinned=pinned)
-        else:
-            raise ModelError("topology must be path, ring, star, complete or random; "
-                             f"got {topology!r}")
-        changes["network"] = net
-        if base.delta_theta.size != N and "delta_theta" not in config:
-            changes["delta_theta"] = float(base.delta_theta.max())
-        if base.rho.shape[0] != N and "rho" not in config:
-            changes["rho"] = base.rho[0]
+        changes.update(_rebuilt_network(base, config))
     for key in ("K", "G", "rho", "T", "delta_theta"):
         if key in config:
             changes[key] = config[key]
@@ -93,24 +88,62 @@ def build_problem(base, config):
     return base.replace(**changes) if changes else base
 
 
+def _rebuilt_network(base, config):
+    """The network of a configuration with a network axis, and the per-follower fields that the
+    new followers take from the base (:func:`build_problem`)."""
+    N = positive_int(config.get("N", base.N), "N")
+    topology = config.get("topology", "path")
+    pinned = follower_indices(config.get("pinned", (0,)), "pinned", N)
+    if topology == "random":
+        probability = real_number(config.get("edge_probability", 0.2), "edge_probability")
+        if not 0 <= probability <= 1:
+            raise ModelError(f"edge_probability must lie in [0, 1]; got {probability!r}")
+        dense_memory(1, N, f"N = {N} followers", "the random graph's adjacency")
+        adj = _random_connected(N, positive_int(config.get("seed", 0), "seed", minimum=0),
+                                probability)
+        p = np.zeros(N)
+        p[pinned] = 1.0
+        net = Network(adj, p)
+    elif topology in ("path", "ring", "star", "complete"):
+        net = getattr(Network, topology)(N, pinned=pinned)
+    else:
+        raise ModelError("topology must be path, ring, star, complete or random; "
+                         f"got {topology!r}")
+    # the followers of a new network are not the base's: per-follower values as the docstring says
+    return {"network": net, "delta_theta": float(base.delta_theta.max()),
+            "rho": base.rho.max(axis=0)}
+
+
 def run_configuration(base, config, measures):
     """Evaluate ``measures`` on one configuration; never raises for a failing configuration.
+
+    Parameters
+    ----------
+    base : ConsensusProblem
+    config : dict
+        Axis -> value (:data:`AXES`); the problem is :func:`build_problem` of it.
+    measures : sequence of str
+        Names from :data:`lmi_ptc.studies.MEASURES`.
 
     Returns
     -------
     dict
-        The configuration's axes, then one entry per measure, ``time`` (seconds)
-        and ``error`` (None, or ``"ErrorType: message"``).
+        The configuration's axes, then one entry per measure, ``failed`` (the Theorem 3
+        design's failed certificates joined by ``"; "``: ``""`` when it is certified, None when
+        no measure built it), ``delta_theta_used`` (the profile of the row's problem, a list;
+        None when the problem could not be built), ``time`` (seconds) and ``error`` (None, or
+        ``"ErrorType: message"``).
     """
     row = {k: to_plain(v) for k, v in config.items()}
     t0 = time.perf_counter()
     # No cache to clear: every Clarabel solve starts a new solver (lmi_ptc.solver), so a row
     # does not depend on what ran before it in this process, on any executor.
+    ctx = {}
     try:
-        problem = build_problem(base, config)
+        ctx["problem"] = build_problem(base, config)
         options = dict(DEFAULT_DESIGN)
-        options.update({k: config[k] for k in DESIGN_AXES if k in config})
-        ctx = {"problem": problem, "options": options}
+        options.update({k: config[k] for k in DESIGN_AXES + MEASURE_AXES if k in config})
+        ctx["options"] = options
         for name in measures:
             row[name] = to_plain(MEASURES[name](ctx))
         row["error"] = None
@@ -118,6 +151,10 @@ def run_configuration(base, config, measures):
         for name in measures:
             row.setdefault(name, None)
         row["error"] = f"{type(exc).__name__}: {exc}"
+    design = ctx.get("design")
+    row["failed"] = None if design is None else "; ".join(design.failed)
+    row["delta_theta_used"] = (ctx["problem"].delta_theta.tolist() if "problem" in ctx
+                               else None)
     row["time"] = time.perf_counter() - t0
     return row
 

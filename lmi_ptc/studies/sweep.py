@@ -36,14 +36,16 @@ import os
 import numpy as np
 
 from .._results import Result, format_table, format_value, to_json
-from .._validation import check_problem
+from .._validation import check_problem, one_of
 from ..exceptions import ModelError, SweepInterrupted
 from .executors import Collector, run_local_pool, run_on_executor, run_serial
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
-from .measures import MEASURES
-from .rows import AXES, DESIGN_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem, run_configuration
+from .measures import MEASURES, ROBUST_METHODS
+from .rows import (AXES, DESIGN_AXES, MEASURE_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem,
+                   run_configuration)
 
-__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "SweepTable", "sweep",
+__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "SweepTable",
+           "sweep",
            "run_configuration", "build_problem", "study_fingerprint", "read_journal",
            "JOURNAL_FORMAT"]
 
@@ -62,8 +64,31 @@ class SweepTable(Result):
                 f"measures={list(self.measures)})")
 
     def summary(self):
-        """The rows as a plain-text table (axes, measures, error)."""
-        header = list(self.axes) + list(self.measures) + ["error"]
+        """What a reader needs first: how many rows, which failed and why, which are not
+        certified (the Theorem 3 design's failed certificates, column ``failed``); each row by its
+        index and configuration. :meth:`to_text` gives the whole table."""
+        errors = [(i, r) for i, r in enumerate(self.rows) if r.get("error")]
+        uncertified = [(i, r) for i, r in enumerate(self.rows)
+                       if not r.get("error") and r.get("failed")]
+        lines = [f"SweepTable: {len(self.rows)} rows; axes {', '.join(self.axes)}; "
+                 f"measures {', '.join(self.measures)}"]
+        if errors:
+            lines.append(f"{len(errors)} rows with errors:")
+            lines += [f"  row {i} ({self._configuration(r)}): {r['error']}" for i, r in errors]
+        if uncertified:
+            lines.append(f"{len(uncertified)} rows whose design is not certified:")
+            lines += [f"  row {i} ({self._configuration(r)}): failed {r['failed']}"
+                      for i, r in uncertified]
+        if not errors and not uncertified:
+            lines.append("every row computed without error; no design failed a certificate")
+        return "\n".join(lines)
+
+    def _configuration(self, row):
+        return ", ".join(f"{k}={format_value(row.get(k))}" for k in self.axes if k in row)
+
+    def to_text(self):
+        """The rows as a plain-text table (axes, measures, failed, error)."""
+        header = list(self.axes) + list(self.measures) + ["failed", "error"]
         return format_table(header, [[format_value(r.get(k)) for k in header] for r in self.rows])
 
     def __iter__(self):
@@ -74,7 +99,8 @@ class SweepTable(Result):
 
     @property
     def columns(self):
-        return list(self.axes) + list(self.measures) + ["time", "error", "retries"]
+        return list(self.axes) + list(self.measures) + ["failed", "delta_theta_used", "time",
+                                                         "error", "retries"]
 
     def column(self, name):
         return [r.get(name) for r in self.rows]
@@ -125,7 +151,7 @@ def _configurations(grid):
     return keys, configs
 
 
-def _check_sweep(base_problem, grid, measures):
+def _check_sweep(base_problem, grid, measures, robust_method=None):
     check_problem(base_problem, "base_problem")
     measures = tuple(measures)
     unknown = [m for m in measures if m not in MEASURES]
@@ -135,23 +161,30 @@ def _check_sweep(base_problem, grid, measures):
     bad = set(keys) - set(AXES)
     if bad:
         raise ModelError(f"unknown sweep axes {sorted(bad)}; known axes are {list(AXES)}")
+    if robust_method is not None:
+        one_of(robust_method, "robust_method", ROBUST_METHODS)
+        configs = [dict(c, robust_method=c.get("robust_method", robust_method)) for c in configs]
+        keys = keys if "robust_method" in keys else keys + ["robust_method"]
+    for config in configs:  # refused before any work, not one error row per configuration
+        if "robust_method" in config:
+            one_of(config["robust_method"], "robust_method", ROBUST_METHODS)
     return measures, keys, configs
 
 
-def study_fingerprint(base_problem, grid, measures):
+def study_fingerprint(base_problem, grid, measures, *, robust_method=None):
     """A hash of what a sweep computes: its base problem, its configurations and its measures,
     and the toolbox version that computes them.
 
     Two sweeps with the same fingerprint compute the same rows, so a journal may be resumed only
     by a sweep of its own fingerprint. How the rows are computed (executor, workers, progress)
-    and how they are shown (plots) are not part of it.
+    and how they are shown (plots) are not part of it. ``robust_method`` as in :func:`sweep`.
 
     Returns
     -------
     str
         A SHA-256 hex digest.
     """
-    measures, _, configs = _check_sweep(base_problem, grid, measures)
+    measures, _, configs = _check_sweep(base_problem, grid, measures, robust_method)
     return fingerprint(base_problem, configs, measures)
 
 
@@ -159,8 +192,15 @@ def study_fingerprint(base_problem, grid, measures):
 
 def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowable_spectral",
                                         "allowable_exact"), *, executor=None, progress=True,
-          max_workers=None, journal=None, resume=False):
+          max_workers=None, journal=None, resume=False, robust_method=None):
     """Evaluate measures over a grid of configurations; no finished row is lost.
+
+    Each configuration's problem is :func:`build_problem` of it. A configuration that rebuilds
+    the network (an ``N``, ``topology``, ``seed``, ``pinned`` or ``edge_probability`` axis) and
+    gives no ``delta_theta`` takes a *uniform* profile at the base's largest ``delta_theta_k``,
+    whatever its N (the base's N included: a curve over N has one profile, not the base's own at
+    one point), and the base's elementwise largest ``rho``; the ``delta_theta_used`` column holds
+    the profile of each row.
 
     Parameters
     ----------
@@ -189,13 +229,23 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     resume : bool
         Finish the sweep of ``journal``: only its missing (or lost) rows are computed. The journal
         must be of this study (:func:`study_fingerprint`).
+    robust_method : {"auto", "vertices", "s-procedure"}, optional
+        The form of the direct robust LMI (measures ``direct_lmi``, ``direct_lmi_real``) for the
+        configurations that do not set the ``robust_method`` axis; it then becomes an axis of
+        every row. Default (None): the axis where set, ``"auto"`` elsewhere. ``"auto"`` is the
+        S-procedure, the faster certified form (``lmi_ptc.studies.measures.robust_method_for``);
+        ``"vertices"`` is exact for quadratic stability, but its 2^m LMIs (m uncertain
+        followers, at most ``VERTEX_N_LIMIT``) take minutes from m = 8.
 
     Returns
     -------
     SweepTable
         Rows in the order of the configurations. Besides the axes and the measures, each row has
+        ``failed`` (the Theorem 3 design's failed certificates, ``"; "``-joined: ``""`` when it
+        is certified, None when no measure built it), ``delta_theta_used`` (the row's profile),
         ``time`` (seconds), ``error`` (None or ``"ErrorType: message"``) and ``retries`` (how
-        often the row was rerun because its worker died).
+        often the row was rerun because its worker died). :meth:`SweepTable.summary` names the
+        rows with errors and the rows not certified.
 
     Raises
     ------
@@ -207,7 +257,7 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     ExecutorError
         The local pool's workers die before starting any row (e.g. a missing ``__main__`` guard).
     """
-    measures, keys, configs = _check_sweep(base_problem, grid, measures)
+    measures, keys, configs = _check_sweep(base_problem, grid, measures, robust_method)
     store, done = open_journal(journal, resume, fingerprint(base_problem, configs, measures),
                                 keys, measures, len(configs))
     bar = _progress(len(configs)) if progress else None
@@ -244,4 +294,5 @@ def _progress(total):
         from tqdm.auto import tqdm
     except ImportError:
         return None
-    return tqdm(total=total, desc="sweep", leave=False)
+    # left on the screen when done: its last state says how long the sweep took
+    return tqdm(total=total, desc="sweep", leave=True)

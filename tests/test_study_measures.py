@@ -1,0 +1,130 @@
+"""The study layer's measures and rows: what the robust measures' cache keys on, the direct LMI's
+form, the profile of a rebuilt network, the failed column, the sweep's summary, MEASURE_INFO."""
+
+import numpy as np
+import pytest
+
+from lmi_ptc import ModelError
+from lmi_ptc.studies import (MEASURE_INFO, MEASURES, run_configuration, study_fingerprint, sweep)
+from lmi_ptc.studies.measures import clear_problem_cache
+
+
+@pytest.fixture
+def robust_calls(monkeypatch):
+    """Every call of certified_delta_theta and constant_theta_limit, by name and method."""
+    import lmi_ptc.robust as robust
+    calls = []
+    for name in ("certified_delta_theta", "constant_theta_limit"):
+        original = getattr(robust, name)
+
+        def spy(problem, *args, _original=original, _name=name, **kwargs):
+            calls.append((_name, kwargs.get("method"), kwargs.get("model")))
+            return _original(problem, *args, **kwargs)
+
+        monkeypatch.setattr(robust, name, spy)
+    clear_problem_cache()
+    yield calls
+    clear_problem_cache()
+
+
+def test_robust_measures_computed_once_per_what_they_depend_on(paper, robust_calls):
+    """T and rho do not enter the direct LMI or the constant-theta limit: T = 1 and T = 4 share
+    one computation (the key once held the whole problem); another K does not."""
+    names = ("direct_lmi", "constant_theta_limit")
+    rows = [run_configuration(paper, config, names)
+            for config in ({"T": 1.0}, {"T": 4.0}, {"T": 4.0, "rho": 0.5},
+                           {"K": [9.0, 10.0]})]
+    assert all(r["error"] is None for r in rows)
+    assert rows[0]["direct_lmi"] == rows[1]["direct_lmi"] == rows[2]["direct_lmi"]
+    assert rows[3]["direct_lmi"] != rows[0]["direct_lmi"]
+    assert [c[0] for c in robust_calls] == ["certified_delta_theta", "constant_theta_limit"] * 2
+
+
+def test_keyed_out_fields_do_not_change_the_robust_values(paper):
+    """The cache's premise, without the cache: the values do not depend on T or rho."""
+    from lmi_ptc.robust import certified_delta_theta, constant_theta_limit
+    other = paper.replace(T=4.0, rho=0.5)
+    for model in ("paper", "real"):
+        a, b = (certified_delta_theta(p, method="s-procedure", model=model, design=False)
+                for p in (paper, other))
+        assert a.max_delta_theta == b.max_delta_theta
+        a, b = (constant_theta_limit(p, model=model) for p in (paper, other))
+        assert a.max_delta_theta == b.max_delta_theta
+
+
+def test_direct_lmi_form_is_an_option_auto_the_s_procedure(paper, robust_calls):
+    table = sweep(paper, {"robust_method": ["auto", "vertices"]}, ("direct_lmi",),
+                  executor="serial", progress=False)
+    auto, vertices = table.rows
+    assert [c[1] for c in robust_calls] == ["s-procedure", "vertices"]
+    assert auto["robust_method"] == "auto" and auto["direct_lmi"] == pytest.approx(
+        vertices["direct_lmi"], rel=1e-3)   # the paper example: the same limit
+    # the sweep option sets the rows without the axis, and becomes an axis
+    robust_calls.clear()
+    table = sweep(paper, {"N": [3]}, ("direct_lmi_real",), executor="serial", progress=False,
+                  robust_method="vertices")
+    assert table.axes == ("N", "robust_method") and table.rows[0]["robust_method"] == "vertices"
+    assert robust_calls == [("certified_delta_theta", "vertices", "real")]
+
+
+def test_direct_lmi_beyond_the_vertex_limit(paper):
+    """N = 13 was an error row ("use method='s-procedure'"): "auto" is the S-procedure."""
+    row = run_configuration(paper, {"N": 13, "topology": "ring"}, ("direct_lmi",))
+    assert row["error"] is None and 0 < row["direct_lmi"] < 0.09
+
+
+def test_robust_method_refused_before_work(paper):
+    with pytest.raises(ModelError, match="robust_method must be one of"):
+        sweep(paper, {"robust_method": ["s-procedure", "lmi"]}, ("direct_lmi",),
+              executor="serial", progress=False)
+    with pytest.raises(ModelError, match="robust_method must be one of"):
+        sweep(paper, {"c1": [0.9]}, ("direct_lmi",), robust_method="exact", progress=False)
+
+
+def test_robust_method_is_part_of_the_fingerprint(paper):
+    base = study_fingerprint(paper, {"c1": [0.9]}, ("direct_lmi",))
+    assert study_fingerprint(paper, {"c1": [0.9]}, ("direct_lmi",), robust_method="vertices") \
+        != base
+
+
+def test_a_sweep_over_n_has_one_profile(paper):
+    """The base's own profile (0.08, 0.09, ...) at its N = 4, a uniform 0.09 elsewhere, was a kink
+    in every curve over N: a rebuilt network takes the uniform profile at every N."""
+    table = sweep(paper, {"N": [3, 4, 5]}, ("allowable_exact",), executor="serial",
+                  progress=False)
+    assert [r["delta_theta_used"] for r in table] == [[0.09] * 3, [0.09] * 4, [0.09] * 5]
+    # without a network axis the base's own profile stays, and an explicit one is kept
+    assert run_configuration(paper, {"c1": 0.9}, ())["delta_theta_used"] == [0.08, 0.09] * 2
+    row = run_configuration(paper, {"N": 2, "delta_theta": [0.01, 0.02]}, ())
+    assert row["delta_theta_used"] == [0.01, 0.02]
+
+
+def test_rebuilt_network_takes_the_largest_growth_rate(paper):
+    from lmi_ptc.studies import build_problem
+    base = paper.replace(rho=[[1.0, 0.1], [2.0, 0.05], [1.0, 0.1], [1.0, 0.1]])
+    assert np.array_equal(build_problem(base, {"N": 4}).rho, np.tile([2.0, 0.1], (4, 1)))
+
+
+def test_failed_column(paper):
+    table = sweep(paper, {"c1": [0.6, 0.9]}, ("c",), executor="serial", progress=False)
+    assert table.column("failed") == ["allowable", ""]
+    # no measure built the design: no certificates to name
+    assert run_configuration(paper, {"c1": 0.6}, ("constant_theta_limit",))["failed"] is None
+    assert run_configuration(paper, {"c1": 1.5}, ("c",))["failed"] is None   # an error row
+
+
+def test_summary_names_error_rows_and_uncertified_rows(paper):
+    table = sweep(paper, [{"c1": 0.6}, {"c1": 0.9}, {"c1": 1.5}], ("c",), executor="serial",
+                  progress=False)
+    text = table.summary()
+    assert "1 rows with errors:\n  row 2 (c1=1.5): ModelError:" in text
+    assert "1 rows whose design is not certified:\n  row 0 (c1=0.6): failed allowable" in text
+    assert "row 1" not in text and "c1" in table.to_text().splitlines()[0]
+    clean = sweep(paper, {"c1": [0.9]}, ("c",), executor="serial", progress=False)
+    assert "every row computed without error" in clean.summary()
+
+
+def test_every_measure_has_readable_info():
+    assert set(MEASURE_INFO) == set(MEASURES)
+    for name, (label, unit, description) in MEASURE_INFO.items():
+        assert label and description and unit in ("", "s"), name

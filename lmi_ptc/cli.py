@@ -195,7 +195,7 @@ def _cmd_sweep(args):
     errors = sum(1 for r in table if r["error"])
     resumed = f" ({kept} from the journal)" if kept else ""
     print(f"{len(table)} configurations{resumed}, {errors} with errors; wrote "
-          + ", ".join(str(p) for p in written))
+          + ", ".join(str(p) for p in written) + "\n" + table.summary())
     return 0
 
 

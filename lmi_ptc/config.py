@@ -1,62 +1,40 @@
 """Configuration files (TOML) for the command line: problems, designs, studies.
 
-A configuration is a TOML table with these sections (every key is checked;
-an unknown key or a wrong type is a :class:`~lmi_ptc.exceptions.ConfigError`
-naming it)::
+A configuration is a TOML table of the sections of :data:`SCHEMA`, which holds every key: its
+accepted types, allowed values or range, default and a one-line description (docs/config.md is
+generated from it by docs/make_config.py). Every key is checked before any work: an unknown
+section or key, a wrong type, a name that is not one of the allowed ones or a number out of its
+range is a :class:`~lmi_ptc.exceptions.ConfigError` naming the file, the section and the key.
+For example::
 
     [problem]
     example = "paper"            # start from the paper's example, then override below
-    n = 2
-    adjacency = [[0, 1], [1, 0]] # with pinning; or lbar = [[...]]
-    pinning = [1, 0]
-    K = [8, 9]
-    G = [2, 2]
     delta_theta = 0.05           # or one value per follower
-    rho = [1.8, 0.19]
-    T = 2.0
 
     [design]
-    theorem = 3                  # 2, 3 or 4
-    model = "paper"              # Theorems 3, 4: "paper" (the pencils, certify (33)) or
-                                 # "real" (lmi_ptc.design_real_loop, certifies the loop that runs)
+    theorem = 3
     c1 = 0.9
-    kappa_a = 0.001
-    kappa_0 = 1.0                # Theorem 2
-    t_f = 1.98                   # Theorem 4
-    delta = 0.02                 # Theorem 4
-    margin = 0.1
-    objective = "allowable"
-    method = "decomposed"
-
-    [simulation]
-    t_end = 4.0
-    x0 = [[0, 0], [1, 1], ...]   # leader first; default: the paper's x_k(0) = (k, k)
-    sensitivity = "paper"        # paper | constant | random | adversarial
-    plant = "robot"              # robot (the paper's manipulators, N = 4, n = 2) | linear
 
     [grid]                       # studies: axis = [values]
     c1 = [0.5, 0.9]
 
     [sweep]
-    measures = ["c", "b"]        # default: DEFAULT_MEASURES
-    executor = "process"         # process | serial
-    max_workers = 2              # an integer >= 1 (default: the number of CPUs)
+    measures = ["c", "b"]
 
     [plots]
-    x = "c1"                     # a [grid] axis, a measure or "time" (default: the first axis)
-    y = "b"                      # a measure or "time" (default: one figure per measure)
-    hue = ""                     # a [grid] axis, or "" for none
-    allowable_vs_n = false       # needs an N axis in [grid]
+    x = "c1"
+    y = "b"
 
-A file that cannot be read (missing, a folder, not UTF-8, not TOML) and a value outside its
-range are refused alike, before any work, by a ConfigError naming the file.
+A file that cannot be read (missing, a folder, not UTF-8, not TOML) is refused alike, by a
+ConfigError naming the file.
 """
 
+from dataclasses import dataclass
 import sys
 
 import numpy as np
 
-from ._validation import positive_int
+from ._validation import check_c1, nonnegative_real, positive_int, positive_real, real_number
 from .exceptions import ConfigError, ModelError
 
 if sys.version_info >= (3, 11):
@@ -65,63 +43,240 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config",
-           "SECTIONS", "DEFAULT_MEASURES"]
+           "Key", "SCHEMA", "SECTIONS", "DEFAULT_MEASURES"]
 
 #: The measures a study evaluates when its [sweep] section names none.
 DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"]
 
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a configuration section.
+
+    Attributes
+    ----------
+    types : tuple of type
+        The accepted Python types after TOML parsing (a bool is never a number). In [grid], the
+        types of one value of the axis (the key takes one value or a list of them).
+    default : str
+        The default, as TOML text or in words ("required", "the paper's").
+    description : str
+        One line.
+    choices : tuple, optional
+        The allowed values.
+    check : callable, optional
+        ``check(value, name)`` raising ModelError for a value out of range (the library's own
+        argument check, so the file and the library accept the same values).
+    """
+
+    types: tuple
+    default: str
+    description: str
+    choices: tuple = None
+    check: object = None
+
+
 _NUM = (int, float)
 _LIST = (list,)
+_STR = (str,)
 
-#: section -> key -> accepted Python types (after TOML parsing)
-SECTIONS = {
-    "problem": {"example": (str,), "n": (int,), "adjacency": _LIST, "pinning": _LIST + _NUM,
-                "lbar": _LIST, "K": _LIST, "G": _LIST, "delta_theta": _LIST + _NUM,
-                "rho": _LIST + _NUM, "T": _NUM},
-    "design": {"theorem": (int,), "c1": _NUM, "kappa_a": _NUM, "kappa_0": _NUM, "t_f": _NUM,
-               "delta": _NUM, "margin": _NUM, "objective": (str,), "method": (str,),
-               "strict": (bool,), "model": (str,)},
-    "simulation": {"t_end": _NUM, "x0": _LIST, "xhat0": _LIST, "sensitivity": (str,),
-                   "seed": (int,), "amplitudes": _LIST, "plant": (str,)},
-    "grid": None,  # checked against lmi_ptc.studies.AXES
-    "sweep": {"measures": _LIST, "executor": (str,), "max_workers": (int,)},
-    "plots": {"x": (str,), "y": (str,), "hue": (str,), "allowable_vs_n": (bool,)},
+_THEOREMS = (2, 3, 4)
+_MODELS = ("paper", "real")
+_OBJECTIVES = ("allowable", "trace", "feasibility")        # lmi_ptc.synthesis.OBJECTIVES
+_SYNTHESIS_METHODS = ("decomposed", "full", "lyapunov")    # lmi_ptc.synthesis.METHODS
+_ROBUST_METHODS = ("auto", "vertices", "s-procedure")      # the real loop's, and the studies'
+_TOPOLOGIES = ("path", "ring", "star", "complete", "random")
+
+
+def _c1(value, name):
+    return check_c1(value)   # its message names c1 and says why (0, 1)
+
+
+def _nonnegative_int(value, name):
+    return positive_int(value, name, minimum=0)
+
+
+def _probability(value, name):
+    value = real_number(value, name)
+    if not 0 <= value <= 1:
+        raise ModelError(f"{name} must lie in [0, 1]; got {value!r}")
+    return value
+
+
+def _margin(value, name):
+    # > 0 for the decomposed and full syntheses; the Lyapunov construction also takes 0
+    return nonnegative_real(value, name)
+
+
+_PROBLEM = {
+    "example": Key(_STR, '"paper" when no other key', "start from the paper's example, then "
+                   "override the keys given", choices=("paper",)),
+    "n": Key((int,), "the paper's 2; required without example", "order of each agent (a chain "
+             "of n integrators)", check=positive_int),
+    "adjacency": Key(_LIST, "the paper's path", "N x N adjacency of the followers (with "
+                     "pinning)"),
+    "pinning": Key(_LIST + _NUM, "the paper's", "leader-to-follower weights, one per follower "
+                   "(with adjacency)"),
+    "lbar": Key(_LIST, "the paper's", "the matrix Lbar = L + diag(pinning), instead of "
+                "adjacency and pinning"),
+    "K": Key(_LIST, "the paper's [8, 9]; required without example", "feedback gain, n values"),
+    "G": Key(_LIST, "the paper's [2, 2]; required without example", "observer gain, n values"),
+    "delta_theta": Key(_LIST + _NUM, "the paper's [0.08, 0.09, 0.08, 0.09]; 0 without example",
+                       "sensitivity error bound in [0, 1), one value or one per follower"),
+    "rho": Key(_LIST + _NUM, "the paper's [1.8, 0.19]; 0 without example",
+               "growth rates of Assumption 1: a value, n values or N x n"),
+    "T": Key(_NUM, "the paper's 2.0; 1.0 without example", "prescribed settling time, > 0",
+             check=positive_real),
 }
+
+_DESIGN = {
+    "theorem": Key((int,), "3", "the paper's theorem: 2 (state feedback), 3 (output feedback) "
+                   "or 4 (practical, finite horizon)", choices=_THEOREMS),
+    "model": Key(_STR, '"paper"', 'Theorems 3, 4: "paper" (certify (33)) or "real" '
+                 "(lmi_ptc.design_real_loop, the loop that runs)", choices=_MODELS),
+    "c1": Key(_NUM, "0.9", "Theorems 3, 4: the split of He(Pc Ac), in (0, 1)", check=_c1),
+    "kappa_a": Key(_NUM, "0.001", "Theorems 3, 4: decay rate, > 0", check=positive_real),
+    "kappa_0": Key(_NUM, "1.0", "Theorem 2: decay rate, > 0", check=positive_real),
+    "t_f": Key(_NUM, "1.98", "Theorem 4: the settling time, > 0", check=positive_real),
+    "delta": Key(_NUM, "0.02", "Theorem 4: the switching window, > 0", check=positive_real),
+    "margin": Key(_NUM, "0.1", "strictness mu of the LMIs, >= 0 (> 0 unless method = "
+                  '"lyapunov")', check=_margin),
+    "objective": Key(_STR, '"allowable"', "what the synthesis optimizes",
+                     choices=_OBJECTIVES),
+    "method": Key(_STR, '"decomposed" (model "paper"), "auto" (model "real")',
+                  'the synthesis: decomposed, full or lyapunov (model "paper"); the robust '
+                  'LMI: auto, vertices or s-procedure (model "real")',
+                  choices=_SYNTHESIS_METHODS + _ROBUST_METHODS),
+    "strict": Key((bool,), "true", "refuse a design whose certificate fails (false: report it)"),
+}
+
+_SIMULATION = {
+    "t_end": Key(_NUM, "T (2 T for Theorem 4)", "end of the simulation, > 0",
+                 check=positive_real),
+    "x0": Key(_LIST, "the paper's x_k(0) = (k, k)", "initial states, leader first: (N + 1) "
+              "rows of n"),
+    "xhat0": Key(_LIST, "zero", "initial observer states, leader first: (N + 1) rows of n"),
+    "sensitivity": Key(_STR, '"paper"', "the sensor sensitivity theta(t)",
+                       choices=("paper", "constant", "random", "adversarial")),
+    "seed": Key((int,), "0", 'seed of sensitivity = "random", >= 0', check=_nonnegative_int),
+    "amplitudes": Key(_LIST, "the paper's", 'sensitivity = "paper": amplitudes, leader first'),
+    "plant": Key(_STR, '"robot" for the paper size (N = 4, n = 2), "linear" otherwise',
+                 "the agents: the paper's manipulators or the integrator chains",
+                 choices=("robot", "linear")),
+}
+
+#: [grid]: the sweep axes (lmi_ptc.studies.AXES); each takes one value or a list of them.
+_GRID = {
+    "N": Key((int,), "the base's", "number of followers (rebuilds the network)",
+             check=positive_int),
+    "topology": Key(_STR, '"path"', "the network (rebuilds it)", choices=_TOPOLOGIES),
+    "seed": Key((int,), "0", "seed of topology = \"random\"", check=_nonnegative_int),
+    "pinned": Key((int, list), "[0]", "the pinned follower(s), indices from 0"),
+    "edge_probability": Key(_NUM, "0.2", 'extra-edge probability of topology = "random"',
+                            check=_probability),
+    "K": Key(_LIST, "the base's", "feedback gain"),
+    "G": Key(_LIST, "the base's", "observer gain"),
+    "rho": Key(_LIST + _NUM, "the base's", "growth rates"),
+    "T": Key(_NUM, "the base's", "prescribed settling time", check=positive_real),
+    "delta_theta": Key(_LIST + _NUM, "the base's (uniform at its largest when the network is "
+                       "rebuilt)", "the sensitivity error profile"),
+    "delta_theta_scale": Key(_NUM, "1", "scales the profile, >= 0", check=nonnegative_real),
+    "c1": Key(_NUM, "0.9", "Theorem 3's c1, in (0, 1)", check=_c1),
+    "kappa_a": Key(_NUM, "0.001", "Theorem 3's decay rate", check=positive_real),
+    "margin": Key(_NUM, "0.1", "strictness mu of the LMIs", check=_margin),
+    "objective": Key(_STR, '"allowable"', "what the synthesis optimizes", choices=_OBJECTIVES),
+    "method": Key(_STR, '"decomposed"', "the synthesis", choices=_SYNTHESIS_METHODS),
+    "robust_method": Key(_STR, '"auto" (the S-procedure)', "the form of the direct robust LMI "
+                         "(measures direct_lmi, direct_lmi_real)", choices=_ROBUST_METHODS),
+}
+
+_SWEEP = {
+    "measures": Key(_LIST, "c, b, allowable_frobenius, allowable_spectral, allowable_exact",
+                    "the measures of the study (lmi_ptc.studies.MEASURES)"),
+    "executor": Key(_STR, '"process"', "a local process pool, or this process",
+                    choices=("process", "serial")),
+    "max_workers": Key((int,), "the number of CPUs", "workers of the process pool, >= 1",
+                       check=positive_int),
+}
+
+_PLOTS = {
+    "x": Key(_STR, "the first [grid] axis", 'a [grid] axis, a measure or "time"'),
+    "y": Key(_STR, "one figure per measure", 'a measure of the study or "time"'),
+    "hue": Key(_STR, '""', 'a [grid] axis, or "" for none'),
+    "allowable_vs_n": Key((bool,), "false", "the allowable-delta_theta-versus-N figure (needs "
+                          "an N axis in [grid])"),
+}
+
+#: section -> key -> :class:`Key`: every key of a configuration file.
+SCHEMA = {"problem": _PROBLEM, "design": _DESIGN, "simulation": _SIMULATION, "grid": _GRID,
+          "sweep": _SWEEP, "plots": _PLOTS}
+
+#: section -> key -> accepted Python types (derived from :data:`SCHEMA`).
+SECTIONS = {section: {key: spec.types for key, spec in keys.items()}
+            for section, keys in SCHEMA.items()}
+
+
+def _choices_text(choices):
+    items = [repr(c) for c in choices]
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+def _check_value(value, spec, name, source):
+    """One value against its key: type, allowed values, range."""
+    ok = isinstance(value, spec.types) and not (isinstance(value, bool)
+                                                and bool not in spec.types)
+    if not ok:
+        names = "/".join(t.__name__ for t in spec.types)
+        raise ConfigError(f"{source}: {name} must be of type {names}; "
+                          f"got {type(value).__name__} {value!r}")
+    if spec.choices is not None and value not in spec.choices:
+        raise ConfigError(f"{source}: {name} must be {_choices_text(spec.choices)}; "
+                          f"got {value!r}")
+    if spec.check is not None:
+        try:
+            spec.check(value, name)
+        except ModelError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
 
 
 def _check(data, source):
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the configuration must be a TOML table")
     for section, body in data.items():
-        if section not in SECTIONS:
+        if section not in SCHEMA:
             raise ConfigError(f"{source}: unknown section or top-level key {section!r}; "
-                              f"known sections are {list(SECTIONS)}")
+                              f"known sections are {list(SCHEMA)}")
         if not isinstance(body, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
-        spec = SECTIONS[section]
-        if spec is None:
-            from .studies import AXES
-            for key, value in body.items():
-                if key not in AXES:
-                    raise ConfigError(f"{source}: unknown key {key!r} in [grid]; "
-                                      f"known axes are {list(AXES)}")
-            continue
+        spec = SCHEMA[section]
         for key, value in body.items():
             if key not in spec:
+                what = "axes" if section == "grid" else "keys"
                 raise ConfigError(f"{source}: unknown key {key!r} in [{section}]; "
-                                  f"known keys are {sorted(spec)}")
-            types = spec[key]
-            ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
-            if not ok:
-                names = "/".join(t.__name__ for t in types)
-                raise ConfigError(f"{source}: [{section}] {key} must be of type {names}; "
-                                  f"got {type(value).__name__} {value!r}")
+                                  f"known {what} are {list(spec)}")
+            values = value if section == "grid" and isinstance(value, list) else [value]
+            if section == "grid" and not values:
+                raise ConfigError(f"{source}: [grid] {key} has no values")
+            for item in values:
+                _check_value(item, spec[key], f"[{section}] {key}", source)
+    _check_design(data.get("design", {}), source)
     _check_study(data, source)
     return data
 
 
+def _check_design(design, source):
+    """[design] method: the synthesis's for the paper's model, the robust LMI's for the real."""
+    if "method" not in design:
+        return
+    model = design.get("model", "paper")
+    allowed = _SYNTHESIS_METHODS if model == "paper" else _ROBUST_METHODS
+    if design["method"] not in allowed:
+        raise ConfigError(f"{source}: [design] method must be {_choices_text(allowed)} with "
+                          f"model = {model!r}; got {design['method']!r}")
+
+
 def _check_study(data, source):
-    """The values of [sweep] and [plots] that the types alone do not settle."""
+    """The values of [sweep] and [plots] that depend on other keys: measures, columns."""
     sweep_opts, plots = data.get("sweep", {}), data.get("plots", {})
     measures = list(sweep_opts.get("measures", DEFAULT_MEASURES))
     if "measures" in sweep_opts:
@@ -130,14 +285,9 @@ def _check_study(data, source):
         if unknown:
             raise ConfigError(f"{source}: [sweep] measures {unknown} are not measures; "
                               f"known measures are {list(MEASURES)}")
-    if "max_workers" in sweep_opts:
-        try:
-            positive_int(sweep_opts["max_workers"], "[sweep] max_workers")
-        except ModelError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
-    if not plots or "grid" not in data:
+    if not plots:
         return
-    axes = list(data["grid"])
+    axes = list(data.get("grid", {}))
     allowed = {"x": axes + measures + ["time"], "y": measures + ["time"], "hue": axes + [""]}
     for key, choices in allowed.items():
         if key in plots and plots[key] not in choices:

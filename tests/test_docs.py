@@ -84,3 +84,20 @@ def test_saved_benchmark_results_are_strict_json(strict_json):
     assert files
     for path in files:
         strict_json(path.read_text())
+
+
+def test_config_reference_is_current_and_complete():
+    """docs/config.md is docs/make_config.py's rendering of lmi_ptc.config.SCHEMA (run the script
+    after changing a key); the schema's [grid] holds exactly the sweep axes."""
+    import importlib.util
+    from lmi_ptc.config import SCHEMA
+    from lmi_ptc.studies import AXES
+    spec = importlib.util.spec_from_file_location("make_config", ROOT / "docs" / "make_config.py")
+    make_config = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_config)
+    text = (ROOT / "docs" / "config.md").read_text()
+    assert text == make_config.render(), "docs/config.md is stale; run docs/make_config.py"
+    assert set(SCHEMA["grid"]) == set(AXES)
+    for section, keys in SCHEMA.items():
+        for key in keys:
+            assert f"| `{key}` |" in text, (section, key)

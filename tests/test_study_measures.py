@@ -128,3 +128,24 @@ def test_every_measure_has_readable_info():
     assert set(MEASURE_INFO) == set(MEASURES)
     for name, (label, unit, description) in MEASURE_INFO.items():
         assert label and description and unit in ("", "s"), name
+
+
+def test_real_loop_design_shared_by_rows_of_other_theorem3_options(paper, monkeypatch):
+    """b_real reads the problem and kappa_a only: rows that differ in c1 or the margin share one
+    real-loop design; another kappa_a does not."""
+    import lmi_ptc.robust as robust
+    calls = []
+    original = robust.design_real_loop
+
+    def spy(problem, **kwargs):
+        calls.append(kwargs["kappa_a"])
+        return original(problem, **kwargs)
+
+    monkeypatch.setattr(robust, "design_real_loop", spy)
+    clear_problem_cache()
+    small = {"N": 2, "topology": "path"}
+    rows = [run_configuration(paper, dict(small, **opts), ("b_real",))
+            for opts in ({"c1": 0.5}, {"c1": 0.9, "margin": 1.0}, {"kappa_a": 0.01})]
+    clear_problem_cache()
+    assert all(r["error"] is None for r in rows) and rows[0]["b_real"] == rows[1]["b_real"]
+    assert calls == [0.001, 0.01]

@@ -2,8 +2,10 @@
 
 A context holds the configuration's problem and design options and, computed
 once on demand, its Theorem 3 design; a measure maps it to one value. The
-measures that depend on the problem only (direct LMI, constant-theta limit) are
-cached per process, so a grid over design options computes them once.
+measures that do not depend on Theorem 3's options are cached per process, keyed on what they
+read: the direct LMI and the constant-theta limit on the network, K, G, the profile, the model
+and the LMI's form (not T or rho); the real-loop design's b and empirical limit on the problem
+and kappa_a. A grid over c1 or the margin computes them once.
 """
 
 import json
@@ -149,8 +151,14 @@ def _real_design(ctx):
     return ctx["real_design"]
 
 
+def _real_key(ctx):
+    # the real-loop design reads the whole problem and kappa_a, not Theorem 3's options
+    return json.dumps({"problem": ctx["problem"].to_dict(),
+                       "kappa_a": float(ctx["options"]["kappa_a"])}, sort_keys=True)
+
+
 def _m_b_real(ctx):
-    return float(_real_design(ctx).b)
+    return _cached(("b_real", _real_key(ctx)), lambda: float(_real_design(ctx).b))
 
 
 def _m_real_loop_residual(ctx):
@@ -162,7 +170,8 @@ def _m_empirical(ctx):
 
 
 def _m_empirical_real(ctx):
-    return float(empirical_delta_theta_limit(_real_design(ctx)).upper)
+    return _cached(("empirical_limit_real", _real_key(ctx)), lambda: float(
+        empirical_delta_theta_limit(_real_design(ctx)).upper))
 
 
 def _m_error_tf(ctx):

@@ -149,3 +149,13 @@ def test_real_loop_design_shared_by_rows_of_other_theorem3_options(paper, monkey
     clear_problem_cache()
     assert all(r["error"] is None for r in rows) and rows[0]["b_real"] == rows[1]["b_real"]
     assert calls == [0.001, 0.01]
+
+
+def test_progress_bar_stays_when_done(paper, capsys):
+    """The bar vanished at the end (leave=False: its line blanked), taking the study's duration
+    with it; it stays, at 100 %."""
+    pytest.importorskip("tqdm")
+    sweep(paper, {"c1": [0.9]}, ("c",), executor="serial", progress=True)
+    err = capsys.readouterr().err
+    last = err.rstrip("\n").split("\r")[-1]
+    assert "sweep: 100%" in last and "1/1" in last

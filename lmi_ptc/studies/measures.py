@@ -76,7 +76,7 @@ def robust_method_for(method):
     ``"auto"`` is the S-procedure, for both error models: one LMI of size nN + m instead of
     2^m vertex LMIs of size nN, so it is the faster of the two certified forms at every size
     (rings and stars of 4 to 6 followers: 0.1-0.3 s against 0.7-9 s, the same limit to 1e-5;
-    at 8 followers 0.8 s against 180-284 s), and it has no follower limit
+    8 followers: under a second against minutes), and it has no follower limit
     (``VERTEX_N_LIMIT`` bounds the vertices). Both are sufficient conditions; the vertices are
     exact for quadratic stability, the S-procedure (diagonal multipliers) may certify less, so a
     study that needs the exact limit asks for ``"vertices"``.
@@ -153,8 +153,8 @@ def _real_design(ctx):
 
 def _real_key(ctx):
     # the real-loop design reads the whole problem and kappa_a, not Theorem 3's options
-    return json.dumps({"problem": ctx["problem"].to_dict(),
-                       "kappa_a": float(ctx["options"]["kappa_a"])}, sort_keys=True)
+    return json.dumps({"problem": ctx["problem"].to_dict(), "kappa_a": ctx["options"]["kappa_a"]},
+                      sort_keys=True, default=repr)
 
 
 def _m_b_real(ctx):

@@ -196,12 +196,14 @@ def _cmd_sweep(args):
     measures = opts.get("measures", DEFAULT_MEASURES)
     out = output_folder(args.out, "--out")
     journal = out / SWEEP_JOURNAL
-    kept = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures), args)
+    robust_method = opts.get("robust_method")
+    kept = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures,
+                                                     robust_method=robust_method), args)
     executor = _open_executor(kind, address, where[0])
     try:
         table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
                       max_workers=opts.get("max_workers"), journal=journal,
-                      resume=journal.exists())
+                      resume=journal.exists(), robust_method=robust_method)
         written = _write_sweep_outputs(table, out, config, grid, measures)
     except KeyboardInterrupt as exc:
         done = (f"{len(exc.table)} of {exc.total} rows" if isinstance(exc, SweepInterrupted)
@@ -219,7 +221,7 @@ def _cmd_sweep(args):
     errors = sum(1 for r in table if r["error"])
     resumed = f" ({kept} from the journal)" if kept else ""
     print(f"{len(table)} configurations{resumed}, {errors} with errors; wrote "
-          + ", ".join(str(p) for p in written))
+          + ", ".join(str(p) for p in written) + "\n" + table.summary())
     return 0
 
 

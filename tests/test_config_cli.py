@@ -1,3 +1,4 @@
+import json
 from pathlib import Path
 
 import pytest
@@ -310,3 +311,23 @@ def test_zero_sensitivity_sweep_table_is_strict_without_warning(tmp_path, capsys
     (row,) = strict_json((out / "table.json").read_text())["rows"]
     assert row["error"] is None
     assert row["allowable_exact"] == pytest.approx(row["allowable_spectral"], rel=1e-12)
+
+
+def test_sweep_section_takes_a_dask_address_and_the_robust_method(tmp_path):
+    text = '[problem]\nexample = "paper"\n[grid]\nc1 = [0.9]\n[sweep]\n'
+    cfg = load_config(_write(tmp_path, text + 'executor = "dask://127.0.0.1:8786"\n'
+                                              'robust_method = "vertices"\n'))
+    assert cfg["sweep"]["robust_method"] == "vertices"
+    with pytest.raises(ConfigError, match="robust_method"):
+        load_config(_write(tmp_path, text + 'robust_method = "fast"\n'))
+    with pytest.raises(ConfigError, match="dask://HOST:PORT"):
+        load_config(_write(tmp_path, text + 'executor = "threads"\n'))
+
+
+def test_sweep_robust_method_reaches_the_rows(tmp_path, capsys):
+    study = _write(tmp_path, '[problem]\nexample = "paper"\n[grid]\nc1 = [0.9]\n[sweep]\n'
+                             'measures = ["direct_lmi"]\nexecutor = "serial"\n'
+                             'robust_method = "s-procedure"\n')
+    assert main(["sweep", str(study), "--out", str(tmp_path / "out"), "--quiet", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert [r["robust_method"] for r in rows] == ["s-procedure"]

@@ -172,7 +172,7 @@ def test_sweep_toml_executor_is_checked_too(tmp_path, capsys):
     path = tmp_path / "study.toml"
     path.write_text(STUDY.replace('"process"', '"threads"'))
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
-    assert "[sweep] executor must be one of" in capsys.readouterr().err
+    assert '[sweep] executor must be "process", "serial" or "dask://HOST:PORT"' in capsys.readouterr().err
 
 
 def test_sweep_dask_without_dask_is_one_line(study, tmp_path, capsys, monkeypatch):

@@ -27,6 +27,7 @@ __all__ = [
     "nonnegative_real",
     "optional_time_limit",
     "flag",
+    "progress_option",
     "follower_indices",
     "dense_memory",
     "memory_budget",
@@ -207,6 +208,19 @@ def flag(value, name):
     if not isinstance(value, (bool, np.bool_)):
         raise ModelError(f"{name} must be True or False; got {value!r}")
     return bool(value)
+
+
+def progress_option(value, name="progress"):
+    """A progress argument: None or a bool (as a bool, None as False) or a callable
+    ``value(done, total, message)``; nothing else (1, ``"yes"``) is one."""
+    if value is None:
+        return False
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if callable(value):
+        return value
+    raise ModelError(f"{name} must be True, False, None or a callable progress(done, total, "
+                     f"message); got {value!r}")
 
 
 def follower_indices(value, name, N, *, permutation=False, error=ModelError):

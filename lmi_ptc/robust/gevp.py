@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from .._progress import reporter
 from .._results import format_table, format_value
 from .._validation import (check_problem, flag, optional_time_limit, positive_real,
                            relative_tolerance)
@@ -238,9 +239,9 @@ def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("n
 class _LeastB:
     """The bisection on b of :func:`min_b_gevp`: certified above its limit (direction -1)."""
 
-    def __init__(self, form, lmi, method, T, time_limit):
+    def __init__(self, form, lmi, method, T, time_limit, report=None):
         self.form, self.lmi, self.method, self.T = form, lmi, method, T
-        self.time_limit = time_limit
+        self.time_limit, self.report = time_limit, report
         self.bracket = Bracket(-1)
         self.log, self.infos = [], []
 
@@ -268,7 +269,16 @@ class _LeastB:
         else:
             self.bracket.fail(b)
         self.log.append(step)
+        if self.report is not None:
+            self.report.step(f"b {b:.6g}: " + ("certified" if step.certified
+                                                 else "not certified"))
         return step.certified
+
+    @staticmethod
+    def step_budget(T, b_max):
+        """Most SDPs of :meth:`run`: the growth from T to b_max, then the bisection."""
+        growth = 1 + max(0, int(np.ceil(np.log(b_max / T) / np.log(B_GROWTH) - 1e-12)))
+        return growth + MAX_B_STEPS
 
     def run(self, b_max, b_rtol):
         b = self.T
@@ -282,7 +292,8 @@ class _LeastB:
 
 
 def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="auto",
-               b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None, model="paper"):
+               b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None, model="paper",
+               progress=None):
     """Least b of the direct robust LMI at a given sensitivity: a GEVP by bisection on b.
 
     ``min b >= T`` such that some ``P = blockdiag(Pc, P0t) > 0`` satisfies
@@ -333,6 +344,12 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         The error system certified: the paper's (33) with ``P = blockdiag(Pc, P0t)``, or the
         real closed loop (docs/conventions.md §8) with a full P and kappa_b from Young's
         inequality.
+    progress : None, bool or callable
+        Progress of the bisection on b (the library never prints): None or False (default)
+        silent; True a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called after each SDP step (``total`` the most
+        steps: the growth from T to ``b_max`` and ``MAX_B_STEPS``; the message the trial b and
+        whether it is certified) and once more with ``done == total`` at the end.
 
     Returns
     -------
@@ -369,8 +386,11 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         raise ModelError(f"b_max = {b_max:g} must be at least T = {problem.T:g}")
     form = RobustDecayForm(problem, dtheta, kappa_a, model=model)
     lmi = GevpLmi(form, method)
-    search = _LeastB(form, lmi, method, problem.T, time_limit)
-    search.run(b_max, b_rtol)
+    with reporter(progress, _LeastB.step_budget(problem.T, b_max), "least b") as report:
+        search = _LeastB(form, lmi, method, problem.T, time_limit, report)
+        search.run(b_max, b_rtol)
+        report.finish(f"least b {search.bracket.certified:.6g}"
+                      if search.bracket.certified is not None else "no b certified")
     bracket = search.bracket
     b_val, (P, lam_hat) = ((bracket.certified, bracket.certificate) if bracket.certified is not None
                            else (float("nan"), (None, None)))

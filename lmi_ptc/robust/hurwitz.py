@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._progress import reporter
 from .._results import Result
 from .._validation import check_problem, positive_int, relative_tolerance
 from ..error_systems import error_system, sign_vertices, vertex_deviations
@@ -85,14 +86,26 @@ def _vertex_perturbations(problem, d, delta, model):
     return system.stability_system()[0], [system.stability_perturbation(row) for row in delta]
 
 
-def hurwitz_limit(problem, d, signs, rtol, model="paper"):
+def hurwitz_budget(rtol):
+    """Steps of :func:`hurwitz_limit` to report: the grid, then the bisection of one grid
+    interval to ``rtol`` (more when the first grid point already fails)."""
+    return HURWITZ_GRID + int(np.ceil(np.log2(1.0 / rtol)))
+
+
+def _verdict(s, d, ab):
+    return f"max delta_theta {s * float(d.max()):.6g}: " + (
+        "not Hurwitz" if ab >= -HURWITZ_ATOL else "Hurwitz")
+
+
+def hurwitz_limit(problem, d, signs, rtol, model="paper", report=None):
     """Grid scan and bisection of the worst spectral abscissa over the given vertices (rows of
     ``signs`` over the followers with ``d_k > 0``); returns ``(lo, hi, critical theta)``.
 
     The scan evaluates the worst spectral abscissa on ``HURWITZ_GRID`` scales in
     ``(0, 1 / max d]`` and bisects between the last Hurwitz and the first non-Hurwitz grid point
     (a loss of stability narrower than the grid spacing that is regained before the next grid
-    point would be missed).
+    point would be missed). ``report`` (a :class:`lmi_ptc._progress.Reporter`) hears of every
+    scale evaluated.
     """
     delta = vertex_deviations(d, signs)
     Ac, E = _vertex_perturbations(problem, d, delta, model)
@@ -100,6 +113,8 @@ def hurwitz_limit(problem, d, signs, rtol, model="paper"):
     lo, hi, k_hi = 0.0, np.inf, None
     for s in (1.0 / d.max()) * np.arange(1, HURWITZ_GRID + 1) / HURWITZ_GRID:
         ab, k = _worst_abscissa(Ac, E, s)
+        if report is not None:
+            report.step(_verdict(s, d, ab))
         if ab >= -HURWITZ_ATOL:
             hi, k_hi = float(s), k
             break
@@ -107,6 +122,8 @@ def hurwitz_limit(problem, d, signs, rtol, model="paper"):
     while np.isfinite(hi) and hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         ab, k = _worst_abscissa(Ac, E, mid)
+        if report is not None:
+            report.step(_verdict(mid, d, ab))
         if ab >= -HURWITZ_ATOL:
             hi, k_hi = mid, k
         else:
@@ -132,7 +149,7 @@ def _vertex_signs(m, n_samples, seed):
 
 
 def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=None, seed=0,
-                         model="paper"):
+                         model="paper", progress=None):
     """The constant-theta vertex limit: every vertex matrix Hurwitz (no SDP).
 
     ``model="paper"``: the etahat block ``Ac + Ag kron(Theta - I, I_n)`` of (33);
@@ -154,6 +171,13 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
     seed : int
         Seed of the vertex sample.
     model : {"paper", "real"}
+    progress : None, bool or callable
+        Progress of the scan (the library never prints): None or False (default) silent; True
+        a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called after each scale evaluated on every
+        vertex (``total`` the ``HURWITZ_GRID`` grid points plus the bisection's
+        ``ceil(log2(1 / rtol))`` steps; the message the max delta_theta and whether every
+        vertex matrix is Hurwitz there) and once more with ``done == total`` at the end.
 
     Returns
     -------
@@ -180,7 +204,9 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
     model = check_model(model)
     d, note = resolve_profile(problem, profile)
     signs, exhaustive = _vertex_signs(int((d > 0).sum()), n_samples, seed)
-    lo, hi, crit = hurwitz_limit(problem, d, signs, rtol, model)
+    with reporter(progress, hurwitz_budget(rtol), "constant-theta limit") as report:
+        lo, hi, crit = hurwitz_limit(problem, d, signs, rtol, model, report)
+        report.finish(f"Hurwitz up to max delta_theta {lo * float(d.max()):.6g}")
     dmax = float(d.max())
     return ConstantThetaLimit(profile=d, profile_note=note, scale=lo, scale_upper=hi,
                               max_delta_theta=lo * dmax, max_delta_theta_upper=hi * dmax,

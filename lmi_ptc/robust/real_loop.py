@@ -120,7 +120,7 @@ def _practical(base, t_f, delta, x0, xhat0, V0, strict):
 
 def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, method="auto",
                      t_f=None, delta=None, x0=None, xhat0=None, V0=None, b_rtol=B_RTOL,
-                     b_max=B_MAX, strict=True, time_limit=None):
+                     b_max=B_MAX, strict=True, time_limit=None, progress=None):
     """A design certified for the real closed loop (Theorem 3, or with ``t_f`` Theorem 4).
 
     The least b of the real loop's robust decay LMI at the box ``delta_theta`` (default the
@@ -142,8 +142,9 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
         The saturated gain of (alpha0-t); both or neither.
     x0, xhat0 : (N + 1, n) array_like, optional
         Initial states (leader first) for V(0), or ``V0`` directly (practical designs).
-    b_rtol, b_max, strict, time_limit
-        As for :func:`lmi_ptc.robust.min_b_gevp`.
+    b_rtol, b_max, strict, time_limit, progress
+        As for :func:`lmi_ptc.robust.min_b_gevp` (progress: of its bisection on b; None,
+        bool or a callable ``progress(done, total, message)``).
 
     Returns
     -------
@@ -165,7 +166,7 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
         t_f, delta = prescribed_time_split(problem, t_f, delta)
     base = min_b_gevp(problem, delta_theta=delta_theta, kappa_a=kappa_a, method=method,
                       b_rtol=b_rtol, b_max=b_max, strict=strict and t_f is None,
-                      time_limit=time_limit, model="real")
+                      time_limit=time_limit, model="real", progress=progress)
     if t_f is None or base.P is None:
         return base if t_f is None else finish(base, Ledger(base.certificates, base.notes),
                                                strict, "the real-loop practical design")

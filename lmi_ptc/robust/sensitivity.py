@@ -22,6 +22,7 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
+from .._progress import reporter
 from .._results import Result
 from .._validation import (check_problem, flag, optional_time_limit, positive_int, positive_real,
                            relative_tolerance)
@@ -202,8 +203,9 @@ class CertifiedSensitivity(Result):
 class _ScaleSearch:
     """The bisection on the scale of :func:`certified_delta_theta`: certified below its limit."""
 
-    def __init__(self, lmi, d, s_cap, hi0, rtol, time_limit):
+    def __init__(self, lmi, d, s_cap, hi0, rtol, time_limit, report):
         self.lmi, self.d, self.s_cap, self.rtol, self.time_limit = lmi, d, s_cap, rtol, time_limit
+        self.report = report
         self.bracket = Bracket(+1, certified=0.0, outer_default=hi0)
         self.bracket.certificate = (None, None)
         self.points = []       # (scale, Pc, lam) of every certificate, ascending
@@ -254,6 +256,8 @@ class _ScaleSearch:
         else:
             self.bracket.fail(s)
         self.log.append(step)
+        self.report.step(f"max delta_theta {s * float(self.d.max()):.6g}: "
+                         + ("certified" if step.certified else "not certified"))
 
     def run(self, max_iter):
         self.analytic_start()
@@ -287,7 +291,7 @@ def _design_near_limit(problem, d, points, method, kappa_a, model):
 
 def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAULT_KAPPA_A,
                           rtol=SCALE_RTOL, max_iter=60, design=True, time_limit=None,
-                          model="paper"):
+                          model="paper", progress=None):
     """Largest delta_theta scale certified by the direct robust LMI, and the design there.
 
     ``model="paper"`` certifies the paper's error system (33) (below); ``model="real"`` the
@@ -357,6 +361,12 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
         Clarabel's time limit per solve, seconds.
     model : {"paper", "real"}
         The error system certified.
+    progress : None, bool or callable
+        Progress of the bisection (the library never prints): None or False (default)
+        silent; True a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called after each SDP step (``total = max_iter``,
+        the message the trial max delta_theta and whether it is certified), before the design
+        and once more with ``done == total`` at the end.
 
     Returns
     -------
@@ -385,13 +395,18 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     check_vertex_count(int((d > 0).sum()), method)
     lmi = QuadraticStabilityLmi(problem, d, method, model)
     s_cap = 1.0 / d.max()
-    search = _ScaleSearch(lmi, d, s_cap, _upper_end(problem, d, s_cap, model), rtol, time_limit)
-    search.run(max_iter)
-    lo, hi = search.bracket.certified, search.bracket.outer
-    Pc_stab, lam_stab = search.bracket.certificate
-    rd, design_scale = (_design_near_limit(problem, d, search.points, method, kappa_a, model)
-                        if design else (None, float("nan")))
     dmax = float(d.max())
+    with reporter(progress, max_iter, "certified delta_theta") as report:
+        search = _ScaleSearch(lmi, d, s_cap, _upper_end(problem, d, s_cap, model), rtol,
+                              time_limit, report)
+        search.run(max_iter)
+        lo, hi = search.bracket.certified, search.bracket.outer
+        Pc_stab, lam_stab = search.bracket.certificate
+        if design:
+            report.note(f"the design near max delta_theta {lo * dmax:.6g}")
+        rd, design_scale = (_design_near_limit(problem, d, search.points, method, kappa_a, model)
+                            if design else (None, float("nan")))
+        report.finish(f"certified max delta_theta {lo * dmax:.6g}")
     if rd is not None and rd.P is not None:
         Pc_out, P0t_out, b_out, kb_out = rd.Pc, rd.P0t, rd.b, rd.kappa_b
     else:

@@ -7,7 +7,9 @@ import warnings
 import numpy as np
 
 from .._results import Result
-from .._validation import fraction, positive_int, real_array, relative_tolerance
+from .._progress import reporter
+from .._validation import (fraction, positive_int, progress_option, real_array,
+                           relative_tolerance)
 from ..exceptions import ModelError
 from ..tolerances import EMPIRICAL_CONTRACTION
 
@@ -50,9 +52,23 @@ class EmpiricalLimit(Result):
     _repr_fields = ("lower", "upper", "model")
 
 
+def _bisect(converges, upper_start, rtol, max_runs, log):
+    """``(lo, hi)``: converged at lo, not at hi (inf when upper_start converges)."""
+    lo, hi = 0.0, upper_start
+    if converges(hi):
+        return hi, float("inf")
+    while hi - lo > rtol * hi and len(log) < max_runs:
+        mid = 0.5 * (lo + hi)
+        if converges(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
+
+
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                                 contraction=EMPIRICAL_CONTRACTION, upper_start=0.95, rtol=0.02,
-                                max_runs=14):
+                                max_runs=14, progress=None):
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
@@ -77,6 +93,12 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     contraction, upper_start, rtol, max_runs
         Convergence criterion, the first upper trial (< 1), the relative bracket
         width at which to stop, and the largest number of runs.
+    progress : None, bool or callable
+        Progress of the runs (the library never prints): None or False (default) silent; True
+        a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called after each simulation (``total =
+        max_runs``, the message the trial max delta_theta and whether the loop converged) and
+        once more with ``done == total`` at the end.
 
     Returns
     -------
@@ -100,6 +122,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     contraction = fraction(contraction, "contraction")
     rtol = relative_tolerance(rtol, "rtol")
     max_runs = positive_int(max_runs, "max_runs")
+    progress = progress_option(progress)
     log = []
 
     def converges(s):
@@ -114,18 +137,12 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
         log.append({"max_delta_theta": float(s), "converged": bool(ok),
                     "stop_reason": res.stop_reason,
                     "error_ratio": float(e1 / e0) if e0 > 0 else float("nan")})
+        report.step(f"max delta_theta {s:.6g}: " + ("converged" if ok else "did not converge"))
         return ok
 
-    lo, hi = 0.0, upper_start
-    if converges(hi):
-        lo, hi = hi, float("inf")
-    else:
-        while hi - lo > rtol * hi and len(log) < max_runs:
-            mid = 0.5 * (lo + hi)
-            if converges(mid):
-                lo = mid
-            else:
-                hi = mid
+    with reporter(progress, max_runs, "empirical limit") as report:
+        lo, hi = _bisect(converges, upper_start, rtol, max_runs, log)
+        report.finish(f"converged up to max delta_theta {lo:.6g}")
     criterion = (f"adversarial theta against the design's V ({design.model} model), the design's "
                  "protocol to the prescribed time; converged when the final tracking error is at "
                  f"most {contraction:g} times the initial one")

@@ -1,0 +1,138 @@
+"""Progress reports of the long calls (#18): silent by default, a tqdm bar with progress=True
+(silent without tqdm), or a callback progress(done, total, message) after every step."""
+
+import builtins
+
+import numpy as np
+import pytest
+
+from lmi_ptc import ModelError
+from lmi_ptc.robust import (certified_delta_theta, constant_theta_limit, design_real_loop,
+                            min_b_gevp)
+from lmi_ptc.studies import empirical_delta_theta_limit
+
+
+class Calls(list):
+    def __call__(self, done, total, message):
+        assert isinstance(message, str)
+        self.append((done, total, message))
+
+
+def check_reports(calls, n_steps):
+    """n_steps step reports, done counting up within one total, then the final done == total."""
+    assert len(calls) >= n_steps + 1
+    totals = {t for _, t, _ in calls}
+    assert len(totals) == 1
+    total = totals.pop()
+    dones = [d for d, _, _ in calls]
+    assert dones == sorted(dones) and dones[-1] == total and max(dones[:-1]) <= total
+    assert sorted(set(dones[:-1])) == list(range(1, n_steps + 1))
+    return total
+
+
+def test_certified_delta_theta_reports_every_sdp(paper):
+    calls = Calls()
+    kwargs = dict(method="s-procedure", max_iter=10)
+    res = certified_delta_theta(paper, progress=calls, **kwargs)
+    total = check_reports(calls, len(res.statuses))
+    assert total == 10
+    assert "certified" in calls[0][2] and "max delta_theta" in calls[0][2]
+    assert calls[-1][2] == f"certified max delta_theta {res.max_delta_theta:.6g}"
+    plain = certified_delta_theta(paper, **kwargs)
+    assert res.scale == plain.scale and res.scale_upper == plain.scale_upper
+    assert np.array_equal(res.Pc, plain.Pc) and res.b == plain.b
+
+
+def test_min_b_gevp_reports_every_sdp(paper):
+    calls = Calls()
+    res = min_b_gevp(paper, method="s-procedure", b_rtol=0.1, progress=calls)
+    check_reports(calls, len(res.solves))
+    assert calls[-1][2] == f"least b {res.b:.6g}"
+    plain = min_b_gevp(paper, method="s-procedure", b_rtol=0.1)
+    assert res.b == plain.b and np.array_equal(res.P, plain.P)
+
+
+def test_design_real_loop_passes_progress_on(paper):
+    calls = Calls()
+    res = design_real_loop(paper, b_rtol=0.1, progress=calls)
+    check_reports(calls, len(res.solves))
+    assert "least b" in calls[-1][2]
+
+
+def test_constant_theta_limit_reports_every_scale(paper):
+    calls = Calls()
+    res = constant_theta_limit(paper, profile="uniform", rtol=1e-3, progress=calls)
+    total = check_reports(calls, len(calls) - 1)
+    assert total == 64 + 10
+    assert res.scale == constant_theta_limit(paper, profile="uniform", rtol=1e-3).scale
+
+
+def test_empirical_limit_reports_every_simulation(paper_design):
+    # converging runs are fast (diverging ones take seconds): a strict criterion fails them
+    kwargs = dict(upper_start=0.5, contraction=1e-13, rtol=0.1, max_runs=3)
+    calls = Calls()
+    emp = empirical_delta_theta_limit(paper_design, progress=calls, **kwargs)
+    assert check_reports(calls, len(emp.log)) == 3
+    assert [c[2].endswith("did not converge") for c in calls[:-1]] == \
+        [not e["converged"] for e in emp.log]
+    plain = empirical_delta_theta_limit(paper_design, **kwargs)
+    assert (emp.lower, emp.upper, emp.log) == (plain.lower, plain.upper, plain.log)
+
+
+def test_progress_true_draws_a_tqdm_bar(paper, capsys):
+    pytest.importorskip("tqdm")
+    res = certified_delta_theta(paper, method="s-procedure", progress=True)
+    last = capsys.readouterr().err.rstrip("\n").split("\r")[-1]
+    n = len(res.statuses)
+    assert "certified delta_theta: 100%" in last and f"{n}/{n}" in last
+
+
+def test_progress_true_without_tqdm_is_silent(paper, monkeypatch, capsys, recwarn):
+    real_import = builtins.__import__
+
+    def no_tqdm(name, *args, **kwargs):
+        if name.split(".")[0] == "tqdm":
+            raise ImportError("no tqdm here")
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", no_tqdm)
+    res = certified_delta_theta(paper, method="s-procedure", progress=True)
+    out = capsys.readouterr()
+    assert res.converged and out.out == "" and out.err == "" and len(recwarn) == 0
+
+
+def test_silent_by_default(paper, capsys):
+    pytest.importorskip("tqdm")
+    certified_delta_theta(paper, method="s-procedure")
+    out = capsys.readouterr()
+    assert out.out == "" and out.err == ""
+
+
+@pytest.mark.parametrize("bad", [1, "yes", 0.5, [print]])
+def test_bad_progress_refused_before_work(paper, paper_design, bad):
+    calls = [lambda: certified_delta_theta(paper, method="s-procedure", progress=bad),
+             lambda: min_b_gevp(paper, progress=bad),
+             lambda: design_real_loop(paper, progress=bad),
+             lambda: constant_theta_limit(paper, progress=bad),
+             lambda: empirical_delta_theta_limit(paper_design, progress=bad)]
+    for call in calls:
+        with pytest.raises(ModelError, match="progress must be True, False, None or a callable"):
+            call()
+
+
+def test_the_bar_is_closed_when_the_call_fails(paper, monkeypatch):
+    """A failing callback (a user's cancel) propagates; the bar does not stay open."""
+    tqdm = pytest.importorskip("tqdm.auto")
+    closed = []
+    original = tqdm.tqdm.close
+    monkeypatch.setattr(tqdm.tqdm, "close", lambda self: (closed.append(1), original(self)))
+
+    def cancel(done, total, message):
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        certified_delta_theta(paper, method="s-procedure", progress=cancel)
+    from lmi_ptc import _progress
+    with pytest.raises(RuntimeError):
+        with _progress.reporter(True, 5, "x") as report:
+            report.step("one")
+            raise RuntimeError
+    assert closed

@@ -108,7 +108,7 @@ def test_silent_by_default(paper, capsys):
 
 
 @pytest.mark.parametrize("bad", [1, "yes", 0.5, [print]])
-def test_bad_progress_refused_before_work(paper, paper_design, bad):
+def test_bad_progress_refused(paper, paper_design, bad):
     calls = [lambda: certified_delta_theta(paper, method="s-procedure", progress=bad),
              lambda: min_b_gevp(paper, progress=bad),
              lambda: design_real_loop(paper, progress=bad),

@@ -35,6 +35,7 @@ import os
 
 import numpy as np
 
+from .._progress import tqdm_bar
 from .._results import Result, format_table, format_value, to_json
 from .._validation import check_problem, one_of
 from ..exceptions import ModelError, SweepInterrupted
@@ -260,7 +261,7 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     measures, keys, configs = _check_sweep(base_problem, grid, measures, robust_method)
     store, done = open_journal(journal, resume, fingerprint(base_problem, configs, measures),
                                 keys, measures, len(configs))
-    bar = _progress(len(configs)) if progress else None
+    bar = tqdm_bar(len(configs), "sweep") if progress else None
     collect = Collector(len(configs), done, store, bar)
     todo = collect.missing(range(len(configs)))
     workers = max_workers or os.cpu_count() or 1
@@ -287,12 +288,3 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
         if store is not None:
             store.close()
     return SweepTable(rows=tuple(collect.rows), axes=tuple(keys), measures=measures)
-
-
-def _progress(total):
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    # left on the screen when done: its last state says how long the sweep took
-    return tqdm(total=total, desc="sweep", leave=True)

@@ -1,59 +1,275 @@
-"""Figures of a sweep (matplotlib's object-oriented API, no pyplot)."""
+"""Figures of a sweep (matplotlib's object-oriented API, no pyplot).
+
+Every valid point is kept: a row is left out of a measure's curve only where *that* measure is
+missing or non-finite, and the figure says how many points were left out and why. One line per
+combination of the other varying axes (or of ``hue``), labelled from
+:data:`~lmi_ptc.studies.measures.MEASURE_INFO`; curves that coincide are named in a note.
+"""
+
+import math
 
 import numpy as np
 
+from .._plotting import distinct_colors, set_log_axis
+from .._results import format_value
+from ..exceptions import ConfigError
+from .measures import MEASURE_INFO
+
 __all__ = ["plot_sweep", "plot_allowable_vs_n"]
 
+#: ``logy=None`` (or ``logx=None``) picks a log axis when the finite positive values span more
+#: than this ratio (two decades) and none is zero or negative.
+LOG_SPAN = 100.0
+#: Two plotted measures whose values agree to this relative tolerance on every row where both
+#: are finite are reported as coinciding (one hides the other).
+COINCIDE_RTOL = 1e-9
 
-def plot_sweep(table, x, y, hue=None, ax=None):
-    """Line plot of measure ``y`` against axis ``x``, one line per value of ``hue``.
+#: Axis labels of the sweep axes (:data:`lmi_ptc.studies.AXES`); others are shown by name.
+AXIS_LABELS = {"N": "N (followers)", "T": "prescribed time T [s]",
+               "c1": "c1 (Theorem 3)", "kappa_a": "kappa_a (Theorem 3)",
+               "margin": "margin mu of (58)", "delta_theta": "delta_theta (profile max)",
+               "delta_theta_scale": "delta_theta scale (profile factor)",
+               "edge_probability": "edge probability"}
+#: More lines than this put the legend beside the axes.
+_LEGEND_INSIDE_MAX = 4
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+_STYLES = ("-", "--", "-.", ":")
 
-    Rows with an error or a non-finite value are left out. Returns the Figure.
+
+def measure_label(name):
+    """The axis label of a measure: its MEASURE_INFO label with the unit, else its name."""
+    label, unit, _ = MEASURE_INFO.get(name, (name, "", ""))
+    return f"{label} [{unit}]" if unit else label
+
+
+def plot_sweep(table, x, y, hue=None, ax=None, logx=None, logy=None):
+    """Line plot of measure(s) ``y`` against axis ``x`` of a :class:`SweepTable`.
+
+    Parameters
+    ----------
+    table : SweepTable
+    x : str
+        The axis (or column) on the horizontal axis.
+    y : str or sequence of str
+        The measure(s) plotted (each its own marker and line style).
+    hue : str or sequence of str, optional
+        The axes that tell the lines apart; default: every other axis of the table whose value
+        varies among the rows (one line per combination, labelled in the legend).
+    ax : matplotlib Axes, optional
+        Draw into these axes (a figure without a layout engine gets constrained layout).
+    logx, logy : bool or None
+        Log scale; None picks it when the finite positive values span more than
+        :data:`LOG_SPAN` and none is <= 0. On a log axis values <= 0 are left out (and counted).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ConfigError
+        ``x``, ``y`` or ``hue`` names no column of the table.
     """
-    from matplotlib.figure import Figure
-    if ax is None:
-        fig = Figure(figsize=(6, 4))
-        ax = fig.add_subplot()
-    else:
-        fig = ax.figure
-    groups = {}
-    for r in table:
-        if r.get("error") or r.get(y) is None or not np.isfinite(float(r[y])):
-            continue
-        groups.setdefault(r.get(hue) if hue else None, []).append((r[x], float(r[y])))
-    for key, pts in groups.items():
-        pts.sort(key=lambda p: p[0])
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o",
-                label=f"{hue} = {key}" if hue else None)
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    if hue:
-        ax.legend()
-    ax.grid(True, alpha=0.3)
+    measures = (y,) if isinstance(y, str) else tuple(y)
+    fig, ax = _figure(ax, (6.5, 4.5))
+    _draw(table, ax, x, measures, hue, logx, logy)
+    ax.set_ylabel(measure_label(measures[0]) if len(measures) == 1 else "value")
     return fig
 
 
 def plot_allowable_vs_n(table, bounds=("allowable_frobenius", "allowable_spectral",
                                        "allowable_exact", "direct_lmi",
-                                       "constant_theta_limit")):
-    """The allowable sensitivity bound against N, one line per bound (log scale).
+                                       "constant_theta_limit"), ax=None, hue=None, logy=None):
+    """The allowable sensitivity bounds against N: one line per bound and per combination of
+    the other varying axes (e.g. the topology).
 
-    The paper remarks that ``1/|Pc Ag|`` shrinks as N grows; this shows by
-    how much for each bound. Returns the Figure.
+    The paper remarks that ``1/|Pc Ag|`` shrinks as N grows; this shows by how much for each
+    bound. Bounds the table lacks are skipped; a bound's missing or non-finite values are left
+    out of its line only (and counted in a note). ``ax``, ``hue``, ``logy`` as in
+    :func:`plot_sweep`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=(6.5, 4.5))
-    ax = fig.add_subplot()
-    for name in bounds:
-        pts = sorted((r["N"], float(r[name])) for r in table
-                     if not r.get("error") and r.get(name) is not None
-                     and np.isfinite(float(r[name])))
-        if pts:
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=name)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("N (followers)")
-    ax.set_ylabel("max delta_theta allowed")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
+    present = tuple(b for b in bounds if b in table.measures or any(b in r for r in table))
+    fig, ax = _figure(ax, (7.5, 5.0))
+    if not present:
+        ax.text(0.5, 0.5, "none of the bounds is in the table: " + ", ".join(bounds),
+                ha="center", va="center", transform=ax.transAxes, wrap=True)
+        return fig
+    _draw(table, ax, "N", present, hue, None, logy)
+    ax.set_ylabel("largest max_k delta_theta_k allowed")
     return fig
+
+
+def _figure(ax, size):
+    from matplotlib.figure import Figure
+    if ax is None:
+        fig = Figure(figsize=size, layout="constrained")
+        return fig, fig.add_subplot()
+    fig = ax.figure
+    if fig.get_layout_engine() is None:  # never clip the labels and notes
+        fig.set_layout_engine("constrained")
+    return fig, ax
+
+
+def _draw(table, ax, x, measures, hue, logx, logy):
+    """The lines, scales, labels and notes of a sweep figure."""
+    rows = list(table)
+    _check_columns(table, rows, x, measures, hue)
+    groups = _groups(table, rows, x, hue)
+    logy = _auto_log(logy, [r.get(m) for m in measures for r in rows])
+    logx = _auto_log(logx, [r.get(x) for r in rows])
+    omitted = {m: {} for m in measures}
+    colors = distinct_colors(len(groups))
+    for j, m in enumerate(measures):
+        for (key, members), color in zip(groups.items(), colors):
+            pts = _points(members, x, m, logx, logy, omitted[m])
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], color=color,
+                    marker=_MARKERS[j % len(_MARKERS)], ls=_STYLES[j % len(_STYLES)],
+                    fillstyle="full" if j == 0 else "none", ms=5 + 2 * min(j, 3),
+                    label=_line_label(m, key, len(measures), hue or groups.axes))
+    _scales(ax, rows, x, logx, logy)
+    ax.set_xlabel(AXIS_LABELS.get(x, x))
+    ax.grid(True, which="both", alpha=0.3)
+    if len(ax.lines) > _LEGEND_INSIDE_MAX:  # beside the axes, off the data
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    elif len(ax.lines) > 1:
+        ax.legend(fontsize="small")
+    notes = _omission_notes(omitted, x) + _coincidence_notes(rows, measures)
+    notes += _pooled_note(table, rows, x, hue)
+    if notes:
+        ax.annotate("\n".join(notes), xy=(0.0, 0.0), xycoords=("axes fraction", ax.xaxis.label),
+                    xytext=(0, -4), textcoords="offset points", va="top", ha="left",
+                    fontsize="x-small", color="0.25")
+
+
+def _check_columns(table, rows, x, measures, hue):
+    known = set(table.axes) | set(table.measures) | {k for r in rows for k in r}
+    for arg, names in (("x", (x,)), ("y", measures), ("hue", _as_tuple(hue))):
+        for name in names:
+            if name not in known:
+                raise ConfigError(f"{arg}: {name!r} is no column of the table (its axes: "
+                                  f"{', '.join(table.axes)}; measures: "
+                                  f"{', '.join(table.measures)})")
+    if not measures:
+        raise ConfigError("y: no measure to plot")
+
+
+def _as_tuple(names):
+    if names is None:
+        return ()
+    return (names,) if isinstance(names, str) else tuple(names)
+
+
+def _key(value):
+    return tuple(value) if isinstance(value, list) else value
+
+
+class _Groups(dict):
+    """Rows by the values of ``axes`` (in the order first met)."""
+
+    def __init__(self, axes):
+        super().__init__()
+        self.axes = axes
+
+
+def _varying(table, rows, x):
+    return tuple(a for a in table.axes
+                 if a != x and len({repr(_key(r.get(a))) for r in rows}) > 1)
+
+
+def _groups(table, rows, x, hue):
+    axes = _as_tuple(hue) if hue is not None else _varying(table, rows, x)
+    groups = _Groups(axes)
+    for r in rows:
+        groups.setdefault(tuple(_key(r.get(a)) for a in axes), []).append(r)
+    return groups
+
+
+def _line_label(measure, key, n_measures, axes):
+    parts = [f"{a} = {format_value(v)}" for a, v in zip(_as_tuple(axes), key)]
+    if n_measures > 1 or not parts:
+        parts.insert(0, MEASURE_INFO.get(measure, (measure,))[0])
+    return ", ".join(parts)
+
+
+def _finite(value):
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, bool) and math.isfinite(float(value)))
+
+
+def _reason(row, name, value, on_log):
+    """Why ``row`` has no point for column ``name``, or None when it has one."""
+    if value is None:
+        return row.get(f"{name}_reason") or ("row failed" if row.get("error") else "missing")
+    if not _finite(value):
+        return "non-finite"
+    if on_log and float(value) <= 0:
+        return "<= 0 on a log axis"
+    return None
+
+
+def _points(rows, x, m, logx, logy, omitted):
+    """(x, y) of the rows with a valid value of ``m`` (and of ``x``), sorted by x; the others
+    are counted in ``omitted`` (reason -> count)."""
+    pts = []
+    for r in rows:
+        why = _reason(r, m, r.get(m), logy) or _reason(r, x, r.get(x), logx)
+        if why:
+            omitted[why] = omitted.get(why, 0) + 1
+        else:
+            pts.append((float(r[x]), float(r[m])))
+    return sorted(pts)
+
+
+def _auto_log(flag, values):
+    if flag is not None:
+        return bool(flag)
+    finite = [float(v) for v in values if _finite(v)]
+    pos = [v for v in finite if v > 0]
+    return bool(pos) and len(pos) == len(finite) and max(pos) / min(pos) > LOG_SPAN
+
+
+def _scales(ax, rows, x, logx, logy):
+    from matplotlib.ticker import MaxNLocator
+    if logy:
+        set_log_axis(ax, "y")
+    if logx:
+        set_log_axis(ax, "x")
+    elif all(float(r[x]).is_integer() for r in rows if _finite(r.get(x))):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
+def _omission_notes(omitted, x):
+    notes = []
+    for m, reasons in omitted.items():
+        if reasons:
+            n = sum(reasons.values())
+            why = "; ".join(f"{k}: {v}" for k, v in sorted(reasons.items()))
+            notes.append(f"{m}: {n} point{'s' if n != 1 else ''} omitted ({why})")
+    return notes
+
+
+def _coincide(rows, a, b):
+    pairs = [(float(r[a]), float(r[b])) for r in rows if _finite(r.get(a)) and _finite(r.get(b))]
+    return bool(pairs) and all(abs(u - v) <= COINCIDE_RTOL * max(abs(u), abs(v))
+                               for u, v in pairs)
+
+
+def _coincidence_notes(rows, measures):
+    notes = []
+    for j, b in enumerate(measures):
+        for a in measures[:j]:
+            if _coincide(rows, a, b):
+                notes.append(f"{b} coincides with {a} (within {COINCIDE_RTOL:g} relative)")
+                break
+    return notes
+
+
+def _pooled_note(table, rows, x, hue):
+    if hue is None:
+        return []
+    pooled = [a for a in _varying(table, rows, x) if a not in _as_tuple(hue)]
+    return [f"lines pool rows over {', '.join(pooled)}"] if pooled else []

@@ -297,12 +297,13 @@ class SimulationResult(Result):
                        if getattr(self, name) is not None}
         return pd.DataFrame(columns)
 
-    def plot(self, *, max_agents=12, figsize=None, show_lyapunov=True):
-        """Figure like the paper's Fig. (fig-state-4): :func:`~lmi_ptc.simulation.plot.plot_result`.
+    def plot(self, **options):
+        """Figure like the paper's Fig. (fig-state-4): :func:`~lmi_ptc.simulation.plot.plot_result`
+        (``options``: its keywords ``max_followers``, ``time_axis``, ``figsize``,
+        ``show_lyapunov``, ``ax``).
 
         Returns
         -------
         matplotlib.figure.Figure
         """
-        return plot_result(self, max_agents=max_agents, figsize=figsize,
-                           show_lyapunov=show_lyapunov)
+        return plot_result(self, **options)

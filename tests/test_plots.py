@@ -139,6 +139,12 @@ def test_explicit_log_axis_counts_nonpositive_values():
     assert any("1 point omitted (<= 0 on a log axis: 1)" in t for t in _texts(fig))
 
 
+def test_a_categorical_axis_keeps_its_points(growth):
+    ax = plot_sweep(growth, "topology", "allowable_exact").axes[0]
+    assert len(ax.lines) == 5 and [len(ln.get_xdata()) for ln in ax.lines] == [2] * 5
+    assert [ln.get_label() for ln in ax.lines][0] == "N = 2"
+
+
 def test_labels_come_from_measure_info(growth):
     table = _table([{"N": 2, "solver_time": 0.1}, {"N": 3, "solver_time": 0.2}], ("N",),
                    ("solver_time",))
@@ -226,6 +232,10 @@ def test_run_figure_colours_are_distinct_for_25_followers(practical_run):
     colours = [matplotlib.colors.to_rgba(ln.get_color()) for ln in agents]
     assert colours[0] == (0.0, 0.0, 0.0, 1.0) and agents[0].get_linewidth() > agents[1].get_linewidth()
     assert len(set(colours)) == 26
+    bar = fig.axes[-1]                                   # beyond 20 a colour bar names them
+    ticks = bar.get_yticks()
+    assert bar.get_ylabel() == "follower" and ticks[0] == 1 and ticks[-1] == 25
+    assert np.all(ticks == np.round(ticks))              # follower numbers, not 0.5, 3.5, ...
 
 
 def test_failed_lyapunov_check_is_flagged_in_red(failing_run):

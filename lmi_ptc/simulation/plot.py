@@ -146,7 +146,8 @@ def _legend(fig, axes, N, shown, colors):
         handles, labs = [handles[i] for i in keep], [labs[i] for i in keep]
         norm = BoundaryNorm(np.arange(0.5, shown + 1.5), shown)
         fig.colorbar(ScalarMappable(norm=norm, cmap=ListedColormap(colors[1:])),
-                     ax=axes.ravel().tolist(), label="follower", shrink=0.6)
+                     ax=axes.ravel().tolist(), label="follower", shrink=0.6,
+                     ticks=np.unique(np.linspace(1, shown, min(shown, 10)).round().astype(int)))
     return fig.legend(handles, labs, loc="outside lower center", ncol=min(len(labs), 8),
                       fontsize="small")
 

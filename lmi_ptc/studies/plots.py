@@ -216,12 +216,14 @@ def _points(rows, x, m, logx, logy, omitted):
     are counted in ``omitted`` (reason -> count)."""
     pts = []
     for r in rows:
-        why = _reason(r, m, r.get(m), logy) or _reason(r, x, r.get(x), logx)
+        xv = r.get(x)
+        why = _reason(r, m, r.get(m), logy) or (None if isinstance(xv, str)  # a category
+                                                else _reason(r, x, xv, logx))
         if why:
             omitted[why] = omitted.get(why, 0) + 1
         else:
-            pts.append((float(r[x]), float(r[m])))
-    return sorted(pts)
+            pts.append((xv if isinstance(xv, str) else float(xv), float(r[m])))
+    return sorted(pts, key=lambda p: (isinstance(p[0], str), p[0]))
 
 
 def _auto_log(flag, values):

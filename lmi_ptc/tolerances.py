@@ -316,3 +316,15 @@ GIT_TIMEOUT_SECONDS = 2.0
 #: Budget of ``lmi-ptc sweep --executor dask://HOST:PORT`` to reach the Dask scheduler: beyond
 #: it the command ends with one line (exit status 2) instead of Dask's 30 s default wait.
 DASK_CONNECT_SECONDS = 10.0
+
+# -- figures ----------------------------------------------------------------------------------
+
+#: Sweep plots (lmi_ptc.studies.plots): ``logy=None`` (or ``logx=None``) picks a log axis when
+#: the finite positive values span more than this ratio (two decades) and none is <= 0.
+LOG_SPAN = 100.0
+#: Two plotted measures whose values agree to this relative tolerance on every row where both
+#: are finite are reported as coinciding (one hides the other).
+COINCIDE_RTOL = 1e-9
+#: Run figures (lmi_ptc.simulation.plot): the linear stretch of the log time axis, as a fraction
+#: of the run's last time.
+SYMLOG_LINEAR = 1e-3

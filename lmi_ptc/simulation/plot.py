@@ -11,6 +11,7 @@ import numpy as np
 
 from .._plotting import distinct_colors
 from .._validation import one_of, positive_int
+from ..tolerances import SYMLOG_LINEAR
 
 __all__ = ["plot_result", "TIME_AXES"]
 
@@ -23,8 +24,6 @@ _STOPS = {"t_end": "ran to t_end", "prescribed_time": "stopped just before T (th
 #: ``"log"``: symmetric-log time axis, linear on [0, SYMLOG_LINEAR * t_end], logarithmic beyond;
 #: ``"linear"``: a linear time axis.
 TIME_AXES = ("log", "linear")
-#: The linear stretch of the log time axis, as a fraction of the run's last time.
-SYMLOG_LINEAR = 1e-3
 #: t_f or T is marked when it is at most this factor beyond the last sample (its rounding).
 _MARK_SLACK = 1.0000001
 #: With more followers than this the legend names the leader and events, a colour bar the

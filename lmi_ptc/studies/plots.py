@@ -13,16 +13,11 @@ import numpy as np
 from .._plotting import distinct_colors, set_log_axis
 from .._results import format_value
 from ..exceptions import ConfigError
+from ..tolerances import COINCIDE_RTOL, LOG_SPAN
 from .measures import MEASURE_INFO
 
 __all__ = ["plot_sweep", "plot_allowable_vs_n"]
 
-#: ``logy=None`` (or ``logx=None``) picks a log axis when the finite positive values span more
-#: than this ratio (two decades) and none is zero or negative.
-LOG_SPAN = 100.0
-#: Two plotted measures whose values agree to this relative tolerance on every row where both
-#: are finite are reported as coinciding (one hides the other).
-COINCIDE_RTOL = 1e-9
 
 #: Axis labels of the sweep axes (:data:`lmi_ptc.studies.AXES`); others are shown by name.
 AXIS_LABELS = {"N": "N (followers)", "T": "prescribed time T [s]",

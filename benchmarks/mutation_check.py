@@ -1,0 +1,418 @@
+"""Mutation check of the formulas, certificates and caches: does the test suite catch wrong math?
+
+Each *mutant* is one plausible single-site change of one target function (the table
+``TARGETS`` below): a comparison's boundary moved (``<`` <-> ``<=``, ``>`` <-> ``>=``,
+``==`` <-> ``!=``), ``+`` <-> ``-``, ``*`` <-> ``/``, a factor or a divisor dropped, a sign
+dropped, ``min`` <-> ``max`` (and numpy's ``maximum``/``minimum``, ``argmax``/``argmin``,
+``any``/``all``), ``and`` <-> ``or``, ``not`` dropped, a numeric constant changed (``n -> n + 1``
+for integers, ``0.0 -> 1.0`` and ``x -> 2 x`` for floats), ``True`` <-> ``False``, a tolerance of
+:mod:`lmi_ptc.tolerances` loosened 1000-fold at its point of use, and an element dropped from a
+tuple assigned to a name containing ``key`` (a cache key without the problem).
+
+The mutants are applied to the function's code object in place (``func.__code__``), in a
+process forked from one that has imported the package and the test dependencies once, so
+every reference to the function (``from .eigen import ...`` included) runs the mutant, no
+file is touched, and each mutant starts from freshly imported modules (nothing computed by
+another mutant's tests is cached). Each runs the target's test files with ``pytest -x -q``
+under a timeout: a failing test *kills* it, a timeout counts as killed (reported apart), a
+green run means it *survived*. The unmutated code is run first on every test selection (a
+selection that fails unmutated would kill everything).
+
+Run from the repository root (a dev tool, not part of CI)::
+
+    PYTHONPATH=$PWD MPLBACKEND=Agg python benchmarks/mutation_check.py            # all
+    python benchmarks/mutation_check.py --list                                   # count only
+    python benchmarks/mutation_check.py --target certificates --only 3,17        # a subset
+    python benchmarks/mutation_check.py --survivors benchmarks/results/mutation.json
+
+Results go to ``benchmarks/results/mutation.json`` and ``mutation.md`` (``--out`` to change);
+``--survivors FILE`` reruns only the mutants that survived in an earlier results file.
+The mutant ids are stable while the target functions' code does not change.
+"""
+
+import argparse
+import ast
+import copy
+import importlib
+import inspect
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# test files per area; -x stops at the first failure, so the fastest, most pointed come first
+_FIRST = ["tests/test_boundaries.py", "tests/test_bad_inputs.py"]
+_T_CERT = _FIRST + ["tests/test_pencil.py", "tests/test_design.py", "tests/test_properties.py",
+                    "tests/test_lmi.py"]
+_T_SYNTH = _FIRST + ["tests/test_synthesis.py", "tests/test_design.py"]
+_T_ROBUST = _FIRST + ["tests/test_model.py", "tests/test_lmi.py"]
+_T_STUDIES = _FIRST + ["tests/test_studies.py"]
+_T_SIM = _FIRST + ["tests/test_simulate.py", "tests/test_real_loop.py"]
+
+#: (label, module, function qualnames, test files)
+TARGETS = [
+    ("certificates", "lmi_ptc.design.certificates",
+     ["holds", "Ledger.__init__", "Ledger.record", "Ledger.recheck", "Ledger.fail",
+      "Ledger.fields", "finish", "solve_threshold", "certify_on_returned"], _T_CERT),
+    ("eigen", "lmi_ptc.eigen",
+     ["lambda_max", "_equilibrate", "_equilibrated", "inequality_residual", "threshold_residual",
+      "cholesky_upper_bound", "block_inequality_residual"], _T_CERT),
+    ("pencil", "lmi_ptc.pencil", ["_q2_sign", "_certify", "threshold", "block_threshold"],
+     _T_CERT),
+    ("synthesis", "lmi_ptc.synthesis", ["_roundoff", "_recheck"], _T_SYNTH),
+    ("constants", "lmi_ptc.design.constants",
+     ["c_constant", "sensitivity_bounds", "_kappa_constants", "_kappa_b_eta",
+      "_lyapunov_and_delta_A0"], _T_CERT),
+    ("inequalities", "lmi_ptc.inequalities",
+     ["lyapunov_58", "delta_59A", "matrix_c_parts", "matrix_c", "_matrix_b_blocks", "matrix_b",
+      "kappa_tilde", "matrix_k", "sensitivity_norms", "kp_residual", "omega_radius",
+      "PencilBlock.residual", "PencilBlock.threshold_residual", "ThresholdInequality.combine",
+      "ThresholdInequality.residual", "ThresholdInequality.threshold_residual"], _T_CERT),
+    ("hurwitz", "lmi_ptc.robust.hurwitz", ["_worst_abscissa", "hurwitz_limit", "_vertex_signs"],
+     _T_ROBUST),
+    ("model", "lmi_ptc.model", ["ConsensusProblem._check_hurwitz"], _T_ROBUST),
+    ("measures", "lmi_ptc.studies.measures", ["_problem_key", "_cached"], _T_STUDIES),
+    ("sweep", "lmi_ptc.studies.sweep", ["_random_connected"], _T_STUDIES),
+    ("empirical", "lmi_ptc.studies.empirical", ["empirical_delta_theta_limit"], _T_STUDIES),
+    ("lyapunov_check", "lmi_ptc.simulation.result",
+     ["SimulationResult.check_lyapunov_decrease"], _T_SIM),
+    ("gain", "lmi_ptc.simulation.closed_loop", ["GainSchedule.at", "GainSchedule.tau_of"],
+     _T_SIM),
+    ("run", "lmi_ptc.simulation.run", ["_result"], _T_SIM),
+    ("metrics", "lmi_ptc.simulation.metrics", ["consensus", "decay_bound"], _T_SIM),
+]
+
+#: the slow tests that check nothing the mutated formulas reach beyond what others check
+DESELECT = ["tests/test_studies.py::test_dask_local_cluster_gives_identical_rows",
+            "tests/test_studies.py::test_process_pool_gives_the_same_rows"]
+
+TIMEOUT = 240.0   # seconds per mutant (the slowest selection runs about 60 s unmutated)
+
+# -- the mutation operators ----------------------------------------------------------------
+
+_CMP_BOUNDARY = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt,
+                 ast.Eq: ast.NotEq, ast.NotEq: ast.Eq, ast.In: ast.NotIn, ast.NotIn: ast.In,
+                 ast.Is: ast.IsNot, ast.IsNot: ast.Is}
+_BINOP_SWAP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult,
+               ast.Pow: ast.Mult, ast.FloorDiv: ast.Div}
+_CALL_SWAP = {"min": "max", "max": "min", "maximum": "minimum", "minimum": "maximum",
+              "argmax": "argmin", "argmin": "argmax", "any": "all", "all": "any",
+              "amax": "amin", "amin": "amax", "nanmax": "nanmin", "nanmin": "nanmax"}
+
+
+def _tolerance_names():
+    from lmi_ptc import tolerances
+    return set(tolerances.__all__)
+
+
+def _mutations(node, parent_field, tolerances):
+    """The mutations of one node: ``(description, replacement node)`` pairs."""
+    out = []
+    if isinstance(node, ast.Compare) and len(node.ops) == 1:
+        new = _CMP_BOUNDARY.get(type(node.ops[0]))
+        if new is not None:
+            m = copy.deepcopy(node)
+            m.ops = [new()]
+            out.append(m)
+    elif isinstance(node, ast.BinOp):
+        new = _BINOP_SWAP.get(type(node.op))
+        if new is not None:
+            m = copy.deepcopy(node)
+            m.op = new()
+            out.append(m)
+        if isinstance(node.op, (ast.Mult, ast.Div)):   # drop a factor or a divisor (the right
+            out.append(copy.deepcopy(node.left))       # one: a chain a * b * c drops each once)
+    elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.Not)):
+        out.append(copy.deepcopy(node.operand))
+    elif isinstance(node, ast.BoolOp):
+        m = copy.deepcopy(node)
+        m.op = ast.Or() if isinstance(node.op, ast.And) else ast.And()
+        out.append(m)
+    elif isinstance(node, ast.Call):
+        f = node.func
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
+        if name in _CALL_SWAP and not (isinstance(f, ast.Attribute) and name in ("any", "all")
+                                       and isinstance(f.value, ast.Name) and f.value.id == "re"):
+            m = copy.deepcopy(node)
+            if isinstance(m.func, ast.Name):
+                m.func.id = _CALL_SWAP[name]
+            else:
+                m.func.attr = _CALL_SWAP[name]
+            out.append(m)
+    elif isinstance(node, ast.Constant):
+        v = node.value
+        if isinstance(v, bool):
+            out.append(ast.Constant(not v))
+        elif isinstance(v, int):
+            out.append(ast.Constant(v + 1))
+        elif isinstance(v, float):
+            out.append(ast.Constant(1.0 if v == 0 else 2.0 * v))
+    elif (isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load)
+          and node.id in tolerances):
+        out.append(ast.BinOp(ast.Name(node.id, ast.Load()), ast.Mult(), ast.Constant(1e3)))
+    elif (isinstance(node, ast.Assign) and isinstance(node.value, ast.Tuple)
+          and len(node.value.elts) >= 2
+          and any(isinstance(t, ast.Name) and "key" in t.id for t in node.targets)):
+        for i in range(len(node.value.elts)):
+            m = copy.deepcopy(node)
+            del m.value.elts[i]
+            out.append(m)
+    return out
+
+
+def _skip(node):
+    """Subtrees not mutated: messages (f-strings, docstrings)."""
+    return isinstance(node, ast.JoinedStr)
+
+
+def _function_node(tree, qualname):
+    parts = qualname.split(".")
+    body = tree.body
+    node = None
+    for p in parts:
+        node = next(n for n in body if isinstance(n, (ast.FunctionDef, ast.ClassDef))
+                    and n.name == p)
+        body = node.body
+    return node
+
+
+def _sites(func_node, tolerances):
+    """Every (node, field, index, replacement) mutation site in the function's body, in a
+    deterministic order."""
+    sites = []
+
+    def visit(parent):
+        for fieldname, value in ast.iter_fields(parent):
+            items = value if isinstance(value, list) else [value]
+            for i, child in enumerate(items):
+                if not isinstance(child, ast.AST) or _skip(child):
+                    continue
+                if isinstance(child, ast.Expr) and isinstance(child.value, ast.Constant):
+                    continue                           # docstring
+                for rep in _mutations(child, fieldname, tolerances):
+                    sites.append((parent, fieldname, i if isinstance(value, list) else None,
+                                  child, rep))
+                visit(child)
+
+    body_only = ast.Module(body=func_node.body, type_ignores=[])   # not the defaults
+    visit(body_only)
+    return sites
+
+
+def _resolve(module, qualname):
+    obj = module
+    for p in qualname.split("."):
+        obj = inspect.getattr_static(obj, p)
+        if isinstance(obj, (staticmethod, classmethod)):
+            obj = obj.__func__
+        elif isinstance(obj, property):
+            obj = obj.fget
+    return obj
+
+
+def _code_of(code, qualname):
+    for const in code.co_consts:
+        if isinstance(const, type(code)):
+            if const.co_qualname == qualname:
+                return const
+            found = _code_of(const, qualname)
+            if found is not None:
+                return found
+    return None
+
+
+def enumerate_mutants():
+    """Every mutant: dicts with id, target, function, line, original and mutated source."""
+    tolerances = _tolerance_names()
+    mutants = []
+    for label, modname, qualnames, tests in TARGETS:
+        path = ROOT / (modname.replace(".", "/") + ".py")
+        tree = ast.parse(path.read_text(), str(path))
+        for qn in qualnames:
+            fn = _function_node(tree, qn)
+            for k, (parent, fieldname, i, child, rep) in enumerate(_sites(fn, tolerances)):
+                mutants.append({"target": label, "module": modname, "function": qn,
+                                "site": k, "line": child.lineno,
+                                "original": ast.unparse(child).split("\n")[0][:90],
+                                "mutated": ast.unparse(rep).split("\n")[0][:90],
+                                "tests": tests})
+    for i, m in enumerate(mutants):
+        m["id"] = i
+    return mutants
+
+
+def _mutated_code(mutant):
+    """The code object of the mutated function."""
+    path = ROOT / (mutant["module"].replace(".", "/") + ".py")
+    tree = ast.parse(path.read_text(), str(path))
+    fn = _function_node(tree, mutant["function"])
+    parent, fieldname, i, child, rep = _sites(fn, _tolerance_names())[mutant["site"]]
+    ast.copy_location(rep, child)
+    if i is None:
+        setattr(parent, fieldname, rep)
+    else:
+        getattr(parent, fieldname)[i] = rep
+    ast.fix_missing_locations(tree)
+    code = compile(tree, str(path), "exec")
+    return _code_of(code, mutant["function"])
+
+
+def _apply(mutant):
+    module = importlib.import_module(mutant["module"])
+    func = _resolve(module, mutant["function"])
+    new = _mutated_code(mutant)
+    if new.co_freevars != func.__code__.co_freevars:
+        raise RuntimeError(f"{mutant['function']}: closure variables differ")
+    func.__code__ = new
+
+
+def _run_tests(tests, timeout, mutant=None):
+    """Fork, (apply the mutant,) run pytest; returns (status, seconds, pytest exit code)."""
+    t0 = time.perf_counter()
+    pid = os.fork()
+    if pid == 0:                                    # child
+        os.setpgid(0, 0)
+        code = 3
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            if mutant is not None:
+                _apply(mutant)
+            import pytest
+            args = ["-x", "-q", "-p", "no:cacheprovider", "--no-header", "-W", "ignore"]
+            args += [a for d in DESELECT for a in ("--deselect", d)]
+            code = int(pytest.main(args + list(tests)))
+        except BaseException:
+            code = 4
+        finally:
+            os._exit(code)
+    deadline = t0 + timeout
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.perf_counter() > deadline:
+            os.killpg(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return "timeout", time.perf_counter() - t0, None
+        time.sleep(0.05)
+    code = os.waitstatus_to_exitcode(status)
+    seconds = time.perf_counter() - t0
+    if code == 0:
+        return "survived", seconds, code
+    if code == 1:
+        return "killed", seconds, code
+    return "error", seconds, code
+
+
+def _preimport():
+    """Import once, before forking, what every run needs (the fork inherits it)."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    for name in ("numpy", "scipy.linalg", "scipy.sparse.linalg", "scipy.integrate", "cvxpy",
+                 "clarabel", "matplotlib", "matplotlib.pyplot", "pytest", "hypothesis",
+                 "lmi_ptc", "lmi_ptc.cli", "lmi_ptc.robust", "lmi_ptc.simulation",
+                 "lmi_ptc.studies", "lmi_ptc.design"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
+
+
+def _write(results, out, total_seconds, baseline):
+    killed = [r for r in results if r["status"] in ("killed", "timeout")]
+    survived = [r for r in results if r["status"] == "survived"]
+    errors = [r for r in results if r["status"] == "error"]
+    judged = len(killed) + len(survived)
+    rate = 100.0 * len(killed) / judged if judged else float("nan")
+    summary = {"mutants": len(results), "killed": len(killed),
+               "timeout": sum(r["status"] == "timeout" for r in results),
+               "survived": len(survived), "errors": len(errors), "kill_rate_percent": rate,
+               "wall_seconds": total_seconds, "baseline": baseline}
+    out.with_suffix(".json").write_text(json.dumps({"summary": summary, "mutants": results},
+                                                   indent=1))
+    lines = ["# Mutation check", "",
+             "Generated by `benchmarks/mutation_check.py` (see its docstring).", "",
+             f"{len(results)} mutants, {len(killed)} killed ({summary['timeout']} by timeout), "
+             f"{len(survived)} survived, {len(errors)} errors: kill rate {rate:.1f} %; "
+             f"wall time {total_seconds / 60:.1f} min.", "",
+             "| target | mutants | killed | survived |", "| --- | --- | --- | --- |"]
+    for label, *_ in TARGETS:
+        rs = [r for r in results if r["target"] == label]
+        if rs:
+            lines.append(f"| {label} | {len(rs)} | "
+                         f"{sum(r['status'] in ('killed', 'timeout') for r in rs)} | "
+                         f"{sum(r['status'] == 'survived' for r in rs)} |")
+    lines += ["", "## Survivors", "", "| id | where | original | mutated |",
+              "| --- | --- | --- | --- |"]
+    for r in survived + errors:
+        lines.append(f"| {r['id']} | {r['module']}.{r['function']}:{r['line']} | "
+                     f"`{r['original']}` | `{r['mutated']}`"
+                     + (" (error)" if r["status"] == "error" else "") + " |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    return summary
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--target", action="append", help="only these targets (labels)")
+    ap.add_argument("--only", help="comma-separated mutant ids")
+    ap.add_argument("--survivors", help="rerun the survivors of this results file")
+    ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--timeout", type=float, default=TIMEOUT)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation"))
+    args = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    os.chdir(ROOT)
+    mutants = enumerate_mutants()
+    if args.target:
+        mutants = [m for m in mutants if m["target"] in args.target]
+    if args.only:
+        ids = {int(x) for x in args.only.split(",")}
+        mutants = [m for m in mutants if m["id"] in ids]
+    if args.survivors:
+        old = json.loads(Path(args.survivors).read_text())["mutants"]
+        keep = {(r["module"], r["function"], r["site"]) for r in old if r["status"] == "survived"}
+        mutants = [m for m in mutants if (m["module"], m["function"], m["site"]) in keep]
+    if args.list:
+        for m in mutants:
+            print(f"{m['id']:4d} {m['target']:14s} {m['function']}:{m['line']}  "
+                  f"{m['original']}  ->  {m['mutated']}")
+        print(f"{len(mutants)} mutants")
+        return 0
+    _preimport()
+    t0 = time.perf_counter()
+    baseline = {}
+    for tests in {tuple(m["tests"]) for m in mutants}:
+        status, seconds, code = _run_tests(tests, args.timeout * 2)
+        baseline[" ".join(tests)] = {"exit_code": code, "seconds": round(seconds, 1)}
+        if code != 0:
+            print(f"the unmutated tests fail ({status}, exit {code}): {' '.join(tests)}",
+                  file=sys.stderr)
+            return 2
+    results = []
+    for m in mutants:
+        status, seconds, code = _run_tests(m["tests"], args.timeout, m)
+        r = {k: v for k, v in m.items() if k != "tests"}
+        r.update(status=status, seconds=round(seconds, 2), exit_code=code)
+        results.append(r)
+        print(f"{m['id']:4d} {status:8s} {seconds:6.1f}s {m['function']}:{m['line']} "
+              f"{m['original']} -> {m['mutated']}", flush=True)
+    seconds = time.perf_counter() - t0
+    if args.survivors:                      # the earlier results, with these mutants rerun
+        earlier = json.loads(Path(args.survivors).read_text())
+        rerun = {(r["module"], r["function"], r["site"]): r for r in results}
+        results = [rerun.get((r["module"], r["function"], r["site"]), r)
+                   for r in earlier["mutants"]]
+        seconds += earlier["summary"]["wall_seconds"]
+    summary = _write(results, Path(args.out), seconds, baseline)
+    print(json.dumps({k: v for k, v in summary.items() if k != "baseline"}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

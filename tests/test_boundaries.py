@@ -1,0 +1,390 @@
+"""Tests at the boundaries of the formulas, certificates and caches (#17 item 10).
+
+Each fails under a plausible one-line mutation of the code it names: a comparison's boundary
+moved, a tolerance loosened at its point of use, a factor dropped, min for max, a cache key
+without the problem. ``benchmarks/mutation_check.py`` applies such mutations automatically;
+its results and the survivors are in ``benchmarks/results/mutation.md``.
+"""
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import connected_components
+
+from lmi_ptc import ConsensusProblem, Network
+from lmi_ptc import inequalities as ineq
+from lmi_ptc.design.certificates import CERTIFICATES, Ledger, holds, solve_threshold
+from lmi_ptc.eigen import (block_inequality_residual, cholesky_upper_bound, frobenius,
+                           inequality_residual, threshold_residual)
+from lmi_ptc.exceptions import NotHurwitzError
+from lmi_ptc.inequalities import PencilBlock, ThresholdInequality
+from lmi_ptc.pencil import PencilThreshold, threshold
+from lmi_ptc.tolerances import CERTIFICATE_RTOL, HURWITZ_ATOL, SDP_FEASIBILITY_RTOL
+
+# a relative step far below every tolerance and far above rounding
+STEP = 1e-6
+
+
+# -- strict, non-strict and exact certificates: holds() at +-CERTIFICATE_RTOL -----------------
+
+def test_non_strict_certificate_holds_up_to_the_tolerance_and_not_beyond():
+    assert not CERTIFICATES["c"][2]
+    assert holds("c", CERTIFICATE_RTOL)
+    assert not holds("c", CERTIFICATE_RTOL * (1 + STEP))
+    assert holds("c", -1.0)
+
+
+def test_strict_certificate_needs_a_margin_beyond_the_tolerance():
+    assert CERTIFICATES["lyapunov_Pc"][2]
+    assert holds("lyapunov_Pc", -CERTIFICATE_RTOL * (1 + STEP))
+    assert not holds("lyapunov_Pc", -CERTIFICATE_RTOL)
+    assert not holds("lyapunov_Pc", 0.0)
+
+
+def test_exact_certificate_has_no_slack():
+    assert holds("allowable", 0.0)
+    assert holds("allowable", -1e-300)
+    assert not holds("allowable", 1e-300)
+
+
+@pytest.mark.parametrize("residual", [np.nan, np.inf])
+def test_a_residual_that_is_not_finite_never_holds(residual):
+    for name in ("c", "lyapunov_Pc", "allowable"):
+        assert not holds(name, residual)
+
+
+def test_pencil_certifies_up_to_the_tolerance_and_not_beyond():
+    # Q1 - s Q2 with Q2 = I: the threshold is lambda_max(Q1) = 1; the residual at a value v is
+    # (1 - v) / ||terms||; pencil._certify decides on CERTIFICATE_RTOL
+    from lmi_ptc.pencil import threshold as thr
+    t = thr(np.diag([1.0, -1.0]), np.eye(2))
+    assert t.certified and t.value == pytest.approx(1.0)
+    from lmi_ptc import pencil
+    at = pencil._certify(1.0, CERTIFICATE_RTOL, 0, True, "test")
+    beyond = pencil._certify(1.0, CERTIFICATE_RTOL * (1 + STEP), 0, True, "test")
+    assert at.certified and not beyond.certified and "exceeds" in beyond.reason
+    assert not pencil._certify(1.0, -1.0, 2, False, "test").certified
+
+
+# -- solve_threshold: lower bounds, several blocks, uncertified blocks ------------------------
+
+def _block(diag_f0):
+    """``diag(f0) - s I <= 0``: threshold max(f0)."""
+    return PencilBlock(np.diag(diag_f0), -np.eye(len(diag_f0)))
+
+
+def test_single_block_with_a_lower_bound_takes_the_bound():
+    ledger = Ledger()
+    inequality = ThresholdInequality("(b)", "test", "b", (_block([1.0, 2.0]),), lower=5.0)
+    value, pencil_value = solve_threshold(ledger, inequality)
+    assert (value, pencil_value) == (5.0, pytest.approx(2.0))
+    assert ledger.residuals["b"] < 0 and not ledger.failed
+
+
+def test_several_blocks_take_the_extreme_one():
+    ledger = Ledger()
+    inequality = ThresholdInequality("(b)", "test", "b", (_block([1.0]), _block([3.0, 0.5])))
+    value, pencil_value = solve_threshold(ledger, inequality)
+    assert value == pencil_value == pytest.approx(3.0)
+    maximize = ThresholdInequality("(59-A)", "test", "delta_Ac",
+                                   (PencilBlock(-np.eye(1), np.eye(1) * 0.5),
+                                    PencilBlock(-np.eye(1), np.eye(1) * 0.25)), maximize=True)
+    assert solve_threshold(Ledger(), maximize)[0] == pytest.approx(2.0)
+
+
+class _StubInequality:
+    """Two block thresholds, one not certified, and a residual that holds: the ledger must
+    still fail the constant."""
+    variable, lower, maximize = "c", None, False
+
+    def thresholds(self):
+        return [PencilThreshold(2.0, 0.0, True, 0), PencilThreshold(1.0, 0.0, False, 0, "stub")]
+
+    def combine(self, values):
+        return max(values)
+
+    def residual(self, s):
+        return -1.0
+
+
+def test_a_block_that_is_not_certified_fails_the_constant():
+    ledger = Ledger()
+    assert solve_threshold(ledger, _StubInequality()) == (2.0, 2.0)
+    assert ledger.failed == ("c",) and "stub" in ledger.notes["c"]
+
+
+# -- equilibration and scale of the residuals --------------------------------------------------
+
+def test_equilibration_and_scale_of_the_residual():
+    # d = max|diag| over the terms = (4, 1), E = diag(1/2, 1): E (T1 + T2) E = [[-1, .5], [.5, -1]]
+    # (largest eigenvalue -1/2); the equilibrated terms have Frobenius norms 1 and sqrt(1.5)
+    T1 = np.diag([-4.0, 0.0])
+    T2 = np.array([[0.0, 1.0], [1.0, -1.0]])
+    expected = -0.5 / np.sqrt(1.5)
+    assert inequality_residual(T1, T2) == pytest.approx(expected, rel=1e-12)
+    assert threshold_residual(T1, T2) == pytest.approx(expected, rel=1e-12)
+    # rows in units twelve orders apart are measured where the diagonal is of order one
+    assert inequality_residual(np.diag([-1e6, -1e-6])) == pytest.approx(-1 / np.sqrt(2))
+    # a zero diagonal entry is left unscaled
+    assert inequality_residual(np.diag([0.0, -2.0])) == 0.0
+
+
+def test_block_residual_scale_adds_the_blocks_with_their_counts():
+    # blocks diag(-4, 0) and diag(-1, -1) equilibrate to diag(-1, 0) and -I: lambda_max 0 ... so
+    # take F = -(blocks) shifted: the largest eigenvalue -1/2 of the first block, counts (1, 3)
+    b1 = np.array([[-4.0, 1.0], [1.0, -1.0]])       # -> [[-1, .5], [.5, -1]], lambda_max -1/2
+    b2 = np.diag([-9.0, -9.0])                     # -> -I, lambda_max -1
+    stack = np.stack([b1, b2])
+    scale = np.sqrt(1 * 2.5 + 3 * 2.0)
+    assert block_inequality_residual(stack, counts=[1, 3]) == pytest.approx(-0.5 / scale,
+                                                                            rel=1e-12)
+    full = np.zeros((8, 8))
+    for k, blk in enumerate([b1, b2, b2, b2]):
+        full[2 * k:2 * k + 2, 2 * k:2 * k + 2] = blk
+    assert inequality_residual(full) == pytest.approx(-0.5 / scale, rel=1e-12)
+
+
+# -- the Cholesky upper bound where it matters: rank-deficient negative semidefinite ----------
+
+@pytest.mark.parametrize("m, r", [(12, 1), (40, 7), (80, 79)])
+def test_cholesky_bound_of_an_exactly_singular_semidefinite_matrix(m, r):
+    # T = -G G' with small integer G is exact in floating point: lambda_max(T) = 0 exactly
+    for seed in range(25):
+        G = np.random.default_rng(seed).integers(-3, 4, size=(m, r)).astype(float)
+        T = -(G @ G.T)
+        scale = frobenius(T)
+        bound = cholesky_upper_bound(T.copy(), scale)
+        assert bound is not None
+        assert 0.0 < bound <= 1e3 * m * np.finfo(float).eps * max(scale, -np.trace(T))
+
+
+def test_cholesky_bound_is_an_upper_bound_of_a_definite_matrix_and_fails_beyond():
+    rng = np.random.default_rng(3)
+    for seed in range(20):
+        Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((30, 30)))
+        w = -rng.uniform(1e-3, 1.0, 30)
+        T = (Q * w) @ Q.T
+        T = 0.5 * (T + T.T)
+        bound = cholesky_upper_bound(T.copy(), frobenius(T))
+        assert bound is not None and bound >= np.linalg.eigvalsh(T)[-1]
+        # an indefinite matrix has no Cholesky factor: no bound
+        assert cholesky_upper_bound(T + 2e-3 * np.eye(30) - np.diag(w * 0), 1.0) is None or \
+            np.linalg.eigvalsh(T + 2e-3 * np.eye(30))[-1] <= 0
+
+
+def test_threshold_residual_of_a_large_singular_threshold_is_a_tight_upper_bound():
+    # m above SMALL_EIGEN_SIZE: the Cholesky route; the exact residual is 0
+    G = np.random.default_rng(0).integers(-2, 3, size=(120, 30)).astype(float)
+    F0 = -(G @ G.T)
+    r = threshold_residual(F0, 0.0 * F0)
+    assert 0.0 <= r <= 1e-11
+
+
+# -- synthesis: the (58) margin recheck at its allowance ----------------------------------------
+
+def test_margin_recheck_at_the_allowance():
+    from lmi_ptc import synthesis
+    from lmi_ptc.exceptions import SolverError
+    mu, scale, roundoff = 0.1, 2.1, 1e-7
+    allowance = SDP_FEASIBILITY_RTOL * scale + roundoff
+    edge = mu - allowance
+    synthesis._recheck({"Pc": edge}, mu, {"Pc": scale}, "(58)", [], "test", {"Pc": roundoff})
+    with pytest.raises(SolverError, match="margin"):
+        synthesis._recheck({"Pc": edge - STEP * allowance}, mu, {"Pc": scale}, "(58)", [],
+                           "test", {"Pc": roundoff})
+    with pytest.raises(SolverError):
+        synthesis._recheck({"Pc": mu - 1.01 * SDP_FEASIBILITY_RTOL * scale}, mu, {"Pc": scale},
+                           "(58)", [], "test", {})
+
+
+def test_roundoff_bound_of_forming_weight_he_pa():
+    from lmi_ptc import synthesis
+    P, A = np.full((3, 3), 2.0), np.eye(3)
+    eps = np.finfo(float).eps
+    assert synthesis._roundoff(P, A, 0.5) == pytest.approx(2 * 3 * eps * 0.5 * 6.0 * np.sqrt(3))
+
+
+# -- Hurwitz checks at an abscissa of exactly 0 and exactly -HURWITZ_ATOL ---------------------
+
+def _first_order(K, G, weight=1.0):
+    return ConsensusProblem(1, Network(np.zeros((1, 1)), [weight]), K=[K], G=[G])
+
+
+def test_an_abscissa_of_exactly_zero_is_not_hurwitz():
+    # n = 2 with K = (1, 0): A - lambda B K has eigenvalues +-i exactly on the axis
+    net = Network(np.zeros((1, 1)), [1.0])
+    with pytest.raises(NotHurwitzError, match="Ac is not Hurwitz"):
+        ConsensusProblem(2, net, K=[1.0, 0.0], G=[2.0, 1.0])
+    with pytest.raises(NotHurwitzError, match="A0 is not Hurwitz"):
+        ConsensusProblem(2, net, K=[1.0, 2.0], G=[0.0, 1.0])
+
+
+def test_hurwitz_check_at_the_tolerance():
+    # n = 1: Ac = -lambda K, A0 = -G; an abscissa of -HURWITZ_ATOL is not Hurwitz, just below is
+    _first_order(HURWITZ_ATOL * (1 + STEP), 1.0)
+    _first_order(1.0, HURWITZ_ATOL * (1 + STEP))
+    with pytest.raises(NotHurwitzError, match="Ac"):
+        _first_order(HURWITZ_ATOL, 1.0)
+    with pytest.raises(NotHurwitzError, match="A0"):
+        _first_order(1.0, HURWITZ_ATOL)
+
+
+def test_hurwitz_limit_counts_an_abscissa_at_the_tolerance_as_lost(monkeypatch):
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.robust import hurwitz
+    pb = paper_problem()
+    s_star = 0.3
+
+    def worst(Ac, E, s):
+        return (-HURWITZ_ATOL if s >= s_star else -1.0), 1
+    monkeypatch.setattr(hurwitz, "_worst_abscissa", worst)
+    d = np.ones(pb.N)
+    signs = np.array([[1.0] * pb.N, [-1.0] * pb.N])
+    lo, hi, crit = hurwitz.hurwitz_limit(pb, d, signs, 1e-6)
+    assert lo < s_star <= hi and hi - lo <= 1e-6 * hi
+    assert np.allclose(crit, 1.0 - hi)
+
+
+# -- (c): the residual's scale off the threshold ------------------------------------------------
+
+def test_c_residual_equals_matrix_c_residual_off_the_threshold(paper_design, monkeypatch):
+    from lmi_ptc.design import constants
+    from lmi_ptc.model import he
+    d = paper_design
+    pb, Pc, P0, c1 = d.problem, d.Pc, d.P0, 0.9
+    HcA, H0A = he(pb.times_Ac(Pc)), he(P0 @ pb.A0)
+    args = (pb, pb.times_Ag_columns(Pc), np.diagonal(H0A), np.diagonal(HcA), d.delta_A0,
+            d.delta_Ac, c1)
+    at = Ledger()
+    c = constants.c_constant(*args, at)
+    assert c == pytest.approx(d.c, rel=1e-9) and holds("c", at.residuals["c"])
+    real = constants.extreme_eigenvalue
+    for factor in (1.05, 0.95):   # c moved off its threshold: the residual of (Matrix-C) there
+        monkeypatch.setattr(constants, "extreme_eigenvalue",
+                            lambda M, which, f=factor: f * real(M, which))
+        ledger = Ledger()
+        moved = constants.c_constant(*args, ledger)
+        expected = ineq.matrix_c(ineq.matrix_c_parts(*args)).residual(moved)
+        assert moved == pytest.approx(factor * c)
+        assert ledger.residuals["c"] == pytest.approx(expected, rel=1e-6)
+        assert (ledger.residuals["c"] < 0) == (factor > 1)
+
+
+# -- the practical protocol after t_f: tau and the saturated gain ------------------------------
+
+def test_practical_gain_and_tau_after_t_f():
+    from lmi_ptc.simulation.closed_loop import GainSchedule
+    T, t_f, delta = 2.0, 1.5, 0.5
+    g = GainSchedule(3.0, T, t_f=t_f, delta=delta)
+    assert g.tau_of(1.0) == pytest.approx(np.log(2.0))
+    assert g.tau_of(2.5) == pytest.approx(np.log(4.0) + 2.0)
+    assert np.allclose(g.tau_of(np.array([0.0, 1.5, 3.0])), [0.0, np.log(4.0), np.log(4.0) + 3.0])
+    assert g.at(1.0) == pytest.approx((1.0, 1.0, 1.0, 1.0))
+    assert g.at(2.5) == pytest.approx((2.5, 2.0, 0.0, 1.0))
+    tau = GainSchedule(3.0, T)
+    assert tau.tau_of(1.0) == pytest.approx(np.log(2.0))
+    t, alpha, dlog, dt = tau.at(np.log(2.0))
+    assert (t, alpha, dlog, dt) == pytest.approx((1.0, 1.0, 1.0, 1.0))
+
+
+# -- the sweep cache across problems -----------------------------------------------------------
+
+def test_problem_cache_keeps_problems_and_measures_apart():
+    from lmi_ptc.robust import constant_theta_limit
+    from lmi_ptc.studies.measures import MEASURES, clear_problem_cache
+    net = Network.path(2)
+    problems = [ConsensusProblem(2, net, K=[1.0, 2.0], G=[2.0, 1.0], delta_theta=0.1),
+                ConsensusProblem(2, net, K=[1.0, 3.0], G=[2.0, 1.0], delta_theta=0.1)]
+    clear_problem_cache()
+    try:
+        got = [MEASURES["constant_theta_limit"]({"problem": pb, "options": {}}) for pb in problems]
+        want = [constant_theta_limit(pb).max_delta_theta for pb in problems]
+        assert got == pytest.approx(want) and got[0] != pytest.approx(got[1])
+        real = MEASURES["constant_theta_limit_real"]({"problem": problems[0], "options": {}})
+        assert real == pytest.approx(constant_theta_limit(problems[0],
+                                                          model="real").max_delta_theta)
+        assert real != pytest.approx(got[0])
+    finally:
+        clear_problem_cache()
+
+
+# -- the random connected topology of a sweep --------------------------------------------------
+
+def test_random_topology_is_connected_for_many_seeds_and_sizes():
+    import importlib
+    sweep = importlib.import_module("lmi_ptc.studies.sweep")
+    for N in (1, 2, 3, 7, 20):
+        for seed in range(30):
+            for p in (0.0, 0.3):
+                adj = sweep._random_connected(N, seed, p)
+                assert adj.shape == (N, N) and np.array_equal(adj, adj.T)
+                assert set(np.unique(adj)) <= {0.0, 1.0} and not np.any(np.diag(adj))
+                assert connected_components(adj, directed=False)[0] == 1
+                if p == 0.0:   # a spanning tree: N - 1 edges
+                    assert adj.sum() == 2 * (N - 1)
+    dense = sweep._random_connected(12, 0, 1.0)
+    assert dense.sum() == 12 * 11
+
+
+# -- the empirical limit's contraction criterion ------------------------------------------------
+
+def _trial_scale(theta):
+    """The trial scale s of an adversarial model of half-widths ``s * profile``."""
+    return float(np.max(theta.deviation(4, None)))
+
+
+class _FakeRun:
+    def __init__(self, ratio, stop_reason="prescribed_time"):
+        self.metrics = {"tracking_error_initial": 2.0, "tracking_error_final": 2.0 * ratio}
+        self.stop_reason = stop_reason
+
+
+def test_empirical_limit_contraction_criterion(paper_design, monkeypatch):
+    import lmi_ptc.simulation as simulation
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+    # the run's error ratio equals the trial scale: it converges iff scale <= contraction
+    monkeypatch.setattr(simulation, "simulate",
+                        lambda design, plant, theta, **kw: _FakeRun(_trial_scale(theta)))
+    at_edge = empirical_delta_theta_limit(paper_design, contraction=0.5, upper_start=0.5)
+    assert (at_edge.lower, at_edge.upper) == (0.5, np.inf)
+    assert at_edge.log[0]["converged"] and at_edge.log[0]["error_ratio"] == 0.5
+    bracket = empirical_delta_theta_limit(paper_design, contraction=0.3, upper_start=0.9,
+                                          rtol=0.01)
+    assert bracket.lower <= 0.3 < bracket.upper and bracket.upper - bracket.lower <= 0.01 * 0.9
+    assert "at most 0.3 times" in bracket.criterion
+    monkeypatch.setattr(simulation, "simulate",
+                        lambda design, plant, theta, **kw: _FakeRun(0.0, "diverged"))
+    diverged = empirical_delta_theta_limit(paper_design, upper_start=0.5, max_runs=3)
+    assert diverged.lower == 0.0 and len(diverged.log) == 3
+    assert not any(entry["converged"] for entry in diverged.log)
+
+
+# -- the Lyapunov check's bound rate with kappa_b > 0 -------------------------------------------
+
+def test_lyapunov_bound_rate_with_kappa_b(paper_design):
+    import dataclasses
+
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.simulation import IntegratorChain, simulate
+    d = paper_design
+    assert d.kappa_b > 0
+    pb = paper_problem()
+    x0 = np.arange(pb.N + 1, dtype=float)[:, None] * np.ones((1, pb.n))
+    r = simulate(d, IntegratorChain(pb.n, pb.N), x0=x0, t_end=0.5, n_points=11)
+    rate = -(d.kappa_a - d.kappa_b / r.alpha)
+    assert np.allclose(r.V_bound_rate, rate, rtol=1e-12, atol=0)
+    assert not np.allclose(rate, -d.kappa_a, rtol=1e-3)
+    # dV/dtau against the bound rate V_bound_rate V, relative to dV_scale + |bound|
+    rtol, ones = 1e-6, np.ones(r.t.size)
+    # (V = 1: the bound is the rate, the scale 0.5 |rate| + |rate|)
+    within = dataclasses.replace(r, V=ones, dV_dtau=rate + 1.5 * rtol * (1 - 1e-3) * np.abs(rate),
+                                 dV_scale=0.5 * np.abs(rate))
+    assert within.check_lyapunov_decrease(rtol=rtol).ok
+    beyond = dataclasses.replace(within, dV_dtau=rate + 1.5 * rtol * (1 + 1e-3) * np.abs(rate))
+    check = beyond.check_lyapunov_decrease(rtol=rtol)
+    assert not check.ok and check.n_failed == r.t.size
+    assert check.worst_violation == pytest.approx(rtol * (1 + 1e-3))
+    # a sample exactly at the tolerance (V = 0, so the bound is 0 and the scale dV_scale) passes
+    edge = dataclasses.replace(r, V=0 * ones, dV_dtau=rtol * ones, dV_scale=ones)
+    assert edge.check_lyapunov_decrease(rtol=rtol).ok
+    assert not dataclasses.replace(edge, dV_dtau=rtol * (1 + STEP) * ones
+                                   ).check_lyapunov_decrease(rtol=rtol).ok

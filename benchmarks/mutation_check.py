@@ -292,6 +292,11 @@ def _run_tests(tests, timeout, mutant=None):
         finally:
             os._exit(code)
     deadline = t0 + timeout
+
+    def stop(signum, frame):            # take the running mutant's tests down with this run
+        os.killpg(pid, signal.SIGKILL)
+        sys.exit(1)
+    signal.signal(signal.SIGTERM, stop)
     while True:
         done, status = os.waitpid(pid, os.WNOHANG)
         if done:
@@ -363,6 +368,7 @@ def main(argv=None):
     ap.add_argument("--only", help="comma-separated mutant ids")
     ap.add_argument("--survivors", help="rerun the survivors of this results file")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--merge", nargs="+", help="write the results of these files as one")
     ap.add_argument("--timeout", type=float, default=TIMEOUT)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation"))
     args = ap.parse_args(argv)
@@ -378,6 +384,13 @@ def main(argv=None):
         old = json.loads(Path(args.survivors).read_text())["mutants"]
         keep = {(r["module"], r["function"], r["site"]) for r in old if r["status"] == "survived"}
         mutants = [m for m in mutants if (m["module"], m["function"], m["site"]) in keep]
+    if args.merge:
+        parts = [json.loads(Path(f).read_text()) for f in args.merge]
+        results = sorted((r for p in parts for r in p["mutants"]), key=lambda r: r["id"])
+        baseline = {k: v for p in parts for k, v in p["summary"]["baseline"].items()}
+        seconds = max(p["summary"]["wall_seconds"] for p in parts)   # the runs were parallel
+        print(json.dumps(_write(results, Path(args.out), seconds, baseline)))
+        return 0
     if args.list:
         for m in mutants:
             print(f"{m['id']:4d} {m['target']:14s} {m['function']}:{m['line']}  "

@@ -17,7 +17,7 @@ from lmi_ptc.eigen import (block_inequality_residual, cholesky_upper_bound, frob
                            inequality_residual, threshold_residual)
 from lmi_ptc.exceptions import NotHurwitzError
 from lmi_ptc.inequalities import PencilBlock, ThresholdInequality
-from lmi_ptc.pencil import PencilThreshold, threshold
+from lmi_ptc.pencil import PencilThreshold
 from lmi_ptc.tolerances import CERTIFICATE_RTOL, HURWITZ_ATOL, SDP_FEASIBILITY_RTOL
 
 # a relative step far below every tolerance and far above rounding
@@ -129,18 +129,46 @@ def test_equilibration_and_scale_of_the_residual():
 
 
 def test_block_residual_scale_adds_the_blocks_with_their_counts():
-    # blocks diag(-4, 0) and diag(-1, -1) equilibrate to diag(-1, 0) and -I: lambda_max 0 ... so
-    # take F = -(blocks) shifted: the largest eigenvalue -1/2 of the first block, counts (1, 3)
-    b1 = np.array([[-4.0, 1.0], [1.0, -1.0]])       # -> [[-1, .5], [.5, -1]], lambda_max -1/2
-    b2 = np.diag([-9.0, -9.0])                     # -> -I, lambda_max -1
+    # E = diag(1/2, 1, 1/3) takes block 1 to [[-1, .5, 0], [.5, -1, 0], [0, 0, -1]] (largest
+    # eigenvalue -1/2, squared Frobenius norm 3.5) and block 2 = -9 I to -I (-1, 3); the terms
+    # are the diagonal and the off-diagonal parts, so the larger scale is the diagonal's
+    b1 = np.array([[-4.0, 1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 0.0, -9.0]])
+    b2 = -9.0 * np.eye(3)
     stack = np.stack([b1, b2])
-    scale = np.sqrt(1 * 2.5 + 3 * 2.0)
-    assert block_inequality_residual(stack, counts=[1, 3]) == pytest.approx(-0.5 / scale,
-                                                                            rel=1e-12)
-    full = np.zeros((8, 8))
+    diagonal = np.stack([np.diag(np.diag(b)) for b in stack])
+    scale = np.sqrt(1 * 3.0 + 3 * 3.0)
+    got = block_inequality_residual(diagonal, stack - diagonal, counts=[1, 3])
+    assert got == pytest.approx(-0.5 / scale, rel=1e-12)
+    full = np.zeros((12, 12))
     for k, blk in enumerate([b1, b2, b2, b2]):
-        full[2 * k:2 * k + 2, 2 * k:2 * k + 2] = blk
-    assert inequality_residual(full) == pytest.approx(-0.5 / scale, rel=1e-12)
+        full[3 * k:3 * k + 3, 3 * k:3 * k + 3] = blk
+    fdiag = np.diag(np.diag(full))
+    assert inequality_residual(fdiag, full - fdiag) == pytest.approx(-0.5 / scale, rel=1e-12)
+    assert block_inequality_residual(np.zeros((2, 3, 3))) == 0.0
+
+
+def test_residual_of_terms_without_diagonal():
+    # nothing to equilibrate by: E = I where every diagonal is zero, and a scale below one is kept
+    off = np.array([[0.0, 0.1], [0.1, 0.0]])
+    assert inequality_residual(off) == pytest.approx(0.1 / np.sqrt(0.02), rel=1e-12)
+    assert block_inequality_residual(off[None]) == pytest.approx(0.1 / np.sqrt(0.02), rel=1e-12)
+    assert inequality_residual(np.zeros((2, 2))) == 0.0
+    # a zero diagonal entry is left unscaled beside a scaled one: E = diag(1, 1/2)
+    mixed = np.array([[0.0, 1.0], [1.0, -4.0]])
+    assert inequality_residual(mixed) == pytest.approx((np.sqrt(2) - 1) / 2 / np.sqrt(1.5),
+                                                       rel=1e-12)
+
+
+def test_threshold_residual_routes_at_their_sizes():
+    from lmi_ptc.tolerances import SMALL_EIGEN_SIZE
+    for m in (SMALL_EIGEN_SIZE, SMALL_EIGEN_SIZE + 1):
+        G = np.random.default_rng(m).integers(-2, 3, size=(m, m // 3)).astype(float)
+        F0 = -(G @ G.T)          # exactly singular: the exact residual is rounding
+        exact, r = inequality_residual(F0), threshold_residual(F0)
+        if m == SMALL_EIGEN_SIZE:   # up to SMALL_EIGEN_SIZE the eigenvalue itself
+            assert r == exact
+        else:                       # beyond, the Cholesky upper bound
+            assert exact < r <= 1e-12
 
 
 # -- the Cholesky upper bound where it matters: rank-deficient negative semidefinite ----------
@@ -157,18 +185,33 @@ def test_cholesky_bound_of_an_exactly_singular_semidefinite_matrix(m, r):
         assert 0.0 < bound <= 1e3 * m * np.finfo(float).eps * max(scale, -np.trace(T))
 
 
-def test_cholesky_bound_is_an_upper_bound_of_a_definite_matrix_and_fails_beyond():
-    rng = np.random.default_rng(3)
+def test_cholesky_bound_is_an_upper_bound_of_a_definite_matrix_and_none_beyond():
     for seed in range(20):
-        Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((30, 30)))
+        rng = np.random.default_rng(seed)
+        Q, _ = np.linalg.qr(rng.standard_normal((30, 30)))
         w = -rng.uniform(1e-3, 1.0, 30)
         T = (Q * w) @ Q.T
         T = 0.5 * (T + T.T)
+        top = np.linalg.eigvalsh(T)[-1]
         bound = cholesky_upper_bound(T.copy(), frobenius(T))
-        assert bound is not None and bound >= np.linalg.eigvalsh(T)[-1]
-        # an indefinite matrix has no Cholesky factor: no bound
-        assert cholesky_upper_bound(T + 2e-3 * np.eye(30) - np.diag(w * 0), 1.0) is None or \
-            np.linalg.eigvalsh(T + 2e-3 * np.eye(30))[-1] <= 0
+        assert bound is not None and top <= bound <= 1e-11   # a bound near 0, not on top
+        # lambda_max(T) > 0: -T + eps I has no Cholesky factor, so no bound
+        assert cholesky_upper_bound(T + (1e-6 - top) * np.eye(30), frobenius(T)) is None
+
+
+def test_cholesky_bound_is_the_documented_one():
+    # eps + gamma trace(A) / (1 - gamma) + u max|A_ii|, A = -T + eps I, gamma = gamma_{2(m+1)},
+    # eps = gamma max(scale, sum|T_ii|): every constant of the headroom is in the value
+    m = 10
+    T = -np.diag(np.arange(1.0, m + 1))
+    u = np.finfo(float).eps / 2
+    gamma = 2 * (m + 1) * u / (1 - 2 * (m + 1) * u)
+    for scale in (1.0, 1e3):
+        eps = gamma * max(scale, 55.0)
+        A = -T + eps * np.eye(m)
+        expected = eps + gamma * np.trace(A) / (1 - gamma) + u * np.abs(np.diag(A)).max()
+        assert cholesky_upper_bound(T.copy(), scale) == pytest.approx(expected, rel=1e-15,
+                                                                     abs=0)
 
 
 def test_threshold_residual_of_a_large_singular_threshold_is_a_tight_upper_bound():
@@ -388,3 +431,46 @@ def test_lyapunov_bound_rate_with_kappa_b(paper_design):
     assert edge.check_lyapunov_decrease(rtol=rtol).ok
     assert not dataclasses.replace(edge, dV_dtau=rtol * (1 + STEP) * ones
                                    ).check_lyapunov_decrease(rtol=rtol).ok
+
+
+# -- the definite side's null space: RANK_RTOL at its boundary ------------------------------
+
+def test_q2_sign_judges_zeros_at_rank_rtol_and_rejects_both_signs():
+    from lmi_ptc import pencil
+    from lmi_ptc.exceptions import PencilError
+    from lmi_ptc.tolerances import RANK_RTOL
+    d = np.array([2.0, 2.0 * RANK_RTOL, 2.0 * RANK_RTOL * (1 + STEP)])
+    zero, sign = pencil._q2_sign(d, 2.0, "test")
+    assert zero.tolist() == [False, True, False] and sign == 1
+    zero, sign = pencil._q2_sign(-d, 2.0, "test")
+    assert zero.tolist() == [False, True, False] and sign == -1
+    assert pencil._q2_sign(np.array([-1.0, 0.0]), 1.0, "test")[1] == -1
+    assert pencil._q2_sign(np.zeros(2), 0.0, "test")[0].all()
+    with pytest.raises(PencilError, match="indefinite"):
+        pencil._q2_sign(np.array([1.0, 0.0, -1.0]), 1.0, "test")
+
+
+# -- Theorem 4's (Kp), (omega) and the allowable norms ------------------------------------------
+
+def test_kp_residual_and_its_strict_boundary():
+    assert ineq.kp_residual(2.0, 1.0, 1.5) == pytest.approx((-0.25, 0.5, 1.5))
+    assert ineq.kp_residual(1.0, 2.0, 1.0) == pytest.approx((0.5, -1.0, 2.0))
+    at_equality = ineq.kp_residual(1.5, 1.0, 1.5)[0]
+    assert at_equality == 0.0 and not holds("Kp", at_equality)
+    assert np.isnan(ineq.kp_residual(np.inf, np.inf, 1.0)[0])
+
+
+def test_omega_radius_formula():
+    # 2 delta sqrt(V0) (delta / T)^(gamma / 2) / (b sqrt(lambda_min))
+    assert ineq.omega_radius(0.5, 2.0, 2.0, 4.0, 9.0, 0.25) == pytest.approx(0.375, rel=1e-14)
+    assert ineq.omega_radius(0.5, 2.0, 4.0, 1.0, 1.0, 1.0) == pytest.approx(1.0 / 16, rel=1e-14)
+
+
+def test_sensitivity_norms_against_numpy(paper_design):
+    pb, Pc = paper_design.problem, paper_design.Pc
+    dtheta = np.array([0.1, 0.4, 0.2, 0.05])
+    PcAg = pb.times_Ag_columns(Pc)
+    fro, spec, exact = ineq.sensitivity_norms(pb, Pc, dtheta)
+    assert fro == pytest.approx(np.linalg.norm(PcAg), rel=1e-12)
+    assert spec == pytest.approx(np.linalg.norm(PcAg, 2), rel=1e-9)
+    assert exact == pytest.approx(np.linalg.norm(PcAg * dtheta[None, :], 2), rel=1e-9)

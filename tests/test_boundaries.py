@@ -17,7 +17,7 @@ from lmi_ptc.eigen import (block_inequality_residual, cholesky_upper_bound, frob
                            inequality_residual, threshold_residual)
 from lmi_ptc.exceptions import NotHurwitzError
 from lmi_ptc.inequalities import PencilBlock, ThresholdInequality
-from lmi_ptc.pencil import PencilThreshold
+from lmi_ptc.pencil import PencilThreshold, block_threshold, threshold
 from lmi_ptc.tolerances import CERTIFICATE_RTOL, HURWITZ_ATOL, SDP_FEASIBILITY_RTOL
 
 # a relative step far below every tolerance and far above rounding
@@ -89,6 +89,22 @@ def test_several_blocks_take_the_extreme_one():
                                    (PencilBlock(-np.eye(1), np.eye(1) * 0.5),
                                     PencilBlock(-np.eye(1), np.eye(1) * 0.25)), maximize=True)
     assert solve_threshold(Ledger(), maximize)[0] == pytest.approx(2.0)
+    # the residual of the whole inequality is its worst block's
+    at_two = [blk.residual(2.0) for blk in inequality.blocks]
+    assert at_two[0] < 0 < at_two[1] and inequality.residual(2.0) == at_two[1]
+    assert inequality.threshold_residual(3.0) == max(blk.threshold_residual(3.0)
+                                                     for blk in inequality.blocks)
+
+
+def test_pencil_block_residuals_of_a_matrix_and_of_a_stack():
+    F0, F1 = np.array([[1.0, 0.5], [0.5, 2.0]]), -np.diag([1.0, 4.0])
+    for s in (0.5, 3.0):
+        expected = inequality_residual(s * F1, F0)
+        assert PencilBlock(F0, F1).residual(s) == pytest.approx(expected, rel=1e-12)
+        assert PencilBlock(F0, F1).threshold_residual(s) == pytest.approx(expected, rel=1e-12)
+        stacked = PencilBlock(F0[None], F1[None], [3])
+        assert stacked.residual(s) == pytest.approx(expected / np.sqrt(3), rel=1e-12)
+        assert stacked.threshold_residual(s) == pytest.approx(expected / np.sqrt(3), rel=1e-12)
 
 
 class _StubInequality:
@@ -271,20 +287,39 @@ def test_hurwitz_check_at_the_tolerance():
         _first_order(1.0, HURWITZ_ATOL)
 
 
-def test_hurwitz_limit_counts_an_abscissa_at_the_tolerance_as_lost(monkeypatch):
+def _hurwitz_limit_with(monkeypatch, s_star, d, lost=-HURWITZ_ATOL, kept=-1.0):
+    """hurwitz_limit where the worst abscissa is ``lost`` from the scale s_star on."""
     from lmi_ptc.examples import paper_problem
     from lmi_ptc.robust import hurwitz
     pb = paper_problem()
-    s_star = 0.3
 
     def worst(Ac, E, s):
-        return (-HURWITZ_ATOL if s >= s_star else -1.0), 1
+        return (lost if s >= s_star else kept), 1
     monkeypatch.setattr(hurwitz, "_worst_abscissa", worst)
-    d = np.ones(pb.N)
     signs = np.array([[1.0] * pb.N, [-1.0] * pb.N])
-    lo, hi, crit = hurwitz.hurwitz_limit(pb, d, signs, 1e-6)
-    assert lo < s_star <= hi and hi - lo <= 1e-6 * hi
+    return hurwitz.hurwitz_limit(pb, np.asarray(d, dtype=float), signs, 1e-6)
+
+
+def test_hurwitz_limit_counts_an_abscissa_at_the_tolerance_as_lost(monkeypatch):
+    lo, hi, crit = _hurwitz_limit_with(monkeypatch, 0.3, np.ones(4))
+    assert lo < 0.3 <= hi and hi - lo <= 1e-6 * hi
     assert np.allclose(crit, 1.0 - hi)
+    # an abscissa of -2 HURWITZ_ATOL everywhere is Hurwitz: capped at 1 / max d
+    lo, hi, crit = _hurwitz_limit_with(monkeypatch, 0.0, np.ones(4), lost=-2 * HURWITZ_ATOL)
+    assert (lo, hi, crit) == (1.0, np.inf, None)
+
+
+def test_hurwitz_limit_scans_exactly_up_to_one_over_max_d(monkeypatch):
+    from lmi_ptc.tolerances import HURWITZ_GRID
+    d = np.array([1.0, 0.5, 0.5, 0.25])           # the grid is (0, 1 / max d] = (0, 1]
+    below_first = 0.1 / HURWITZ_GRID              # lost before the first grid point
+    lo, hi, _ = _hurwitz_limit_with(monkeypatch, below_first, d)
+    assert lo < below_first <= hi and hi - lo <= 1e-6 * hi
+    before_last = 1.0 - 0.5 / HURWITZ_GRID        # lost between the last two grid points
+    lo, hi, _ = _hurwitz_limit_with(monkeypatch, before_last, d)
+    assert lo < before_last <= hi <= 1.0
+    for beyond in (1.0 + 0.5 / HURWITZ_GRID, 1.5):   # lost beyond the range: capped
+        assert _hurwitz_limit_with(monkeypatch, beyond, d)[:2] == (1.0, np.inf)
 
 
 # -- (c): the residual's scale off the threshold ------------------------------------------------
@@ -474,3 +509,84 @@ def test_sensitivity_norms_against_numpy(paper_design):
     assert fro == pytest.approx(np.linalg.norm(PcAg), rel=1e-12)
     assert spec == pytest.approx(np.linalg.norm(PcAg, 2), rel=1e-9)
     assert exact == pytest.approx(np.linalg.norm(PcAg * dtheta[None, :], 2), rel=1e-9)
+
+
+# -- builders: margins, strictness, statements, the eigenbasis form ----------------------------
+
+def test_lambda_max_of_an_empty_matrix():
+    from lmi_ptc.eigen import lambda_max
+    assert lambda_max(np.zeros((0, 0))) == -np.inf
+
+
+def test_lyapunov_58_with_a_margin_and_its_strict_side():
+    # c1 He(Pc Ac) + (2 + mu) I and He(P0 A0) + (1 + mu) I at H = -3 I, c1 = 1, mu = 0.5: the
+    # equilibrated sums are -(1/6) I and -(1/2) I (d = 3), the scales sqrt(3) (the -I term)
+    H = -3.0 * np.eye(3)
+    pc, p0 = ineq.lyapunov_58(H, H, 1.0, margin=0.5)
+    assert pc.strict and not p0.strict
+    assert pc.residual() == pytest.approx(-1 / 6 / np.sqrt(3), rel=1e-12)
+    assert p0.residual() == pytest.approx(-0.5 / np.sqrt(3), rel=1e-12)
+    a, d = ineq.lyapunov_17(H, -H, margin=0.5)
+    assert a.residual() == pytest.approx(-0.5 / np.sqrt(3), rel=1e-12)
+    assert d.residual() == pytest.approx(-0.5 / np.sqrt(3), rel=1e-12)
+
+
+def test_delta_59a_names_its_matrix():
+    H = -np.eye(2)
+    assert "He(Pc Ac)" in ineq.delta_59A(H, "delta_Ac").statement
+    assert "He(P0 A0)" in ineq.delta_59A(H, "delta_A0").statement
+
+
+@pytest.mark.parametrize("kappa_a", [0.001, 0.5])
+def test_matrix_b_in_the_eigenbasis_equals_the_dense_form(paper_design, kappa_a):
+    from lmi_ptc.eigenbasis import Eigenbasis
+    from lmi_ptc.model import he
+    d = paper_design
+    pb = d.problem
+    basis = Eigenbasis.of(pb, d.synthesis)
+    HcA, H0A = he(pb.times_Ac(d.Pc)), he(d.P0 @ pb.A0)
+    for build in (ineq.matrix_b, ineq.matrix_b_star):
+        dense = build(pb, 0.9, kappa_a, Pc=d.Pc, P0=d.P0, HcA=HcA, H0A=H0A).thresholds()
+        blocks = build(pb, 0.9, kappa_a, Pc=d.Pc, P0=d.P0, HcA=HcA, H0A=H0A,
+                       basis=basis).thresholds()
+        assert [t.value for t in blocks] == pytest.approx([t.value for t in dense], rel=1e-7)
+
+
+def test_threshold_residual_by_lanczos_beyond_the_dense_size():
+    from lmi_ptc.tolerances import DENSE_EIGEN_MAX_SIZE
+    m = DENSE_EIGEN_MAX_SIZE + 1
+    rng = np.random.default_rng(0)
+    Q, _ = np.linalg.qr(rng.standard_normal((m, m)))
+    w = np.concatenate([[-0.2], -np.ones(m - 1)])   # a well separated top eigenvalue
+    T = (Q * w) @ Q.T
+    T = 0.5 * (T + T.T)
+    r = threshold_residual(T)
+    E = 1.0 / np.sqrt(np.abs(np.diag(T)))
+    S = T * E[:, None] * E[None, :]
+    exact = np.linalg.eigvalsh(S)[-1] / frobenius(S)
+    assert r == pytest.approx(exact, rel=1e-9) and r < -1e-3
+
+
+# -- pencils: no finite eigenvalue, a singular definite side of either sign, q2_scale ----------
+
+def test_pencil_without_finite_eigenvalue_is_not_certified():
+    t = threshold(-np.eye(2), np.zeros((2, 2)))
+    assert np.isnan(t.value) and not t.certified and "no finite eigenvalue" in t.reason
+
+
+def test_block_threshold_of_singular_negative_semidefinite_side():
+    # Q1 - s Q2 <= 0, Q2 = diag(-1, -2, 0) <= 0: diag(1 + s, 1 + 2 s, -1) <= 0 iff s <= -1
+    Q1, Q2 = np.diag([1.0, 1.0, -1.0]), np.diag([-1.0, -2.0, 0.0])
+    t = block_threshold(Q1[None], Q2[None])
+    assert t.value == pytest.approx(-1.0) and t.certified and t.n_infinite == 1
+    assert threshold(Q1, Q2).value == pytest.approx(-1.0)
+
+
+def test_block_threshold_judges_its_null_space_against_q2_scale():
+    # -5e-10 is a zero against q2_scale = 10 (RANK_RTOL 1e-10 x 10), not against max|d| = 1
+    Q1, Q2 = np.diag([-1.0, -1.0]), np.diag([1.0, -5e-10])
+    t = block_threshold(Q1[None], Q2[None], q2_scale=10.0)
+    assert t.value == pytest.approx(threshold(Q1, Q2, q2_scale=10.0).value)
+    from lmi_ptc.exceptions import PencilError
+    with pytest.raises(PencilError, match="indefinite"):
+        block_threshold(Q1[None], Q2[None])

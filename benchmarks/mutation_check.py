@@ -90,7 +90,7 @@ TARGETS = [
 DESELECT = ["tests/test_studies.py::test_dask_local_cluster_gives_identical_rows",
             "tests/test_studies.py::test_process_pool_gives_the_same_rows"]
 
-TIMEOUT = 240.0   # seconds per mutant (the slowest selection runs about 60 s unmutated)
+TIMEOUT = 120.0   # seconds per mutant (the slowest selection runs about 40 s unmutated)
 
 # -- the mutation operators ----------------------------------------------------------------
 
@@ -362,6 +362,15 @@ def _write(results, out, total_seconds, baseline):
     return summary
 
 
+def _load(path):
+    """A results file, or a journal (``.jsonl``) of an interrupted run."""
+    if not path.endswith(".jsonl"):
+        return json.loads(Path(path).read_text())
+    rows = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+    return {"mutants": rows, "summary": {"baseline": {},
+                                         "wall_seconds": sum(r["seconds"] for r in rows)}}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--target", action="append", help="only these targets (labels)")
@@ -385,7 +394,7 @@ def main(argv=None):
         keep = {(r["module"], r["function"], r["site"]) for r in old if r["status"] == "survived"}
         mutants = [m for m in mutants if (m["module"], m["function"], m["site"]) in keep]
     if args.merge:
-        parts = [json.loads(Path(f).read_text()) for f in args.merge]
+        parts = [_load(f) for f in args.merge]
         results = sorted((r for p in parts for r in p["mutants"]), key=lambda r: r["id"])
         baseline = {k: v for p in parts for k, v in p["summary"]["baseline"].items()}
         seconds = max(p["summary"]["wall_seconds"] for p in parts)   # the runs were parallel
@@ -408,11 +417,14 @@ def main(argv=None):
                   file=sys.stderr)
             return 2
     results = []
+    journal = Path(args.out).with_suffix(".jsonl").open("a")   # one line per mutant, as it ends
     for m in mutants:
         status, seconds, code = _run_tests(m["tests"], args.timeout, m)
         r = {k: v for k, v in m.items() if k != "tests"}
         r.update(status=status, seconds=round(seconds, 2), exit_code=code)
         results.append(r)
+        journal.write(json.dumps(r) + "\n")
+        journal.flush()
         print(f"{m['id']:4d} {status:8s} {seconds:6.1f}s {m['function']}:{m['line']} "
               f"{m['original']} -> {m['mutated']}", flush=True)
     seconds = time.perf_counter() - t0

@@ -259,7 +259,8 @@ def test_roundoff_bound_of_forming_weight_he_pa():
     from lmi_ptc import synthesis
     P, A = np.full((3, 3), 2.0), np.eye(3)
     eps = np.finfo(float).eps
-    assert synthesis._roundoff(P, A, 0.5) == pytest.approx(2 * 3 * eps * 0.5 * 6.0 * np.sqrt(3))
+    expected = 2 * 3 * eps * 0.5 * 6.0 * np.sqrt(3)   # 2 m eps weight ||P||_F ||A||_F
+    assert synthesis._roundoff(P, A, 0.5) == pytest.approx(expected, rel=1e-12, abs=0)
 
 
 # -- Hurwitz checks at an abscissa of exactly 0 and exactly -HURWITZ_ATOL ---------------------
@@ -460,7 +461,7 @@ def test_lyapunov_bound_rate_with_kappa_b(paper_design):
     beyond = dataclasses.replace(within, dV_dtau=rate + 1.5 * rtol * (1 + 1e-3) * np.abs(rate))
     check = beyond.check_lyapunov_decrease(rtol=rtol)
     assert not check.ok and check.n_failed == r.t.size
-    assert check.worst_violation == pytest.approx(rtol * (1 + 1e-3))
+    assert check.worst_violation == pytest.approx(rtol * (1 + 1e-3), rel=1e-9, abs=0)
     # a sample exactly at the tolerance (V = 0, so the bound is 0 and the scale dV_scale) passes
     edge = dataclasses.replace(r, V=0 * ones, dV_dtau=rtol * ones, dV_scale=ones)
     assert edge.check_lyapunov_decrease(rtol=rtol).ok
@@ -590,3 +591,63 @@ def test_block_threshold_judges_its_null_space_against_q2_scale():
     from lmi_ptc.exceptions import PencilError
     with pytest.raises(PencilError, match="indefinite"):
         block_threshold(Q1[None], Q2[None])
+
+
+# -- Theorem 3's constants: thresholds met with equality, and their other routes ---------------
+
+def test_threshold_constants_are_met_with_equality(paper_design):
+    # a constant at its threshold has a residual within rounding of 0 (the binding block's), not
+    # the margin of another block
+    for name in ("delta_Ac", "delta_A0", "c", "b", "kappa_b_tilde", "kappa_b"):
+        assert abs(paper_design.certificates[name]) <= 1e-9, name
+
+
+def _c_args(design, **change):
+    from lmi_ptc.model import he
+    pb, Pc, P0 = design.problem, design.Pc, design.P0
+    HcA, H0A = he(pb.times_Ac(Pc)), he(P0 @ pb.A0)
+    args = dict(problem=pb, PcAg=pb.times_Ag_columns(Pc), diag_H0A=np.diagonal(H0A),
+                diag_HcA=np.diagonal(HcA), delta_A0=design.delta_A0, delta_Ac=design.delta_Ac,
+                c1=0.9)
+    args.update(change)
+    return args
+
+
+def test_c_constant_routes_off_the_fast_path(paper_design):
+    from lmi_ptc.design.constants import c_constant
+    for missing in ({"delta_Ac": np.nan}, {"delta_A0": np.nan}):
+        ledger = Ledger()
+        assert np.isnan(c_constant(**_c_args(paper_design, **missing), ledger=ledger))
+        assert "not defined" in ledger.notes["c"]
+    # delta_Ac = 0: the etahat block of Q_c2 is zero, not negative definite, so no finite c
+    for zero in ({"delta_Ac": 0.0}, {"delta_A0": 0.0}):
+        ledger = Ledger()
+        c_constant(**_c_args(paper_design, **zero), ledger=ledger)
+        assert ledger.failed == ("c",)
+    # Pc Ag = 0: c = 0 from the general pencil, certified
+    ledger = Ledger()
+    pcag = np.zeros_like(_c_args(paper_design)["PcAg"])
+    assert c_constant(**_c_args(paper_design, PcAg=pcag), ledger=ledger) == 0.0
+    assert not ledger.failed
+
+
+def test_sensitivity_bounds_of_a_zero_profile(paper_design):
+    import dataclasses
+
+    from lmi_ptc.design.constants import sensitivity_bounds
+    pb = dataclasses.replace(paper_design.problem, delta_theta=0.0)
+    ledger = Ledger()
+    fro, spec, scale, allowable = sensitivity_bounds(pb, paper_design.Pc, ledger)
+    assert scale == np.inf and allowable and ledger.residuals["allowable"] == -1.0
+    assert fro == pytest.approx(paper_design.delta_theta_bound, rel=1e-12)
+
+
+def test_kappa_b_eta_of_a_pc_without_positive_diagonal():
+    from lmi_ptc.design import constants
+    from lmi_ptc.exceptions import PencilError
+    # diag{Pc} not positive: the pencil kbt diag{Pc} - k Pc itself says why there is no kappa_b
+    for Pc, why in ((np.diag([1.0, 0.0]), "singular"),
+                    (np.array([[1.0, 0.5], [0.5, 0.0]]), "indefinite"),
+                    (np.diag([2.0, -1.0]), "indefinite")):
+        with pytest.raises(PencilError, match=why):
+            constants._kappa_b_eta(Pc, np.diagonal(Pc).copy(), 3.0)

@@ -294,7 +294,11 @@ def _hurwitz_limit_with(monkeypatch, s_star, d, lost=-HURWITZ_ATOL, kept=-1.0):
     from lmi_ptc.robust import hurwitz
     pb = paper_problem()
 
+    calls = []
+
     def worst(Ac, E, s):
+        calls.append(s)   # the grid (HURWITZ_GRID points) and about 20 bisection steps
+        assert len(calls) <= 200, "the scan and bisection do not end"
         return (lost if s >= s_star else kept), 1
     monkeypatch.setattr(hurwitz, "_worst_abscissa", worst)
     signs = np.array([[1.0] * pb.N, [-1.0] * pb.N])
@@ -317,8 +321,9 @@ def test_hurwitz_limit_scans_exactly_up_to_one_over_max_d(monkeypatch):
     lo, hi, _ = _hurwitz_limit_with(monkeypatch, below_first, d)
     assert lo < below_first <= hi and hi - lo <= 1e-6 * hi
     before_last = 1.0 - 0.5 / HURWITZ_GRID        # lost between the last two grid points
-    lo, hi, _ = _hurwitz_limit_with(monkeypatch, before_last, d)
+    lo, hi, crit = _hurwitz_limit_with(monkeypatch, before_last, d)
     assert lo < before_last <= hi <= 1.0
+    assert np.allclose(crit, 1.0 - hi * d)     # the vertex theta = 1 - s d (signs -1) is lost
     for beyond in (1.0 + 0.5 / HURWITZ_GRID, 1.5):   # lost beyond the range: capped
         assert _hurwitz_limit_with(monkeypatch, beyond, d)[:2] == (1.0, np.inf)
 
@@ -651,3 +656,18 @@ def test_kappa_b_eta_of_a_pc_without_positive_diagonal():
                     (np.diag([2.0, -1.0]), "indefinite")):
         with pytest.raises(PencilError, match=why):
             constants._kappa_b_eta(Pc, np.diagonal(Pc).copy(), 3.0)
+
+
+def test_vertex_signs_exhaustive_up_to_the_limit_then_sampled():
+    from lmi_ptc.exceptions import ModelError
+    from lmi_ptc.robust import hurwitz
+    from lmi_ptc.tolerances import VERTEX_N_LIMIT
+    m = VERTEX_N_LIMIT
+    signs, exhaustive = hurwitz._vertex_signs(m, None, 0)
+    assert exhaustive and signs.shape == (2 ** m, m)
+    with pytest.raises(ModelError, match="n_samples"):
+        hurwitz._vertex_signs(m + 1, None, 0)
+    signs, exhaustive = hurwitz._vertex_signs(m + 1, 40, 0)
+    assert not exhaustive and signs.shape == (42, m + 1)
+    assert np.all(signs[0] == 1.0) and np.all(signs[1] == -1.0)
+    assert set(np.unique(signs[2:])) == {-1.0, 1.0}

@@ -92,6 +92,10 @@ DESELECT = ["tests/test_studies.py::test_dask_local_cluster_gives_identical_rows
 
 TIMEOUT = 120.0   # seconds per mutant (the slowest selection runs about 40 s unmutated)
 
+#: why a surviving mutant is harmless: (module, function, site) -> reason (the sites are those of
+#: the code when it was last run; a survivor without a reason is listed as unexplained)
+HARMLESS = {}
+
 # -- the mutation operators ----------------------------------------------------------------
 
 _CMP_BOUNDARY = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt,
@@ -352,12 +356,14 @@ def _write(results, out, total_seconds, baseline):
             lines.append(f"| {label} | {len(rs)} | "
                          f"{sum(r['status'] in ('killed', 'timeout') for r in rs)} | "
                          f"{sum(r['status'] == 'survived' for r in rs)} |")
-    lines += ["", "## Survivors", "", "| id | where | original | mutated |",
-              "| --- | --- | --- | --- |"]
+    lines += ["", "## Survivors", "", "| id | where | original | mutated | why harmless |",
+              "| --- | --- | --- | --- | --- |"]
     for r in survived + errors:
+        why = HARMLESS.get((r["module"], r["function"], r["site"]), "**unexplained**")
+        code = [c.replace("|", "\\|") for c in (r["original"], r["mutated"])]
         lines.append(f"| {r['id']} | {r['module']}.{r['function']}:{r['line']} | "
-                     f"`{r['original']}` | `{r['mutated']}`"
-                     + (" (error)" if r["status"] == "error" else "") + " |")
+                     f"`{code[0]}` | `{code[1]}`" + (" (error)" if r["status"] == "error" else "")
+                     + f" | {why} |")
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     return summary
 

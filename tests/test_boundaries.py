@@ -671,3 +671,22 @@ def test_vertex_signs_exhaustive_up_to_the_limit_then_sampled():
     assert not exhaustive and signs.shape == (42, m + 1)
     assert np.all(signs[0] == 1.0) and np.all(signs[1] == -1.0)
     assert set(np.unique(signs[2:])) == {-1.0, 1.0}
+
+
+@pytest.mark.parametrize("profile, normalized", [((2.0, 1.0, 1.0, 0.0), (1.0, 0.5, 0.5, 0.0)),
+                                                 ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))])
+def test_empirical_limit_profile_is_normalized(paper_design, monkeypatch, profile, normalized):
+    import lmi_ptc.simulation as simulation
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+    monkeypatch.setattr(simulation, "simulate", lambda design, plant, theta, **kw: _FakeRun(0.0))
+    result = empirical_delta_theta_limit(paper_design, profile=profile)
+    assert result.profile.tolist() == list(normalized)
+
+
+@pytest.mark.parametrize("profile", [(-1.0, 1.0, 1.0, 1.0), (np.nan, 1.0, 1.0, 1.0),
+                                     (np.inf, 1.0, 1.0, 1.0), (1.0, 1.0, 1.0)])
+def test_empirical_limit_rejects_a_bad_profile(paper_design, profile):
+    from lmi_ptc.exceptions import ModelError
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+    with pytest.raises(ModelError, match="profile"):
+        empirical_delta_theta_limit(paper_design, profile=profile)

@@ -417,8 +417,8 @@ def _trial_scale(theta):
 
 
 class _FakeRun:
-    def __init__(self, ratio, stop_reason="prescribed_time"):
-        self.metrics = {"tracking_error_initial": 2.0, "tracking_error_final": 2.0 * ratio}
+    def __init__(self, ratio, stop_reason="prescribed_time", initial=0.5):
+        self.metrics = {"tracking_error_initial": initial, "tracking_error_final": initial * ratio}
         self.stop_reason = stop_reason
 
 
@@ -678,9 +678,25 @@ def test_vertex_signs_exhaustive_up_to_the_limit_then_sampled():
 def test_empirical_limit_profile_is_normalized(paper_design, monkeypatch, profile, normalized):
     import lmi_ptc.simulation as simulation
     from lmi_ptc.studies.empirical import empirical_delta_theta_limit
-    monkeypatch.setattr(simulation, "simulate", lambda design, plant, theta, **kw: _FakeRun(0.0))
-    result = empirical_delta_theta_limit(paper_design, profile=profile)
+    boxes = []
+
+    def simulate(design, plant, theta, **kw):
+        boxes.append(theta.deviation(4, None)[1:])
+        return _FakeRun(0.0)
+    monkeypatch.setattr(simulation, "simulate", simulate)
+    result = empirical_delta_theta_limit(paper_design, profile=profile, upper_start=0.5)
     assert result.profile.tolist() == list(normalized)
+    assert boxes[0] == pytest.approx(0.5 * np.array(normalized))   # half-widths s * profile
+
+
+def test_empirical_limit_logs_the_error_ratio(paper_design, monkeypatch):
+    import lmi_ptc.simulation as simulation
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+    for initial, ratio in ((0.5, 0.5), (0.0, np.nan)):   # no ratio of a run that starts agreed
+        monkeypatch.setattr(simulation, "simulate",
+                            lambda design, plant, theta, i=initial, **kw: _FakeRun(0.5, initial=i))
+        log = empirical_delta_theta_limit(paper_design, upper_start=0.5).log
+        np.testing.assert_equal(log[0]["error_ratio"], ratio)
 
 
 @pytest.mark.parametrize("profile", [(-1.0, 1.0, 1.0, 1.0), (np.nan, 1.0, 1.0, 1.0),

@@ -433,7 +433,9 @@ def test_empirical_limit_contraction_criterion(paper_design, monkeypatch):
     assert at_edge.log[0]["converged"] and at_edge.log[0]["error_ratio"] == 0.5
     bracket = empirical_delta_theta_limit(paper_design, contraction=0.3, upper_start=0.9,
                                           rtol=0.01)
-    assert bracket.lower <= 0.3 < bracket.upper and bracket.upper - bracket.lower <= 0.01 * 0.9
+    assert bracket.lower <= 0.3 < bracket.upper
+    # bisection of [0, 0.9] to a relative width of rtol: 1 + 9 runs, not max_runs
+    assert bracket.upper - bracket.lower <= 0.01 * bracket.upper and len(bracket.log) == 10
     assert "at most 0.3 times" in bracket.criterion
     monkeypatch.setattr(simulation, "simulate",
                         lambda design, plant, theta, **kw: _FakeRun(0.0, "diverged"))
@@ -623,12 +625,18 @@ def test_c_constant_routes_off_the_fast_path(paper_design):
     for missing in ({"delta_Ac": np.nan}, {"delta_A0": np.nan}):
         ledger = Ledger()
         assert np.isnan(c_constant(**_c_args(paper_design, **missing), ledger=ledger))
-        assert "not defined" in ledger.notes["c"]
+        assert "delta_Ac or delta_A0 is not defined" in ledger.notes["c"]
     # delta_Ac = 0: the etahat block of Q_c2 is zero, not negative definite, so no finite c
     for zero in ({"delta_Ac": 0.0}, {"delta_A0": 0.0}):
         ledger = Ledger()
         c_constant(**_c_args(paper_design, **zero), ledger=ledger)
         assert ledger.failed == ("c",)
+    # one diagonal entry of He(Pc Ac) zero: no finite c, and the pencil says why
+    diag = _c_args(paper_design)["diag_HcA"].copy()
+    diag[0] = 0.0
+    ledger = Ledger()
+    c_constant(**_c_args(paper_design, diag_HcA=diag), ledger=ledger)
+    assert ledger.failed == ("c",) and "null space" in ledger.notes["c"]
     # Pc Ag = 0: c = 0 from the general pencil, certified
     ledger = Ledger()
     pcag = np.zeros_like(_c_args(paper_design)["PcAg"])
@@ -706,3 +714,52 @@ def test_empirical_limit_rejects_a_bad_profile(paper_design, profile):
     from lmi_ptc.studies.empirical import empirical_delta_theta_limit
     with pytest.raises(ModelError, match="profile"):
         empirical_delta_theta_limit(paper_design, profile=profile)
+
+
+def test_block_threshold_of_mixed_stacks_of_either_sign():
+    # two clearly definite blocks and one with a singular side (counted 3 times); the threshold
+    # is the extreme over the blocks, whichever route each takes
+    I3 = np.eye(3)
+    clear_q1 = [np.diag([3.0, 1.0, 0.0]), np.diag([1.0, 1.0, 1.0])]
+    for singular_q1, expected in ((np.diag([1.0, 1.0, -1.0]), 3.0),
+                                  (np.diag([5.0, 1.0, -1.0]), 5.0)):
+        Q1 = np.stack(clear_q1 + [singular_q1])
+        Q2 = np.stack([I3, I3, np.diag([1.0, 2.0, 0.0])])
+        t = block_threshold(Q1, Q2, counts=[1, 1, 3])
+        assert t.value == pytest.approx(expected) and t.certified and t.n_infinite == 3
+        t = block_threshold(Q1, -Q2, counts=[1, 1, 3])   # Q2 <= 0: the least of -max eig
+        assert t.value == pytest.approx(-expected) and t.certified and t.n_infinite == 3
+    none = block_threshold(-I3[None], np.zeros((1, 3, 3)))
+    assert np.isnan(none.value) and not none.certified
+
+
+def test_lyapunov_check_selection_and_scales(paper_design):
+    import dataclasses
+
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.simulation import IntegratorChain, simulate
+    pb = paper_problem()
+    x0 = np.arange(pb.N + 1, dtype=float)[:, None] * np.ones((1, pb.n))
+    r = simulate(paper_design, IntegratorChain(pb.n, pb.N), x0=x0, t_end=0.5, n_points=11)
+    size, rtol = r.t.size, 1e-6
+    zeros = np.zeros(size)
+    # V = 0 (bound 0): rel = dV / dV_scale; scales below one are kept
+    base = dataclasses.replace(r, V=zeros, dV_scale=np.full(size, 0.5), dV_dtau=zeros)
+    edge = dataclasses.replace(base, dV_dtau=np.full(size, 0.5 * rtol))
+    assert edge.check_lyapunov_decrease(rtol=rtol).ok
+    assert not dataclasses.replace(edge, dV_dtau=np.full(size, 0.5 * rtol * (1 + STEP))
+                                   ).check_lyapunov_decrease(rtol=rtol).ok
+    # the window [t_min, t_max] is closed; its worst sample is reported
+    dV = np.arange(size) * 0.1 * rtol
+    window = dataclasses.replace(base, dV_dtau=dV)
+    check = window.check_lyapunov_decrease(rtol=rtol, t_min=r.t[2], t_max=r.t[4])
+    assert check.n_checked == 3 and check.worst_time == r.t[4]
+    assert check.worst_violation == pytest.approx(0.4 * rtol / 0.5, rel=1e-12, abs=0)
+    # samples with no scale (V = 0 and dV_scale = 0) or no V are not checked
+    scale = np.full(size, 0.5)
+    scale[1] = 0.0
+    V = zeros.copy()
+    V[2] = np.nan
+    sparse = dataclasses.replace(base, dV_scale=scale, V=V)
+    check = sparse.check_lyapunov_decrease(rtol=rtol)
+    assert check.ok and check.n_checked == size - 2

@@ -364,6 +364,7 @@ def test_practical_gain_and_tau_after_t_f():
     assert np.allclose(g.tau_of(np.array([0.0, 1.5, 3.0])), [0.0, np.log(4.0), np.log(4.0) + 3.0])
     assert g.at(1.0) == pytest.approx((1.0, 1.0, 1.0, 1.0))
     assert g.at(2.5) == pytest.approx((2.5, 2.0, 0.0, 1.0))
+    assert g.at(t_f) == (t_f, 2.0, 0.0, 1.0)   # (alpha0-t): saturated from t_f on
     tau = GainSchedule(3.0, T)
     assert tau.tau_of(1.0) == pytest.approx(np.log(2.0))
     t, alpha, dlog, dt = tau.at(np.log(2.0))
@@ -763,3 +764,23 @@ def test_lyapunov_check_selection_and_scales(paper_design):
     sparse = dataclasses.replace(base, dV_scale=scale, V=V)
     check = sparse.check_lyapunov_decrease(rtol=rtol)
     assert check.ok and check.n_checked == size - 2
+
+
+class _Tracking:
+    def __init__(self, *errors):
+        self.tracking = np.array(errors)
+
+
+@pytest.mark.parametrize("errors, reached", [
+    ((2.0, 1.0, 0.5, 2e-3), True),           # final = CONSENSUS_RTOL x initial: reached
+    ((2.0, 1.0, 0.5, 2e-3 * (1 + STEP)), False),
+    ((0.5, 8e-4), False),                    # tolerance relative to an initial error below one
+    ((0.0, 1e-3), True),                     # starts agreed: the tolerance is CONSENSUS_RTOL
+    ((0.0, 1.5e-3), False),
+    ((2.0, np.nan), False)])
+def test_consensus_tolerance_at_its_boundary(errors, reached):
+    from lmi_ptc.simulation.metrics import consensus
+    from lmi_ptc.tolerances import CONSENSUS_RTOL
+    got, tol = consensus(_Tracking(*errors))
+    assert got == reached
+    assert tol == CONSENSUS_RTOL * (errors[0] if errors[0] > 0 else 1.0)

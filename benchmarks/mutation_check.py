@@ -94,7 +94,134 @@ TIMEOUT = 120.0   # seconds per mutant (the slowest selection runs about 40 s un
 
 #: why a surviving mutant is harmless: (module, function, site) -> reason (the sites are those of
 #: the code when it was last run; a survivor without a reason is listed as unexplained)
-HARMLESS = {}
+HARMLESS = {
+    ("lmi_ptc.eigen", "lambda_max", 1):
+        "equivalent: the matrix is square, shape[1] == shape[0]",
+    ("lmi_ptc.eigen", "_equilibrate", 6):
+        "equivalent: at d = 0 both branches of the outer where give 1",
+    ("lmi_ptc.eigen", "_equilibrate", 11):
+        "equivalent: the inner where's value at d = 0 is discarded by the outer where",
+    ("lmi_ptc.eigen", "_equilibrate", 13):
+        "equivalent: the inner where's value at d = 0 is discarded by the outer where",
+    ("lmi_ptc.eigen", "_equilibrated", 1):
+        "unreachable: every residual has at least one term",
+    ("lmi_ptc.eigen", "_equilibrated", 4):
+        "equivalent: the scale is replaced only when every term is zero, and then lambda_max "
+        "is 0",
+    ("lmi_ptc.eigen", "threshold_residual", 0):
+        "equivalent: the matrix is square, shape[1] == shape[0]",
+    ("lmi_ptc.eigen", "threshold_residual", 7):
+        "route at exactly m = 600: Lanczos's value instead of the Cholesky bound; both "
+        "certify",
+    ("lmi_ptc.eigen", "threshold_residual", 9):
+        "equivalent: max(1, budget // ncv) is the same integer",
+    ("lmi_ptc.eigen", "threshold_residual", 10):
+        "budget: m/17 instead of m/16 Lanczos products; without convergence the Cholesky "
+        "bound follows",
+    ("lmi_ptc.eigen", "threshold_residual", 19):
+        "route: the fallback for a violated inequality takes Lanczos (itself falling back to "
+        "LAPACK) instead of LAPACK above 600; same value to LANCZOS_RTOL",
+    ("lmi_ptc.eigen", "cholesky_upper_bound", 0):
+        "equivalent: the matrix is square, shape[1] == shape[0]",
+    ("lmi_ptc.eigen", "cholesky_upper_bound", 20):
+        "rounding: 1 - 2(m-1)u instead of 1 - 2(m+1)u changes the bound by 4u relative",
+    ("lmi_ptc.eigen", "cholesky_upper_bound", 21):
+        "rounding: 1 - 2(m+2)u instead of 1 - 2(m+1)u changes the bound by 2u relative",
+    ("lmi_ptc.eigen", "block_inequality_residual", 22):
+        "equivalent: the scale is replaced only when every block is zero, and then lambda_max "
+        "is 0",
+    ("lmi_ptc.pencil", "_q2_sign", 5):
+        "equivalent for every scale above 1e-297: TINY only floors a zero scale",
+    ("lmi_ptc.pencil", "_q2_sign", 6):
+        "equivalent: a zero scale means every d is 0, which |d| <= RANK_RTOL TINY already "
+        "makes a zero",
+    ("lmi_ptc.pencil", "_q2_sign", 8):
+        "equivalent: the zeros are removed by & ~zero",
+    ("lmi_ptc.pencil", "_q2_sign", 10):
+        "equivalent: the zeros are removed by & ~zero",
+    ("lmi_ptc.pencil", "threshold", 3):
+        "equivalent: sign is +1 or -1",
+    ("lmi_ptc.pencil", "threshold", 4):
+        "equivalent: the 'threshold' spectrum holds one value, so w[0] is w[-1]",
+    ("lmi_ptc.pencil", "block_threshold", 4):
+        "route at the exact boundary: the batched Cholesky path or the exact deflation, same "
+        "threshold",
+    ("lmi_ptc.pencil", "block_threshold", 7):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 8):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 9):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 10):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 11):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 12):
+        "route: which blocks count as clearly definite (batched Cholesky or exact deflation), "
+        "same threshold",
+    ("lmi_ptc.pencil", "block_threshold", 30):
+        "equivalent: sign is +1 or -1",
+    ("lmi_ptc.pencil", "block_threshold", 37):
+        "equivalent: sign is +1 or -1",
+    ("lmi_ptc.pencil", "block_threshold", 42):
+        "equivalent: sign is +1 or -1",
+    ("lmi_ptc.pencil", "block_threshold", 43):
+        "equivalent: a spectrum computed with which= holds one value, so finite[0] is "
+        "finite[-1]",
+    ("lmi_ptc.pencil", "block_threshold", 49):
+        "equivalent: sign is +1 or -1",
+    ("lmi_ptc.synthesis", "_roundoff", 0):
+        "equivalent: the matrix is square, shape[1] == shape[0]",
+    ("lmi_ptc.design.constants", "c_constant", 16):
+        "route: c <= 1 goes to the general pencil, which gives the same least c",
+    ("lmi_ptc.design.constants", "c_constant", 29):
+        "equivalent: without a lower bound the constant is the pencil's value",
+    ("lmi_ptc.design.constants", "_kappa_constants", 7):
+        "route: Lanczos for the recheck of kappa_b's eta block (only above nN = 600; it "
+        "stalls there and falls back to the bound)",
+    ("lmi_ptc.design.constants", "_kappa_b_eta", 3):
+        "route: a diagonal in (0, 1] goes to the general pencil, which gives the same least "
+        "kappa_b",
+    ("lmi_ptc.design.constants", "_kappa_b_eta", 9):
+        "route at exactly nN = 600: shift-invert Lanczos instead of LAPACK, same value "
+        "(rechecked)",
+    ("lmi_ptc.design.constants", "_kappa_b_eta", 10):
+        "equivalent: the matrix is square, shape[1] == shape[0]",
+    ("lmi_ptc.design.constants", "_kappa_b_eta", 11):
+        "route: LAPACK instead of shift-invert Lanczos above 600, same value (rechecked)",
+    ("lmi_ptc.inequalities", "_matrix_b_blocks", 10):
+        "null-space scale of the etahat block's side, which is clearly definite in every "
+        "design (its eigenvalues are those of -(c1 He(Pc Ac) + 2 I))",
+    ("lmi_ptc.robust.hurwitz", "hurwitz_limit", 9):
+        "grid: the scan starts at 2/64 instead of 1/64 of 1/max d; the bisection from 0 still "
+        "brackets a loss before it (only a loss narrower than a grid step, regained before "
+        "the next point, is missed, as at every grid step)",
+    ("lmi_ptc.robust.hurwitz", "hurwitz_limit", 18):
+        "stop rule at the exact width: one bisection step more",
+    ("lmi_ptc.studies.measures", "_problem_key", 0):
+        "equivalent: the key is used within one process, where to_dict's order is fixed",
+    ("lmi_ptc.studies.sweep", "_random_connected", 3):
+        "equivalent but for random() returning exactly p (probability 2^-53 per pair)",
+    ("lmi_ptc.studies.empirical", "empirical_delta_theta_limit", 20):
+        "lyapunov=True computes V along the trial runs, which the verdict does not use",
+    ("lmi_ptc.studies.empirical", "empirical_delta_theta_limit", 21):
+        "sampling: 202 instead of 201 output points; the verdict reads the final error",
+    ("lmi_ptc.studies.empirical", "empirical_delta_theta_limit", 33):
+        "stop rule at the exact width: one bisection run more",
+    ("lmi_ptc.simulation.result", "SimulationResult.check_lyapunov_decrease", 14):
+        "equivalent: the samples with scale 0 are not selected, so their quotient is never "
+        "read",
+    ("lmi_ptc.simulation.result", "SimulationResult.check_lyapunov_decrease", 16):
+        "equivalent: the samples with scale 0 are not selected, so their quotient is never "
+        "read",
+    ("lmi_ptc.simulation.result", "SimulationResult.check_lyapunov_decrease", 23):
+        "unreachable: every run's info records design_certified",
+}
 
 # -- the mutation operators ----------------------------------------------------------------
 

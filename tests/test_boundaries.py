@@ -632,12 +632,13 @@ def test_c_constant_routes_off_the_fast_path(paper_design):
         ledger = Ledger()
         c_constant(**_c_args(paper_design, **zero), ledger=ledger)
         assert ledger.failed == ("c",)
-    # one diagonal entry of He(Pc Ac) zero: no finite c, and the pencil says why
-    diag = _c_args(paper_design)["diag_HcA"].copy()
-    diag[0] = 0.0
-    ledger = Ledger()
-    c_constant(**_c_args(paper_design, diag_HcA=diag), ledger=ledger)
-    assert ledger.failed == ("c",) and "null space" in ledger.notes["c"]
+    # one diagonal entry of He(Pc Ac) or He(P0 A0) zero: no finite c, and the pencil says why
+    for name in ("diag_HcA", "diag_H0A"):
+        diag = _c_args(paper_design)[name].copy()
+        diag[0] = 0.0
+        ledger = Ledger()
+        c_constant(**_c_args(paper_design, **{name: diag}), ledger=ledger)
+        assert ledger.failed == ("c",) and "null space" in ledger.notes["c"], name
     # Pc Ag = 0: c = 0 from the general pencil, certified
     ledger = Ledger()
     pcag = np.zeros_like(_c_args(paper_design)["PcAg"])
@@ -730,6 +731,10 @@ def test_block_threshold_of_mixed_stacks_of_either_sign():
         assert t.value == pytest.approx(expected) and t.certified and t.n_infinite == 3
         t = block_threshold(Q1, -Q2, counts=[1, 1, 3])   # Q2 <= 0: the least of -max eig
         assert t.value == pytest.approx(-expected) and t.certified and t.n_infinite == 3
+    # a side with a two-dimensional null space, counted 3 times: 6 infinite eigenvalues
+    t = block_threshold(np.stack([np.diag([1.0, -1.0, -1.0]), clear_q1[1]]),
+                        np.stack([np.diag([1.0, 0.0, 0.0]), I3]), counts=[3, 1])
+    assert t.value == pytest.approx(1.0) and t.n_infinite == 6
     none = block_threshold(-I3[None], np.zeros((1, 3, 3)))
     assert np.isnan(none.value) and not none.certified
 

@@ -1,6 +1,6 @@
 """Benchmark suite for scale (issue "Scale to a thousand agents").
 
-Tables over N (n = 2, path and ring graphs, follower 0 pinned):
+Tables over N (n = 2, path and ring graphs, follower 1 pinned):
 
 * synthesis of (58): decomposed vs the full SDP (N <= 40) vs the Lyapunov equations,
   objective values side by side;

@@ -7,7 +7,7 @@ the leader at rest at the origin, theta_k = 1 + kappa_k |sin(10 t)|):
   also with BDF and Radau for comparison (no target);
 * ``paper-theorem3``   Theorem 3, (observer)+(32), to T - 1e-6 T (no target);
 * ``paper-theorem2``   Theorem 2, (u_k_1), to T - 1e-6 T (no target);
-* ``ring-200``         200 followers on a ring (follower 0 pinned), practical protocol, 0..5 s, target <= 20 s;
+* ``ring-200``         200 followers on a ring (follower 1 pinned), practical protocol, 0..5 s, target <= 20 s;
 * ``ring-1000``        (``--stretch``) 1000 followers, 0..5 s, target <= 60 s.
 
 Only ``simulate`` is timed (it includes the V, dV/dtau post-processing); the design's own time is

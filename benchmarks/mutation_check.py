@@ -75,8 +75,10 @@ TARGETS = [
     ("hurwitz", "lmi_ptc.robust.hurwitz", ["_worst_abscissa", "hurwitz_limit", "_vertex_signs"],
      _T_ROBUST),
     ("model", "lmi_ptc.model", ["ConsensusProblem._check_hurwitz"], _T_ROBUST),
-    ("measures", "lmi_ptc.studies.measures", ["_problem_key", "_cached"], _T_STUDIES),
-    ("sweep", "lmi_ptc.studies.sweep", ["_random_connected"], _T_STUDIES),
+    ("measures", "lmi_ptc.studies.measures", ["_robust_key", "_real_key", "_cached",
+                                              "_direct_lmi", "_constant_theta"],
+     _FIRST + ["tests/test_study_measures.py", "tests/test_studies.py"]),
+    ("sweep", "lmi_ptc.studies.rows", ["_random_connected"], _T_STUDIES),
     ("empirical", "lmi_ptc.studies.empirical", ["empirical_delta_theta_limit"], _T_STUDIES),
     ("lyapunov_check", "lmi_ptc.simulation.result",
      ["SimulationResult.check_lyapunov_decrease"], _T_SIM),
@@ -206,9 +208,14 @@ HARMLESS = {
         "the next point, is missed, as at every grid step)",
     ("lmi_ptc.robust.hurwitz", "hurwitz_limit", 18):
         "stop rule at the exact width: one bisection step more",
-    ("lmi_ptc.studies.measures", "_problem_key", 0):
+    ("lmi_ptc.studies.measures", "_robust_key", 0):
         "equivalent: the key is used within one process, where to_dict's order is fixed",
-    ("lmi_ptc.studies.sweep", "_random_connected", 3):
+    ("lmi_ptc.studies.measures", "_real_key", 0):
+        "equivalent: the key is used within one process, where to_dict's order is fixed",
+    ("lmi_ptc.studies.measures", "_direct_lmi", 0):
+        "equivalent in value: design=True also builds the design at the certified scale "
+        "(slower); max_delta_theta is the same",
+    ("lmi_ptc.studies.rows", "_random_connected", 3):
         "equivalent but for random() returning exactly p (probability 2^-53 per pair)",
     ("lmi_ptc.studies.empirical", "empirical_delta_theta_limit", 20):
         "lyapunov=True computes V along the trial runs, which the verdict does not use",
@@ -498,6 +505,7 @@ def _write(results, out, total_seconds, baseline):
               "| --- | --- | --- | --- | --- |"]
     for r in survived + errors:
         why = HARMLESS.get((r["module"], r["function"], r["site"]), "**unexplained**")
+        why = why.replace("|", "\\|")
         code = [c.replace("|", "\\|") for c in (r["original"], r["mutated"])]
         lines.append(f"| {r['id']} | {r['module']}.{r['function']}:{r['line']} | "
                      f"`{code[0]}` | `{code[1]}`" + (" (error)" if r["status"] == "error" else "")

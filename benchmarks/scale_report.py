@@ -115,7 +115,7 @@ def report(rows, graphs, ns, meta):
                 "error": "; ".join(f"{m}: {r['error']}" for m, r in zip(("decomposed", "full", "lyapunov"),
                                                                       (dec, full, lyap)) if "error" in r) or None})
     md = [f"# lmi_ptc benchmarks\n\n{meta['date']}; {meta['machine']}; Python {meta['python']}, "
-          f"numpy {meta['numpy']}. Problems: n = 2, K = [8, 9], G = [2, 2], follower 0 pinned, "
+          f"numpy {meta['numpy']}. Problems: n = 2, K = [8, 9], G = [2, 2], follower 1 pinned, "
           f"c1 = {C1}, kappa_a = {KAPPA_A}, objective 'allowable' (min ||Pc Ag||_F), margin 0.1. "
           "Times are wall-clock seconds of one warm call (constants, pencils and the eigh floors: the least of "
           "three calls, after an idle pause); peak memory is the max RSS of a fresh process running that row.\n"]

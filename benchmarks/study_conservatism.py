@@ -2,7 +2,7 @@
 
 1. The paper example: every sensitivity bound side by side (lmi_ptc.robust.conservatism_table).
 2. The paper example over c1 and the synthesis margin: how the design choices move b and the bounds.
-3. Growing N (path and ring, follower 0 pinned): how much each bound shrinks (the paper's remark).
+3. Growing N (path and ring, follower 1 pinned): how much each bound shrinks (the paper's remark).
 4. The empirical limit of the paper example under the adversarial sensitivity, next to the certified values,
    for the pencil design (a certificate of the paper's error system (33)) and for the real-loop design
    (lmi_ptc.design_real_loop, a certificate of the loop that runs).
@@ -62,8 +62,7 @@ def main():
     table = sweep(pb, {"c1": [0.5, 0.7, 0.9], "margin": [0.02, 0.05, 0.1, 0.3, 1.0, 3.0]},
                   ("b", "c", "kappa_b") + BOUNDS[:3], executor="serial", progress=False)
     for y in ("b", "allowable_exact"):
-        fig = plot_sweep(table, "margin", y, hue="c1")
-        fig.axes[0].set_xscale("log")
+        fig = plot_sweep(table, "margin", y, hue="c1", logx=True)
         fig.savefig(FIGS / f"paper_{y}_vs_margin.png", dpi=120)
         md.append(f"![{y} against the margin](figures/paper_{y}_vs_margin.png)\n")
     md.append("The margin mu of (58) trades b against the allowable sensitivity: a small margin leaves "
@@ -79,7 +78,7 @@ def main():
         sub = type(growth)(rows=tuple(r for r in growth if r["topology"] == topo), axes=growth.axes,
                            measures=growth.measures)
         fig = plot_allowable_vs_n(sub, bounds=BOUNDS + REAL_BOUNDS)
-        fig.axes[0].set_title(f"{topo}, follower 0 pinned")
+        fig.axes[0].set_title(f"{topo}, follower 1 pinned")
         fig.savefig(FIGS / f"allowable_vs_N_{topo}.png", dpi=120)
         md.append(f"![bounds against N, {topo}](figures/allowable_vs_N_{topo}.png)\n")
         first, last = sub.rows[0], sub.rows[-1]

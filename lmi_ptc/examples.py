@@ -1,6 +1,6 @@
 """The paper's worked example (Section "Simulations", docs/conventions.md §7) and its reproduction.
 
-A leader and four single-link manipulators on a path pinned at follower 0,
+A leader and four single-link manipulators on a path pinned at follower 1,
 ``K = [8, 9]``, ``G = [2, 2]``, ``rho = (1.8, 0.19)``, ``c1 = 0.9``,
 ``kappa_a = 0.001``, ``t_f = 1.98``, ``delta = 0.02`` (so ``T = 2``) and
 ``theta_k(t) = 1 + kappa_k |sin(10 t)|`` with

@@ -396,7 +396,7 @@ def test_problem_cache_keeps_problems_and_measures_apart():
 
 def test_random_topology_is_connected_for_many_seeds_and_sizes():
     import importlib
-    sweep = importlib.import_module("lmi_ptc.studies.sweep")
+    sweep = importlib.import_module("lmi_ptc.studies.rows")
     for N in (1, 2, 3, 7, 20):
         for seed in range(30):
             for p in (0.0, 0.3):

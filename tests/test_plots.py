@@ -260,3 +260,11 @@ def test_run_figure_bad_options(practical_run):
         practical_run.plot(max_followers=0)
     with pytest.raises(ModelError, match="ax must be"):
         practical_run.plot(ax="figure")
+
+
+def test_one_group_takes_one_colour_per_measure(growth):
+    from matplotlib.colors import to_hex
+    ring = _table([r for r in growth if r["topology"] == "ring"], growth.axes, growth.measures)
+    ax = plot_allowable_vs_n(ring).axes[0]
+    colours = [to_hex(ln.get_color()) for ln in ax.lines]
+    assert len(ax.lines) > 1 and len(set(colours)) == len(colours)

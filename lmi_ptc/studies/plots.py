@@ -117,11 +117,13 @@ def _draw(table, ax, x, measures, hue, logx, logy):
     logy = _auto_log(logy, [r.get(m) for m in measures for r in rows])
     logx = _auto_log(logx, [r.get(x) for r in rows])
     omitted = {m: {} for m in measures}
-    colors = distinct_colors(len(groups))
+    # one colour per group; a single group takes one colour per measure instead
+    by_measure = len(groups) == 1
+    colors = distinct_colors(len(measures) if by_measure else len(groups))
     for j, m in enumerate(measures):
-        for (key, members), color in zip(groups.items(), colors):
+        for g, (key, members) in enumerate(groups.items()):
             pts = _points(members, x, m, logx, logy, omitted[m])
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], color=color,
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], color=colors[j if by_measure else g],
                     marker=_MARKERS[j % len(_MARKERS)], ls=_STYLES[j % len(_STYLES)],
                     fillstyle="full" if j == 0 else "none", ms=5 + 2 * min(j, 3),
                     label=_line_label(m, key, len(measures), hue or groups.axes))

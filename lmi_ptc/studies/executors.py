@@ -100,7 +100,8 @@ def run_local_pool(base_problem, configs, measures, todo, workers, collect):
     while todo:
         remaining, started = _pool_round(base_problem, configs, measures, todo, workers,
                                           collect, retries)
-        started_ever = started_ever or bool(started)
+        # a row that finished was started too (its marker is removed when it finishes)
+        started_ever = started_ever or bool(started) or len(remaining) < len(todo)
         stalled = stalled + 1 if len(remaining) == len(todo) else 0
         todo = remaining
         if todo and stalled > SWEEP_WORKER_RETRIES:
@@ -124,7 +125,8 @@ def _give_up(todo, configs, measures, collect, retries, stalled, started_ever):
 
 def _pool_round(base_problem, configs, measures, todo, workers, collect, retries):
     """One local pool over the rows ``todo``. Returns the rows still to run (none unless the pool
-    broke) and the rows that started. A row left unfinished by a worker that died counts a retry;
+    broke) and the rows that were running when it broke (a row's marker is removed when it
+    finishes). A row left unfinished by a worker that died counts a retry;
     one left by a worker the pool stopped (SIGTERM) because another died does not."""
     with tempfile.TemporaryDirectory(prefix="lmi_ptc-sweep-") as started_dir:
         pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)),

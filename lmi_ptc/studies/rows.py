@@ -162,7 +162,11 @@ def run_configuration(base, config, measures):
 def run_row(base, config, measures, started=None):
     # One row per task (the local pool and run_on_executor): each row reaches the journal as it
     # finishes, and an interrupt or a dead worker costs the running rows only.
-    if started is not None:  # tells the local pool which rows ran on which worker if it breaks
+    if started is not None:  # tells the local pool which rows run on which worker if it breaks
         with open(started, "w") as fh:
             fh.write(str(os.getpid()))
-    return run_configuration(base, config, measures)
+    row = run_configuration(base, config, measures)
+    if started is not None:
+        # finished: a result lost with a dying worker's pipe reruns without counting a retry
+        os.remove(started)
+    return row

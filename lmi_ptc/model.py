@@ -556,6 +556,13 @@ class ConsensusProblem:
         out -= lastcol.T[:, :, None] * self.K.ravel()[None, None, :]
         return out.reshape(P.shape)
 
+    def times_A0(self, P):
+        """``P @ A0`` without the dense product: ``A0 = kron(I_N, A - G'C)`` is block diagonal,
+        so block column k is ``P[:, block k] (A - G'C)`` (an ``(nN)^2 n`` product instead of
+        ``(nN)^3``)."""
+        P = np.asarray(P, dtype=float)
+        return (P.reshape(P.shape[0], self.N, self.n) @ self.observer_block).reshape(P.shape)
+
     @cached_property
     def _lbar_sparse(self):
         return sp.csr_matrix(self.network.lbar)

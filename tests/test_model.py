@@ -198,11 +198,12 @@ def test_replace_validates_again():
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_times_ac_is_the_product(n):
+def test_times_ac_and_a0_are_the_products(n):
     pb = ConsensusProblem(n, Network.ring(7, pinned=(0, 2)), np.arange(2.0, n + 2), [2.0] * n, 1e-3,
                           [1.0] * n, 2.0)
     P = np.random.default_rng(n).standard_normal((pb.nN, pb.nN))
     assert np.allclose(pb.times_Ac(P), P @ pb.Ac, rtol=0, atol=1e-12)
+    assert np.allclose(pb.times_A0(P), P @ pb.A0, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])

@@ -64,7 +64,7 @@ def theorem3_constants(problem, Pc, P0, c1, kappa_a, ledger, basis=None):
                                                         HcA=HcA, H0A=H0A, basis=basis))
     if basis is not None:
         b = certify_on_returned(ledger, b, ineq.matrix_b(problem, c1, kappa_a, Pc=Pc, P0=P0,
-                                                         HcA=HcA, H0A=he(P0 @ problem.A0)))
+                                                         HcA=HcA, H0A=he(problem.times_A0(P0))))
     kbt, kb = _kappa_constants(problem, Pc, P0, c, ledger, basis)
     bounds = sensitivity_bounds(problem, Pc, ledger)
     return dict(delta_Ac=delta_Ac, delta_A0=delta_A0, c=c, b=b, b_pencil=b_pencil,
@@ -77,7 +77,7 @@ def _lyapunov_and_delta_A0(problem, HcA, P0, c1, ledger, basis):
     """(58) for Pc and P0, and (59-A) for P0; returns ``(He(P0 A0) or None, delta_A0,
     diag{He(P0 A0)})`` (dense, or block by block in the eigenbasis)."""
     if basis is None:
-        H0A = he(P0 @ problem.A0)
+        H0A = he(problem.times_A0(P0))
         lyap_pc, lyap_p0 = ineq.lyapunov_58(HcA, H0A, c1)
         delta_A0_ineq = ineq.delta_59A(H0A, "delta_A0")
         diag_H0A = np.diagonal(H0A).copy()

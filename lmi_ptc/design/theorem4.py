@@ -64,7 +64,7 @@ def _b_both_stages(problem, base, basis, ledger):
     """b valid before t_f, (b), and after it, (B) with (47-1): ``(b, b_star)``, both certified
     at b on the returned matrices."""
     returned = dict(Pc=base.Pc, P0=base.P0, HcA=he(problem.times_Ac(base.Pc)),
-                    H0A=he(base.P0 @ problem.A0))
+                    H0A=he(problem.times_A0(base.P0)))
     star_returned = ineq.matrix_b_star(problem, base.c1, base.kappa_a, **returned)
     star = (star_returned if basis is None
             else ineq.matrix_b_star(problem, base.c1, base.kappa_a, **returned, basis=basis))

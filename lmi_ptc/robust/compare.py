@@ -179,7 +179,7 @@ def _theorem3_inequalities(design):
     is NaN)."""
     problem = design.problem
     Pc, P0, c1, kappa_a = design.Pc, design.P0, design.c1, design.kappa_a
-    HcA, H0A = he(problem.times_Ac(Pc)), he(P0 @ problem.A0)
+    HcA, H0A = he(problem.times_Ac(Pc)), he(problem.times_A0(P0))
     out = [(ineq.delta_59A(HcA, "delta_Ac"), design.delta_Ac, ""),
            (ineq.delta_59A(H0A, "delta_A0"), design.delta_A0, "")]
     if np.isfinite(design.delta_A0) and np.isfinite(design.delta_Ac):

@@ -67,14 +67,18 @@ def _element_kind(types):
     return "f"
 
 
-def real_array(value, name, error=ModelError):
+def real_array(value, name, error=ModelError, *, copy=True):
     """A float array of ``value``, whose entries are real numbers (NaN and inf allowed).
 
     Refused with ``error`` naming ``name``: complex values, bools (also inside a list of
     numbers, which numpy would turn into 0/1), strings (numpy would parse ``'8'``), other objects.
+    With ``copy=False`` a float array is returned as it is (the checks on the simulation's
+    right-hand side and on internal matrices copy nothing); the caller must not modify it.
     """
     if isinstance(value, np.ndarray) and value.dtype.kind != "O":
         kind = value.dtype.kind
+        if not copy and kind == "f":
+            return np.asarray(value, dtype=float)
     else:
         try:
             obj = np.array(value, dtype=object)
@@ -90,19 +94,18 @@ def real_array(value, name, error=ModelError):
         raise error(f"{name} must be a numeric array of one shape; got {value!r}") from exc
 
 
-def finite_array(value, name, *, ndim=None, shape=None, writable=False, error=ModelError):
+def finite_array(value, name, *, ndim=None, shape=None, writable=False):
     """A float array of ``value`` (:func:`real_array`), of the given ndim or shape, and finite.
 
-    Read-only unless ``writable`` (then a copy the caller owns). ``error`` is the class of the
-    NaN/inf refusal (shape and type errors are ModelErrors unless ``error`` is given).
+    Read-only unless ``writable`` (then a copy the caller owns).
     """
-    arr = real_array(value, name, error)
+    arr = real_array(value, name)
     if ndim is not None and arr.ndim != ndim:
-        raise error(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
+        raise ModelError(f"{name} must be a {ndim}-d array; got shape {arr.shape}")
     if shape is not None and arr.shape != shape:
-        raise error(f"{name} must have shape {shape}; got {arr.shape}")
+        raise ModelError(f"{name} must have shape {shape}; got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise error(f"{name} must be finite; it contains NaN or inf")
+        raise ModelError(f"{name} must be finite; it contains NaN or inf")
     if not writable:
         arr.setflags(write=False)
     return arr

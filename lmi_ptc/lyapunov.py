@@ -29,9 +29,9 @@ class QuadraticLyapunov:
     def __init__(self, *, blocks=None, P=None):
         if (blocks is None) == (P is None):
             raise ModelError("QuadraticLyapunov: give either blocks= or P=, not both or neither")
-        self.blocks = None if blocks is None else tuple(real_array(B, f"blocks[{i}]")
+        self.blocks = None if blocks is None else tuple(real_array(B, f"blocks[{i}]", copy=False)
                                                         for i, B in enumerate(blocks))
-        self.P = None if P is None else real_array(P, "P")
+        self.P = None if P is None else real_array(P, "P", copy=False)
 
     @property
     def full(self):

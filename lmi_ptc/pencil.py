@@ -134,8 +134,8 @@ class PencilThreshold(Result):
 
 
 def _check_pair(Q1, Q2):
-    Q1 = real_array(Q1, "Q1", PencilError)
-    Q2 = real_array(Q2, "Q2", PencilError)
+    Q1 = real_array(Q1, "Q1", PencilError, copy=False)
+    Q2 = real_array(Q2, "Q2", PencilError, copy=False)
     if Q1.ndim != 2 or Q1.shape[0] != Q1.shape[1]:
         raise PencilError(f"Q1 must be a square matrix; got shape {Q1.shape}")
     if Q2.shape != Q1.shape:
@@ -484,7 +484,7 @@ def threshold(Q1, Q2, q2_scale=None, equilibrate=False):
 # -- block-diagonal pencils (docs/conventions.md §6): split into their blocks ----------------
 
 def _check_stack(Q, name, shape=None):
-    Q = real_array(Q, name, PencilError)
+    Q = real_array(Q, name, PencilError, copy=False)
     if Q.ndim != 3 or Q.shape[1] != Q.shape[2]:
         raise PencilError(f"{name} must be a stack of square blocks, shape (m, k, k); "
                           f"got {Q.shape}")

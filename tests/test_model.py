@@ -214,3 +214,12 @@ def test_times_ag_columns_are_the_nonzero_columns_of_the_product(n):
     full = P @ pb.Ag
     np.testing.assert_allclose(pb.times_Ag_columns(P), full[:, ::n], rtol=0, atol=1e-12)
     assert not np.any(np.delete(full, np.s_[::n], axis=1))
+
+
+def test_real_array_copies_only_when_asked():
+    from lmi_ptc._validation import real_array
+    a = np.arange(6.0).reshape(3, 2)
+    assert real_array(a, "a", copy=False) is a          # the simulation's hot path
+    assert not np.shares_memory(real_array(a, "a"), a)  # finite_array freezes its own copy
+    with pytest.raises(ModelError, match="bool"):
+        real_array(np.array([True, False]), "a", copy=False)

@@ -85,8 +85,8 @@ class IntegratorChain:
                 raise ModelError(f"functions[{k}] must be callable f(t, x_k)")
 
         def F(t, X):
-            return np.array([real_array(f(t, X[k]), f"functions[{k}](t, x_k)").reshape(n)
-                             for k, f in enumerate(functions)])
+            return np.array([real_array(f(t, X[k]), f"functions[{k}](t, x_k)",
+                                        copy=False).reshape(n) for k, f in enumerate(functions)])
 
         return cls(n, len(functions) - 1, F=F, name=name)
 
@@ -98,7 +98,7 @@ class IntegratorChain:
         """``F(t, X)``, shape (N + 1, n) (zeros without F)."""
         if self.F is None:
             return np.zeros((self.N + 1, self.n))
-        out = real_array(self.F(t, X), "F(t, X)")
+        out = real_array(self.F(t, X), "F(t, X)", copy=False)
         if out.shape != (self.N + 1, self.n):
             raise ModelError(f"F(t, X) must return shape ({self.N + 1}, {self.n}) "
                              f"(agents x states); got {out.shape}")
@@ -110,7 +110,7 @@ class IntegratorChain:
         if self.F is None:
             return np.zeros((self.N + 1, self.n, self.n))
         if self.jacobian is not None:
-            Jf = real_array(self.jacobian(t, X), "jacobian(t, X)")
+            Jf = real_array(self.jacobian(t, X), "jacobian(t, X)", copy=False)
             if Jf.shape != (self.N + 1, self.n, self.n):
                 raise ModelError(f"jacobian(t, X) must return shape "
                                  f"({self.N + 1}, {self.n}, {self.n}); got {Jf.shape}")
@@ -130,6 +130,8 @@ class IntegratorChain:
 
 def _check_not_nan(out, X, t, what):
     """A NaN that ``what`` returned at a finite state is its own fault, not a divergence."""
+    if not np.isnan(out.sum()):   # no NaN (a sum with one is NaN): no scan on the hot path
+        return
     bad = np.isnan(out)
     if np.any(bad):
         k, j = (int(i) for i in np.argwhere(bad)[0])

@@ -295,7 +295,7 @@ class _CallableSensitivity(SensitivityModel):
         self._func = func
 
     def values(self, t, N):
-        out = real_array(self._func(t), "theta(t)", SensitivityError)
+        out = real_array(self._func(t), "theta(t)", SensitivityError, copy=False)
         if not np.all(np.isfinite(out)):
             k = int(np.flatnonzero(~np.isfinite(out.ravel()))[0])
             raise SensitivityError(f"theta(t) returned {out.ravel()[k]} at t = {t:.6g} "

@@ -14,12 +14,9 @@ _TAB10_MAX, _TAB20_MAX = 10, 20
 def distinct_colors(n):
     """``n`` pairwise different RGBA colours (none of them black, which marks the leader)."""
     from matplotlib import colormaps
-    if n <= _TAB10_MAX:
-        cmap = colormaps["tab10"]
-        return [cmap(int(i)) for i in range(n)]
     if n <= _TAB20_MAX:
-        cmap = colormaps["tab20"]
-        return [cmap(int(i)) for i in range(n)]
+        cmap = colormaps["tab10" if n <= _TAB10_MAX else "tab20"]
+        return [cmap(i) for i in range(n)]
     cmap = colormaps["turbo"]
     # the ends of turbo are near-black and dark red; keep to its bright middle
     return [cmap(float(s)) for s in np.linspace(0.05, 0.95, n)]

@@ -33,6 +33,7 @@ __all__ = [
     "memory_budget",
     "magnitude",
     "fraction",
+    "probability",
     "relative_tolerance",
     "one_of",
     "check_problem",
@@ -283,6 +284,14 @@ def fraction(value, name):
     x = real_number(value, name)
     if not 0 < x < 1:
         raise ModelError(f"{name} must lie in (0, 1); got {value!r}")
+    return x
+
+
+def probability(value, name):
+    """A real number in the closed interval [0, 1], as a float."""
+    x = real_number(value, name)
+    if not 0 <= x <= 1:
+        raise ModelError(f"{name} must lie in [0, 1]; got {x!r}")
     return x
 
 

@@ -60,14 +60,19 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _print_json(value):
-    """Strict JSON on stdout (non-finite numbers as null with a reason: lmi_ptc._results), with
-    the provenance of the result (:func:`lmi_ptc.provenance`) when ``value`` is a dict."""
+def _json_text(value):
+    """Strict JSON (non-finite numbers as null with a reason: lmi_ptc._results), with the
+    provenance of the result (:func:`lmi_ptc.provenance`) when ``value`` is a dict."""
     from ._provenance import provenance
     from ._results import to_json
     if isinstance(value, dict):
         value = {**value, "provenance": provenance()}
-    print(to_json(value))
+    return to_json(value)
+
+
+def _print_json(value):
+    """:func:`_json_text` on stdout."""
+    print(_json_text(value))
 
 
 def _cmd_paper(args):
@@ -204,7 +209,7 @@ def _cmd_sweep(args):
         table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
                       max_workers=opts.get("max_workers"), journal=journal,
                       resume=journal.exists(), robust_method=robust_method)
-        written = _write_sweep_outputs(table, out, config, grid, measures)
+        written, table_json = _write_sweep_outputs(table, out, config, grid, measures)
     except KeyboardInterrupt as exc:
         done = (f"{len(exc.table)} of {exc.total} rows" if isinstance(exc, SweepInterrupted)
                 else "every row")
@@ -216,7 +221,7 @@ def _cmd_sweep(args):
         if kind == "dask":
             executor.close()
     if args.json:
-        _print_json(table.to_dict())
+        print(table_json)   # the text of table.json
         return 0
     errors = sum(1 for r in table if r["error"])
     resumed = f" ({kept} from the journal)" if kept else ""
@@ -299,12 +304,13 @@ def _prepare_sweep_out(out, fingerprint, args):
 
 
 def _write_sweep_outputs(table, out, config, grid, measures):
+    """Write table.csv, table.json and the figures; returns their paths and table.json's text
+    (what ``--json`` prints)."""
     from .studies import plot_allowable_vs_n, plot_sweep
-    from ._provenance import provenance
-    from ._results import to_json
     table.to_csv(out / "table.csv")
-    # the table (SweepTable.to_dict) and what produced it: what ``--json`` prints too
-    (out / "table.json").write_text(to_json({**table.to_dict(), "provenance": provenance()}))
+    # the table (SweepTable.to_dict) and what produced it
+    table_json = _json_text(table.to_dict())
+    (out / "table.json").write_text(table_json)
     written = [out / "table.csv", out / "table.json"]
     plots = config.get("plots", {})
     axes = list(grid)
@@ -318,7 +324,7 @@ def _write_sweep_outputs(table, out, config, grid, measures):
         path = out / "allowable_vs_N.png"
         plot_allowable_vs_n(table).savefig(path, dpi=120)
         written.append(path)
-    return written
+    return written, table_json
 
 
 #: The top-level help's examples (``lmi-ptc --help``).
@@ -402,10 +408,8 @@ def main(argv=None):
     debug = args.debug or os.environ.get("LMI_PTC_DEBUG", "") not in ("", "0")
     try:
         return args.func(args)
-    except LmiPtcError as exc:
-        _say(f"error: {type(exc).__name__}: {exc}")
-        return EXIT_BAD_INPUT
-    except OSError as exc:  # a file the checks could not foresee (a full disk, a removed folder)
+    # OSError: a file the checks could not foresee (a full disk, a removed folder)
+    except (LmiPtcError, OSError) as exc:
         _say(f"error: {type(exc).__name__}: {exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

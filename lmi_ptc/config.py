@@ -34,7 +34,7 @@ import sys
 
 import numpy as np
 
-from ._validation import check_c1, nonnegative_real, positive_int, positive_real, real_number
+from ._validation import check_c1, nonnegative_real, positive_int, positive_real, probability
 from .exceptions import ConfigError, ModelError
 
 if sys.version_info >= (3, 11):
@@ -100,13 +100,6 @@ def _executor(value, name):
     if value in ("process", "serial") or (isinstance(value, str) and value.startswith("dask://")):
         return value
     raise ModelError(f'{name} must be "process", "serial" or "dask://HOST:PORT"; got {value!r}')
-
-
-def _probability(value, name):
-    value = real_number(value, name)
-    if not 0 <= value <= 1:
-        raise ModelError(f"{name} must lie in [0, 1]; got {value!r}")
-    return value
 
 
 def _margin(value, name):
@@ -179,7 +172,7 @@ _GRID = {
     "seed": Key((int,), "0", "seed of topology = \"random\"", check=_nonnegative_int),
     "pinned": Key((int, list), "[0]", "the pinned follower(s), indices from 0"),
     "edge_probability": Key(_NUM, "0.2", 'extra-edge probability of topology = "random"',
-                            check=_probability),
+                            check=probability),
     "K": Key(_LIST, "the base's", "feedback gain"),
     "G": Key(_LIST, "the base's", "observer gain"),
     "rho": Key(_LIST + _NUM, "the base's", "growth rates"),

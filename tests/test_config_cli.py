@@ -329,5 +329,7 @@ def test_sweep_robust_method_reaches_the_rows(tmp_path, capsys):
                              'measures = ["direct_lmi"]\nexecutor = "serial"\n'
                              'robust_method = "s-procedure"\n')
     assert main(["sweep", str(study), "--out", str(tmp_path / "out"), "--quiet", "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)["rows"]
+    printed = capsys.readouterr().out
+    rows = json.loads(printed)["rows"]
     assert [r["robust_method"] for r in rows] == ["s-procedure"]
+    assert printed == (tmp_path / "out" / "table.json").read_text() + "\n"   # one document

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._results import to_plain
 from .._validation import (dense_memory, follower_indices, nonnegative_real, positive_int,
-                           real_number)
+                           probability)
 from ..exceptions import ModelError
 from ..model import Network
 from .measures import DEFAULT_DESIGN, MEASURES
@@ -95,12 +95,10 @@ def _rebuilt_network(base, config):
     topology = config.get("topology", "path")
     pinned = follower_indices(config.get("pinned", (0,)), "pinned", N)
     if topology == "random":
-        probability = real_number(config.get("edge_probability", 0.2), "edge_probability")
-        if not 0 <= probability <= 1:
-            raise ModelError(f"edge_probability must lie in [0, 1]; got {probability!r}")
+        edge_probability = probability(config.get("edge_probability", 0.2), "edge_probability")
         dense_memory(1, N, f"N = {N} followers", "the random graph's adjacency")
         adj = _random_connected(N, positive_int(config.get("seed", 0), "seed", minimum=0),
-                                probability)
+                                edge_probability)
         p = np.zeros(N)
         p[pinned] = 1.0
         net = Network(adj, p)

@@ -277,7 +277,7 @@ def _prepare_sweep_out(out, fingerprint, args):
     """Refuse an ``--out`` holding another study's results (or this study's, unless resuming);
     ``--overwrite`` removes them. Returns the number of rows the journal already holds."""
     from .exceptions import JournalError
-    from .studies import read_journal
+    from .studies.journal import finished_rows, read_journal
     journal = out / SWEEP_JOURNAL
     results = sorted(p.name for pattern in SWEEP_RESULTS for p in out.glob(pattern))
     if args.overwrite:
@@ -295,7 +295,7 @@ def _prepare_sweep_out(out, fingerprint, args):
         raise JournalError(f"--out {out} holds another study's results (its journal's "
                            "fingerprint differs); pass --overwrite to replace them, or another "
                            "--out")
-    done = len(held["rows"]) - len(held["lost"])
+    done = len(finished_rows(held))
     if not args.resume:
         raise JournalError(f"--out {out} holds this study's journal ({done} of "
                            f"{held['header']['n_rows']} rows); pass --resume to finish it, or "

@@ -16,7 +16,8 @@ from .._provenance import provenance
 from .._results import from_plain_json, to_json, to_plain
 from ..exceptions import JournalError
 
-__all__ = ["JOURNAL_FORMAT", "fingerprint", "read_journal", "Journal", "open_journal"]
+__all__ = ["JOURNAL_FORMAT", "fingerprint", "read_journal", "finished_rows", "Journal",
+           "open_journal"]
 
 
 #: Version of the journal format (the header's ``lmi_ptc_sweep_journal`` entry).
@@ -134,5 +135,10 @@ def open_journal(path, resume, fingerprint, keys, measures, n_rows):
         raise JournalError(f"journal {path} belongs to another study (fingerprint "
                            f"{str(old['header'].get('fingerprint'))[:12]}, this study "
                            f"{fingerprint[:12]}); use another journal path")
-    done = {i: row for i, row in old["rows"].items() if i not in old["lost"]}
-    return Journal(path, header, keep_bytes=old["valid_bytes"]), done
+    return Journal(path, header, keep_bytes=old["valid_bytes"]), finished_rows(old)
+
+
+def finished_rows(held):
+    """index -> row of the rows a journal (:func:`read_journal`) holds as done: its lost rows
+    are to be rerun."""
+    return {i: row for i, row in held["rows"].items() if i not in held["lost"]}

@@ -52,19 +52,36 @@ def _by_n(table):
 
 
 def _empirical_sample(pb):
-    from lmi_ptc.studies import run_configuration
-    from lmi_ptc.studies.measures import clear_problem_cache
+    """The empirical limits timed alone on the SAMPLE rows, their designs built beforehand."""
+    from lmi_ptc.design import design_output_feedback
+    from lmi_ptc.robust import design_real_loop
+    from lmi_ptc.studies import empirical_delta_theta_limit
+    from lmi_ptc.studies.measures import DEFAULT_DESIGN
+    from lmi_ptc.studies.rows import build_problem
     rows = []
     for config in SAMPLE:
-        for name in EMPIRICAL:
-            clear_problem_cache()
-            warm = run_configuration(pb, config, ("c", "b_real"))   # the designs, not timed
-            assert warm["error"] is None, warm["error"]
+        problem = build_problem(pb, config)
+        opts = {k: config.get(k, DEFAULT_DESIGN[k]) for k in ("c1", "kappa_a", "margin")}
+        designs = {"empirical_limit": design_output_feedback(
+                       problem, objective=DEFAULT_DESIGN["objective"], strict=False, **opts),
+                   "empirical_limit_real": design_real_loop(problem, kappa_a=opts["kappa_a"],
+                                                            strict=False)}
+        for name, design in designs.items():
             t0 = time.perf_counter()
-            row = run_configuration(pb, config, (name,))
+            limit = empirical_delta_theta_limit(design)
             rows.append({"N": config["N"], "measure": name, "time_s": time.perf_counter() - t0,
-                         "value": row[name], "error": row["error"]})
+                         "value": limit.upper, "runs": len(limit.log)})
     return rows
+
+
+def _extrapolated(sample, workers):
+    """The empirical limits of the whole grid at the sample's mean time per row and N (each row
+    has its own: the runs simulate to the row's T with the row's design)."""
+    per_row = sum(r["time_s"] for r in sample) / len({r["N"] for r in sample})
+    n_rows = 1
+    for values in GRID.values():
+        n_rows *= len(values)
+    return per_row * n_rows / workers
 
 
 def main(argv=None):
@@ -98,9 +115,12 @@ def main(argv=None):
              "not_certified": len(uncertified), "target_s": TARGET_S}]
     if sample:
         lines += ["", "Empirical limits, timed per row (serial, the designs built beforehand):", "",
-                  "| N | measure | time (s) | value |", "|---|---|---|---|"]
-        lines += [f"| {r['N']} | {r['measure']} | {r['time_s']:.1f} | {r['value']} |"
-                  for r in sample]
+                  "| N | measure | simulations | time (s) | value |", "|---|---|---|---|---|"]
+        lines += [f"| {r['N']} | {r['measure']} | {r['runs']} | {r['time_s']:.1f} "
+                  f"| {r['value']} |" for r in sample]
+        lines += ["", "Both empirical limits for every row, extrapolated from the sample (mean "
+                  f"of its N): about {_extrapolated(sample, args.workers):.0f} s on "
+                  f"{args.workers} workers."]
         rows += [dict(r, study="empirical sample") for r in sample]
     if errors:
         lines += ["", "Errors:"] + [f"* {r['topology']} N = {r['N']}: {r['error']}"

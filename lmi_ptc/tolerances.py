@@ -22,7 +22,8 @@ __all__ = [
     "NEAR_EQUALITY_MARGIN", "T_MATCH_RTOL",
     # robust LMIs and their searches
     "LMI_AGREEMENT_RTOL", "BALANCE_RATIO", "VERTEX_N_LIMIT", "SCALE_RTOL", "B_RTOL", "B_MAX",
-    "B_GROWTH", "MAX_B_STEPS", "HURWITZ_GRID", "HURWITZ_RTOL", "HURWITZ_BRACKET_RTOL",
+    "B_GROWTH", "MAX_B_STEPS", "REAL_B_FLOOR", "HURWITZ_GRID", "HURWITZ_RTOL",
+    "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
     "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_DECADES", "PHI_WEIGHT_STEPS",
     "SUMMARY_VERTEX_LIMIT",
@@ -171,6 +172,10 @@ B_RTOL = 1e-3
 B_MAX = 1e8
 B_GROWTH = 10.0
 MAX_B_STEPS = 60
+#: A study's least b of the real loop is searched once for every T >= REAL_B_FLOOR, from
+#: ``b >= REAL_B_FLOOR``: the robust decay LMI contains neither T nor rho, so the least b at T is
+#: the larger of T and that search's (``lmi_ptc.studies.measures``).
+REAL_B_FLOOR = 1.0
 
 #: Grid points of the constant-theta scan before its bisection, the default relative width of
 #: that bisection, and the (looser) width used for the upper end of the certified-scale search.

@@ -151,6 +151,52 @@ def test_real_loop_design_shared_by_rows_of_other_theorem3_options(paper, monkey
     assert calls == [0.001, 0.01]
 
 
+def test_real_loop_least_b_searched_once_over_T(paper, monkeypatch):
+    """The real loop's robust decay LMI has neither T nor rho: rows at T = 1, 2, 4 and another
+    rho share one search from b >= REAL_B_FLOOR (it ran once per T), each row's b is within
+    B_RTOL of that row's own search, and a T above the searched least b gives b = T, rechecked on
+    the shared P; a T below the floor is its own search."""
+    import lmi_ptc.robust as robust
+    from lmi_ptc.studies.rows import build_problem
+    from lmi_ptc.tolerances import B_RTOL, REAL_B_FLOOR
+    floors = []
+    original = robust.design_real_loop
+
+    def spy(problem, **kwargs):
+        floors.append(problem.T)
+        return original(problem, **kwargs)
+
+    monkeypatch.setattr(robust, "design_real_loop", spy)
+    clear_problem_cache()
+    small = {"N": 3, "topology": "ring"}
+    configs = [dict(small, T=T, **extra) for T, extra in
+               ((1.0, {}), (2.0, {}), (2.0, {"rho": 0.5}), (4.0, {}), (0.5, {}))]
+    rows = [run_configuration(paper, config, ("b_real",)) for config in configs]
+    clear_problem_cache()
+    assert all(r["error"] is None for r in rows)
+    assert floors == [REAL_B_FLOOR, 0.5]
+    monkeypatch.setattr(robust, "design_real_loop", original)
+    for config, row in zip(configs, rows):
+        own = original(build_problem(paper, config), strict=False)
+        assert own.certified and row["b_real"] >= config["T"]
+        assert row["b_real"] == pytest.approx(own.b, rel=B_RTOL), config
+    b_min = rows[0]["b_real"]
+    assert 1.0 < b_min < 4.0 and rows[3]["b_real"] == 4.0  # the T above b_min: b = T
+
+
+def test_real_loop_least_b_at_T_rechecked_on_the_shared_P(paper):
+    """A design's residual_at(b) holds above its least b and fails below it."""
+    from lmi_ptc.design.certificates import holds
+    from lmi_ptc.robust import design_real_loop
+    from lmi_ptc.studies.rows import build_problem
+    d = design_real_loop(build_problem(paper, {"N": 3, "topology": "ring", "T": 1.0}))
+    assert holds("robust_decay", d.residual_at(d.b)) and holds("robust_decay",
+                                                               d.residual_at(10 * d.b))
+    assert not holds("robust_decay", d.residual_at(0.9 * d.b))
+    with pytest.raises(ModelError, match="b"):
+        d.residual_at(-1.0)
+
+
 def test_progress_bar_stays_when_done(paper, capsys):
     """The bar vanished at the end (leave=False: its line blanked), taking the study's duration
     with it; it stays, at 100 %."""

@@ -153,6 +153,22 @@ class RobustDesign(DesignResult):
         return "\n".join([head, format_table(["certificate", "residual", ""], rows),
                           f"assumes: {self.assumption}", self.certified_line()])
 
+    def residual_at(self, b):
+        """The robust decay LMI's residual on this design's P at another gain ``b`` (the
+        S-procedure's multipliers scaled with b, as the GEVP's are): whether P certifies b too,
+        decided by :func:`lmi_ptc.design.certificates.holds` as the design's
+        ``"robust_decay"``. NaN without a certified P.
+
+        The LMI contains neither T nor rho, so the residual is that of any problem differing
+        from ``self.problem`` in those only.
+        """
+        b = positive_real(b, "b")
+        if self.P is None:
+            return float("nan")
+        form = RobustDecayForm(self.problem, self.delta_theta, self.kappa_a, model=self.model)
+        lam = None if self.multipliers is None else self.multipliers * (b / self.b)
+        return float(form.residual(self.method, b, self.P, lam))
+
     @cached_property
     def lyapunov(self):
         """``V = xi' P xi`` as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov` (block diagonal for

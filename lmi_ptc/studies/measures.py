@@ -4,8 +4,10 @@ A context holds the configuration's problem and design options and, computed
 once on demand, its Theorem 3 design; a measure maps it to one value. The
 measures that do not depend on Theorem 3's options are cached per process, keyed on what they
 read: the direct LMI and the constant-theta limit on the network, K, G, the profile, the model
-and the LMI's form (not T or rho); the real-loop design's b and empirical limit on the problem
-and kappa_a. A grid over c1 or the margin computes them once.
+and the LMI's form (not T or rho); the real loop's least b on the network, K, G, the profile
+and kappa_a (searched once for every T >= ``REAL_B_FLOOR``: :func:`_m_b_real`); the real-loop
+design's empirical limit on the problem and kappa_a. A grid over c1 or the margin computes
+them once, a grid over T the least b once.
 """
 
 import json
@@ -14,6 +16,8 @@ import time
 import numpy as np
 
 from .._validation import one_of
+from ..design.certificates import holds
+from ..tolerances import REAL_B_FLOOR
 from .empirical import default_x0, empirical_delta_theta_limit
 
 __all__ = ["MEASURES", "MEASURE_INFO", "DEFAULT_DESIGN", "ROBUST_METHODS", "robust_method_for",
@@ -157,8 +161,27 @@ def _real_key(ctx):
                       sort_keys=True, default=repr)
 
 
+def _real_b_search(ctx):
+    """The real-loop design searched from ``b >= floor = min(T, REAL_B_FLOOR)``, one per
+    process for all the rows that differ in T (at or above the floor), rho or Theorem 3's
+    options only: the real loop's robust decay LMI contains neither T nor rho."""
+    from ..robust import design_real_loop
+    pb, kappa_a = ctx["problem"], ctx["options"]["kappa_a"]
+    floor = min(pb.T, REAL_B_FLOOR)
+    return _cached(("b_real_search", floor, kappa_a, _robust_key(pb)), lambda: design_real_loop(
+        pb.replace(T=floor), kappa_a=kappa_a, strict=False))
+
+
 def _m_b_real(ctx):
-    return _cached(("b_real", _real_key(ctx)), lambda: float(_real_design(ctx).b))
+    """The least b >= T of the real loop's robust decay LMI: the shared search's b when it is at
+    least T; otherwise T, rechecked on the search's P at b = T (the certified b form an interval
+    [b_min, inf)), with the row's own search as the fallback should that recheck fail."""
+    search, T = _real_b_search(ctx), ctx["problem"].T
+    if search.P is None or search.b >= T:
+        return float(search.b)   # NaN: no b in [floor, B_MAX] is certified, so none in [T, B_MAX]
+    if holds("robust_decay", search.residual_at(T)):
+        return float(T)
+    return float(_real_design(ctx).b)
 
 
 def _m_real_loop_residual(ctx):

@@ -3,23 +3,25 @@
 The modules follow the design pipeline of the paper (Ye, Wen, Song); notation and conventions
 are in docs/conventions.md, what the toolbox found about the paper in docs/findings.md:
 
-``paper``          the example's data (the bottom layer)
-``model``          the graph, the agents and the closed-loop matrices (conventions §1–2)
-``synthesis``      Pc and P0 from the Lyapunov inequalities (58) and (17), as SDPs
-``eigen``          extreme eigenvalues and the residuals of matrix inequalities (conventions §4)
-``pencil``         symmetric pencils and their thresholds (conventions §2, §4)
-``eigenbasis``     the Laplacian eigenbasis, the structure used for scale (conventions §6)
-``inequalities``   one builder per labelled matrix inequality of the paper
-``error_systems``  the error system (33) with theta frozen (conventions §5.2, §8)
-``design``         Theorems 2, 3 and 4, every constant with its certificate
-``robust``         direct LMIs: pencil vs LMI, certified sensitivity, GEVP (conventions §5)
-``simulation``     closed-loop simulation of the protocols, in original coordinates
-``studies``        conservatism sweeps, empirical limits and plots
-``examples``       the paper's worked example and its reproduction table
-``config``, ``cli`` configuration files and the command line ``lmi-ptc``
-``solver``         Clarabel statuses and their mapping
-``tolerances``     every numerical tolerance, guard and search budget
-``exceptions``     the error and warning classes
+===================  =============================================================================
+``paper``            the example's data (the bottom layer)
+``model``            the graph, the agents and the closed-loop matrices (conventions §1–2)
+``synthesis``        Pc and P0 from the Lyapunov inequalities (58) and (17), as SDPs
+``eigen``            extreme eigenvalues and the residuals of matrix inequalities (conventions §4)
+``pencil``           symmetric pencils and their thresholds (conventions §2, §4)
+``eigenbasis``       the Laplacian eigenbasis, the structure used for scale (conventions §6)
+``inequalities``     one builder per labelled matrix inequality of the paper
+``error_systems``    the error system (33) with theta frozen (conventions §5.2, §8)
+``design``           Theorems 2, 3 and 4, every constant with its certificate
+``robust``           direct LMIs: pencil vs LMI, certified sensitivity, GEVP (conventions §5)
+``simulation``       closed-loop simulation of the protocols, in original coordinates
+``studies``          conservatism sweeps, empirical limits and plots
+``examples``         the paper's worked example and its reproduction table
+``config``, ``cli``  configuration files and the command line ``lmi-ptc``
+``solver``           Clarabel statuses and their mapping
+``tolerances``       every numerical tolerance, guard and search budget
+``exceptions``       the error and warning classes
+===================  =============================================================================
 
 Modules whose name starts with an underscore (``_validation``, ``_results``) and the modules
 documented as internal (``simulation.closed_loop``, ``simulation.integrators``,

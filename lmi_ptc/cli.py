@@ -60,6 +60,11 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def __dir__():
+    # the re-exported name too, so that dir() (and the API reference) lists all of __all__
+    return sorted(set(globals()) | {"format_table"})
+
+
 def _json_text(value):
     """Strict JSON (non-finite numbers as null with a reason: lmi_ptc._results), with the
     provenance of the result (:func:`lmi_ptc.provenance`) when ``value`` is a dict."""

@@ -42,6 +42,16 @@ def frobenius(Q):
 
 
 def is_diagonal(Q):
+    """Whether every nonzero entry of the square array ``Q`` lies on its diagonal.
+
+    Parameters
+    ----------
+    Q : (m, m) ndarray
+
+    Returns
+    -------
+    bool
+    """
     # one pass over Q, no copy: every nonzero lies on the diagonal
     return np.count_nonzero(Q) == np.count_nonzero(np.diagonal(Q))
 
@@ -227,6 +237,24 @@ def cholesky_upper_bound(T, scale):
 
 
 def block_counts(counts, m):
+    """The multiplicities of ``m`` diagonal blocks, checked (each block stands for that many).
+
+    Parameters
+    ----------
+    counts : (m,) array_like or None
+        One multiplicity >= 1 per block; None: every block once.
+    m : int
+        The number of blocks.
+
+    Returns
+    -------
+    (m,) ndarray of float
+
+    Raises
+    ------
+    PencilError
+        ``counts`` is not of shape (m,) or holds a multiplicity below 1.
+    """
     counts = np.ones(m) if counts is None else np.asarray(counts, dtype=float)
     if counts.shape != (m,) or np.any(counts < 1):
         raise PencilError(f"counts must hold one multiplicity >= 1 per block ({m}); got {counts!r}")

@@ -198,6 +198,7 @@ class RealErrorSystem(ErrorSystem):
 
 #: The error systems by name.
 ERROR_SYSTEMS = {"paper": PaperErrorSystem, "real": RealErrorSystem}
+#: The names of the error systems (the ``model`` argument and field).
 MODELS = tuple(ERROR_SYSTEMS)
 
 

@@ -1,7 +1,8 @@
 """Problem model: the graph, the agents and the closed-loop matrices (docs/conventions.md §1–2).
 
-Stacking is agent-major throughout: ``eta = [eta_1; ...; eta_N]`` with blocks
-of length n, so a per-agent diagonal factor X enters as ``kron(X, I_n)``.
+The agents, the graph and the matrices are the paper's [1]_. Stacking is agent-major
+throughout: ``eta = [eta_1; ...; eta_N]`` with blocks of length n, so a per-agent diagonal
+factor X enters as ``kron(X, I_n)``.
 
 References
 ----------

@@ -1,4 +1,4 @@
-"""Symmetric matrix pencils and their certificates (paper, Lemma "lemma-matrix").
+"""Symmetric matrix pencils and their certificates (paper, Lemma "lemma-matrix" [1]_).
 
 See docs/conventions.md §2, §4.
 

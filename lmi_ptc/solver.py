@@ -23,22 +23,22 @@ __all__ = [
 ]
 
 # Clarabel's statuses (clarabel.SolverStatus names).
-SOLVED = "Solved"
-ALMOST_SOLVED = "AlmostSolved"
-PRIMAL_INFEASIBLE = "PrimalInfeasible"
-DUAL_INFEASIBLE = "DualInfeasible"
-ALMOST_PRIMAL_INFEASIBLE = "AlmostPrimalInfeasible"
-ALMOST_DUAL_INFEASIBLE = "AlmostDualInfeasible"
-MAX_ITERATIONS = "MaxIterations"
-MAX_TIME = "MaxTime"
-NUMERICAL_ERROR = "NumericalError"
-INSUFFICIENT_PROGRESS = "InsufficientProgress"
-UNSOLVED = "Unsolved"
+SOLVED = "Solved"                                    #: Clarabel: solved to its accuracy
+ALMOST_SOLVED = "AlmostSolved"                       #: Clarabel: solved to a reduced accuracy
+PRIMAL_INFEASIBLE = "PrimalInfeasible"               #: Clarabel: primal infeasible (certified)
+DUAL_INFEASIBLE = "DualInfeasible"                   #: Clarabel: dual infeasible (certified)
+ALMOST_PRIMAL_INFEASIBLE = "AlmostPrimalInfeasible"  #: Clarabel: primal infeasible, less accurate
+ALMOST_DUAL_INFEASIBLE = "AlmostDualInfeasible"      #: Clarabel: dual infeasible, less accurate
+MAX_ITERATIONS = "MaxIterations"                     #: Clarabel: iteration limit reached
+MAX_TIME = "MaxTime"                                 #: Clarabel: time limit reached
+NUMERICAL_ERROR = "NumericalError"                   #: Clarabel: numerical failure
+INSUFFICIENT_PROGRESS = "InsufficientProgress"       #: Clarabel: terminated for lack of progress
+UNSOLVED = "Unsolved"                                #: Clarabel: not solved (did not run)
 
 # Outcomes.
-ACCEPTED = "accepted"      # a solution to be rechecked by eigenvalues
-INFEASIBLE = "infeasible"  # the SDP has no solution
-FAILED = "failed"          # no trustworthy answer
+ACCEPTED = "accepted"      #: a solution to be rechecked by eigenvalues
+INFEASIBLE = "infeasible"  #: the SDP has no solution
+FAILED = "failed"          #: no trustworthy answer
 
 #: Clarabel status -> outcome. "AlmostSolved" is not accepted: the toolbox
 #: rechecks every inequality itself, but an inaccurate solve is reported as a

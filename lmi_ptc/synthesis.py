@@ -61,6 +61,7 @@ __all__ = [
 #: P0 does not enter the allowable bound; it minimizes ``trace(P0)`` under
 #: "allowable" and "trace".
 OBJECTIVES = ("allowable", "trace", "feasibility")
+#: The synthesis methods (``method=``), described in the module's docstring.
 METHODS = ("decomposed", "full", "lyapunov")
 
 

@@ -105,8 +105,8 @@ CHOLESKY_ROUTE_SHIFT = 1.25
 #: ``max(LANCZOS_MAX_RESTARTS, m // 100)`` restarts (about the cost of the dense
 #: solver), use dense LAPACK.
 LANCZOS_RTOL = 1e-13
-LANCZOS_MAX_RESTARTS = 10
-DENSE_EIGEN_MAX_SIZE = 600
+LANCZOS_MAX_RESTARTS = 10     #: Least Lanczos restarts before dense LAPACK: :data:`LANCZOS_RTOL`.
+DENSE_EIGEN_MAX_SIZE = 600    #: Largest matrix whose extreme eigenvalues are dense LAPACK's.
 #: Up to this size a definite pencil is reduced by one eigendecomposition of its
 #: definite side (above it, for one extreme eigenvalue of a clearly definite
 #: non-diagonal side, by its Cholesky factor), threshold residuals are exact
@@ -140,7 +140,7 @@ DEFAULT_MARGIN = 0.1
 EIGENVALUE_MERGE_RTOL = 1e-12
 
 #: The margin that stands for "(58) met with equality" where an SDP needs a positive one (the
-#: reproduction's optimum of max 1/|Pc Ag| under (58)).
+#: reproduction's optimum of max ``1/|Pc Ag|`` under (58)).
 NEAR_EQUALITY_MARGIN = 1e-9
 
 #: Theorem 4's ``T = t_f + delta`` holds when ``|T - (t_f + delta)| <= T_MATCH_RTOL max(1, T)``.
@@ -169,20 +169,20 @@ B_RTOL = 1e-3
 #: ... the largest b it tries, the factor by which it grows b until one is certified, and the
 #: most bisection steps it takes.
 B_MAX = 1e8
-B_GROWTH = 10.0
-MAX_B_STEPS = 60
+B_GROWTH = 10.0         #: The factor by which the least-b search grows b.
+MAX_B_STEPS = 60        #: The most bisection steps of the least-b search.
 
 #: Grid points of the constant-theta scan before its bisection, the default relative width of
 #: that bisection, and the (looser) width used for the upper end of the certified-scale search.
 HURWITZ_GRID = 64
-HURWITZ_RTOL = 1e-10
-HURWITZ_BRACKET_RTOL = 1e-6
+HURWITZ_RTOL = 1e-10            #: Default relative width of the constant-theta bisection.
+HURWITZ_BRACKET_RTOL = 1e-6     #: The same, for the upper end of the certified-scale search.
 
 #: Schur design: the smallest ``P0t = gamma P0`` whose b is within ``GAMMA_B_SLACK`` (relative)
 #: of the least b on the gamma grid; the grid spans these decades (quarter decades) times
 #: ``||Pc|| / ||P0||``.
 GAMMA_B_SLACK = 1e-2
-GAMMA_DECADES = (-3.0, 12.0)
+GAMMA_DECADES = (-3.0, 12.0)    #: Decades of the gamma grid: :data:`GAMMA_B_SLACK`.
 #: Schur design: certified bisection points tried, the largest first.
 DESIGN_ATTEMPTS = 8
 
@@ -199,7 +199,7 @@ ANALYTIC_START_BACKOFF = 1e-3
 #: over ``||A_rho||_2`` times 10^(+-PHI_WEIGHT_DECADES), in PHI_WEIGHT_STEPS steps (the weight
 #: to about 1e-15 relative).
 PHI_WEIGHT_DECADES = 8
-PHI_WEIGHT_STEPS = 80
+PHI_WEIGHT_STEPS = 80       #: Steps of that search: :data:`PHI_WEIGHT_DECADES`.
 
 #: A design's summary checks its V along the real loop (2^m vertex inequalities) up to this
 #: many uncertain followers; beyond, ``design.real_loop_check()`` does on request.
@@ -254,7 +254,7 @@ THETA_PROBE_POINTS = 257
 #: The log-spaced samples of the initial layer (where the observers converge, width ``~ T / b``)
 #: start at this fraction of its width and reach this many widths.
 INITIAL_LAYER_START = 1e-3
-INITIAL_LAYER_WIDTHS = 100.0
+INITIAL_LAYER_WIDTHS = 100.0    #: Widths of the initial layer the samples reach.
 
 #: The closed loop applies Lbar as a dense matrix up to this many followers, sparse above.
 DENSE_LAPLACIAN_MAX = 64
@@ -275,11 +275,11 @@ CVODE_BAND_MAX_SIZE = 8192
 #: ODEPACK right-hand-side calls at one t before the run counts as stalled; calls within
 #: ``ODEPACK_SAME_T_ULPS`` units in the last place count as one t.
 STALL_CALLS = 200
-ODEPACK_SAME_T_ULPS = 4
+ODEPACK_SAME_T_ULPS = 4     #: Units in the last place within which two t count as one.
 #: The same for CVODE, whose Newton iterations make at most about 7 calls at one t
 #: (3 per attempt, one retry with a fresh Jacobian) ...
 CVODE_STALL_CALLS = 20
-#: ... and a CVODE step shorter than this times |t| counts as stalled too (CVODE
+#: ... and a CVODE step shorter than this times ``|t|`` counts as stalled too (CVODE
 #: cuts a step by at most 10x per retry, so this is reached before t + h == t).
 CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
 

@@ -1,11 +1,13 @@
 """Design procedures of Theorems 2, 3 and 4, every constant with its certificate.
 
+================  ==================================================================
 ``certificates``  the registry of inequalities, the ledger, the strict policy
 ``constants``     every constant of Theorem 3 for given Pc, P0 (dense or eigenbasis)
 ``theorem2``      state feedback, (17), (26), (kappa)
 ``theorem3``      output feedback, (58), (59-A), (c), (b), (kappa-1), (allowable)
 ``theorem4``      the saturated gain (alpha0-t), (B), (Kp), (omega)
 ``real_loop``     whether a design's own V also decreases along the real loop
+================  ==================================================================
 
 The inequalities themselves are built in :mod:`lmi_ptc.inequalities`. Every
 constant comes with the residual of its matrix inequality on the matrices the

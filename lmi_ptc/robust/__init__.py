@@ -1,5 +1,6 @@
 """Direct LMI feasibility: the pencil inequalities as SDPs, and the robust LMIs of (33).
 
+===============  ======================================================================
 ``compare``      each pencil constant of a design against the same inequality as an SDP
                  (docs/conventions.md §5.1)
 ``hurwitz``      the constant-theta limit (eigenvalues only), a necessary condition
@@ -10,13 +11,15 @@
 ``real_loop``    designs certified for the closed loop that runs (Theorems 3 and 4)
 ``table``        the conservatism table
 ``common``       shared checks and helpers (internal)
+===============  ======================================================================
 
 Every robust LMI here is of an error system of :mod:`lmi_ptc.error_systems`: the
-paper's (33) (``model="paper"``, the default) or the real closed loop
+paper's (33) [1]_ (``model="paper"``, the default) or the real closed loop
 (``model="real"``), built from the builders of :mod:`lmi_ptc.inequalities`; every
-result says which in its ``model``, and every answer is rechecked with eigenvalues:
-only the recheck certifies. Solver failures inside a bisection count as "not
-certified at this point", never as a crash (docs/conventions.md §5.2).
+result says which in its ``model``. The LMIs take vertex or S-procedure form [2]_, and
+every answer is rechecked with eigenvalues: only the recheck certifies. Solver failures
+inside a bisection count as "not certified at this point", never as a crash
+(docs/conventions.md §5.2).
 
 References
 ----------

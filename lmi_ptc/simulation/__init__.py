@@ -37,6 +37,7 @@ or CVODE segment is repeated step by step so that the failure is located.
 
 Modules
 -------
+===============  =============================================================================
 ``run``          :func:`simulate`, a short driver over named phases
 ``plants``       :class:`IntegratorChain` (model) and :func:`robot_manipulators` (model-robot)
 ``sensitivity``  the sensor-sensitivity models of Assumption 2
@@ -45,6 +46,7 @@ Modules
 ``result``       :class:`SimulationResult` and :class:`LyapunovCheck`
 ``plot``         the figure of a run (fig-state-4)
 ``benchmark``    the inputs and timing rows of the benchmark tables
+===============  =============================================================================
 
 What the simulation shows about the paper's error system (30)/(33), which omits two
 terms of the real loop, is written up in ``docs/findings.md``.

@@ -1,5 +1,6 @@
 """Conservatism studies: sweeps over design choices, empirical limits, plots.
 
+=============  =======================================================================
 ``sweep``      grids of configurations on any executor, the table of rows (the driver)
 ``rows``       one configuration's problem and measures
 ``journal``    finished rows on disk as they finish; resuming
@@ -7,6 +8,7 @@
 ``measures``   the named measures a sweep evaluates
 ``empirical``  the empirical sensitivity limit of a design (adversarial simulation)
 ``plots``      figures of a sweep
+=============  =======================================================================
 
 The conservatism table of one problem is :func:`lmi_ptc.robust.conservatism_table`.
 """

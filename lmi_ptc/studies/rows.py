@@ -38,6 +38,7 @@ DESIGN_AXES = ("c1", "kappa_a", "margin", "objective", "method")
 #: (:data:`~lmi_ptc.studies.measures.ROBUST_METHODS`; default ``"auto"``, the S-procedure).
 MEASURE_AXES = ("robust_method",)
 
+#: Every axis of a sweep (the keys of a study's [grid]): network, problem, design, measures.
 AXES = NETWORK_AXES + PROBLEM_AXES + DESIGN_AXES + MEASURE_AXES
 
 

@@ -21,7 +21,7 @@ def markdown_table(rows, cols, title):
     table = format_table([c for c, _, _ in cols],
                          [[fmt(r.get(k)) if r.get(k) is not None else "-" for _, k, fmt in cols]
                           for r in rows], markdown=True)
-    return f"### {title}\n\n{table}\n"
+    return f"## {title}\n\n{table}\n"
 
 
 def targets(rows):
@@ -32,7 +32,7 @@ def targets(rows):
                 return r
         return {}
 
-    out = ["### Targets", "", "| target | measured | met |", "|---|---|---|"]
+    out = ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
     for graph in ("ring", "path"):
         r = find(table="design", N=1000, graph=graph)
         if r and "error" not in r:

@@ -28,3 +28,15 @@ def strict_json():
         raise ValueError(f"not strict JSON: {constant}")
 
     return lambda text: json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="session")
+def public_modules():
+    """The public modules of lmi_ptc, each with a page in the API reference (docs/api/): not the
+    underscore modules, nor ``lmi_ptc.lmi`` (the deprecated former name of ``lmi_ptc.robust``)."""
+    import pkgutil
+
+    import lmi_ptc
+    deprecated = {"lmi"}
+    return sorted(m.name for m in pkgutil.iter_modules(lmi_ptc.__path__)
+                  if not m.name.startswith("_") and m.name not in deprecated)

@@ -45,14 +45,27 @@ def test_tutorial_commands_run(tmp_path):
         os.chdir(cwd)
 
 
-def test_api_reference_lists_every_public_name():
+def test_api_reference_has_a_page_per_public_module(public_modules):
+    """docs/api/ holds one page per public module, listed in its index; a constant a package
+    re-exports (autodoc skips it) is named by an ``autodata`` directive of the page.
+    tests/test_docs_build.py builds the pages and checks every public name in the HTML."""
     import importlib
-    text = (ROOT / "docs" / "api.md").read_text()
-    for name in ("model", "synthesis", "eigen", "pencil", "eigenbasis", "inequalities",
-                 "error_systems", "design", "robust", "simulation", "studies", "examples", "config"):
-        mod = importlib.import_module(f"lmi_ptc.{name}")
-        for public in mod.__all__:
-            assert f"`{public}" in text, f"docs/api.md misses lmi_ptc.{name}.{public}; run docs/make_api.py"
+    import inspect
+    api = ROOT / "docs" / "api"
+    assert {p.stem for p in api.glob("*.rst")} - {"index"} == set(public_modules)
+    index = (api / "index.rst").read_text()
+    for name in public_modules:
+        assert re.search(rf"^   {name}$", index, re.M), f"docs/api/index.rst misses {name}"
+        page = (api / f"{name}.rst").read_text()
+        assert f".. automodule:: lmi_ptc.{name}\n" in page
+        module = importlib.import_module(f"lmi_ptc.{name}")
+        source = inspect.getsource(module)
+        for public in module.__all__:
+            value = getattr(module, public)
+            if (inspect.isclass(value) or inspect.isroutine(value) or inspect.ismodule(value)
+                    or re.search(rf"^{public}\b.*=", source, re.M)):
+                continue
+            assert f".. autodata:: lmi_ptc.{name}.{public}\n" in page, (name, public)
 
 
 def test_reproduction_doc_is_current():

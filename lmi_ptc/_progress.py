@@ -9,7 +9,7 @@ once more with ``done == total`` when the call finishes (a search may stop befor
 
 from ._validation import progress_option
 
-__all__ = ["Reporter", "reporter", "tqdm_bar"]
+__all__ = ["Reporter", "reporter", "tqdm_bar", "tqdm_installed"]
 
 
 def tqdm_bar(total, desc, leave=True):
@@ -19,6 +19,15 @@ def tqdm_bar(total, desc, leave=True):
     except ImportError:
         return None
     return tqdm(total=total, desc=desc, leave=leave)
+
+
+def tqdm_installed():
+    """Whether ``progress=True`` draws a bar (tqdm can be imported)."""
+    try:
+        import tqdm.auto  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 class Reporter:
@@ -31,11 +40,28 @@ class Reporter:
 
     def step(self, message=""):
         """One step done (the count stops at ``total``: budgets of searches are estimates)."""
-        if self.done < self.total:
-            self.done += 1
-            if self.bar is not None:
-                self.bar.update(1)
-        self._report(self.done, message)
+        self._move(min(self.done + 1, self.total), message)
+
+    def advance(self, done, message=""):
+        """Steps done up to ``done`` (capped at ``total``; a count below the current one reports
+        nothing): one report however many steps it covers."""
+        done = min(int(done), self.total)
+        if done > self.done:
+            self._move(done, message)
+
+    def _move(self, done, message):
+        if self.bar is not None:
+            self.bar.set_postfix_str(message, refresh=False)
+            # tqdm redraws at most every mininterval (a forced refresh a step floods a log)
+            self.bar.update(done - self.done)
+        self.done = done
+        if self.callback is not None:
+            self.callback(done, self.total, message)
+
+    @property
+    def silent(self):
+        """Nobody listens (no callback, no bar): a caller may skip building messages."""
+        return self.callback is None and self.bar is None
 
     def note(self, message):
         """A report without a step (e.g. the phase after a search)."""

@@ -33,6 +33,8 @@ __all__ = [
     "DENSE_LAPLACIAN_MAX", "FINITE_DIFFERENCE_STEP",
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
+    # progress reports
+    "SIMULATION_PROGRESS_STEPS",
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
     "SWEEP_WORKER_RETRIES", "ORPHAN_POLL_SECONDS",
@@ -282,6 +284,13 @@ CVODE_STALL_CALLS = 20
 #: ... and a CVODE step shorter than this times |t| counts as stalled too (CVODE
 #: cuts a step by at most 10x per retry, so this is reached before t + h == t).
 CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
+
+# -- progress reports -------------------------------------------------------------------------
+
+#: ``simulate(progress=...)`` reports the run in this many steps, equal shares of its output
+#: samples (the initial layer's log-spaced ones resolve where the integrator works hardest): one
+#: report a percent at most, so a callback costs nothing next to the right-hand sides.
+SIMULATION_PROGRESS_STEPS = 100
 
 # -- studies and reproduction -----------------------------------------------------------------
 

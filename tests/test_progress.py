@@ -9,7 +9,9 @@ import pytest
 from lmi_ptc import ModelError
 from lmi_ptc.robust import (certified_delta_theta, constant_theta_limit, design_real_loop,
                             min_b_gevp)
+from lmi_ptc.simulation import IntegratorChain, simulate
 from lmi_ptc.studies import empirical_delta_theta_limit
+from lmi_ptc.tolerances import SIMULATION_PROGRESS_STEPS
 
 
 class Calls(list):
@@ -113,7 +115,8 @@ def test_bad_progress_refused(paper, paper_design, bad):
              lambda: min_b_gevp(paper, progress=bad),
              lambda: design_real_loop(paper, progress=bad),
              lambda: constant_theta_limit(paper, progress=bad),
-             lambda: empirical_delta_theta_limit(paper_design, progress=bad)]
+             lambda: empirical_delta_theta_limit(paper_design, progress=bad),
+             lambda: run_paper(paper_design, progress=bad)]
     for call in calls:
         with pytest.raises(ModelError, match="progress must be True, False, None or a callable"):
             call()
@@ -136,3 +139,57 @@ def test_the_bar_is_closed_when_the_call_fails(paper, monkeypatch):
             report.step("one")
             raise RuntimeError
     assert closed
+
+
+def run_paper(design, **kwargs):
+    """The example's design on the linear plant (a fraction of a second)."""
+    from lmi_ptc.examples import paper_initial_state
+    return simulate(design, IntegratorChain(2, 4), x0=paper_initial_state(),
+                    t_end=design.problem.T, **kwargs)
+
+
+@pytest.mark.parametrize("method", ["auto", "BDF"])   # ODEPACK's path, scipy's step by step
+def test_simulate_reports_the_samples_it_passes(paper_design, method):
+    calls = Calls()
+    run = run_paper(paper_design, method=method, progress=calls)
+    dones = [d for d, _, _ in calls]
+    assert {t for _, t, _ in calls} == {SIMULATION_PROGRESS_STEPS}
+    # one report a count, counting up; the end once, with what the run did
+    assert dones == sorted(set(dones)) and len(dones) > 10
+    assert dones.count(SIMULATION_PROGRESS_STEPS) == 1
+    assert calls[-1][2] == f"integrated to t = {run.t_stop:.6g} (prescribed_time)"
+    assert calls[0][2].startswith("t = ") and calls[0][2].endswith(f" of {run.t_stop:.4g}")
+    plain = run_paper(paper_design, method=method)
+    assert np.array_equal(run.x, plain.x) and run.info["nfev"] == plain.info["nfev"]
+
+
+def test_simulate_stopped_early_still_reports_the_end(paper_design):
+    calls = Calls()
+    run = run_paper(paper_design, method="BDF", max_steps=30, progress=calls)
+    assert run.stop_reason == "max_steps"
+    assert calls[-1] == (SIMULATION_PROGRESS_STEPS, SIMULATION_PROGRESS_STEPS,
+                         f"integrated to t = {run.t_stop:.6g} (max_steps)")
+    assert calls[-2][0] < SIMULATION_PROGRESS_STEPS // 2
+
+
+def test_simulate_cancelled_by_its_callback_runs_no_fallback(paper_design):
+    """ODEPACK's path repeats a failed segment step by step: not when the callback raised."""
+    calls = []
+
+    def cancel(done, total, message):
+        calls.append(done)
+        if len(calls) >= 3:
+            raise ValueError("cancelled")
+    with pytest.raises(ValueError, match="cancelled"):
+        run_paper(paper_design, progress=cancel)
+    assert len(calls) == 3
+
+
+def test_simulate_progress_true_draws_a_bar_throttled(paper_design, capsys):
+    pytest.importorskip("tqdm")
+    run_paper(paper_design, progress=True)
+    err = capsys.readouterr().err
+    last = err.rstrip("\n").split("\r")[-1].split("\n")[-1]
+    assert "simulation: 100%" in last and "100/100" in last and "(prescribed_time)" in last
+    # tqdm redraws at most every 0.1 s, not once a report (about 40 here; a run of ~0.1 s)
+    assert err.count("simulation:") < 20

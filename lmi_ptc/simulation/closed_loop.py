@@ -133,6 +133,8 @@ class ClosedLoop:
         Right-hand side and Jacobian evaluations.
     model_time : float
         Wall seconds inside :meth:`rhs_into` and :meth:`jac_data`.
+    watch : callable or None
+        Called with s by every :meth:`rhs_into` (a run's progress report; None: nothing).
     """
 
     def __init__(self, design, plant, model, kind, gain, dev):
@@ -166,6 +168,7 @@ class ClosedLoop:
         self.nfev = 0
         self.njev = 0
         self.model_time = 0.0
+        self.watch = None
         self.band = None
         self._build_template()
 
@@ -245,6 +248,8 @@ class ClosedLoop:
         length n, which numpy runs slowly).
         """
         self.nfev += 1
+        if self.watch is not None:
+            self.watch(s)
         started = time.perf_counter()
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha

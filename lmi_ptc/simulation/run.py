@@ -14,13 +14,14 @@ import warnings
 
 import numpy as np
 
+from .._progress import reporter
 from .._validation import (finite_array, flag, memory_budget, one_of, positive_int, positive_real,
-                           readonly)
+                           progress_option, readonly)
 from ..design import OutputFeedbackDesign, PracticalDesign, StateFeedbackDesign
 from ..exceptions import ModelError, SensitivityError, SimulationWarning
 from ..tolerances import (DEFAULT_T_MARGIN, DIVERGENCE_LIMIT, GAIN_OVERFLOW_CAP,
                           INITIAL_LAYER_START, INITIAL_LAYER_WIDTHS, SENSITIVITY_ATOL,
-                          THETA_PROBE_POINTS)
+                          SIMULATION_PROGRESS_STEPS, THETA_PROBE_POINTS)
 from .closed_loop import ClosedLoop, GainSchedule, lyapunov_rates
 from .metrics import check_leader, consensus, decay_bound, run_metrics
 from .integrators import METHODS, StepControl, choose_integrator, integrate_segment
@@ -32,6 +33,8 @@ __all__ = ["simulate"]
 
 #: Samples evaluated together in the post-processing (bounds its temporary arrays).
 _CHUNK = 256
+#: The stop reasons of a run that reached its stop time (``SimulationResult.success``).
+_REACHED = ("t_end", "prescribed_time")
 #: Warnings of a phase point at the caller of simulate: simulate -> phase -> warn.
 _PHASE_STACKLEVEL = 3
 
@@ -347,6 +350,61 @@ def _integrate(plan, inputs, gain, s_samples, s_bounds, stop):
     return S, Z[idx], n_steps, nlu, stop, integration_time
 
 
+class _ProgressWatch:
+    """Called by the closed loop's right-hand side with the integration variable s: reports the
+    share of the run's samples passed (the furthest s seen: the integrators try steps ahead of
+    the last accepted one), so the initial layer's log-spaced samples, where the integrator
+    works hardest, count as much as the rest. A callback that raised (a user's cancel) raises
+    again at the next call, so no fallback integrator repeats the segment."""
+
+    def __init__(self, report, gain, s_samples):
+        self.report, self.gain = report, gain
+        self.samples = s_samples[s_samples > 0]
+        self.of = f" of {gain.t_of(self.samples[-1]):.4g}"
+        self.next = self._threshold(1)
+        self.failed = None
+
+    def _threshold(self, done):
+        """The least s at which ``done`` steps are reported (inf from the last on)."""
+        if done >= self.report.total:
+            return np.inf
+        count = -(-done * self.samples.size // self.report.total)   # ceil
+        return self.samples[count - 1]
+
+    def __call__(self, s):
+        if self.failed is not None:
+            raise self.failed
+        if s < self.next:
+            return
+        passed = int(np.searchsorted(self.samples, s, side="right"))
+        # the last step is the end of the integration (Reporter.finish), not its last sample
+        done = min(passed * self.report.total // self.samples.size, self.report.total - 1)
+        self.next = self._threshold(done + 1)
+        try:
+            self.report.advance(done, f"t = {self.gain.t_of(self.samples[passed - 1]):.4g}"
+                                + self.of)
+        except BaseException as exc:
+            self.failed = exc
+            raise
+
+
+def _integrate_reporting(report, plan, inputs, gain, s_samples, s_bounds, stop):
+    """:func:`_integrate`, its closed loop's right-hand side reporting to ``report``."""
+    loop = plan.loop
+    loop.watch = None if report.silent else _ProgressWatch(report, gain, s_samples)
+    try:
+        out = _integrate(plan, inputs, gain, s_samples, s_bounds, stop)
+    finally:
+        loop.watch = None
+    S, stop = out[0], out[4]
+    message = f"integrated to t = {gain.t_of(S[-1]):.6g} ({stop.reason})"
+    if stop.reason in _REACHED:
+        report.advance(report.total, message)
+    else:
+        report.finish(message)   # the bar shows the steps taken
+    return out
+
+
 # -- post-process: u, theta, V, dV/dtau --------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -425,7 +483,7 @@ def _info(inputs, plan, loop, gain, bound, counts, times, restarts, model, t_mar
 
 def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None, n_points=1001,
              t_eval=None, method="auto", rtol=1e-6, atol=1e-9, max_step=np.inf,
-             max_steps=1_000_000, enforce_bounds=True, lyapunov=True):
+             max_steps=1_000_000, enforce_bounds=True, lyapunov=True, progress=None):
     """Simulate the real closed loop of a prescribed-time consensus design.
 
     The protocol follows the design type:
@@ -526,6 +584,14 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     lyapunov : bool
         Compute V and dV/dtau along the trajectory (cost: one right-hand side
         and two products with Pc, P0 per sample).
+    progress : None, bool or callable
+        Progress of the integration (the library never prints): None or False (default)
+        silent; True a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called as the run passes each of
+        ``total = SIMULATION_PROGRESS_STEPS`` equal shares of its output samples (the message
+        the time t reached; counts may be skipped, ``done`` never decreases) and once, with
+        ``done == total``, when the integration ends, however it ends. An exception the
+        callable raises (a cancel) ends the run and propagates.
 
     Returns
     -------
@@ -537,6 +603,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         Wrong design or plant type, n or N mismatch, wrong x0 / xhat0 shape,
         NaN, bool, text or complex entries, ``t_end <= 0``, ``max_step <= 0``, a
         ``t_margin`` below the resolution of T, a flag that is not a bool, unknown method,
+        a ``progress`` that is not None, a bool or a callable,
         non-finite design gain b, samples beyond the memory budget; the plant's F returning
         NaN at a finite state (named with the time and agent).
     SensitivityError
@@ -552,14 +619,16 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
     wall0 = time.perf_counter()
     inputs = _check_inputs(design, plant, x0, xhat0, t_end, method, rtol, atol, n_points,
                            (max_step, max_steps), (enforce_bounds, lyapunov))
+    progress = progress_option(progress)
     gain, t_stop, stop = _stop_time(inputs, t_margin)
     model, dev = _sensitivity(inputs, theta, t_stop)
     loop_kind = "state" if inputs.kind == "state_feedback" else inputs.kind
     loop = ClosedLoop(design, plant, model, loop_kind, gain, dev)
     s_samples, s_bounds, restarts = _samples(inputs, gain, model, t_stop, t_eval)
     plan = choose_integrator(loop, inputs.method)
-    S, Z, n_steps, nlu, stop, integration_time = _integrate(plan, inputs, gain, s_samples,
-                                                            s_bounds, stop)
+    with reporter(progress, SIMULATION_PROGRESS_STEPS, "simulation") as report:
+        S, Z, n_steps, nlu, stop, integration_time = _integrate_reporting(
+            report, plan, inputs, gain, s_samples, s_bounds, stop)
     traj = _post_process(loop, inputs, model, gain, S, Z, inputs.lyapunov)
     _check_theta_used(inputs, model, traj)
     check_leader(inputs, traj, _PHASE_STACKLEVEL)
@@ -584,7 +653,7 @@ def _result(inputs, gain, traj, bound, stop, metrics, info):
     reached, tolerance = consensus(traj)
     return SimulationResult(protocol=inputs.kind, **arrays, t_stop=float(traj.t[-1]),
                             stop_reason=stop.reason, stop_message=stop.message,
-                            success=stop.reason in ("t_end", "prescribed_time"),
+                            success=stop.reason in _REACHED,
                             metrics=metrics, info=info, consensus=reached,
                             consensus_tolerance=tolerance,
                             model=getattr(inputs.design, "model", None))

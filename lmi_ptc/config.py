@@ -34,7 +34,8 @@ import sys
 
 import numpy as np
 
-from ._validation import check_c1, nonnegative_real, positive_int, positive_real, probability
+from ._validation import (check_c1, nonnegative_real, positive_int, positive_real, probability,
+                          progress_option)
 from .exceptions import ConfigError, ModelError
 
 if sys.version_info >= (3, 11):
@@ -373,16 +374,43 @@ def problem_from_config(config):
     return base.replace(**fields)
 
 
-def design_from_config(config, problem=None):
-    """Run the design that a configuration's [design] section asks for."""
+def design_from_config(config, problem=None, *, progress=None):
+    """Run the design that a configuration's [design] section asks for.
+
+    Parameters
+    ----------
+    config : dict
+        A checked configuration (:func:`load_config`).
+    problem : ConsensusProblem, optional
+        The problem to design for (default: :func:`problem_from_config`).
+    progress : None, bool or callable
+        Progress of a long design (the library never prints), as for
+        :func:`lmi_ptc.design_real_loop`: model = "real" reports its bisection on b; the
+        paper's designs (one SDP each) report nothing.
+
+    Returns
+    -------
+    StateFeedbackDesign, OutputFeedbackDesign, PracticalDesign or RobustDesign
+
+    Raises
+    ------
+    ConfigError
+        A [design] key that does not apply to the theorem or model, or a [problem] that does
+        not define a problem.
+    ModelError
+        A ``progress`` that is not None, a bool or a callable.
+    NotCertifiedError
+        With ``strict = true`` (the default), a design whose certificate fails.
+    """
     from .design import design_output_feedback, design_practical, design_state_feedback
     from .examples import PAPER
+    progress = progress_option(progress)
     problem = problem if problem is not None else problem_from_config(config)
     d = dict(config.get("design", {}))
     theorem = d.pop("theorem", 3)
     model = d.pop("model", "paper")
     if model == "real":
-        return _real_loop_design(config, problem, d, theorem)
+        return _real_loop_design(config, problem, d, theorem, progress)
     if model != "paper":
         raise ConfigError(f"[design] model must be 'paper' or 'real'; got {model!r}")
     common = {k: d.pop(k) for k in ("margin", "objective", "method", "strict") if k in d}
@@ -413,7 +441,7 @@ def _practical_stage(config, problem, d):
     return t_f, delta, x0
 
 
-def _real_loop_design(config, problem, d, theorem):
+def _real_loop_design(config, problem, d, theorem, progress):
     """[design] model = "real": lmi_ptc.design_real_loop (Theorem 3, or 4 with t_f, delta)."""
     from .examples import PAPER
     from .robust import design_real_loop
@@ -422,13 +450,13 @@ def _real_loop_design(config, problem, d, theorem):
     if theorem == 3:
         _only(d, {"kappa_a"}, "3 for the real loop")
         return design_real_loop(problem, kappa_a=d.get("kappa_a", PAPER["kappa_a"]),
-                                method=method, strict=strict)
+                                method=method, strict=strict, progress=progress)
     if theorem == 4:
         _only(d, {"kappa_a", "t_f", "delta"}, "4 for the real loop")
         t_f, delta, x0 = _practical_stage(config, problem, d)
         return design_real_loop(problem.replace(T=t_f + delta),
                                 kappa_a=d.get("kappa_a", PAPER["kappa_a"]), method=method,
-                                t_f=t_f, delta=delta, x0=x0, strict=strict)
+                                t_f=t_f, delta=delta, x0=x0, strict=strict, progress=progress)
     raise ConfigError(f"[design] model = 'real' applies to theorem 3 or 4; got {theorem!r}")
 
 
@@ -439,8 +467,31 @@ def _only(d, allowed, theorem):
                           f"(it takes {sorted(allowed)})")
 
 
-def simulation_from_config(config, design):
-    """Run the closed-loop simulation that a configuration's [simulation] section asks for."""
+def simulation_from_config(config, design, *, progress=None):
+    """Run the closed-loop simulation that a configuration's [simulation] section asks for.
+
+    Parameters
+    ----------
+    config : dict
+        A checked configuration (:func:`load_config`).
+    design : StateFeedbackDesign, OutputFeedbackDesign, PracticalDesign or RobustDesign
+        The design to simulate (e.g. :func:`design_from_config`).
+    progress : None, bool or callable
+        Progress of the integration (the library never prints), as for
+        :func:`lmi_ptc.simulation.simulate`.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ConfigError
+        A [simulation] plant that does not fit the design's problem.
+    ModelError, SensitivityError
+        As for :func:`lmi_ptc.simulation.simulate` (x0 of the wrong shape, a theta outside
+        its bound, a bad ``progress``).
+    """
     from .examples import PAPER
     from .simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
                              PiecewiseConstantSensitivity, SinusoidalSensitivity,
@@ -477,4 +528,5 @@ def simulation_from_config(config, design):
         raise ConfigError("[simulation] sensitivity must be paper, constant, random or "
                           f"adversarial; got {kind!r}")
     t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
-    return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end)
+    return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end,
+                    progress=progress)

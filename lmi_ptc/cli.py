@@ -23,6 +23,12 @@
 ``lmi-ptc --version``
     The toolbox's version. ``lmi-ptc --help`` lists the commands with examples.
 
+``design`` and ``simulate`` take ``--progress`` (off by default): the calls that can take long
+(a real-loop design's search on b, the simulation) report on stderr, as a tqdm bar when tqdm is
+installed, else as :class:`ProgressLines`; stdout is what it is without it, so ``--json``
+output stays parseable. ``sweep`` draws its bar by default (``--quiet``: none). ``paper`` runs
+in seconds (the example is small) and reports nothing.
+
 Every JSON output (``--json``, ``table.json``, the journal's header) carries ``"provenance"``,
 :func:`lmi_ptc.provenance`: the toolbox's version and git commit, its dependencies' versions,
 the machine and the date. Followers are numbered 1..N in everything printed, the leader 0.
@@ -42,12 +48,13 @@ import argparse
 import os
 import shlex
 import sys
+import time
 
 from . import __version__
 from ._outputs import output_file, output_folder
 from .exceptions import ConfigError, LmiPtcError
 
-__all__ = ["main", "format_table"]  # noqa: F822 (format_table: module __getattr__)
+__all__ = ["main", "ProgressLines", "format_table"]  # noqa: F822 (format_table: module __getattr__)
 
 # numpy, scipy, cvxpy and matplotlib are imported by the commands, not here: ``lmi-ptc --help``
 # and ``--version`` load argparse and the exceptions only.
@@ -73,6 +80,47 @@ def _json_text(value):
 def _print_json(value):
     """:func:`_json_text` on stdout."""
     print(_json_text(value))
+
+
+class ProgressLines:
+    """``--progress`` without tqdm: a ``progress(done, total, message)`` callable for the
+    library's long calls that writes one short line a step on stderr,
+    ``lmi-ptc LABEL: DONE/TOTAL MESSAGE``, at most one every ``interval`` seconds; the first
+    report and every report of the end (``done == total``) are always written.
+
+    Parameters
+    ----------
+    label : str
+        What reports (``"design"``, ``"simulation"``).
+    interval : float, optional
+        Least seconds between two lines (default
+        :data:`~lmi_ptc.tolerances.PROGRESS_LINE_SECONDS`).
+    clock : callable
+        Seconds, for the throttle (tests pass a fake one).
+    """
+
+    def __init__(self, label, interval=None, clock=time.monotonic):
+        from .tolerances import PROGRESS_LINE_SECONDS
+        self.label, self.clock = label, clock
+        self.interval = PROGRESS_LINE_SECONDS if interval is None else interval
+        self.last = None
+
+    def __call__(self, done, total, message):
+        now = self.clock()
+        if done < total and self.last is not None and now - self.last < self.interval:
+            return
+        self.last = now
+        print(f"lmi-ptc {self.label}: {done}/{total} {message}".rstrip(), file=sys.stderr,
+              flush=True)
+
+
+def _progress(args, label):
+    """The library's ``progress`` argument for ``--progress``: None without it; True (a tqdm
+    bar on stderr) when tqdm is installed, else :class:`ProgressLines` labelled ``label``."""
+    if not args.progress:
+        return None
+    from ._progress import tqdm_installed
+    return True if tqdm_installed() else ProgressLines(label)
 
 
 def _cmd_paper(args):
@@ -143,7 +191,7 @@ def _cmd_design(args):
     from .exceptions import NotCertifiedError
     config = load_config(args.config)
     try:
-        design = design_from_config(config)
+        design = design_from_config(config, progress=_progress(args, "design"))
     except NotCertifiedError as exc:
         if args.json:
             _print_json({"certified": False, "error": str(exc),
@@ -164,8 +212,9 @@ def _cmd_simulate(args):
     figure = output_file(args.figure, "--figure", figure=True) if args.figure else None
     cfg_design = dict(config.get("design", {}))
     cfg_design.setdefault("strict", False)  # simulate non-certified designs too, and say so
-    design = design_from_config(dict(config, design=cfg_design))
-    result = simulation_from_config(config, design)
+    design = design_from_config(dict(config, design=cfg_design),
+                                progress=_progress(args, "design"))
+    result = simulation_from_config(config, design, progress=_progress(args, "simulation"))
     if figure:
         result.plot().savefig(figure, dpi=110)
     if args.json:
@@ -336,6 +385,8 @@ examples:
                                         the design a configuration asks for, as JSON
   lmi-ptc simulate examples/paper_simulate.toml --figure run.png
                                         design, simulate, check the Lyapunov bound, plot
+  lmi-ptc simulate examples/real_loop.toml --json --progress
+                                        the progress of the design and the run on stderr
   lmi-ptc sweep examples/study_paper.toml --out study --executor serial
                                         a conservatism study: table.csv, table.json, figures
   lmi-ptc sweep examples/study_paper.toml --out study --resume
@@ -347,6 +398,14 @@ Followers are numbered 1..N in every message and table (the leader is agent 0); 
 indexes them from 0 (docs/conventions.md). Bad input ends with status 2 and one line on stderr,
 Ctrl-C with status 130; --debug shows the traceback of an unexpected error.
 """
+
+
+def _add_progress_option(parser, what):
+    parser.add_argument("--progress", action="store_true",
+                        help=f"report the progress of {what} on stderr: a tqdm bar when tqdm is "
+                             "installed, else a short line a step (throttled: "
+                             "lmi_ptc.tolerances.PROGRESS_LINE_SECONDS); stdout stays as "
+                             "without it")
 
 
 def build_parser():
@@ -368,12 +427,14 @@ def build_parser():
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--matrices", action="store_true", help="with --json, include Pc and P0")
+    _add_progress_option(p, "the design (a real-loop design's search on b)")
     p.set_defaults(func=_cmd_design)
     p = sub.add_parser("simulate",
                        help="design, then simulate the closed loop, from a configuration file")
     p.add_argument("config", help="TOML configuration (see lmi_ptc.config)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--figure", help="save the plot to this file (png, pdf, svg, ...)")
+    _add_progress_option(p, "the design (a real-loop design's search on b) and the simulation")
     p.set_defaults(func=_cmd_simulate)
     p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")

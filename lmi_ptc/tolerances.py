@@ -34,7 +34,7 @@ __all__ = [
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
     # progress reports
-    "SIMULATION_PROGRESS_STEPS",
+    "SIMULATION_PROGRESS_STEPS", "PROGRESS_LINE_SECONDS",
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
     "SWEEP_WORKER_RETRIES", "ORPHAN_POLL_SECONDS",
@@ -291,6 +291,11 @@ CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
 #: samples (the initial layer's log-spaced ones resolve where the integrator works hardest): one
 #: report a percent at most, so a callback costs nothing next to the right-hand sides.
 SIMULATION_PROGRESS_STEPS = 100
+
+#: ``lmi-ptc design|simulate --progress`` without tqdm writes one line per step on stderr, but at
+#: most one every this many seconds (the first step and the end are always written): a search of
+#: fast SDPs or a simulation's 100 steps would otherwise flood the terminal or a log.
+PROGRESS_LINE_SECONDS = 1.0
 
 # -- studies and reproduction -----------------------------------------------------------------
 

@@ -32,7 +32,9 @@ def resolve_method(method, model, m):
     """The form a ``method="auto"`` stands for: the S-procedure for the real loop (its vertex
     LMIs are 2nN-sized and Clarabel's cost grows with their number: on the paper example both
     certify the same 0.5091, in 0.2 s against 18 s) and beyond ``VERTEX_N_LIMIT`` uncertain
-    followers; the vertices otherwise (exact for (33)'s etahat block)."""
+    followers; the vertices otherwise (exact for (33)'s etahat block). A study's "auto"
+    (:func:`lmi_ptc.studies.measures.robust_method_for`) is the S-procedure at every size
+    instead (docs/conventions.md §5.2)."""
     method = check_method(method)
     if method != "auto":
         return method

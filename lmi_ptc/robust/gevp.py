@@ -330,7 +330,10 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
     kappa_a : float
         The decay rate of (dV-final), > 0 (default the paper's 0.001).
     method : {"auto", "vertices", "s-procedure"}
-        As for :func:`lmi_ptc.robust.certified_delta_theta`.
+        As for :func:`lmi_ptc.robust.certified_delta_theta`: ``"auto"`` (default) is the
+        vertices for ``model="paper"`` with at most ``VERTEX_N_LIMIT`` uncertain followers,
+        the S-procedure beyond and for ``model="real"`` (a study's ``"auto"`` is the
+        S-procedure at every size).
     b_rtol : float
         Relative width of the final b bracket.
     b_max : float

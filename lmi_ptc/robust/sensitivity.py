@@ -342,9 +342,14 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     ----------
     problem : ConsensusProblem
     method : {"auto", "vertices", "s-procedure"}
-        ``"auto"`` (default): the vertices for (33) with at most ``VERTEX_N_LIMIT`` uncertain
-        followers, the S-procedure otherwise and for the real loop
-        (:func:`lmi_ptc.robust.common.resolve_method`); the result's ``method`` says which.
+        ``"auto"`` (default): for ``model="paper"`` the vertices when at most
+        ``VERTEX_N_LIMIT`` followers are uncertain (exact for quadratic stability of (33)'s
+        etahat block, and fast at small m: 2^m LMIs of size nN), the S-procedure beyond; for
+        ``model="real"`` always the S-procedure (its vertex LMIs are 2nN-sized)
+        (:func:`lmi_ptc.robust.common.resolve_method`); the result's ``method`` says which. A
+        study's ``robust_method = "auto"`` is the S-procedure at every size instead (speed:
+        :func:`lmi_ptc.studies.measures.robust_method_for`); docs/conventions.md §5.2 has the
+        measured times.
     profile : None, "uniform" or (N,) array_like
         The direction d. Default ``problem.delta_theta``; when that is all
         zero, a uniform profile of ones (with a warning, and said so in

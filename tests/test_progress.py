@@ -148,7 +148,14 @@ def run_paper(design, **kwargs):
                     t_end=design.problem.T, **kwargs)
 
 
-@pytest.mark.parametrize("method", ["auto", "BDF"])   # ODEPACK's path, scipy's step by step
+def has_cvode():
+    import importlib.util
+    return importlib.util.find_spec("sksundae") is not None
+
+
+# ODEPACK's path, scipy's step by step, SUNDIALS' (optional)
+@pytest.mark.parametrize("method", ["auto", "BDF", pytest.param(
+    "CVODE", marks=pytest.mark.skipif(not has_cvode(), reason="scikit-sundae not installed"))])
 def test_simulate_reports_the_samples_it_passes(paper_design, method):
     calls = Calls()
     run = run_paper(paper_design, method=method, progress=calls)

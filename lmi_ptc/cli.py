@@ -26,7 +26,7 @@
 ``design`` and ``simulate`` take ``--progress`` (off by default): the calls that can take long
 (a real-loop design's search on b, the simulation) report on stderr, as a tqdm bar when tqdm is
 installed, else as :class:`ProgressLines`; stdout is what it is without it, so ``--json``
-output stays parseable. ``sweep`` draws its bar by default (``--quiet``: none). ``paper`` runs
+output stays parseable. ``sweep`` reports its rows so by default (``--quiet``: not). ``paper`` runs
 in seconds (the example is small) and reports nothing.
 
 Every JSON output (``--json``, ``table.json``, the journal's header) carries ``"provenance"``,
@@ -119,10 +119,11 @@ class ProgressLines:
               flush=True)
 
 
-def _progress(args, label):
-    """The library's ``progress`` argument for ``--progress``: None without it; True (a tqdm
-    bar on stderr) when tqdm is installed, else :class:`ProgressLines` labelled ``label``."""
-    if not args.progress:
+def _progress(wanted, label):
+    """The library's ``progress`` argument (``wanted``: ``--progress``, or sweep's default
+    without ``--quiet``): None when not wanted; True (a tqdm bar on stderr) when tqdm is
+    installed, else :class:`ProgressLines` labelled ``label``."""
+    if not wanted:
         return None
     from ._progress import tqdm_installed
     return True if tqdm_installed() else ProgressLines(label)
@@ -196,7 +197,7 @@ def _cmd_design(args):
     from .exceptions import NotCertifiedError
     config = load_config(args.config)
     try:
-        design = design_from_config(config, progress=_progress(args, "design"))
+        design = design_from_config(config, progress=_progress(args.progress, "design"))
     except NotCertifiedError as exc:
         if args.json:
             _print_json({"certified": False, "error": str(exc),
@@ -218,8 +219,9 @@ def _cmd_simulate(args):
     cfg_design = dict(config.get("design", {}))
     cfg_design.setdefault("strict", False)  # simulate non-certified designs too, and say so
     design = design_from_config(dict(config, design=cfg_design),
-                                progress=_progress(args, "design"))
-    result = simulation_from_config(config, design, progress=_progress(args, "simulation"))
+                                progress=_progress(args.progress, "design"))
+    result = simulation_from_config(config, design,
+                                    progress=_progress(args.progress, "simulation"))
     if figure:
         result.plot().savefig(figure, dpi=110)
     if args.json:
@@ -260,7 +262,8 @@ def _cmd_sweep(args):
                                                      robust_method=robust_method), args)
     executor = _open_executor(kind, address, where[0])
     try:
-        table = sweep(problem, grid, measures, executor=executor, progress=not args.quiet,
+        table = sweep(problem, grid, measures, executor=executor,
+                      progress=_progress(not args.quiet, "sweep"),
                       max_workers=opts.get("max_workers"), journal=journal,
                       resume=journal.exists(), robust_method=robust_method)
         written, table_json = _write_sweep_outputs(table, out, config, grid, measures)
@@ -444,7 +447,8 @@ def build_parser():
     p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
     p.add_argument("--out", default="study-out", help="output folder (default: study-out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (a bar with tqdm, else a line a second on stderr)")
     p.add_argument("--json", action="store_true",
                    help="print the table (as in table.json) as strict JSON on stdout")
     p.add_argument("--executor", metavar="process|serial|dask://HOST:PORT",

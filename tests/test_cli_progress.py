@@ -142,3 +142,17 @@ def test_progress_is_an_option_of_design_and_simulate_only(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["sweep", "study.toml", "--progress"])
     assert exc.value.code == 2 and "unrecognized arguments: --progress" in capsys.readouterr().err
+
+
+def test_sweep_reports_rows_as_lines_without_tqdm(tmp_path, capsys, no_tqdm):
+    """Without tqdm the sweep showed nothing: its rows are reported on stderr as throttled
+    lines (the first and the end always), and --quiet silences them."""
+    study = tmp_path / "study.toml"
+    study.write_text('[problem]\nexample = "paper"\n[grid]\nc1 = [0.7, 0.9]\n'
+                     '[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
+    assert main(["sweep", str(study), "--out", str(tmp_path / "a")]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lmi-ptc sweep:")]
+    assert lines[0] == "lmi-ptc sweep: 1/2 row 1: done"
+    assert lines[-1] == "lmi-ptc sweep: 2/2 2 rows, 0 with errors"
+    assert main(["sweep", str(study), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    assert "lmi-ptc sweep:" not in capsys.readouterr().err

@@ -200,3 +200,35 @@ def test_simulate_progress_true_draws_a_bar_throttled(paper_design, capsys):
     assert "simulation: 100%" in last and "100/100" in last and "(prescribed_time)" in last
     # tqdm redraws at most every 0.1 s, not once a report (about 40 here; a run of ~0.1 s)
     assert err.count("simulation:") < 20
+
+
+def test_sweep_reports_rows_to_a_callback(paper, tmp_path):
+    """sweep took only True/False (a bar or nothing): a callback hears every row, 1-based, and
+    the end; a resumed study counts its journaled rows first."""
+    from lmi_ptc.studies import sweep
+    calls, journal = Calls(), tmp_path / "rows.jsonl"
+    grid = {"c1": [0.5, 0.7, 0.9]}
+    sweep(paper, grid, ("c",), executor="serial", progress=calls)
+    assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3), (3, 3)]
+    assert [c[2] for c in calls[:3]] == ["row 1: done", "row 2: done", "row 3: done"]
+    assert calls[-1][2] == "3 rows, 0 with errors"
+    # a journal holding row 1, then the resume: 1 from the journal, rows 2 and 3, the end
+    from lmi_ptc.exceptions import SweepInterrupted
+
+    def stop_after_first(done, total, message):
+        if done == 1:
+            raise KeyboardInterrupt
+    with pytest.raises(SweepInterrupted):
+        sweep(paper, grid, ("c",), executor="serial", progress=stop_after_first, journal=journal)
+    resumed = Calls()
+    sweep(paper, grid, ("c",), executor="serial", progress=resumed, journal=journal, resume=True)
+    assert [c[0] for c in resumed] == [1, 2, 3, 3]
+    assert resumed[0][2] == "1 rows from the journal"
+
+
+def test_sweep_bad_progress_refused_before_the_journal(paper, tmp_path):
+    from lmi_ptc.studies import sweep
+    journal = tmp_path / "rows.jsonl"
+    with pytest.raises(ModelError, match="progress must be"):
+        sweep(paper, {"c1": [0.9]}, ("c",), executor="serial", progress="yes", journal=journal)
+    assert not journal.exists()

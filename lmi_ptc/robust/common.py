@@ -28,17 +28,18 @@ def check_method(method):
     return one_of(method, "method", METHODS + ("auto",))
 
 
-def resolve_method(method, model, m):
-    """The form a ``method="auto"`` stands for: the S-procedure for the real loop (its vertex
-    LMIs are 2nN-sized and Clarabel's cost grows with their number: on the paper example both
-    certify the same 0.5091, in 0.2 s against 18 s) and beyond ``VERTEX_N_LIMIT`` uncertain
-    followers; the vertices otherwise (exact for (33)'s etahat block). A study's "auto"
-    (:func:`lmi_ptc.studies.measures.robust_method_for`) is the S-procedure at every size
-    instead (docs/conventions.md §5.2)."""
+def resolve_method(method):
+    """The form a ``method="auto"`` stands for: the S-procedure, for both error models and at
+    every size. One LMI of size nN + m
+    (real loop 2nN + m) instead of 2^m vertex LMIs: the faster certified form at every size
+    measured (docs/benchmarks.md, robust LMIs: path of 4 followers 0.08 s against 0.7 s, of 8
+    0.48 s against 97 s, the same certified limits), and without a follower limit. The vertex
+    form is exact for quadratic stability where the S-procedure's diagonal multipliers may
+    certify less; ask for ``"vertices"`` for the exact limit (up to ``VERTEX_N_LIMIT``
+    uncertain followers). Studies read ``"auto"`` through this function too
+    (docs/conventions.md §5.2)."""
     method = check_method(method)
-    if method != "auto":
-        return method
-    return "s-procedure" if model == "real" or m > VERTEX_N_LIMIT else "vertices"
+    return "s-procedure" if method == "auto" else method
 
 
 def check_model(model):

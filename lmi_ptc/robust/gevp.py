@@ -347,9 +347,7 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         The decay rate of (dV-final), > 0 (default the paper's 0.001).
     method : {"auto", "vertices", "s-procedure"}
         As for :func:`lmi_ptc.robust.certified_delta_theta`: ``"auto"`` (default) is the
-        vertices for ``model="paper"`` with at most ``VERTEX_N_LIMIT`` uncertain followers,
-        the S-procedure beyond and for ``model="real"`` (a study's ``"auto"`` is the
-        S-procedure at every size).
+        S-procedure.
     b_rtol : float
         Relative width of the final b bracket.
     b_max : float
@@ -397,7 +395,7 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
     strict, time_limit = flag(strict, "strict"), optional_time_limit(time_limit)
     dtheta = resolve_sensitivity(problem, delta_theta)
     m = int((dtheta > 0).sum())
-    method = resolve_method(method, model, m)
+    method = resolve_method(method)
     check_vertex_count(m, method)
     if m == 0:
         method = "vertices"  # exact sensors: both forms are the single LMI at theta = 1

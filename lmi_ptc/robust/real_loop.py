@@ -137,12 +137,9 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
     delta_theta : float or (N,) array_like, optional
         The box; default ``problem.delta_theta``.
     method : {"auto", "vertices", "s-procedure"}
-        ``"auto"`` (default): the S-procedure at every size, as for every ``model="real"``
-        call of :func:`lmi_ptc.robust.certified_delta_theta` and
-        :func:`lmi_ptc.robust.min_b_gevp` (the real loop's vertex LMIs are 2nN-sized: on the
-        example both forms certify the same box, the vertices about 80 times slower;
-        docs/benchmarks.md, robust LMIs). Only the paper's model (33) takes the vertices by
-        default (docs/conventions.md §5.2).
+        ``"auto"`` (default): the S-procedure, as everywhere (the real loop's vertex LMIs are
+        2nN-sized: on the example both forms certify the same box, the vertices about 80 times
+        slower; docs/benchmarks.md, robust LMIs, and docs/conventions.md §5.2).
     t_f, delta : float, optional
         The saturated gain of (alpha0-t); both or neither.
     x0, xhat0 : (N + 1, n) array_like, optional

@@ -342,14 +342,12 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     ----------
     problem : ConsensusProblem
     method : {"auto", "vertices", "s-procedure"}
-        ``"auto"`` (default): for ``model="paper"`` the vertices when at most
-        ``VERTEX_N_LIMIT`` followers are uncertain (exact for quadratic stability of (33)'s
-        etahat block, and fast at small m: 2^m LMIs of size nN), the S-procedure beyond; for
-        ``model="real"`` always the S-procedure (its vertex LMIs are 2nN-sized)
-        (:func:`lmi_ptc.robust.common.resolve_method`); the result's ``method`` says which. A
-        study's ``robust_method = "auto"`` is the S-procedure at every size instead (speed:
-        :func:`lmi_ptc.studies.measures.robust_method_for`); docs/conventions.md §5.2 has the
-        measured times.
+        ``"auto"`` (default): the S-procedure, for both models and at every size, the faster
+        certified form (one LMI of size nN + m, or 2nN + m for the real loop, instead of 2^m
+        vertex LMIs; :func:`lmi_ptc.robust.common.resolve_method`, docs/conventions.md §5.2
+        has the measured times). ``"vertices"`` is exact for quadratic stability (the
+        S-procedure's diagonal multipliers may certify less) for at most ``VERTEX_N_LIMIT``
+        uncertain followers. The result's ``method`` says which form was used.
     profile : None, "uniform" or (N,) array_like
         The direction d. Default ``problem.delta_theta``; when that is all
         zero, a uniform profile of ones (with a warning, and said so in
@@ -396,7 +394,7 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     design, time_limit = flag(design, "design"), optional_time_limit(time_limit)
     model = check_model(model)
     d, note = resolve_profile(problem, profile)
-    method = resolve_method(method, model, int((d > 0).sum()))
+    method = resolve_method(method)
     check_vertex_count(int((d > 0).sum()), method)
     lmi = QuadraticStabilityLmi(problem, d, method, model)
     s_cap = 1.0 / d.max()

@@ -34,24 +34,28 @@ __all__ = ["Collector", "run_serial", "run_on_executor", "run_local_pool"]
 
 
 class Collector:
-    """The rows of a sweep as they finish: in grid order, in the journal, on the progress bar."""
+    """The rows of a sweep as they finish: in grid order, in the journal, to the progress
+    reporter (:class:`lmi_ptc._progress.Reporter`: rows done so far, the last row's outcome)."""
 
-    def __init__(self, n_rows, done, journal, bar):
+    def __init__(self, n_rows, done, journal, report):
         self.rows = [None] * n_rows
         for i, row in done.items():
             self.rows[i] = row
         self.journal = journal
-        self.bar = bar
-        if bar:
-            bar.update(len(done))
+        self.report = report
+        self.count = len(done)
+        if done:
+            report.advance(self.count, f"{self.count} rows from the journal")
 
     def add(self, items, lost=False):
         for i, row in items:
             self.rows[i] = row
         if self.journal is not None:
             self.journal.append(items, lost)
-        if self.bar:
-            self.bar.update(len(items))
+        self.count += len(items)
+        i, row = items[-1]
+        self.report.advance(self.count, f"row {i + 1}: " + ("error" if row.get("error")
+                                                            else "done"))
 
     def missing(self, indices):
         return [i for i in indices if self.rows[i] is None]

@@ -75,18 +75,18 @@ ROBUST_METHODS = ("auto", "vertices", "s-procedure")
 
 
 def robust_method_for(method):
-    """The form of the direct robust LMI a study's ``robust_method`` stands for.
-
-    ``"auto"`` is the S-procedure, for both error models: one LMI of size nN + m instead of
-    2^m vertex LMIs of size nN, so it is the faster of the two certified forms at every size
-    (rings and stars of 4 to 6 followers: 0.1-0.3 s against 0.7-9 s, the same limit to 1e-5;
-    8 followers: under a second against minutes), and it has no follower limit
-    (``VERTEX_N_LIMIT`` bounds the vertices). Both are sufficient conditions; the vertices are
-    exact for quadratic stability, the S-procedure (diagonal multipliers) may certify less, so a
-    study that needs the exact limit asks for ``"vertices"``.
+    """The form of the direct robust LMI a study's ``robust_method`` stands for: the library's
+    (:func:`lmi_ptc.robust.common.resolve_method`), so ``"auto"`` is the S-procedure, for both
+    error models: one LMI of size nN + m instead of 2^m vertex LMIs of size nN, the faster of
+    the two certified forms at every size (rings and stars of 4 to 6 followers: 0.1-0.3 s
+    against 0.7-9 s, the same limit to 1e-5; 8 followers: under a second against minutes), and
+    without a follower limit (``VERTEX_N_LIMIT`` bounds the vertices). Both are sufficient
+    conditions; the vertices are exact for quadratic stability, the S-procedure (diagonal
+    multipliers) may certify less, so a study that needs the exact limit asks for
+    ``"vertices"``.
     """
-    method = one_of(method, "robust_method", ROBUST_METHODS)
-    return "s-procedure" if method == "auto" else method
+    from ..robust.common import resolve_method
+    return resolve_method(one_of(method, "robust_method", ROBUST_METHODS))
 
 
 #: Per-process cache of the measures that depend on part of the problem only (not on the

@@ -35,9 +35,9 @@ import os
 
 import numpy as np
 
-from .._progress import tqdm_bar
+from .._progress import reporter
 from .._results import Result, format_table, format_value, to_json
-from .._validation import check_problem, one_of
+from .._validation import check_problem, one_of, progress_option
 from ..exceptions import ModelError, SweepInterrupted
 from .executors import Collector, run_local_pool, run_on_executor, run_serial
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
@@ -220,8 +220,12 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
         exit when this process is gone. Called from a script, the call must be under
         ``if __name__ == "__main__":`` (ExecutorError otherwise). "serial": in this process.
         Other executors (Dask reruns the tasks of a worker it lost) run as they are.
-    progress : bool
-        A tqdm progress bar when tqdm is installed.
+    progress : bool or callable
+        True (default): a tqdm progress bar when tqdm is installed (silent without it); False
+        silent; a callable ``progress(done, total, message)`` is called as rows finish (``done``
+        the rows finished so far, journaled rows of a resumed study included; ``total`` the
+        rows of the study; the message the last row's number, 1-based, and ``done`` or
+        ``error``) and once more at the end (``done == total`` unless interrupted).
     max_workers : int, optional
         Workers of the local pool (default: the number of CPUs).
     journal : str or path-like, optional
@@ -258,11 +262,12 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     ExecutorError
         The local pool's workers die before starting any row (e.g. a missing ``__main__`` guard).
     """
+    progress = progress_option(progress)  # checked before the journal is created
     measures, keys, configs = _check_sweep(base_problem, grid, measures, robust_method)
     store, done = open_journal(journal, resume, fingerprint(base_problem, configs, measures),
                                 keys, measures, len(configs))
-    bar = tqdm_bar(len(configs), "sweep") if progress else None
-    collect = Collector(len(configs), done, store, bar)
+    report = reporter(progress, len(configs), "sweep")
+    collect = Collector(len(configs), done, store, report)
     todo = collect.missing(range(len(configs)))
     workers = max_workers or os.cpu_count() or 1
     try:
@@ -276,6 +281,8 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
             if hasattr(executor, "get_executor"):  # dask.distributed.Client
                 executor = executor.get_executor()
             run_on_executor(executor, base_problem, configs, measures, todo, collect)
+        errors = sum(1 for row in collect.rows if row is not None and row.get("error"))
+        report.finish(f"{len(configs)} rows, {errors} with errors")
     except KeyboardInterrupt:
         finished = collect.finished()
         raise SweepInterrupted(
@@ -283,8 +290,7 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
             table=SweepTable(rows=finished, axes=tuple(keys), measures=measures),
             total=len(configs), journal=None if store is None else str(store.path)) from None
     finally:
-        if bar:
-            bar.close()
+        report.close()
         if store is not None:
             store.close()
     return SweepTable(rows=tuple(collect.rows), axes=tuple(keys), measures=measures)

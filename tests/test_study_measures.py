@@ -205,3 +205,16 @@ def test_progress_bar_stays_when_done(paper, capsys):
     err = capsys.readouterr().err
     last = err.rstrip("\n").split("\r")[-1]
     assert "sweep: 100%" in last and "1/1" in last
+
+
+def test_auto_is_the_s_procedure_in_the_library_too(paper):
+    """The library's "auto" took the 2^m vertex LMIs for (33) up to 12 uncertain followers
+    (97 s at N = 8 against 0.48 s): it is the S-procedure, as in a study; on the example it
+    certifies the vertex form's limit (the exact one for quadratic stability) to the bisection's
+    width."""
+    from lmi_ptc.robust import certified_delta_theta
+    from lmi_ptc.tolerances import SCALE_RTOL
+    auto = certified_delta_theta(paper, design=False)
+    vertices = certified_delta_theta(paper, method="vertices", design=False)
+    assert auto.method == "s-procedure" and vertices.method == "vertices"
+    assert auto.max_delta_theta == pytest.approx(vertices.max_delta_theta, rel=2 * SCALE_RTOL)

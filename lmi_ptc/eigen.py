@@ -16,6 +16,7 @@ The sizes at which the routes switch are ``tolerances.SMALL_EIGEN_SIZE`` and
 import numpy as np
 import scipy.sparse.linalg as ssla
 
+from ._validation import real_array
 from .exceptions import PencilError
 from .tolerances import (DENSE_EIGEN_MAX_SIZE, LANCZOS_MAX_RESTARTS, LANCZOS_RTOL,
                          SMALL_EIGEN_SIZE)
@@ -253,10 +254,10 @@ def block_counts(counts, m):
     Raises
     ------
     PencilError
-        ``counts`` is not of shape (m,) or holds a multiplicity below 1.
+        ``counts`` is not a real array of shape (m,) or holds a multiplicity below 1 (or NaN).
     """
-    counts = np.ones(m) if counts is None else np.asarray(counts, dtype=float)
-    if counts.shape != (m,) or np.any(counts < 1):
+    counts = np.ones(m) if counts is None else real_array(counts, "counts", PencilError)
+    if counts.shape != (m,) or not np.all(counts >= 1):  # NaN fails ">= 1" too
         raise PencilError(f"counts must hold one multiplicity >= 1 per block ({m}); got {counts!r}")
     return counts
 

@@ -184,6 +184,11 @@ CASES = [
     ("complex theta(t)", lambda: _run(theta=lambda t: np.full(PB.N + 1, 1 + 1j)), SensitivityError,
      "theta"),
     ("complex pencil side", lambda: lmi_ptc.pencil.sigma(np.eye(2), np.eye(2) * (1 + 1j)), PencilError, "real"),
+    # block multiplicities: NaN passed (NaN < 1 is false), complex ones were cast to float
+    ("NaN block count", lambda: lmi_ptc.eigen.block_counts([1.0, np.nan], 2), PencilError,
+     "multiplicity >= 1"),
+    ("complex block count", lambda: lmi_ptc.eigen.block_counts([1.0, 2 + 1j], 2), PencilError,
+     "counts must be real"),
     ("numeric strings as K", lambda: _problem(K=["8", "9"]), ModelError, "K must be numeric"),
     ("bool in K", lambda: _problem(K=[True, 9]), ModelError, "K must be numeric"),
     ("numeric string delta_theta", lambda: _problem(delta_theta="0.01"), ModelError, "delta_theta must be numeric"),

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from lmi_ptc import ModelError
-from lmi_ptc.robust import (certified_delta_theta, constant_theta_limit, design_real_loop,
-                            min_b_gevp)
+from lmi_ptc.robust import (certified_delta_theta, compare_pencil_lmi, conservatism_table,
+                            constant_theta_limit, design_real_loop, min_b_gevp)
 from lmi_ptc.simulation import IntegratorChain, simulate
 from lmi_ptc.studies import empirical_delta_theta_limit
 from lmi_ptc.tolerances import SIMULATION_PROGRESS_STEPS
@@ -116,7 +116,9 @@ def test_bad_progress_refused(paper, paper_design, bad):
              lambda: design_real_loop(paper, progress=bad),
              lambda: constant_theta_limit(paper, progress=bad),
              lambda: empirical_delta_theta_limit(paper_design, progress=bad),
-             lambda: run_paper(paper_design, progress=bad)]
+             lambda: run_paper(paper_design, progress=bad),
+             lambda: conservatism_table(paper, progress=bad),
+             lambda: compare_pencil_lmi(paper_design, progress=bad)]
     for call in calls:
         with pytest.raises(ModelError, match="progress must be True, False, None or a callable"):
             call()
@@ -232,3 +234,22 @@ def test_sweep_bad_progress_refused_before_the_journal(paper, tmp_path):
     with pytest.raises(ModelError, match="progress must be"):
         sweep(paper, {"c1": [0.9]}, ("c",), executor="serial", progress="yes", journal=journal)
     assert not journal.exists()
+
+
+def test_conservatism_table_reports_each_bound(paper):
+    """conservatism_table runs a direct LMI per method and model (minutes from N = 8 with the
+    vertices): a report after the pencil bounds, each direct LMI and each constant-theta limit."""
+    calls = Calls()
+    rows = conservatism_table(paper, methods=("s-procedure",), progress=calls)
+    total = check_reports(calls, 5)
+    assert total == 5 and len(rows) == 1 + 6 + 4
+    assert [c[2] for c in calls][0] == "the pencil bounds"
+    assert calls[1][2].startswith("direct LMI of (33) (s-procedure): ")
+    assert calls[-1][2] == f"{len(rows)} rows"
+
+
+def test_compare_pencil_lmi_reports_each_inequality(paper_design):
+    calls = Calls()
+    rows = compare_pencil_lmi(paper_design, progress=calls)
+    check_reports(calls, len(rows))
+    assert [c[2] for c in calls[:-1]] == [r.constant for r in rows]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from .._progress import reporter
 from .._results import Result
 from .._validation import optional_time_limit
 from .. import inequalities as ineq
@@ -275,7 +276,7 @@ def _row(design, inequality, pencil, time_limit):
                         info.status, residual, "; ".join(notes))
 
 
-def compare_pencil_lmi(design, *, time_limit=None):
+def compare_pencil_lmi(design, *, time_limit=None, progress=None):
     """Each pencil constant of a design against the same inequality solved as an SDP.
 
     For fixed Pc (and P0) the design's constants are thresholds of matrix
@@ -298,6 +299,12 @@ def compare_pencil_lmi(design, *, time_limit=None):
     design : OutputFeedbackDesign, PracticalDesign or StateFeedbackDesign
     time_limit : float, optional
         Clarabel's time limit per SDP, seconds.
+    progress : None, bool or callable
+        Progress of the comparison (the library never prints; the full (nN)-sized SDPs take
+        about a minute each at nN = 80): None or False (default) silent; True a tqdm bar when
+        tqdm is installed (silent without it); a callable ``progress(done, total, message)`` is
+        called after each inequality (``total`` the design's inequalities; the message names
+        it) and once more at the end.
 
     Returns
     -------
@@ -326,13 +333,16 @@ def compare_pencil_lmi(design, *, time_limit=None):
                          f"StateFeedbackDesign; got {type(design).__name__}")
     time_limit = optional_time_limit(time_limit)
     rows = []
-    for inequality, pencil, undefined in inequalities:
-        if undefined:
-            label, statement, _ = CERTIFICATES[inequality]
-            rows.append(PencilLmiRow(inequality, f"{label} {statement}", float(pencil),
-                                     float("nan"), float("nan"), False,
-                                     inequality not in design.failed, "", float("nan"),
-                                     f"LMI not defined: {undefined}"))
-        else:
-            rows.append(_row(design, inequality, pencil, time_limit))
+    with reporter(progress, len(inequalities), "pencil vs LMI") as report:
+        for inequality, pencil, undefined in inequalities:
+            if undefined:
+                label, statement, _ = CERTIFICATES[inequality]
+                rows.append(PencilLmiRow(inequality, f"{label} {statement}", float(pencil),
+                                         float("nan"), float("nan"), False,
+                                         inequality not in design.failed, "", float("nan"),
+                                         f"LMI not defined: {undefined}"))
+            else:
+                rows.append(_row(design, inequality, pencil, time_limit))
+            report.step(rows[-1].constant)
+        report.finish(f"{len(rows)} inequalities")
     return tuple(rows)

@@ -8,6 +8,7 @@ Paper (58), (allowable), (42-2), (49-2), (33); docs/conventions.md §3, §5.2, �
 from dataclasses import dataclass
 
 
+from .._progress import reporter
 from .._results import Result, format_table, format_value
 from .._validation import check_c1, check_problem, optional_time_limit, positive_real
 from ..design import design_output_feedback
@@ -79,8 +80,8 @@ def _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note):
     return rows
 
 
-def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limit):
-    """The direct-LMI rows of one model and its constant-theta limit."""
+def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limit, report):
+    """The direct-LMI rows of one model and its constant-theta limit (a report each)."""
     where = ("(33), docs/conventions.md §5.2" if model == "paper" else
              "the real loop, docs/conventions.md §8")
     what = "(33)" if model == "paper" else "the real loop"
@@ -93,6 +94,7 @@ def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limi
                         f"along the profile ({note}); not certified at "
                         f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
                         f"{cert.wall_time:.2f} s", model))
+        report.step(f"direct LMI of {what} ({cert.method}): {cert.max_delta_theta:.6g}")
     sampled = (d > 0).sum() > VERTEX_N_LIMIT
     ct = constant_theta_limit(problem, profile=d, model=model,
                               n_samples=CONSTANT_THETA_SAMPLES if sampled else None)
@@ -102,12 +104,14 @@ def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limi
                     + ("" if ct.exhaustive else "; sampled vertices (upper bound)")
                     + ("; capped: Hurwitz up to the end of the range" if ct.capped else ""),
                     model))
+    report.step(f"constant-theta limit of {what}: {ct.max_delta_theta:.6g}")
     return rows
 
 
 def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAULT_MARGIN,
                        profile=None, published=PUBLISHED_BOUND, methods=METHODS,
-                       real_methods=("s-procedure",), rtol=SCALE_RTOL, time_limit=None):
+                       real_methods=("s-procedure",), rtol=SCALE_RTOL, time_limit=None,
+                       progress=None):
     """The sensitivity bounds of one problem side by side, as ``max_k delta_theta_k``.
 
     Rows, each with its ratio to the paper's published ``1/|Pc Ag| = 0.1015``:
@@ -157,6 +161,12 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     rtol : float
         Relative width of the direct-LMI scale bracket.
     time_limit : float, optional
+    progress : None, bool or callable
+        Progress of the table (the library never prints): None or False (default) silent;
+        True a tqdm bar when tqdm is installed (silent without it); a callable
+        ``progress(done, total, message)`` is called after the pencil bounds, after each
+        direct LMI and after each constant-theta limit (``total = 3 + len(methods) +
+        len(real_methods)``; the message names the row and its value) and once more at the end.
 
     Returns
     -------
@@ -174,6 +184,15 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     time_limit = optional_time_limit(time_limit)
     for method in tuple(methods) + tuple(real_methods):
         check_method(method)
+    total = 3 + len(tuple(methods)) + len(tuple(real_methods))
+    with reporter(progress, total, "conservatism table") as report:
+        return _table(problem, c1, kappa_a, margin, profile, published, methods, real_methods,
+                      rtol, time_limit, report)
+
+
+def _table(problem, c1, kappa_a, margin, profile, published, methods, real_methods, rtol,
+           time_limit, report):
+    """The rows of :func:`conservatism_table`, its arguments checked."""
     d, note = resolve_profile(problem, profile)
     # The bounds are scale-invariant along the profile; a valid delta_theta in its direction.
     along = problem.replace(delta_theta=0.5 * d / d.max())
@@ -187,8 +206,11 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
                 "the paper's number; docs/conventions.md §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, "
                 "which violates (58)", model="published")]
     rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
+    report.step("the pencil bounds")
     for model, forms in (("paper", methods), ("real", real_methods)):
-        rows += _robust_rows(row, problem, d, note, model, forms, kappa_a, rtol, time_limit)
+        rows += _robust_rows(row, problem, d, note, model, forms, kappa_a, rtol, time_limit,
+                             report)
+    report.finish(f"{len(rows)} rows")
     return tuple(rows)
 
 

@@ -1,3 +1,4 @@
+import builtins
 import os
 
 import matplotlib
@@ -40,3 +41,15 @@ def public_modules():
     deprecated = {"lmi"}
     return sorted(m.name for m in pkgutil.iter_modules(lmi_ptc.__path__)
                   if not m.name.startswith("_") and m.name not in deprecated)
+
+
+@pytest.fixture
+def no_tqdm(monkeypatch):
+    """tqdm cannot be imported (the optional extra is absent)."""
+    real_import = builtins.__import__
+
+    def refuse_tqdm(name, *args, **kwargs):
+        if name.split(".")[0] == "tqdm":
+            raise ImportError("no tqdm here")
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", refuse_tqdm)

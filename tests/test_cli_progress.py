@@ -1,8 +1,6 @@
 """``--progress`` of ``lmi-ptc design`` and ``simulate`` (#18): progress on stderr only (a tqdm
 bar, or throttled lines without tqdm), stdout as without it; nothing on stderr without it."""
 
-import builtins
-
 import pytest
 
 from lmi_ptc import ModelError
@@ -35,17 +33,6 @@ def small_real_loop(tmp_path):
     path = tmp_path / "small_real_loop.toml"
     path.write_text(SMALL_REAL_LOOP)
     return str(path)
-
-
-@pytest.fixture
-def no_tqdm(monkeypatch):
-    real_import = builtins.__import__
-
-    def refuse_tqdm(name, *args, **kwargs):
-        if name.split(".")[0] == "tqdm":
-            raise ImportError("no tqdm here")
-        return real_import(name, *args, **kwargs)
-    monkeypatch.setattr(builtins, "__import__", refuse_tqdm)
 
 
 class Calls(list):

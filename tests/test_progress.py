@@ -1,8 +1,6 @@
 """Progress reports of the long calls (#18): silent by default, a tqdm bar with progress=True
 (silent without tqdm), or a callback progress(done, total, message) after every step."""
 
-import builtins
-
 import numpy as np
 import pytest
 
@@ -89,14 +87,7 @@ def test_progress_true_draws_a_tqdm_bar(paper, capsys):
     assert "certified delta_theta: 100%" in last and f"{n}/{n}" in last
 
 
-def test_progress_true_without_tqdm_is_silent(paper, monkeypatch, capsys, recwarn):
-    real_import = builtins.__import__
-
-    def no_tqdm(name, *args, **kwargs):
-        if name.split(".")[0] == "tqdm":
-            raise ImportError("no tqdm here")
-        return real_import(name, *args, **kwargs)
-    monkeypatch.setattr(builtins, "__import__", no_tqdm)
+def test_progress_true_without_tqdm_is_silent(paper, no_tqdm, capsys, recwarn):
     res = certified_delta_theta(paper, method="s-procedure", progress=True)
     out = capsys.readouterr()
     assert res.converged and out.out == "" and out.err == "" and len(recwarn) == 0

@@ -75,8 +75,9 @@ TARGETS = [
     ("hurwitz", "lmi_ptc.robust.hurwitz", ["_worst_abscissa", "hurwitz_limit", "_vertex_signs"],
      _T_ROBUST),
     ("model", "lmi_ptc.model", ["ConsensusProblem._check_hurwitz"], _T_ROBUST),
-    ("measures", "lmi_ptc.studies.measures", ["_robust_key", "_real_key", "_cached",
-                                              "_direct_lmi", "_constant_theta"],
+    ("measures", "lmi_ptc.studies.measures", ["_robust_key", "_cached", "_direct_lmi",
+                                              "_constant_theta", "_real_b_search", "_m_b_real",
+                                              "_m_empirical_real"],
      _FIRST + ["tests/test_study_measures.py", "tests/test_studies.py"]),
     ("sweep", "lmi_ptc.studies.rows", ["_random_connected"], _T_STUDIES),
     ("empirical", "lmi_ptc.studies.empirical", ["empirical_delta_theta_limit"], _T_STUDIES),
@@ -209,8 +210,6 @@ HARMLESS = {
     ("lmi_ptc.robust.hurwitz", "hurwitz_limit", 18):
         "stop rule at the exact width: one bisection step more",
     ("lmi_ptc.studies.measures", "_robust_key", 0):
-        "equivalent: the key is used within one process, where to_dict's order is fixed",
-    ("lmi_ptc.studies.measures", "_real_key", 0):
         "equivalent: the key is used within one process, where to_dict's order is fixed",
     ("lmi_ptc.studies.measures", "_direct_lmi", 0):
         "equivalent in value: design=True also builds the design at the certified scale "

@@ -197,6 +197,41 @@ def test_real_loop_least_b_at_T_rechecked_on_the_shared_P(paper):
         d.residual_at(-1.0)
 
 
+def test_real_loop_empirical_limit_keyed_on_what_its_runs_read(paper, monkeypatch):
+    """empirical_limit_real was keyed on the whole problem: another rho (which its runs on the
+    linear chains do not read) recomputed it. Rows differing in rho or c1 share one; another T
+    (the runs' horizon) or kappa_a (the design) does not."""
+    import lmi_ptc.studies.measures as measures
+    calls = []
+
+    class Limit:
+        upper = 0.5
+
+    def stub(design):
+        calls.append((design.problem.T, design.kappa_a))
+        return Limit()
+
+    monkeypatch.setattr(measures, "empirical_delta_theta_limit", stub)
+    clear_problem_cache()
+    small = {"N": 2, "topology": "path"}
+    for extra in ({}, {"rho": 0.5}, {"c1": 0.5}, {"T": 3.0}, {"kappa_a": 0.01}):
+        row = run_configuration(paper, dict(small, **extra), ("empirical_limit_real",))
+        assert row["error"] is None and row["empirical_limit_real"] == 0.5
+    clear_problem_cache()
+    assert calls == [(paper.T, 0.001), (3.0, 0.001), (paper.T, 0.01)]
+
+
+def test_real_loop_empirical_limit_does_not_read_rho(paper):
+    """The premise of that key, without the cache: rho does not change the limit."""
+    from lmi_ptc.robust import design_real_loop
+    from lmi_ptc.studies import empirical_delta_theta_limit
+    from lmi_ptc.studies.rows import build_problem
+    pb = build_problem(paper, {"N": 2, "topology": "path"})
+    a, b = (empirical_delta_theta_limit(design_real_loop(p), max_runs=4)
+            for p in (pb, pb.replace(rho=0.5)))
+    assert a.upper == b.upper and a.lower == b.lower
+
+
 def test_progress_bar_stays_when_done(paper, capsys):
     """The bar vanished at the end (leave=False: its line blanked), taking the study's duration
     with it; it stays, at 100 %."""

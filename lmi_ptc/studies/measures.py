@@ -6,8 +6,8 @@ measures that do not depend on Theorem 3's options are cached per process, keyed
 read: the direct LMI and the constant-theta limit on the network, K, G, the profile, the model
 and the LMI's form (not T or rho); the real loop's least b on the network, K, G, the profile
 and kappa_a (searched once for every T >= ``REAL_B_FLOOR``: :func:`_m_b_real`); the real-loop
-design's empirical limit on the problem and kappa_a. A grid over c1 or the margin computes
-them once, a grid over T the least b once.
+design's empirical limit on the same and T (its runs read no rho). A grid over c1, the margin
+or rho computes them once, a grid over T the least b once.
 """
 
 import json
@@ -155,12 +155,6 @@ def _real_design(ctx):
     return ctx["real_design"]
 
 
-def _real_key(ctx):
-    # the real-loop design reads the whole problem and kappa_a, not Theorem 3's options
-    return json.dumps({"problem": ctx["problem"].to_dict(), "kappa_a": ctx["options"]["kappa_a"]},
-                      sort_keys=True, default=repr)
-
-
 def _real_b_search(ctx):
     """The real-loop design searched from ``b >= floor = min(T, REAL_B_FLOOR)``, one per
     process for all the rows that differ in T (at or above the floor), rho or Theorem 3's
@@ -193,8 +187,11 @@ def _m_empirical(ctx):
 
 
 def _m_empirical_real(ctx):
-    return _cached(("empirical_limit_real", _real_key(ctx)), lambda: float(
-        empirical_delta_theta_limit(_real_design(ctx)).upper))
+    """The real-loop design's empirical limit: its runs (linear chains, the design's b and P, T)
+    read neither rho nor Theorem 3's options."""
+    pb = ctx["problem"]
+    key = ("empirical_limit_real", pb.T, ctx["options"]["kappa_a"], _robust_key(pb))
+    return _cached(key, lambda: float(empirical_delta_theta_limit(_real_design(ctx)).upper))
 
 
 def _m_error_tf(ctx):

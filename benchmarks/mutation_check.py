@@ -211,6 +211,12 @@ HARMLESS = {
         "stop rule at the exact width: one bisection step more",
     ("lmi_ptc.studies.measures", "_robust_key", 0):
         "equivalent: the key is used within one process, where to_dict's order is fixed",
+    ("lmi_ptc.studies.measures", "_m_b_real", 2):
+        "equivalent: at search.b == T both branches give T (the recheck at b = T on the "
+        "search's P holds, its b being certified)",
+    ("lmi_ptc.studies.measures", "_m_empirical_real", 0):
+        "equivalent: without its tag the key (T, kappa_a, network key) equals no other "
+        "measure's key (each other starts with its measure's name)",
     ("lmi_ptc.studies.measures", "_direct_lmi", 0):
         "equivalent in value: design=True also builds the design at the certified scale "
         "(slower); max_delta_theta is the same",

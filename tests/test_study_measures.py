@@ -184,6 +184,17 @@ def test_real_loop_least_b_searched_once_over_T(paper, monkeypatch):
     assert 1.0 < b_min < 4.0 and rows[3]["b_real"] == 4.0  # the T above b_min: b = T
 
 
+def test_real_loop_least_b_not_certified_is_nan_not_an_error_row(paper):
+    """A box beyond the real loop's certified limit (0.5091 uniform on the example's network):
+    no b is certified by the shared search, so b_real is NaN in a row without an error, as the
+    other measures of a not certified design."""
+    clear_problem_cache()
+    row = run_configuration(paper, {"N": 2, "topology": "path", "delta_theta": 0.9},
+                            ("b_real",))
+    clear_problem_cache()
+    assert row["error"] is None and np.isnan(row["b_real"])
+
+
 def test_real_loop_least_b_at_T_rechecked_on_the_shared_P(paper):
     """A design's residual_at(b) holds above its least b and fails below it."""
     from lmi_ptc.design.certificates import holds
@@ -214,11 +225,11 @@ def test_real_loop_empirical_limit_keyed_on_what_its_runs_read(paper, monkeypatc
     monkeypatch.setattr(measures, "empirical_delta_theta_limit", stub)
     clear_problem_cache()
     small = {"N": 2, "topology": "path"}
-    for extra in ({}, {"rho": 0.5}, {"c1": 0.5}, {"T": 3.0}, {"kappa_a": 0.01}):
+    for extra in ({}, {"rho": 0.5}, {"c1": 0.5}, {"T": 3.0}, {"kappa_a": 0.01}, {"N": 3}):
         row = run_configuration(paper, dict(small, **extra), ("empirical_limit_real",))
         assert row["error"] is None and row["empirical_limit_real"] == 0.5
     clear_problem_cache()
-    assert calls == [(paper.T, 0.001), (3.0, 0.001), (paper.T, 0.01)]
+    assert calls == [(paper.T, 0.001), (3.0, 0.001), (paper.T, 0.01), (paper.T, 0.001)]
 
 
 def test_real_loop_empirical_limit_does_not_read_rho(paper):

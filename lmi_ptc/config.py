@@ -36,7 +36,13 @@ import numpy as np
 
 from ._validation import (check_c1, nonnegative_real, positive_int, positive_real, probability,
                           progress_option)
+from .error_systems import MODELS as _MODELS
 from .exceptions import ConfigError, ModelError
+# the names the library accepts, so that a file and the library accept the same ones
+from .studies import MEASURES
+from .studies.measures import ROBUST_METHODS as _ROBUST_METHODS  # the real loop's too
+from .studies.rows import TOPOLOGIES as _TOPOLOGIES
+from .synthesis import METHODS as _SYNTHESIS_METHODS, OBJECTIVES as _OBJECTIVES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -82,11 +88,6 @@ _LIST = (list,)
 _STR = (str,)
 
 _THEOREMS = (2, 3, 4)
-_MODELS = ("paper", "real")
-_OBJECTIVES = ("allowable", "trace", "feasibility")        # lmi_ptc.synthesis.OBJECTIVES
-_SYNTHESIS_METHODS = ("decomposed", "full", "lyapunov")    # lmi_ptc.synthesis.METHODS
-_ROBUST_METHODS = ("auto", "vertices", "s-procedure")      # the real loop's, and the studies'
-_TOPOLOGIES = ("path", "ring", "star", "complete", "random")
 
 
 def _c1(value, name):
@@ -284,7 +285,6 @@ def _check_study(data, source):
     sweep_opts, plots = data.get("sweep", {}), data.get("plots", {})
     measures = list(sweep_opts.get("measures", DEFAULT_MEASURES))
     if "measures" in sweep_opts:
-        from .studies import MEASURES
         unknown = [m for m in measures if not isinstance(m, str) or m not in MEASURES]
         if unknown:
             raise ConfigError(f"{source}: [sweep] measures {unknown} are not measures; "

@@ -18,7 +18,7 @@ from ..exceptions import ModelError
 from ..model import Network
 from .measures import DEFAULT_DESIGN, MEASURES
 
-__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES",
+__all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "TOPOLOGIES",
            "build_problem", "run_configuration", "run_row"]
 
 
@@ -40,6 +40,9 @@ MEASURE_AXES = ("robust_method",)
 
 #: Every axis of a sweep (the keys of a study's [grid]): network, problem, design, measures.
 AXES = NETWORK_AXES + PROBLEM_AXES + DESIGN_AXES + MEASURE_AXES
+
+#: The networks the ``topology`` axis builds.
+TOPOLOGIES = ("path", "ring", "star", "complete", "random")
 
 
 def _random_connected(N, seed, p):
@@ -103,7 +106,7 @@ def _rebuilt_network(base, config):
         p = np.zeros(N)
         p[pinned] = 1.0
         net = Network(adj, p)
-    elif topology in ("path", "ring", "star", "complete"):
+    elif topology in TOPOLOGIES:   # "random" is the branch above
         net = getattr(Network, topology)(N, pinned=pinned)
     else:
         raise ModelError("topology must be path, ring, star, complete or random; "

@@ -270,9 +270,8 @@ def _cmd_sweep(args):
     except KeyboardInterrupt as exc:
         done = (f"{len(exc.table)} of {exc.total} rows" if isinstance(exc, SweepInterrupted)
                 else "every row")
-        print(f"lmi-ptc: interrupted: {done} kept in {journal}; finish with: lmi-ptc sweep "
-              f"{shlex.quote(args.config)} --out {shlex.quote(str(out))} --resume",
-              file=sys.stderr)
+        _say(f"interrupted: {done} kept in {journal}; finish with: lmi-ptc sweep "
+             f"{shlex.quote(args.config)} --out {shlex.quote(str(out))} --resume")
         return 130
     finally:
         if kind == "dask":

@@ -139,7 +139,7 @@ def test_sweep_reports_rows_as_lines_without_tqdm(tmp_path, capsys, no_tqdm):
                      '[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
     assert main(["sweep", str(study), "--out", str(tmp_path / "a")]) == 0
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lmi-ptc sweep:")]
-    assert lines[0] == "lmi-ptc sweep: 1/2 row 1: done"
+    assert lines[0] == "lmi-ptc sweep: 1/2 row 0: done"
     assert lines[-1] == "lmi-ptc sweep: 2/2 2 rows, 0 with errors"
     assert main(["sweep", str(study), "--out", str(tmp_path / "b"), "--quiet"]) == 0
     assert "lmi-ptc sweep:" not in capsys.readouterr().err

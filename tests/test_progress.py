@@ -196,14 +196,14 @@ def test_simulate_progress_true_draws_a_bar_throttled(paper_design, capsys):
 
 
 def test_sweep_reports_rows_to_a_callback(paper, tmp_path):
-    """sweep took only True/False (a bar or nothing): a callback hears every row, 1-based, and
+    """sweep took only True/False (a bar or nothing): a callback hears every row (by its index, as the summary and the journal), and
     the end; a resumed study counts its journaled rows first."""
     from lmi_ptc.studies import sweep
     calls, journal = Calls(), tmp_path / "rows.jsonl"
     grid = {"c1": [0.5, 0.7, 0.9]}
     sweep(paper, grid, ("c",), executor="serial", progress=calls)
     assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3), (3, 3)]
-    assert [c[2] for c in calls[:3]] == ["row 1: done", "row 2: done", "row 3: done"]
+    assert [c[2] for c in calls[:3]] == ["row 0: done", "row 1: done", "row 2: done"]
     assert calls[-1][2] == "3 rows, 0 with errors"
     # a journal holding row 1, then the resume: 1 from the journal, rows 2 and 3, the end
     from lmi_ptc.exceptions import SweepInterrupted

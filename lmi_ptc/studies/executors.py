@@ -35,7 +35,8 @@ __all__ = ["Collector", "run_serial", "run_on_executor", "run_local_pool"]
 
 class Collector:
     """The rows of a sweep as they finish: in grid order, in the journal, to the progress
-    reporter (:class:`lmi_ptc._progress.Reporter`: rows done so far, the last row's outcome)."""
+    reporter (:class:`lmi_ptc._progress.Reporter`: rows done so far, the last row's outcome, the
+    row by its index as in :meth:`SweepTable.summary` and the journal)."""
 
     def __init__(self, n_rows, done, journal, report):
         self.rows = [None] * n_rows
@@ -54,7 +55,7 @@ class Collector:
             self.journal.append(items, lost)
         self.count += len(items)
         i, row = items[-1]
-        self.report.advance(self.count, f"row {i + 1}: " + ("error" if row.get("error")
+        self.report.advance(self.count, f"row {i}: " + ("error" if row.get("error")
                                                             else "done"))
 
     def missing(self, indices):

@@ -224,8 +224,9 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
         True (default): a tqdm progress bar when tqdm is installed (silent without it); False
         silent; a callable ``progress(done, total, message)`` is called as rows finish (``done``
         the rows finished so far, journaled rows of a resumed study included; ``total`` the
-        rows of the study; the message the last row's number, 1-based, and ``done`` or
-        ``error``) and once more at the end (``done == total`` unless interrupted).
+        rows of the study; the message the last row's index, as :meth:`SweepTable.summary`
+        and the journal number rows, and ``done`` or ``error``) and once more at the end
+        (``done == total`` unless interrupted).
     max_workers : int, optional
         Workers of the local pool (default: the number of CPUs).
     journal : str or path-like, optional

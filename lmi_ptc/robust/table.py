@@ -184,15 +184,6 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
     time_limit = optional_time_limit(time_limit)
     for method in tuple(methods) + tuple(real_methods):
         check_method(method)
-    total = 3 + len(tuple(methods)) + len(tuple(real_methods))
-    with reporter(progress, total, "conservatism table") as report:
-        return _table(problem, c1, kappa_a, margin, profile, published, methods, real_methods,
-                      rtol, time_limit, report)
-
-
-def _table(problem, c1, kappa_a, margin, profile, published, methods, real_methods, rtol,
-           time_limit, report):
-    """The rows of :func:`conservatism_table`, its arguments checked."""
     d, note = resolve_profile(problem, profile)
     # The bounds are scale-invariant along the profile; a valid delta_theta in its direction.
     along = problem.replace(delta_theta=0.5 * d / d.max())
@@ -205,12 +196,14 @@ def _table(problem, c1, kappa_a, margin, profile, published, methods, real_metho
                 "(allowable), docs/conventions.md §7",
                 "the paper's number; docs/conventions.md §7: 1/||Pc Ag||_2 with He(Pc Ac) = -2 I, "
                 "which violates (58)", model="published")]
-    rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
-    report.step("the pencil bounds")
-    for model, forms in (("paper", methods), ("real", real_methods)):
-        rows += _robust_rows(row, problem, d, note, model, forms, kappa_a, rtol, time_limit,
-                             report)
-    report.finish(f"{len(rows)} rows")
+    total = 3 + len(tuple(methods)) + len(tuple(real_methods))
+    with reporter(progress, total, "conservatism table") as report:
+        rows += _pencil_rows(row, along, c1, kappa_a, margin, time_limit, note)
+        report.step("the pencil bounds")
+        for model, forms in (("paper", methods), ("real", real_methods)):
+            rows += _robust_rows(row, problem, d, note, model, forms, kappa_a, rtol, time_limit,
+                                 report)
+        report.finish(f"{len(rows)} rows")
     return tuple(rows)
 
 

@@ -88,22 +88,7 @@ def test_simulate_command(tmp_path, capsys):
 
 @pytest.mark.parametrize("kind", ["constant", "random", "adversarial"])
 def test_simulate_json_sensitivity_models(tmp_path, capsys, kind, strict_json):
-    cfg = _write(tmp_path, f"""
-[problem]
-n = 1
-lbar = [[2.0, -1.0], [-1.0, 1.0]]
-K = [2.0]
-G = [3.0]
-delta_theta = 0.01
-T = 1.0
-[design]
-theorem = 3
-c1 = 0.5
-kappa_a = 0.1
-[simulation]
-sensitivity = "{kind}"
-plant = "linear"
-""")
+    cfg = _write(tmp_path, LINEAR + f'sensitivity = "{kind}"\n')  # in its [simulation]
     assert main(["simulate", str(cfg), "--json"]) == 0
     data = strict_json(capsys.readouterr().out)
     assert data["stop_reason"] == "prescribed_time"

@@ -6,14 +6,18 @@ With ``Lbar = U diag(lambda) U'`` (U orthogonal) and ``W = kron(U, I_n)``,
 ``Pc = W blockdiag(P_i) W'`` (what the decomposed synthesis returns) therefore
 turns every inequality built only from Pc, Ac, D and I into n x n blocks, and
 ``P0 = kron(I_N, p0)`` turns those built from P0 into N copies of one block.
+:class:`EigenbasisMatrix` is a Lyapunov matrix over ``[etahat; eps]`` kept in that form, one
+block per interval of the spectrum (the eigenbasis method of the robust LMIs,
+docs/conventions.md §9).
 """
 
 import numpy as np
 
+from ._validation import dense_memory
 from .model import he
 from .tolerances import SYMMETRY_RTOL
 
-__all__ = ["assemble_from_eigenbasis", "he_blocks", "Eigenbasis"]
+__all__ = ["assemble_from_eigenbasis", "he_blocks", "Eigenbasis", "EigenbasisMatrix"]
 
 
 def assemble_from_eigenbasis(U, blocks):
@@ -100,3 +104,126 @@ class Eigenbasis:
         """``min(lambda_min(Pc), c lambda_min(P0))``: W is orthogonal, so the eigenvalues of Pc
         are those of its blocks."""
         return min(np.linalg.eigvalsh(self.Pc_blocks).min(), c * np.linalg.eigvalsh(self.p0)[0])
+
+
+class EigenbasisMatrix:
+    """A symmetric matrix over ``q`` stacked state vectors of N agents (``[etahat; eps]``,
+    ``q = 2``, or ``etahat``, ``q = 1``) given in the Laplacian eigenbasis (docs/conventions.md
+    §9): ``P = T' blockdiag(B_p(i)) T``, where ``T`` maps each state vector ``x`` to its
+    eigen-coordinates ``(U' kron I_n) x`` and groups them by eigenvalue (block i holds the q
+    n-vectors of eigenvalue ``lambda_i``), and ``p(i)`` is the piece (an interval of the
+    spectrum) that contains ``lambda_i``.
+
+    Its eigenvalues are those of the blocks of the pieces that hold an eigenvalue; applying P
+    needs the eigenvectors of Lbar unless there is a single piece (then ``P = kron(I_N, B)`` in
+    the agent-major order of each agent's q n-vectors, and nothing of size N x N is formed).
+
+    Parameters
+    ----------
+    network : Network
+        The network whose Lbar defines the basis.
+    n : int
+        The agents' order.
+    pieces : (k, 2) array_like
+        ``[lo, hi]`` of each piece, ascending and disjoint.
+    blocks : (k, q n, q n) array_like
+        The block of each piece.
+    eigenvalue_piece : (N,) array_like of int, optional
+        The piece of each eigenvalue of Lbar, in the order of ``network.eigenvalues``; found
+        from the eigenvalues when first needed (not needed for a single piece).
+
+    Attributes
+    ----------
+    N, n, q : int
+    pieces, blocks : ndarray
+    shape : tuple
+        ``(q n N, q n N)``.
+    """
+
+    def __init__(self, network, n, pieces, blocks, eigenvalue_piece=None):
+        self.network, self.n = network, int(n)
+        self.pieces = np.array(pieces, dtype=float).reshape(-1, 2)
+        self.blocks = np.array(blocks, dtype=float)
+        self.N = network.N
+        self.q = self.blocks.shape[-1] // self.n
+        size = self.q * self.n * self.N
+        self.shape = (size, size)
+        self._eigenvalue_piece = (None if eigenvalue_piece is None
+                                  else np.asarray(eigenvalue_piece, dtype=int))
+
+    def __repr__(self):
+        return (f"EigenbasisMatrix(N={self.N}, n={self.n}, q={self.q}, "
+                f"pieces={len(self.pieces)})")
+
+    @property
+    def single(self):
+        """One piece: ``P = kron(I_N, B)`` (per agent), without the eigenvectors."""
+        return len(self.blocks) == 1
+
+    def eigenvalue_piece(self):
+        """The piece of each eigenvalue of Lbar (ascending), from ``network.eigenvalues``."""
+        if self._eigenvalue_piece is None:
+            lam = self.network.eigenvalues
+            k = np.searchsorted(self.pieces[:, 0], lam, side="right") - 1
+            k = np.clip(k, 0, len(self.pieces) - 1)
+            if np.any(lam < self.pieces[k, 0]) or np.any(lam > self.pieces[k, 1]):
+                raise ValueError("an eigenvalue of Lbar lies outside every piece of the matrix")
+            self._eigenvalue_piece = k
+        return self._eigenvalue_piece
+
+    def lambda_min(self):
+        """The smallest eigenvalue of P: the least over the pieces' blocks (exact when every
+        piece holds an eigenvalue, as the searches' pieces do in the per-eigenvalue mode; a
+        lower bound otherwise)."""
+        return float(np.linalg.eigvalsh(self.blocks)[:, 0].min())
+
+    def lambda_max(self):
+        """The largest eigenvalue of P (the greatest over the blocks; an upper bound as for
+        :meth:`lambda_min`)."""
+        return float(np.linalg.eigvalsh(self.blocks)[:, -1].max())
+
+    def weights(self, parts):
+        """``P xi`` split like ``xi``: for rows ``parts`` (q arrays of shape (M, nN), agent-major),
+        the q arrays of rows of ``P xi``."""
+        M, N, n, q = parts[0].shape[0], self.N, self.n, self.q
+        X = np.stack([np.asarray(p, dtype=float).reshape(M, N, n) for p in parts], axis=2)
+        X = X.reshape(M, N, q * n)
+        if self.single:
+            W = X @ self.blocks[0]
+        else:
+            U = self.network.eigenvectors
+            Z = (U.T @ X.transpose(1, 0, 2).reshape(N, M * q * n)).reshape(N, M, q * n)
+            Z = np.einsum("iab,imb->ima", self.blocks[self.eigenvalue_piece()], Z)
+            W = (U @ Z.reshape(N, M * q * n)).reshape(N, M, q * n).transpose(1, 0, 2)
+        W = W.reshape(M, N, q, n)
+        return tuple(W[:, :, j, :].reshape(M, N * n) for j in range(q))
+
+    def __matmul__(self, x):
+        """``P @ x`` for a vector of length ``q n N`` (or rows of such vectors)."""
+        x = np.asarray(x, dtype=float)
+        rows = np.atleast_2d(x)
+        m = self.n * self.N
+        out = np.concatenate(self.weights(tuple(rows[:, j * m:(j + 1) * m]
+                                                for j in range(self.q))), axis=1)
+        return out[0] if x.ndim == 1 else out
+
+    def toarray(self):
+        """P as a dense ``(q n N, q n N)`` array (memory-checked before it is built)."""
+        N, n, q = self.N, self.n, self.q
+        dense_memory(2, q * n * N, f"the dense eigenbasis matrix of N = {N} followers",
+                     "P and a workspace")
+        if self.single:
+            B = self.blocks[0].reshape(q, n, q, n)          # B[part, state, part, state]
+            return np.einsum("jakb,xy->jxakyb", B, np.eye(N)).reshape(self.shape)
+        U = self.network.eigenvectors
+        C = self.blocks[self.eigenvalue_piece()]          # (N, q n, q n), eigen index first
+        out = np.empty((q, N, n, q, N, n))
+        for a in range(q * n):
+            for c in range(q * n):
+                out[a // n, :, a % n, c // n, :, c % n] = (U * C[:, a, c]) @ U.T
+        out = out.reshape(self.shape)
+        return 0.5 * (out + out.T)
+
+    def to_dict(self):
+        return {"N": self.N, "n": self.n, "pieces": self.pieces.tolist(),
+                "blocks": self.blocks.tolist()}

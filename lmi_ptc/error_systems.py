@@ -25,7 +25,8 @@ from ._validation import finite_array, one_of, sensitivity_errors
 
 __all__ = ["sign_vertices", "column_scaled", "vertex_deviations", "uncertainty_factors",
            "ErrorSystem", "PaperErrorSystem", "RealErrorSystem", "ERROR_SYSTEMS", "MODELS",
-           "error_system", "leader_bias_bound", "LEADER_ASSUMPTION", "certificate_assumption"]
+           "error_system", "EigenvalueBlock", "leader_bias_bound", "LEADER_ASSUMPTION",
+           "certificate_assumption"]
 
 
 def sign_vertices(m):
@@ -93,9 +94,21 @@ class ErrorSystem:
         self.delta_theta = np.asarray(delta_theta, dtype=float)
         self.active = self.delta_theta > 0
         self.m = int(self.active.sum())
-        self.H, self.F = uncertainty_factors(problem, self.active)
 
-    # The 2nN-sized matrices are built on first use: (33)'s etahat-block tests never need them.
+    # Every stacked matrix is built on first use: (33)'s etahat-block tests never need the
+    # 2nN-sized ones, and the eigenbasis method (EigenvalueBlock) needs none of them.
+    @cached_property
+    def _factors(self):
+        return uncertainty_factors(self.problem, self.active)
+
+    @property
+    def H(self):
+        return self._factors[0]
+
+    @property
+    def F(self):
+        return self._factors[1]
+
     @cached_property
     def E(self):
         return self._uncertainty_columns()
@@ -194,6 +207,70 @@ class RealErrorSystem(ErrorSystem):
 
     def _eps_row_coupling(self, Dl, Z):
         return -Dl
+
+
+class EigenvalueBlock:
+    """The error system ``model`` over a uniform box, restricted to one eigenvalue mu of Lbar
+    (docs/conventions.md §9).
+
+    For a uniform box ``|theta_k - 1| <= delta`` every matrix of an error system is
+    ``kron(I_N, X)`` or ``kron(Lbar, X)``, so in the eigenbasis of Lbar (``kron(U, I_n)`` on
+    etahat, on eps and ``U`` on the uncertainty channel) it splits into one block per
+    eigenvalue mu: the error system of a *single follower pinned to the leader with weight
+    mu*. Its matrices, with ``e_1 = [1, 0, ..., 0]``:
+
+    * ``nominal = M(mu) = [[A - mu B K, G' e_1], [0, A - G' C]] = base - mu slope``;
+    * ``E = [G'; 0]`` ((33)) or ``[G'; -G']`` (the real loop), ``Fb = [e_1, e_1]``;
+    * ``D2 = blockdiag(D_c, D_c)``, ``E_phi = [0; I_n]``.
+
+    The attributes are those of :class:`ErrorSystem` that the builders of
+    :mod:`lmi_ptc.inequalities` read, so a block goes through the same builders as the whole
+    system (one uncertain channel, ``m = 1``). ``mu`` may be a number or a CVXPY parameter
+    (the SDPs of :mod:`lmi_ptc.robust.spectral` compile once for every eigenvalue).
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+        Its n, K and G (nothing of size N is read).
+    model : {"paper", "real"}
+    delta : float
+        The uniform box's half-width (the scale of a unit profile in the scale searches).
+    mu : float or cvxpy expression
+        The eigenvalue.
+    """
+
+    def __init__(self, problem, model, delta, mu):
+        self.problem, self.model = problem, one_of(model, "model", tuple(ERROR_SYSTEMS))
+        self.mu = mu
+        n = problem.n
+        A, B, C = problem.agent_matrices
+        G = problem.G.T
+        e1 = np.eye(1, n)
+        Z = np.zeros((n, n))
+        self.delta_theta = np.array([float(delta)])
+        self.active = np.array([True])
+        self.m = 1
+        self.base = np.block([[A, G @ e1], [Z, A - G @ C]])
+        self.slope = np.block([[B @ problem.K, Z], [Z, Z]])
+        self.E = np.vstack([G, np.zeros((n, 1)) if self.model == "paper" else -G])
+        self.Fb = np.hstack([e1, e1])
+        self.H, self.F = G, e1
+        self.D2 = sla.block_diag(problem.Dc, problem.Dc)
+        self.E_phi = np.vstack([Z, np.eye(n)])
+
+    @property
+    def nominal(self):
+        """``M(mu) = base - mu slope``."""
+        return self.base - self.mu * self.slope
+
+    def stability_system(self):
+        """``(A, H, F)`` whose quadratic stability over the box the scale search tests: (33)'s
+        etahat block ``(A - mu B K, G', e_1)`` (its eps block does not depend on theta), the
+        real loop's whole block ``(M(mu), E, Fb)``."""
+        if self.model == "paper":
+            n = self.problem.n
+            return self.nominal[:n, :n], self.H, self.F
+        return self.nominal, self.E, self.Fb
 
 
 #: The error systems by name.

@@ -479,18 +479,29 @@ def quadratic_stability_vertex(P, A, E):
     return he(P @ A), he(P @ E)
 
 
-def quadratic_stability_sprocedure(P, A, H, F, d2, lam):
+def quadratic_stability_sprocedure(P, A, H, F, d2, lam, gram=None):
     """Quadratic stability of ``A + H diag(theta - 1) F`` over the box of scale s, S-procedure
     with diagonal multipliers ``Lam = diag(lam)``: ``M0 + s^2 N0 < 0``,
     ``M0 = [[He(P A), P H], [H' P, -Lam]]``, ``N0 = blockdiag(F' Lam diag(d)^2 F, 0)``; returns
     ``(M0, N0)`` (numpy or CVXPY). (33)'s etahat block: ``(A, H, F) = (Ac, H, F)``; the real
-    loop: ``(M(I), E, Fb)``."""
-    m, size = F.shape
+    loop: ``(M(I), E, Fb)``. A single channel may come as ``gram = d^2 F' F`` instead of
+    ``F, d2`` (:func:`_channel_term`)."""
+    m, size = H.shape[1], H.shape[0]
     PH = P @ H
     M0 = _bmat([[he(P @ A), PH], [PH.T, -_diag(lam)]])
-    N0 = _bmat([[F.T @ _diag(_weighted(lam, d2)) @ F, np.zeros((size, m))],
+    N0 = _bmat([[_channel_term(F, lam, d2, gram), np.zeros((size, m))],
                 [np.zeros((m, size)), np.zeros((m, m))]])
     return M0, N0
+
+
+def _channel_term(F, lam, w2, gram=None):
+    """``F' diag(lam w2) F``, the S-procedure's weighted uncertainty channels; a single channel
+    may instead come as its weighted Gram matrix ``gram = w2 F' F`` (then ``lam gram``): the
+    scaled eigenbasis SDPs of :mod:`lmi_ptc.robust.spectral` give it as a CVXPY parameter, which
+    keeps them DPP (a parameter ``F`` would enter twice)."""
+    if gram is not None:
+        return lam[0] * gram
+    return F.T @ _diag(_weighted(lam, w2)) @ F
 
 
 def _weighted(lam, w):
@@ -522,20 +533,22 @@ def robust_decay_sprocedure(P, system, kappa_a, lam, D2=None):
     ``K_decay = blockdiag(He(P D2) + kappa_a P, 0)``,
     ``K_lam = [[Fb' Lam R^2 Fb, 0], [0, -Lam]]``, ``R = diag(delta_theta)`` on the uncertain
     followers; ``D2`` (default ``system.D2``) is zero after t_f, where the gain is constant.
-    Returns ``(U, K_decay, K_lam)`` (numpy or CVXPY)."""
+    Returns ``(U, K_decay, K_lam)`` (numpy or CVXPY). A system with one channel may give it as
+    ``system.gram = R^2 Fb' Fb`` (:func:`_channel_term`)."""
     m = system.m
     r2 = system.delta_theta[system.active] ** 2
     PE = P @ system.E
-    size = system.Fb.shape[1]
+    size = system.E.shape[0]
     U = _bmat([[he(P @ system.nominal), PE], [PE.T, np.zeros((m, m))]])
     decay = he(P @ (system.D2 if D2 is None else D2)) + kappa_a * P
     K_decay = _bmat([[decay, np.zeros((size, m))], [np.zeros((m, size)), np.zeros((m, m))]])
-    K_lam = _bmat([[system.Fb.T @ _diag(_weighted(lam, r2)) @ system.Fb, np.zeros((size, m))],
+    gram = getattr(system, "gram", None)
+    K_lam = _bmat([[_channel_term(system.Fb, lam, r2, gram), np.zeros((size, m))],
                    [np.zeros((m, size)), -_diag(lam)]])
     return U, K_decay, K_lam
 
 
-def phi_young(P, system, rho_norm, weight):
+def phi_young(P, system, rho_norm, weight, counts=None):
     """(52) for a full P (docs/conventions.md §8): the least ``kappa_b`` with
     ``Q_phi(w) - kappa_b P <= 0``, ``Q_phi(w) = w P E_phi E_phi' P + (||A_rho||_2^2 / w) J``,
     ``J = [I, I]' [I, I]``.
@@ -546,10 +559,16 @@ def phi_young(P, system, rho_norm, weight):
     ``2 xi' P E_phi b Phi <= (2/alpha) |E_phi' P xi| ||A_rho||_2 |eta|
     <= (1/alpha) xi' Q_phi(w) xi <= (kappa_b/alpha) xi' P xi``.
     The caller minimizes kappa_b over w (a convex function of w).
+
+    ``P E_phi E_phi' P`` and ``J`` are ``kron(I_N, .)`` in the Laplacian eigenbasis and
+    ``||A_rho||_2`` is a number, so with P in that basis (``P`` a stack of blocks, ``system`` an
+    :class:`~lmi_ptc.error_systems.EigenvalueBlock`, ``counts`` their multiplicities) the
+    inequality splits into the same inequality block by block (docs/conventions.md §9).
     """
     PE = P @ system.E_phi
-    nN = system.problem.nN
-    J = np.block([[np.eye(nN), np.eye(nN)], [np.eye(nN), np.eye(nN)]])
-    Q = weight * (PE @ PE.T) + (rho_norm ** 2 / weight) * J
+    half = system.E_phi.shape[1]
+    J = np.kron(np.ones((2, 2)), np.eye(half))
+    Q = weight * (PE @ np.swapaxes(PE, -1, -2)) + (rho_norm ** 2 / weight) * J
     return ThresholdInequality("(52)", "Q_phi(w) - kappa_b P <= 0  (Young's inequality)",
-                               "kappa_b_young", (PencilBlock(0.5 * (Q + Q.T), -P),))
+                               "kappa_b_young",
+                               (PencilBlock(0.5 * (Q + np.swapaxes(Q, -1, -2)), -P, counts),))

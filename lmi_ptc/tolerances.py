@@ -26,7 +26,8 @@ __all__ = [
     "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
     "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_DECADES", "PHI_WEIGHT_STEPS",
-    "SUMMARY_VERTEX_LIMIT",
+    "SUMMARY_VERTEX_LIMIT", "EXACT_SPECTRUM_MAX_N", "EIGENVALUE_PAD_FACTOR", "COVER_MIN_WIDTH_RTOL",
+    "FULL_FORM_MAX_SIZE", "ASSEMBLED_RECHECK_MAX_SIZE", "MODAL_COND_MAX",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
@@ -211,6 +212,30 @@ PHI_WEIGHT_STEPS = 80       #: Steps of that search: :data:`PHI_WEIGHT_DECADES`.
 #: A design's summary checks its V along the real loop (2^m vertex inequalities) up to this
 #: many uncertain followers; beyond, ``design.real_loop_check()`` does on request.
 SUMMARY_VERTEX_LIMIT = 8
+
+#: The eigenbasis method of the robust LMIs (docs/conventions.md §9): ``spectrum="auto"`` covers
+#: every distinct eigenvalue of Lbar (dense eigenvalues, about a second at 2000 followers) up to
+#: this many followers, and beyond it a rigorous enclosure of the spectrum (sparse).
+EXACT_SPECTRUM_MAX_N = 2000
+#: The computed eigenvalues of Lbar are taken to lie within ``EIGENVALUE_PAD_FACTOR * N * eps *
+#: lambda_max`` of the exact ones (LAPACK's symmetric eigensolvers are backward stable, with an
+#: error bound ``p(N) eps ||Lbar||_2`` of modest p(N)); every eigenvalue is certified on that
+#: interval around it.
+EIGENVALUE_PAD_FACTOR = 8.0
+#: The interval cover of an enclosure splits a failing piece until it is narrower than this
+#: (relative to its upper end); a failing piece that narrow is not certified.
+COVER_MIN_WIDTH_RTOL = 1e-9
+#: The eigenbasis SDPs are solved in the modal coordinates of their block unless its real
+#: eigenbasis has a condition number above this (a nearly defective block keeps its coordinates).
+MODAL_COND_MAX = 1e8
+#: ``method="auto"`` of the robust LMIs takes the full S-procedure (exact for any box, diagonal
+#: multipliers) for a box that is not uniform while its LMI is at most this size (2nN + m for the
+#: real loop, nN + m for (33)'s etahat block: a path of 12 followers' real loop, size 60, takes
+#: about 30 s), and the eigenbasis method (through the box of the largest entry) beyond.
+FULL_FORM_MAX_SIZE = 64
+#: An eigenbasis design is also rechecked on its assembled (dense) P in the agent basis, as the
+#: full-block S-procedure LMI, while that LMI (2nN + N) is at most this size.
+ASSEMBLED_RECHECK_MAX_SIZE = 1200
 
 #: Random vertices sampled (besides the two uniform ones) for the constant-theta limit of a
 #: conservatism table with more than ``VERTEX_N_LIMIT`` uncertain followers.

@@ -135,8 +135,9 @@ def test_real_loop_design_rechecked_by_eigenvalues(real):
 
 def test_certified_sensitivity_of_the_real_loop_exceeds_33s():
     """The real loop's certified box (uniform profile) lies between (33)'s and the real loop's
-    constant-theta limit, and its design is certified."""
-    real = certified_delta_theta(PB, profile="uniform", model="real")
+    constant-theta limit, and its design is certified (the full S-procedure; the eigenbasis
+    method, which "auto" takes for a uniform box, is tested in test_eigenbasis.py)."""
+    real = certified_delta_theta(PB, profile="uniform", model="real", method="s-procedure")
     paper = certified_delta_theta(PB, profile="uniform", model="paper", design=False)
     limit = constant_theta_limit(PB, profile="uniform", model="real")
     assert real.model == "real" and real.method == "s-procedure" and real.converged

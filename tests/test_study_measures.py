@@ -52,11 +52,13 @@ def test_keyed_out_fields_do_not_change_the_robust_values(paper):
         assert a.max_delta_theta == b.max_delta_theta
 
 
-def test_direct_lmi_form_is_an_option_auto_the_s_procedure(paper, robust_calls):
+def test_direct_lmi_form_is_an_option_auto_resolved_per_problem(paper, robust_calls):
+    """A study's "auto" reaches the library, which resolves it per problem (the example's box is
+    not uniform: the S-procedure at N = 4)."""
     table = sweep(paper, {"robust_method": ["auto", "vertices"]}, ("direct_lmi",),
                   executor="serial", progress=False)
     auto, vertices = table.rows
-    assert [c[1] for c in robust_calls] == ["s-procedure", "vertices"]
+    assert [c[1] for c in robust_calls] == ["auto", "vertices"]
     assert auto["robust_method"] == "auto" and auto["direct_lmi"] == pytest.approx(
         vertices["direct_lmi"], rel=1e-3)   # the paper example: the same limit
     # the sweep option sets the rows without the axis, and becomes an axis

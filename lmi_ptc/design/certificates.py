@@ -49,6 +49,8 @@ CERTIFICATES = {
     "robust_decay": ("(dV-final)", "b He(P M(Theta)) + He(P D2) + kappa_a P <= 0 on the box",
                      False),
     "robust_decay_vertices": ("(dV-final)", "the vertex form at the S-procedure's P", False),
+    "robust_decay_assembled": ("(dV-final)", "the full-block S-procedure LMI in the agent basis "
+                               "at the eigenbasis design's assembled P", False),
     "kappa_b_young": ("(52)", "Q_phi(w) - kappa_b P <= 0  (Young's inequality, real loop)",
                       False),
 }

@@ -11,14 +11,24 @@ import numpy as np
 from .._validation import one_of, per_follower, sensitivity_errors
 from ..error_systems import MODELS
 from ..exceptions import ModelError
-from ..tolerances import CERTIFICATE_RTOL, DEFINITENESS_RTOL, TINY, VERTEX_N_LIMIT
+from ..tolerances import (CERTIFICATE_RTOL, DEFINITENESS_RTOL, FULL_FORM_MAX_SIZE, TINY,
+                          VERTEX_N_LIMIT)
 
-__all__ = ["METHODS", "MODELS", "DEFAULT_KAPPA_A", "check_method", "resolve_method", "check_model",
-           "check_vertex_count", "resolve_profile", "resolve_sensitivity", "is_strict",
-           "positive_definite", "symmetric_value", "largest_eigenvalue_or_nan"]
+__all__ = ["METHODS", "MODELS", "SPECTRUM_MODES", "DEFAULT_KAPPA_A", "check_method",
+           "resolve_method", "check_model", "check_vertex_count", "check_spectrum",
+           "resolve_profile", "resolve_sensitivity", "is_uniform",
+           "uniform_box_note", "is_strict", "positive_definite", "symmetric_value",
+           "largest_eigenvalue_or_nan"]
 
-#: Forms of the robust LMI (docs/conventions.md §5.2).
-METHODS = ("vertices", "s-procedure")
+#: Forms of the robust LMI: the vertices and the S-procedure with diagonal multipliers
+#: (docs/conventions.md §5.2), and the eigenbasis method, one small LMI per eigenvalue of Lbar
+#: (or per interval of its spectrum) with a full-block multiplier (docs/conventions.md §9).
+METHODS = ("vertices", "s-procedure", "eigenbasis")
+
+#: How the eigenbasis method covers the spectrum of Lbar: every distinct eigenvalue (exact) or a
+#: rigorous enclosure of the whole spectrum (scalable); "auto" takes the eigenvalues up to
+#: ``EXACT_SPECTRUM_MAX_N`` followers (:func:`lmi_ptc.robust.spectral.spectral_set`).
+SPECTRUM_MODES = ("auto", "eigenvalues", "interval")
 
 #: The paper's kappa_a, the default decay rate of the robust designs.
 DEFAULT_KAPPA_A = 0.001
@@ -28,18 +38,52 @@ def check_method(method):
     return one_of(method, "method", METHODS + ("auto",))
 
 
-def resolve_method(method):
-    """The form a ``method="auto"`` stands for: the S-procedure, for both error models and at
-    every size. One LMI of size nN + m
-    (real loop 2nN + m) instead of 2^m vertex LMIs: the faster certified form at every size
-    measured (docs/benchmarks.md, robust LMIs: path of 4 followers 0.08 s against 0.7 s, of 8
-    0.48 s against 97 s, the same certified limits), and without a follower limit. The vertex
-    form is exact for quadratic stability where the S-procedure's diagonal multipliers may
-    certify less; ask for ``"vertices"`` for the exact limit (up to ``VERTEX_N_LIMIT``
-    uncertain followers). Studies read ``"auto"`` through this function too
-    (docs/conventions.md §5.2)."""
+def resolve_method(method, problem=None, box=None, model="paper"):
+    """The form a ``method="auto"`` stands for (docs/conventions.md §5.2, §9).
+
+    * A uniform box (every ``box_k`` equal and positive): ``"eigenbasis"``, exact for it
+      against the S-procedure with one full-block multiplier, and at most one (2n + 1)-sized
+      LMI per distinct eigenvalue of Lbar instead of one of size 2nN + m.
+    * Any other box: the S-procedure (diagonal multipliers; one LMI of size nN + m, real loop
+      2nN + m, instead of 2^m vertex LMIs: the faster of the exact-for-any-box forms at every
+      size measured, docs/benchmarks.md) while that LMI is at most ``FULL_FORM_MAX_SIZE``;
+      beyond it the eigenbasis method through the uniform box of the largest entry
+      (sufficient; the result says so).
+
+    Without ``problem`` and ``box`` (a study naming its form) ``"auto"`` stays ``"auto"``, to
+    be resolved per problem. The vertex form is exact for quadratic stability where the
+    S-procedure's multipliers may certify less; ask for ``"vertices"`` for the exact limit (up
+    to ``VERTEX_N_LIMIT`` uncertain followers).
+    """
     method = check_method(method)
-    return "s-procedure" if method == "auto" else method
+    if method != "auto" or problem is None:
+        return method
+    box = np.asarray(box, dtype=float)
+    if is_uniform(box) and box[0] > 0:
+        return "eigenbasis"
+    m = int((box > 0).sum())
+    size = (2 if model == "real" else 1) * problem.nN + m
+    return "s-procedure" if size <= FULL_FORM_MAX_SIZE else "eigenbasis"
+
+
+def is_uniform(box):
+    """Every entry of the box equal (to the last bit: the eigenbasis method is exact for it)."""
+    box = np.asarray(box, dtype=float)
+    return bool(box.size and np.all(box == box[0]))
+
+
+def uniform_box_note(box):
+    """What a certificate of the eigenbasis method covers for ``box``: "" for a uniform box, else
+    a sentence saying it is certified through the uniform box of its largest entry."""
+    if is_uniform(box):
+        return ""
+    return (f"the box is not uniform: certified through the uniform box of its largest entry, "
+            f"{float(np.max(box)):.6g} (sufficient)")
+
+
+def check_spectrum(spectrum):
+    """How the eigenbasis method covers the spectrum of Lbar (:data:`SPECTRUM_MODES`)."""
+    return one_of(spectrum, "spectrum", SPECTRUM_MODES)
 
 
 def check_model(model):

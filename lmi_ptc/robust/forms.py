@@ -39,6 +39,7 @@ from ..exceptions import PencilError
 from ..pencil import threshold
 from ..solver import ACCEPTED, solve_sdp
 from ..synthesis import lyapunov_equation_pair
+from ..tolerances import VERTEX_N_LIMIT
 from .common import is_strict, largest_eigenvalue_or_nan, positive_definite, symmetric_value
 
 __all__ = ["BisectionStep", "QuadraticStabilityLmi", "RobustDecayForm", "GevpLmi"]
@@ -178,7 +179,7 @@ class QuadraticStabilityLmi:
         return P, lam
 
     def step(self, s, time_limit):
-        """Solve at scale s: ``(BisectionStep, SolveInfo, P or None, lam or None)``."""
+        """Solve at scale s: ``(BisectionStep, (SolveInfo,), P or None, lam or None)``."""
         self.s.value = s
         if self.method == "s-procedure":
             self.s2.value = s * s
@@ -195,7 +196,7 @@ class QuadraticStabilityLmi:
         step = BisectionStep("scale", float(s), float(s * self.d.max()), certified, info.status,
                              info.outcome, largest_eigenvalue_or_nan(P), residual,
                              info.solve_time, info.iterations)
-        return step, info, P, lam
+        return step, (info,), P, lam
 
 
 def _top_generalized(A, B):
@@ -231,6 +232,12 @@ class RobustDecayForm:
         """D2 after t_f: the gain of (alpha0-t) is constant, d Lambda_r / dt = 0, no D terms
         ((47-1))."""
         return np.zeros_like(self.D2)
+
+    def recheck(self, ledger, method, b, P, lam_hat):
+        """Record the independent recheck of a certified P: an S-procedure P at every vertex
+        (``robust_decay_vertices``, up to ``VERTEX_N_LIMIT`` uncertain followers)."""
+        if method == "s-procedure" and self.m <= VERTEX_N_LIMIT:
+            ledger.record("robust_decay_vertices", self.residual("vertices", b, P, None))
 
     def residual(self, method, b, P, lam_hat, D2=None):
         """Recheck of the robust decay LMI at b (``<= CERTIFICATE_RTOL`` holds,
@@ -308,7 +315,7 @@ class GevpLmi:
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
     def step(self, b, time_limit):
-        """Solve at b: ``(BisectionStep, SolveInfo, P or None, b lam or None)``."""
+        """Solve at b: ``(BisectionStep, (SolveInfo,), P or None, b lam or None)``."""
         self.beta.value = 1.0 / b
         info = solve_sdp(self.prob, f"robust decay LMI ({self.method}, b = {b:.6g})",
                          time_limit=time_limit, raise_on_failure=False)
@@ -323,4 +330,4 @@ class GevpLmi:
         step = BisectionStep("b", float(b), float("nan"), certified, info.status, info.outcome,
                              largest_eigenvalue_or_nan(P), residual, info.solve_time,
                              info.iterations)
-        return step, info, P, lam_hat
+        return step, (info,), P, lam_hat

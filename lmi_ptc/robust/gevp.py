@@ -28,10 +28,10 @@ from ..design.certificates import DesignResult, Ledger, finish, solve_threshold
 from ..exceptions import ModelError
 from ..lyapunov import QuadraticLyapunov
 from ..tolerances import (B_GROWTH, B_MAX, B_RTOL, MAX_B_STEPS, PHI_WEIGHT_DECADES,
-                          PHI_WEIGHT_STEPS, VERTEX_N_LIMIT)
+                          PHI_WEIGHT_STEPS)
 from .bisection import Bracket, back_off
-from .common import (DEFAULT_KAPPA_A, check_model, check_vertex_count, is_strict,
-                     resolve_method, resolve_sensitivity)
+from .common import (DEFAULT_KAPPA_A, check_model, check_spectrum, check_vertex_count,
+                     is_strict, resolve_method, resolve_sensitivity, uniform_box_note)
 from .forms import GevpLmi, RobustDecayForm
 
 __all__ = ["RobustDesign", "min_b_gevp", "robust_design"]
@@ -64,12 +64,14 @@ class RobustDesign(DesignResult):
     delta_theta : (N,) ndarray
         The sensitivity-error bounds of the box.
     kappa_a : float
-    P : (2nN, 2nN) ndarray or None
+    P : (2nN, 2nN) ndarray, EigenbasisMatrix or None
         The Lyapunov matrix of ``V = xi' P xi``, ``xi = [etahat; eps]``: block diagonal
-        ``blockdiag(Pc, P0t)`` for the paper's model (as (35)), full for the real loop; None
-        when no b was certified.
+        ``blockdiag(Pc, P0t)`` for the paper's model (as (35)), full for the real loop; for
+        ``method="eigenbasis"`` an :class:`~lmi_ptc.eigenbasis.EigenbasisMatrix` (one block per
+        piece of the spectrum, ``P.toarray()`` the dense matrix); None when no b was certified.
     Pc, P0t : (nN, nN) ndarray or None
-        The diagonal blocks of P for the paper's model (None for the real loop).
+        The diagonal blocks of P for the paper's model (None for the real loop and for the
+        eigenbasis method, whose blocks are ``blockdiag(Pc_mu, P0t_mu)``).
     b : float
         ``>= T``; NaN when no b was certified.
     b_lower : float
@@ -106,8 +108,15 @@ class RobustDesign(DesignResult):
         The error system certified: ``"paper"``, (33), or ``"real"``, the closed loop that runs
         (with the leader at rest at the origin, docs/conventions.md §8).
     phi_weight : float
-        The real loop: the weight of Young's inequality that gives kappa_b (NaN for the paper's
-        model).
+        The weight of Young's inequality that gives kappa_b (the real loop, and every
+        eigenbasis design; NaN otherwise).
+    spectrum : SpectralSet or None
+        ``method="eigenbasis"``: what the certificate covers, every distinct eigenvalue of Lbar
+        (``spectrum.mode == "eigenvalues"``) or an enclosure of the spectrum (``"interval"``);
+        None for the other methods.
+    box_note : str
+        ``method="eigenbasis"`` with a box that is not uniform: it is certified through the
+        uniform box of its largest entry (``delta_theta`` is that box; sufficient).
     """
 
     problem: object
@@ -131,6 +140,8 @@ class RobustDesign(DesignResult):
     wall_time: float = 0.0
     model: str = "paper"
     phi_weight: float = float("nan")
+    spectrum: object = None
+    box_note: str = ""
 
     _repr_fields = ("method", "construction", "max_delta_theta", "b", "kappa_b", "certified",
                     "model")
@@ -165,17 +176,27 @@ class RobustDesign(DesignResult):
         b = positive_real(b, "b")
         if self.P is None:
             return float("nan")
-        form = RobustDecayForm(self.problem, self.delta_theta, self.kappa_a, model=self.model)
         lam = None if self.multipliers is None else self.multipliers * (b / self.b)
-        return float(form.residual(self.method, b, self.P, lam))
+        return float(self.form().residual(self.method, b, self.P, lam))
+
+    def form(self):
+        """The robust decay LMI this design certifies, as its numpy form: a
+        :class:`~lmi_ptc.robust.forms.RobustDecayForm`, or for the eigenbasis method a
+        :class:`~lmi_ptc.robust.spectral.SpectralForm`."""
+        if self.method == "eigenbasis":
+            from .spectral import SpectralForm
+            return SpectralForm(self.problem, self.max_delta_theta, self.kappa_a, self.model,
+                                self.spectrum)
+        return RobustDecayForm(self.problem, self.delta_theta, self.kappa_a, model=self.model)
 
     @cached_property
     def lyapunov(self):
         """``V = xi' P xi`` as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov` (block diagonal for
-        the paper's model, full for the real loop); None without a certified P."""
+        the paper's model, full for the real loop, in the eigenbasis for the eigenbasis method);
+        None without a certified P."""
         if self.P is None:
             return None
-        if self.model == "paper":
+        if self.model == "paper" and self.Pc is not None:
             return QuadraticLyapunov(blocks=(self.Pc, self.P0t))
         return QuadraticLyapunov(P=self.P)
 
@@ -190,20 +211,19 @@ def _direct_kappa(problem, Pc, P0t, ledger):
     return float(kbt), float(kb)
 
 
-def _young_kappa(problem, system, P, ledger):
-    """kappa_b of the real loop for P: Young's inequality (:func:`lmi_ptc.inequalities.phi_young`)
-    with the weight that minimizes it (golden-section search in log w, kappa_b(w) convex),
-    recorded; ``(kappa_b, weight)``."""
-    rho_norm = float(np.linalg.norm(problem.A_rho, 2))
-    if rho_norm == 0:   # rho = 0: Phi vanishes (Assumption 1), kappa_b = 0 with nothing to bound
+def _young_kappa(rho, young, ledger):
+    """kappa_b from Young's inequality (:func:`lmi_ptc.inequalities.phi_young`; ``young(w)`` its
+    inequality at weight w) with the weight that minimizes it (golden-section search in log w,
+    kappa_b(w) convex), recorded; ``(kappa_b, weight)``. ``rho = ||A_rho||_2``."""
+    if rho == 0:   # rho = 0: Phi vanishes (Assumption 1), kappa_b = 0 with nothing to bound
         return 0.0, float("nan")
 
     def value(logw):
-        t = ineq.phi_young(P, system, rho_norm, float(np.exp(logw))).blocks[0].threshold()
+        t = young(float(np.exp(logw))).blocks[0].threshold()
         return t.value if t.certified else np.inf
 
     span = PHI_WEIGHT_DECADES * np.log(10.0)
-    lo, hi = np.log(rho_norm) - span, np.log(rho_norm) + span
+    lo, hi = np.log(rho) - span, np.log(rho) + span
     golden = (np.sqrt(5.0) - 1.0) / 2.0
     a, b_ = hi - golden * (hi - lo), lo + golden * (hi - lo)
     fa, fb = value(a), value(b_)
@@ -217,13 +237,33 @@ def _young_kappa(problem, system, P, ledger):
             b_ = lo + golden * (hi - lo)
             fb = value(b_)
     logw = a if fa <= fb else b_
-    young = ineq.phi_young(P, system, rho_norm, float(np.exp(logw)))
-    return solve_threshold(ledger, young)[0], float(np.exp(logw))
+    return solve_threshold(ledger, young(float(np.exp(logw))))[0], float(np.exp(logw))
+
+
+def _design_kappa(form, method, P, ledger):
+    """``(kappa_b_tilde, kappa_b, weight, Pc, P0t)`` of a certified P: (kappa-1) with ``c P0 ->
+    P0t`` for (33)'s block-diagonal P, Young's inequality for the real loop's full P and for
+    every eigenbasis design (its bound commutes with the eigenbasis, docs/conventions.md §9)."""
+    from .spectral import rho_norm
+    problem, nan = form.problem, float("nan")
+    if method == "eigenbasis":
+        counts = form.piece_counts(P)
+        kb, weight = _young_kappa(rho_norm(problem), lambda w: ineq.phi_young(
+            P.blocks, form.system, rho_norm(problem), w, counts), ledger)
+        return nan, kb, weight, None, None
+    if form.model == "paper":
+        nN = problem.nN
+        Pc, P0t = P[:nN, :nN], P[nN:, nN:]
+        kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
+        return kbt, kb, nan, Pc, P0t
+    kb, weight = _young_kappa(rho_norm(problem), lambda w: ineq.phi_young(
+        P, form.system, rho_norm(problem), w), ledger)
+    return nan, kb, weight, None, None
 
 
 def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("nan"),
                   gamma=float("nan"), n_vertices=0, lmi_size=0, solves=(), log=(), t0,
-                  failure_note=""):
+                  failure_note="", box_note=""):
     """Certificates, kappa's and the :class:`RobustDesign` for a candidate (b, P), or for none
     (``P is None``: not certified, ``failure_note`` says why)."""
     problem = form.problem
@@ -234,22 +274,17 @@ def robust_design(form, method, construction, b, P, lam_hat, *, b_lower=float("n
         b, lam_hat = float("nan"), None
         ledger.fail("robust_decay", failure_note)
     else:
-        nN = problem.nN
         ledger.record("robust_decay", form.residual(method, b, P, lam_hat),
                       f"method {method}, model {form.model}")
-        if method == "s-procedure" and form.m <= VERTEX_N_LIMIT:
-            ledger.record("robust_decay_vertices", form.residual("vertices", b, P, None))
-        if form.model == "paper":
-            Pc, P0t = P[:nN, :nN], P[nN:, nN:]
-            kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
-        else:
-            kb, weight = _young_kappa(problem, form.system, P, ledger)
+        form.recheck(ledger, method, b, P, lam_hat)
+        kbt, kb, weight, Pc, P0t = _design_kappa(form, method, P, ledger)
     return RobustDesign(
         problem=problem, method=method, construction=construction, delta_theta=form.delta_theta,
         kappa_a=form.kappa_a, P=P, Pc=Pc, P0t=P0t, b=float(b), b_lower=float(b_lower),
         gamma=float(gamma), multipliers=lam_hat, kappa_b_tilde=float(kbt), kappa_b=float(kb),
         **ledger.fields(), n_vertices=n_vertices, lmi_size=lmi_size, solves=tuple(solves),
-        log=tuple(log), wall_time=time.perf_counter() - t0, model=form.model, phi_weight=weight)
+        log=tuple(log), wall_time=time.perf_counter() - t0, model=form.model, phi_weight=weight,
+        spectrum=getattr(form, "sset", None), box_note=box_note)
 
 
 class _LeastB:
@@ -276,8 +311,8 @@ class _LeastB:
         return b, lam_hat, b_P
 
     def attempt(self, b):
-        step, info, P, lam_hat = self.lmi.step(b, self.time_limit)
-        self.infos.append(info)
+        step, infos, P, lam_hat = self.lmi.step(b, self.time_limit)
+        self.infos.extend(infos)
         if step.certified:
             b_new, lam_new, b_P = self.tighten(b, P, lam_hat)
             step = replace(step, extended_to=b_P)
@@ -307,9 +342,21 @@ class _LeastB:
             self.attempt(self.bracket.midpoint(2.0))
 
 
+def _decay_lmi(problem, dtheta, kappa_a, model, method, spectrum):
+    """The numpy form and the SDP at fixed b of the robust decay LMI in ``method``, and the
+    eigenbasis method's note on a box that is not uniform."""
+    if method == "eigenbasis":
+        from .spectral import SpectralForm, SpectralGevpLmi, spectral_set
+        form = SpectralForm(problem, dtheta.max(), kappa_a, model,
+                            spectral_set(problem.network, spectrum))
+        return form, SpectralGevpLmi(form), uniform_box_note(dtheta)
+    form = RobustDecayForm(problem, dtheta, kappa_a, model=model)
+    return form, GevpLmi(form, method), ""
+
+
 def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="auto",
                b_rtol=B_RTOL, b_max=B_MAX, strict=True, time_limit=None, model="paper",
-               progress=None):
+               progress=None, spectrum="auto"):
     """Least b of the direct robust LMI at a given sensitivity: a GEVP by bisection on b.
 
     ``min b >= T`` such that some ``P = blockdiag(Pc, P0t) > 0`` satisfies
@@ -345,9 +392,13 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         ``method="vertices"``).
     kappa_a : float
         The decay rate of (dV-final), > 0 (default the paper's 0.001).
-    method : {"auto", "vertices", "s-procedure"}
-        As for :func:`lmi_ptc.robust.certified_delta_theta`: ``"auto"`` (default) is the
-        S-procedure.
+    method : {"auto", "vertices", "s-procedure", "eigenbasis"}
+        As for :func:`lmi_ptc.robust.certified_delta_theta`. ``"eigenbasis"``: one
+        (2n + 1)-sized GEVP step per piece of the spectrum of Lbar (docs/conventions.md §9),
+        the least b the largest of the pieces' (exact for a uniform box against the full-block
+        S-procedure; a box that is not uniform through the uniform box of its largest entry,
+        said in ``box_note``); P an :class:`~lmi_ptc.eigenbasis.EigenbasisMatrix`, kappa_b from
+        Young's inequality for either model.
     b_rtol : float
         Relative width of the final b bracket.
     b_max : float
@@ -367,6 +418,10 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
         ``progress(done, total, message)`` is called after each SDP step (``total`` the most
         steps: the growth from T to ``b_max`` and ``MAX_B_STEPS``; the message the trial b and
         whether it is certified) and once more with ``done == total`` at the end.
+    spectrum : {"auto", "eigenvalues", "interval"}
+        The eigenbasis method: cover every distinct eigenvalue of Lbar (exact), or a rigorous
+        enclosure of its spectrum (scalable; sufficient); ``"auto"`` the eigenvalues up to
+        ``EXACT_SPECTRUM_MAX_N`` followers (:func:`lmi_ptc.robust.spectral.spectral_set`).
 
     Returns
     -------
@@ -393,16 +448,16 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
     b_rtol = relative_tolerance(b_rtol, "b_rtol")
     b_max = positive_real(b_max, "b_max")
     strict, time_limit = flag(strict, "strict"), optional_time_limit(time_limit)
+    spectrum = check_spectrum(spectrum)
     dtheta = resolve_sensitivity(problem, delta_theta)
     m = int((dtheta > 0).sum())
-    method = resolve_method(method)
+    method = resolve_method(method, problem, dtheta, model)
     check_vertex_count(m, method)
-    if m == 0:
+    if m == 0 and method != "eigenbasis":
         method = "vertices"  # exact sensors: both forms are the single LMI at theta = 1
     if b_max < problem.T:
         raise ModelError(f"b_max = {b_max:g} must be at least T = {problem.T:g}")
-    form = RobustDecayForm(problem, dtheta, kappa_a, model=model)
-    lmi = GevpLmi(form, method)
+    form, lmi, box_note = _decay_lmi(problem, dtheta, kappa_a, model, method, spectrum)
     with reporter(progress, _LeastB.step_budget(problem.T, b_max), "least b") as report:
         search = _LeastB(form, lmi, method, problem.T, time_limit, report)
         search.run(b_max, b_rtol)
@@ -417,6 +472,6 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
                f"{sorted(set(i.status for i in search.infos))})")
     design = robust_design(form, method, "gevp", b_val, P, lam_hat, b_lower=bracket.outer,
                            n_vertices=lmi.n_vertices, lmi_size=lmi.size, solves=search.infos,
-                           log=search.log, t0=t0, failure_note=failure)
+                           log=search.log, t0=t0, failure_note=failure, box_note=box_note)
     return finish(design, Ledger(design.certificates, design.notes), strict,
                   "the direct robust-LMI design")

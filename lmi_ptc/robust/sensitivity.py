@@ -29,24 +29,42 @@ from .._validation import (check_problem, flag, optional_time_limit, positive_in
 from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAMMA_B_SLACK,
                           GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
 from .bisection import Bracket, back_off
-from .common import (DEFAULT_KAPPA_A, check_model, check_vertex_count, is_strict,
-                     resolve_method, resolve_profile)
-from .common import largest_eigenvalue_or_nan
+from ..eigenbasis import EigenbasisMatrix
+from .common import (DEFAULT_KAPPA_A, check_model, check_spectrum, check_vertex_count, is_strict,
+                     largest_eigenvalue_or_nan, resolve_method, resolve_profile,
+                     uniform_box_note)
 from .forms import BisectionStep, QuadraticStabilityLmi, RobustDecayForm
 from .gevp import RobustDesign, robust_design
 from .hurwitz import hurwitz_limit
+from .spectral import SpectralForm, SpectralStabilityLmi, spectral_set
 
-__all__ = ["CertifiedSensitivity", "certified_delta_theta", "schur_design", "direct_design"]
+__all__ = ["CertifiedSensitivity", "certified_delta_theta", "design_form", "schur_design",
+           "direct_design"]
 
 
-def _gamma_grid_values(form, method, Pc, P0, lam_eta):
-    """b(gamma) for ``P = blockdiag(Pc, gamma P0)`` on quarter decades of ``GAMMA_DECADES`` times
-    ``||Pc|| / ||P0||``, stopped once b has levelled off; returns ``(gammas, values)``."""
-    g0 = np.linalg.norm(Pc, 2) / np.linalg.norm(P0, 2)
+def _with_observer_block(Pc, p0, gamma):
+    """``P = blockdiag(Pc, gamma kron(I_N, p0))``: dense, or for an eigenbasis certificate Pc
+    (n-sized blocks) the eigenbasis matrix with blocks ``blockdiag(Pc_j, gamma p0)`` (the
+    observer block ``kron(I_N, p0)`` is the same in every basis)."""
+    if isinstance(Pc, EigenbasisMatrix):
+        blocks = np.array([sla.block_diag(B, gamma * p0) for B in Pc.blocks])
+        return EigenbasisMatrix(Pc.network, Pc.n, Pc.pieces, blocks, Pc._eigenvalue_piece)
+    return sla.block_diag(Pc, np.kron(np.eye(Pc.shape[0] // p0.shape[0]), gamma * p0))
+
+
+def _norm2(P):
+    return P.lambda_max() if isinstance(P, EigenbasisMatrix) else np.linalg.norm(P, 2)
+
+
+def _gamma_grid_values(form, method, Pc, p0, lam_eta):
+    """b(gamma) for ``P = blockdiag(Pc, gamma kron(I_N, p0))`` on quarter decades of
+    ``GAMMA_DECADES`` times ``||Pc|| / ||p0||``, stopped once b has levelled off; returns
+    ``(gammas, values)``."""
+    g0 = _norm2(Pc) / np.linalg.norm(p0, 2)
     gammas = g0 * 10.0 ** np.arange(GAMMA_DECADES[0], GAMMA_DECADES[1] + 0.01, 0.25)
     values = np.full(gammas.size, np.inf)
     for i, g in enumerate(gammas):
-        values[i] = form.threshold_b(method, sla.block_diag(Pc, g * P0), lam_eta)
+        values[i] = form.threshold_b(method, _with_observer_block(Pc, p0, g), lam_eta)
         # b(gamma) does not increase with gamma (a larger P0t only shrinks the Schur complement of
         # the coupling): stop after two decades without a gain of GAMMA_B_SLACK / 10.
         if i >= 8 and np.isfinite(values[i]) and \
@@ -57,55 +75,66 @@ def _gamma_grid_values(form, method, Pc, P0, lam_eta):
 
 def _sizes(form, method, t0):
     """The size fields of a design built from a certificate (no SDP of its own)."""
-    lmi_size = 2 * form.problem.nN + (form.m if method == "s-procedure" else 0)
+    if method == "eigenbasis":
+        lmi_size = 2 * form.problem.n + 1
+    else:
+        lmi_size = 2 * form.problem.nN + (form.m if method == "s-procedure" else 0)
     return dict(n_vertices=form.n_vertices(method), lmi_size=lmi_size, t0=t0)
 
 
-def schur_design(problem, dtheta, Pc, lam_eta, method, kappa_a, t0):
-    """Full design from the etahat-block certificate: ``P = blockdiag(Pc, gamma P0)``, b the exact
-    threshold.
+def design_form(problem, dtheta, kappa_a, model, method, sset=None):
+    """The numpy form of the robust decay LMI a design from a certificate is rechecked on: the
+    dense :class:`~lmi_ptc.robust.forms.RobustDecayForm`, or for the eigenbasis method the
+    :class:`~lmi_ptc.robust.spectral.SpectralForm` over the spectral set ``sset``."""
+    if method == "eigenbasis":
+        return SpectralForm(problem, float(np.max(dtheta)), kappa_a, model, sset)
+    return RobustDecayForm(problem, dtheta, kappa_a, model=model)
 
-    ``He(P0 A0) = -I`` (Lyapunov equation on the observer block). For the
-    S-procedure the etahat-block multipliers ``Lam`` are kept and the full
-    LMI's are ``b Lam``. b decreases towards a limit as gamma grows while kappa_b
-    grows with gamma (the eps-etahat cross term of (kappa-1)), so gamma is the
-    smallest grid value whose b is within ``GAMMA_B_SLACK`` of the least b on
-    the grid.
+
+def schur_design(form, Pc, lam_eta, method, t0, box_note=""):
+    """Full design of (33) from the etahat-block certificate: ``P = blockdiag(Pc, gamma P0)``, b
+    the exact threshold.
+
+    ``P0 = kron(I_N, p0)``, ``He(p0 (A - G'C)) = -I`` (Lyapunov equation on the observer block).
+    For the S-procedure the etahat-block multipliers ``Lam`` are kept and the full LMI's are
+    ``b Lam``. b decreases towards a limit as gamma grows while kappa_b grows with gamma (the
+    eps-etahat cross term of (kappa-1)), so gamma is the smallest grid value whose b is within
+    ``GAMMA_B_SLACK`` of the least b on the grid.
     """
-    form = RobustDecayForm(problem, dtheta, kappa_a)
+    problem = form.problem
     p0 = sla.solve_continuous_lyapunov(problem.observer_block.T, -np.eye(problem.n))
-    P0 = np.kron(np.eye(problem.N), 0.5 * (p0 + p0.T))
-    gammas, values = _gamma_grid_values(form, method, Pc, P0, lam_eta)
+    p0 = 0.5 * (p0 + p0.T)
+    gammas, values = _gamma_grid_values(form, method, Pc, p0, lam_eta)
     sizes = _sizes(form, method, t0)
     if not np.any(np.isfinite(values)):
         note = ("no P0t = gamma P0 makes -He(P Acl) definite for the etahat-block certificate Pc "
                 f"(gamma / (||Pc|| / ||P0||) from 1e{GAMMA_DECADES[0]:g} to "
                 f"1e{GAMMA_DECADES[1]:g})")
         return robust_design(form, method, "schur", float("nan"), None, None, failure_note=note,
-                             **sizes)
+                             box_note=box_note, **sizes)
     best = np.nanmin(np.where(np.isfinite(values), values, np.nan))
     k = int(np.flatnonzero(values <= best * (1.0 + GAMMA_B_SLACK))[0])
     gamma = float(gammas[k])
     b = max(float(values[k]), problem.T)
     lam_hat = None if method == "vertices" else b * lam_eta
-    return robust_design(form, method, "schur", b, sla.block_diag(Pc, gamma * P0), lam_hat,
-                         gamma=gamma, **sizes)
+    return robust_design(form, method, "schur", b, _with_observer_block(Pc, p0, gamma), lam_hat,
+                         gamma=gamma, box_note=box_note, **sizes)
 
 
-def direct_design(problem, dtheta, P, lam, method, kappa_a, t0):
+def direct_design(form, P, lam, method, t0, box_note=""):
     """Full real-loop design from a quadratic-stability certificate P of the real loop: the same
     P, b the exact pencil threshold of the robust decay LMI for it (finite, since
-    ``He(P M(Theta_v)) < 0``), multipliers ``b lam`` for the S-procedure, kappa_b from Young's
-    inequality."""
-    form = RobustDecayForm(problem, dtheta, kappa_a, model="real")
+    ``He(P M(Theta_v)) < 0``), multipliers ``b lam`` for the S-procedure and the eigenbasis
+    method, kappa_b from Young's inequality."""
     sizes = _sizes(form, method, t0)
     b = form.threshold_b(method, P, lam)
     if not np.isfinite(b):
         return robust_design(form, method, "direct", float("nan"), None, None, failure_note=(
-            "the quadratic-stability certificate P does not make -He(P M) definite"), **sizes)
-    b = max(float(b), problem.T)
+            "the quadratic-stability certificate P does not make -He(P M) definite"),
+            box_note=box_note, **sizes)
+    b = max(float(b), form.problem.T)
     lam_hat = None if method == "vertices" else b * lam
-    return robust_design(form, method, "direct", b, P, lam_hat, **sizes)
+    return robust_design(form, method, "direct", b, P, lam_hat, box_note=box_note, **sizes)
 
 
 @dataclass(frozen=True, repr=False)
@@ -160,8 +189,14 @@ class CertifiedSensitivity(Result):
         Seconds, the design included.
     model : str
         The error system certified: ``"paper"``, (33), or ``"real"``, the closed loop that runs.
-    P : ndarray or None
-        The design's Lyapunov matrix (``blockdiag(Pc, P0t)`` for (33), full for the real loop).
+    P : ndarray, EigenbasisMatrix or None
+        The design's Lyapunov matrix (``blockdiag(Pc, P0t)`` for (33), full for the real loop;
+        an :class:`~lmi_ptc.eigenbasis.EigenbasisMatrix` for the eigenbasis method, whose
+        ``Pc_stability`` is one too).
+    spectrum : SpectralSet or None
+        ``method="eigenbasis"``: what its certificate covers (every distinct eigenvalue of Lbar,
+        or an enclosure of the spectrum); the box is then the uniform one of the profile's
+        largest entry (``profile_note`` says so when the profile is not uniform).
     """
 
     problem: object
@@ -190,13 +225,17 @@ class CertifiedSensitivity(Result):
     wall_time: float
     model: str = "paper"
     P: np.ndarray = None
+    spectrum: object = None
 
     _repr_fields = ("method", "max_delta_theta", "max_delta_theta_upper", "converged", "b",
                     "model")
 
     @property
     def delta_theta(self):
-        """The certified box ``scale * profile``."""
+        """The certified box: ``scale * profile``, or for the eigenbasis method the uniform box
+        ``scale * max(profile)`` (which contains it)."""
+        if self.method == "eigenbasis":
+            return np.full(self.profile.size, self.max_delta_theta)
         return self.scale * self.profile
 
 
@@ -225,6 +264,8 @@ class _ScaleSearch:
     def analytic_start(self):
         """Lower end: the Lyapunov certificate ``He(Pc Ac) = -I`` (no SDP), extended."""
         Pc0, lam0 = self.lmi.analytic_start()
+        if Pc0 is None:      # the eigenbasis method has none: the search starts from 0
+            return
         s0, s0_ext = self.extend(0.0, Pc0, lam0)
         if s0 > 0:
             self.bracket.certify(s0, (Pc0, lam0))
@@ -245,8 +286,8 @@ class _ScaleSearch:
         return mid
 
     def attempt(self, s):
-        step, info, Pc, lam = self.lmi.step(s, self.time_limit)
-        self.infos.append(info)
+        step, infos, Pc, lam = self.lmi.step(s, self.time_limit)
+        self.infos.extend(infos)
         if step.certified:
             new, s_ext = self.extend(s, Pc, lam)
             step = replace(step, extended_to=s_ext)
@@ -276,22 +317,35 @@ def _upper_end(problem, d, s_cap, model):
     return min(s_cap, 2.0 * hu) if np.isfinite(hu) else s_cap
 
 
-def _design_near_limit(problem, d, points, method, kappa_a, model):
-    """The Schur design from the certified trial scales, the largest first, until one passes its
-    recheck (at most ``DESIGN_ATTEMPTS``); ``(design or None, its scale)``."""
+def _design_near_limit(form_at, points, method, model, box_note):
+    """The design from the certified trial scales, the largest first, until one passes its
+    recheck (at most ``DESIGN_ATTEMPTS``): :func:`schur_design` for (33), :func:`direct_design`
+    for the real loop, each on ``form_at(scale)``; ``(design or None, its scale)``."""
     rd, design_scale = None, float("nan")
     for s_k, Pc_k, lam_k in reversed(points[-DESIGN_ATTEMPTS:]):
         build = schur_design if model == "paper" else direct_design
-        rd = build(problem, s_k * d, Pc_k, lam_k, method, kappa_a, time.perf_counter())
+        rd = build(form_at(s_k), Pc_k, lam_k, method, time.perf_counter(), box_note)
         design_scale = s_k
         if rd.certified:
             break
     return rd, design_scale
 
 
+def _stability_lmi(problem, d, method, model, spectrum, time_limit):
+    """The scale search's test in ``method``, its upper end, its spectral set (None unless the
+    eigenbasis method) and the note on a box that is not uniform."""
+    s_cap = 1.0 / d.max()
+    if method == "eigenbasis":
+        sset = spectral_set(problem.network, spectrum)
+        lmi = SpectralStabilityLmi(problem, float(d.max()), model, sset, time_limit)
+        return lmi, s_cap, sset, uniform_box_note(d)
+    lmi = QuadraticStabilityLmi(problem, d, method, model)
+    return lmi, _upper_end(problem, d, s_cap, model), None, ""
+
+
 def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAULT_KAPPA_A,
                           rtol=SCALE_RTOL, max_iter=60, design=True, time_limit=None,
-                          model="paper", progress=None):
+                          model="paper", progress=None, spectrum="auto"):
     """Largest delta_theta scale certified by the direct robust LMI, and the design there.
 
     ``model="paper"`` certifies the paper's error system (33) (below); ``model="real"`` the
@@ -394,20 +448,24 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     design, time_limit = flag(design, "design"), optional_time_limit(time_limit)
     model = check_model(model)
     d, note = resolve_profile(problem, profile)
-    method = resolve_method(method)
+    spectrum = check_spectrum(spectrum)
+    method = resolve_method(method, problem, d, model)
     check_vertex_count(int((d > 0).sum()), method)
-    lmi = QuadraticStabilityLmi(problem, d, method, model)
+    if method == "eigenbasis" and uniform_box_note(d):
+        note = f"{note}; {uniform_box_note(d)}"
+    lmi, hi0, sset, box_note = _stability_lmi(problem, d, method, model, spectrum, time_limit)
     s_cap = 1.0 / d.max()
     dmax = float(d.max())
     with reporter(progress, max_iter, "certified delta_theta") as report:
-        search = _ScaleSearch(lmi, d, s_cap, _upper_end(problem, d, s_cap, model), rtol,
-                              time_limit, report)
+        search = _ScaleSearch(lmi, d, s_cap, hi0, rtol, time_limit, report)
         search.run(max_iter)
         lo, hi = search.bracket.certified, search.bracket.outer
         Pc_stab, lam_stab = search.bracket.certificate
         if design:
             report.note(f"the design near max delta_theta {lo * dmax:.6g}")
-        rd, design_scale = (_design_near_limit(problem, d, search.points, method, kappa_a, model)
+        def form_at(scale):
+            return design_form(problem, scale * d, kappa_a, model, method, sset)
+        rd, design_scale = (_design_near_limit(form_at, search.points, method, model, box_note)
                             if design else (None, float("nan")))
         report.finish(f"certified max delta_theta {lo * dmax:.6g}")
     if rd is not None and rd.P is not None:
@@ -424,4 +482,4 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
         Pc=Pc_out, P0t=P0t_out, b=float(b_out), kappa_b=float(kb_out), Pc_stability=Pc_stab,
         multipliers=lam_stab, design=rd, statuses=tuple(search.infos), log=tuple(search.log),
         n_vertices=lmi.n_vertices, lmi_size=lmi.size, wall_time=time.perf_counter() - t0,
-        model=model, P=None if rd is None else rd.P)
+        model=model, P=None if rd is None else rd.P, spectrum=sset)

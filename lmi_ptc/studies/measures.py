@@ -71,19 +71,17 @@ def _m_design_time(ctx):
 
 #: The forms of the direct robust LMI a study may ask for (``robust_method``); ``"auto"`` is
 #: :func:`robust_method_for`'s choice.
-ROBUST_METHODS = ("auto", "vertices", "s-procedure")
+ROBUST_METHODS = ("auto", "vertices", "s-procedure", "eigenbasis")
 
 
 def robust_method_for(method):
-    """The form of the direct robust LMI a study's ``robust_method`` stands for: the library's
-    (:func:`lmi_ptc.robust.common.resolve_method`), so ``"auto"`` is the S-procedure, for both
-    error models: one LMI of size nN + m instead of 2^m vertex LMIs of size nN, the faster of
-    the two certified forms at every size (rings and stars of 4 to 6 followers: 0.1-0.3 s
-    against 0.7-9 s, the same limit to 1e-5; 8 followers: under a second against minutes), and
-    without a follower limit (``VERTEX_N_LIMIT`` bounds the vertices). Both are sufficient
-    conditions; the vertices are exact for quadratic stability, the S-procedure (diagonal
-    multipliers) may certify less, so a study that needs the exact limit asks for
-    ``"vertices"``.
+    """The form of the direct robust LMI a study's ``robust_method`` stands for, checked:
+    ``"auto"`` is passed on to the library, which resolves it per problem
+    (:func:`lmi_ptc.robust.common.resolve_method`): the eigenbasis method for a uniform box
+    (one small LMI per eigenvalue of Lbar, exact for it), the S-procedure for another box while
+    its LMI is small, the eigenbasis method through the uniform box of the largest entry beyond.
+    The vertices are exact for quadratic stability; a study that needs the exact limit of a box
+    that is not uniform asks for ``"vertices"`` (``VERTEX_N_LIMIT`` bounds them).
     """
     from ..robust.common import resolve_method
     return resolve_method(one_of(method, "robust_method", ROBUST_METHODS))

@@ -186,17 +186,24 @@ class EigenbasisMatrix:
         """``P xi`` split like ``xi``: for rows ``parts`` (q arrays of shape (M, nN), agent-major),
         the q arrays of rows of ``P xi``."""
         M, N, n, q = parts[0].shape[0], self.N, self.n, self.q
-        X = np.stack([np.asarray(p, dtype=float).reshape(M, N, n) for p in parts], axis=2)
-        X = X.reshape(M, N, q * n)
+        X = np.concatenate([np.asarray(p, dtype=float).reshape(M, N, 1, n) for p in parts],
+                           axis=2).reshape(M, N, q * n)
         if self.single:
             W = X @ self.blocks[0]
         else:
-            U = self.network.eigenvectors
-            Z = (U.T @ X.transpose(1, 0, 2).reshape(N, M * q * n)).reshape(N, M, q * n)
-            Z = np.einsum("iab,imb->ima", self.blocks[self.eigenvalue_piece()], Z)
-            W = (U @ Z.reshape(N, M * q * n)).reshape(N, M, q * n).transpose(1, 0, 2)
+            U, C = self._basis()
+            Z = np.matmul(U.T, X)                              # (M, N, q n) eigen-coordinates
+            Z = np.matmul(C, Z.transpose(1, 2, 0))             # (N, q n, M): block i on row i
+            W = np.matmul(U, Z.transpose(2, 0, 1))
         W = W.reshape(M, N, q, n)
         return tuple(W[:, :, j, :].reshape(M, N * n) for j in range(q))
+
+    def _basis(self):
+        """The eigenvectors of Lbar and the block of each eigenvalue (cached: the simulation's
+        adversary applies P at every right-hand side)."""
+        if getattr(self, "_cached_basis", None) is None:
+            self._cached_basis = (self.network.eigenvectors, self.blocks[self.eigenvalue_piece()])
+        return self._cached_basis
 
     def __matmul__(self, x):
         """``P @ x`` for a vector of length ``q n N`` (or rows of such vectors)."""
@@ -215,8 +222,7 @@ class EigenbasisMatrix:
         if self.single:
             B = self.blocks[0].reshape(q, n, q, n)          # B[part, state, part, state]
             return np.einsum("jakb,xy->jxakyb", B, np.eye(N)).reshape(self.shape)
-        U = self.network.eigenvectors
-        C = self.blocks[self.eigenvalue_piece()]          # (N, q n, q n), eigen index first
+        U, C = self._basis()                              # C: (N, q n, q n), eigen index first
         out = np.empty((q, N, n, q, N, n))
         for a in range(q * n):
             for c in range(q * n):

@@ -31,7 +31,6 @@ from ..design.theorem3 import initial_error_state
 from ..exceptions import ModelError
 from ..tolerances import B_MAX, B_RTOL
 from .common import DEFAULT_KAPPA_A
-from .forms import RobustDecayForm
 from .gevp import RobustDesign, min_b_gevp
 
 __all__ = ["RobustPracticalDesign", "design_real_loop"]
@@ -83,7 +82,7 @@ def _after_tf(base, ledger):
     """b_star of the constant-gain stage for the design's P (multipliers scaled with b), and the
     certificates of both stages at ``b = max(b_before, b_star)``."""
     pb = base.problem
-    form = RobustDecayForm(pb, base.delta_theta, base.kappa_a, model=base.model)
+    form = base.form()
     after = form.constant_gain_D2()
     lam = None if base.multipliers is None else base.multipliers / base.b
     b_star = max(float(form.threshold_b(base.method, base.P, lam, D2=after)), pb.T)
@@ -120,7 +119,7 @@ def _practical(base, t_f, delta, x0, xhat0, V0, strict):
 
 def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, method="auto",
                      t_f=None, delta=None, x0=None, xhat0=None, V0=None, b_rtol=B_RTOL,
-                     b_max=B_MAX, strict=True, time_limit=None, progress=None):
+                     b_max=B_MAX, strict=True, time_limit=None, progress=None, spectrum="auto"):
     """A design certified for the real closed loop (Theorem 3, or with ``t_f`` Theorem 4).
 
     The least b of the real loop's robust decay LMI at the box ``delta_theta`` (default the
@@ -136,10 +135,17 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
         The decay rate of (dV-final), > 0.
     delta_theta : float or (N,) array_like, optional
         The box; default ``problem.delta_theta``.
-    method : {"auto", "vertices", "s-procedure"}
-        ``"auto"`` (default): the S-procedure, as everywhere (the real loop's vertex LMIs are
-        2nN-sized: on the example both forms certify the same box, the vertices about 80 times
-        slower; docs/benchmarks.md, robust LMIs, and docs/conventions.md §5.2).
+    method : {"auto", "vertices", "s-procedure", "eigenbasis"}
+        ``"auto"`` (default): the eigenbasis method for a uniform box (one (2n + 1)-sized LMI
+        per piece of the spectrum of Lbar, exact for it; docs/conventions.md §9), the
+        S-procedure for another box while its 2nN + m LMI is small, the eigenbasis method
+        through the uniform box of the largest entry beyond
+        (:func:`lmi_ptc.robust.common.resolve_method`). The real loop's vertex LMIs are
+        2nN-sized: on the example both full forms certify the same box, the vertices about 80
+        times slower (docs/benchmarks.md, robust LMIs).
+    spectrum : {"auto", "eigenvalues", "interval"}
+        The eigenbasis method: every distinct eigenvalue of Lbar, or an enclosure of the
+        spectrum (:func:`lmi_ptc.robust.spectral.spectral_set`).
     t_f, delta : float, optional
         The saturated gain of (alpha0-t); both or neither.
     x0, xhat0 : (N + 1, n) array_like, optional
@@ -157,8 +163,11 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
     --------
     >>> from lmi_ptc.examples import paper_problem
     >>> d = design_real_loop(paper_problem(), kappa_a=0.001)
-    >>> d.model, d.certified, d.method
+    >>> d.model, d.certified, d.method          # the example's box is not uniform
     ('real', True, 's-procedure')
+    >>> u = design_real_loop(paper_problem(), kappa_a=0.001, delta_theta=0.09)
+    >>> u.method, u.certified, u.spectrum.mode  # a uniform box: one LMI per eigenvalue
+    ('eigenbasis', True, 'eigenvalues')
     """
     check_problem(problem)
     strict = flag(strict, "strict")
@@ -168,7 +177,7 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
         t_f, delta = prescribed_time_split(problem, t_f, delta)
     base = min_b_gevp(problem, delta_theta=delta_theta, kappa_a=kappa_a, method=method,
                       b_rtol=b_rtol, b_max=b_max, strict=strict and t_f is None,
-                      time_limit=time_limit, model="real", progress=progress)
+                      time_limit=time_limit, model="real", progress=progress, spectrum=spectrum)
     if t_f is None or base.P is None:
         return base if t_f is None else finish(base, Ledger(base.certificates, base.notes),
                                                strict, "the real-loop practical design")

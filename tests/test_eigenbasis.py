@@ -1,0 +1,256 @@
+"""The eigenbasis method of the robust LMIs (docs/conventions.md §9), checked the way a reviewer
+would: the splitting itself on dense matrices, each block's limit against an independent
+formulation (the small-gain / KYP limit ``1 / ||f (sI - M(mu))^-1 e||_inf`` by a frequency
+sweep), the network against today's full S-procedure, and every design rechecked on its
+assembled P by eigenvalues written here, at every vertex. Every SDP is small (at most a few
+followers, n = 2).
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.optimize import minimize_scalar
+
+from lmi_ptc import ConsensusProblem, ModelError, Network, design_real_loop
+from lmi_ptc.eigenbasis import EigenbasisMatrix
+from lmi_ptc.error_systems import EigenvalueBlock, RealErrorSystem, error_system
+from lmi_ptc.examples import paper_initial_state, paper_problem
+from lmi_ptc.model import he
+from lmi_ptc.robust import certified_delta_theta, min_b_gevp
+from lmi_ptc.robust.common import resolve_method
+from lmi_ptc.simulation import AdversarialSensitivity, ConstantSensitivity, IntegratorChain, simulate
+from lmi_ptc.tolerances import CERTIFICATE_RTOL
+
+PB = paper_problem()
+
+
+def _problem(network, delta_theta=0.1, rho=(1.8, 0.19)):
+    return ConsensusProblem(2, network, K=[8, 9], G=[2, 2], delta_theta=delta_theta, rho=rho, T=2)
+
+
+def _eigen_transform(problem, q):
+    """The orthogonal map from q stacked agent-major state vectors to the eigen-coordinates,
+    grouped by eigenvalue (block i: the q n-vectors of eigenvalue i), built entry by entry."""
+    U, N, n = problem.network.eigenvectors, problem.N, problem.n
+    W = np.kron(U, np.eye(n))
+    T = np.zeros((q * n * N, q * n * N))
+    for i in range(N):
+        for j in range(q):
+            for a in range(n):
+                T[i * q * n + j * n + a, j * n * N:(j + 1) * n * N] = W[:, i * n + a]
+    return T
+
+
+def _hinf_limit(M, e, f):
+    """``1 / ||f (sI - M)^-1 e||_inf`` by a frequency sweep refined by a bounded search (the
+    small-gain limit of one scalar uncertainty channel; infinite gain when M is not Hurwitz)."""
+    if np.linalg.eigvals(M).real.max() >= 0:
+        return 0.0
+    eye = np.eye(len(M))
+
+    def gain(w):
+        return abs((f @ np.linalg.solve(1j * w * eye - M, e)).item())
+    ws = np.logspace(-6, 4, 3000)
+    g = np.array([gain(w) for w in ws])
+    k = int(g.argmax())
+    lo, hi = np.log(ws[max(k - 1, 0)]), np.log(ws[min(k + 1, ws.size - 1)])
+    r = minimize_scalar(lambda lw: -gain(np.exp(lw)), bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-12})
+    return 1.0 / max(g.max(), -r.fun, gain(0.0))
+
+
+def _block_limit(problem, model, mu):
+    block = EigenvalueBlock(problem, model, 1.0, mu)
+    A, H, F = block.stability_system()
+    return _hinf_limit(A, H, F)
+
+
+@pytest.mark.parametrize("model", ["real", "paper"])
+def test_the_robust_lmi_splits_exactly_in_the_eigenbasis(model):
+    """kron(U, I) on etahat and on eps, U on the uncertainty channel: M(I), E, Fb and D2 of the
+    dense error system become the blocks of EigenvalueBlock, one per eigenvalue."""
+    pb = _problem(Network.ring(5, pinned=(0, 2)))
+    system = error_system(pb, np.full(pb.N, 0.1), model)
+    T = _eigen_transform(pb, 2)
+    U = pb.network.eigenvectors
+    s = 2 * pb.n
+    nominal, E = T @ system.nominal @ T.T, T @ system.E @ U
+    Fb, D2 = U.T @ system.Fb @ T.T, T @ system.D2 @ T.T
+    for i, mu in enumerate(pb.network.eigenvalues):
+        block = EigenvalueBlock(pb, model, 0.1, mu)
+        rows = slice(i * s, (i + 1) * s)
+        np.testing.assert_allclose(nominal[rows, rows], block.nominal, atol=1e-12)
+        np.testing.assert_allclose(E[rows, i:i + 1], block.E, atol=1e-12)
+        np.testing.assert_allclose(Fb[i:i + 1, rows], block.Fb, atol=1e-12)
+        np.testing.assert_allclose(D2[rows, rows], block.D2, atol=1e-12)
+    # nothing outside the blocks
+    mask = np.kron(np.eye(pb.N), np.ones((s, s))) == 0
+    assert np.abs(nominal[mask]).max() < 1e-12 and np.abs(D2[mask]).max() < 1e-12
+
+
+def test_a_block_is_the_error_system_of_one_follower_pinned_with_weight_mu():
+    mu = 0.37
+    single = _problem(Network(np.zeros((1, 1)), [mu]))
+    dense = RealErrorSystem(single, np.array([0.1]))
+    block = EigenvalueBlock(PB, "real", 0.1, mu)
+    np.testing.assert_allclose(block.nominal, dense.nominal, atol=1e-15)
+    np.testing.assert_allclose(block.E, dense.E, atol=1e-15)
+    np.testing.assert_allclose(block.Fb, dense.Fb, atol=1e-15)
+
+
+@pytest.mark.parametrize("model", ["real", "paper"])
+def test_certified_box_is_the_least_block_limit(model):
+    """The network's certified box equals the least of its eigenvalues' small-gain limits (an
+    independent computation, frequency domain), within the bisection's tolerance."""
+    pb = _problem(Network.path(6))
+    r = certified_delta_theta(pb, model=model, design=False, rtol=1e-5)
+    exact = min(_block_limit(pb, model, mu) for mu in pb.network.eigenvalues)
+    assert r.method == "eigenbasis" and r.spectrum.mode == "eigenvalues"
+    assert r.max_delta_theta <= exact * (1 + 1e-9)
+    assert r.max_delta_theta == pytest.approx(exact, rel=1e-3)
+
+
+@pytest.mark.parametrize("mu", [1.0, 0.1206, 1e-4, 1e-6, 1e-8])
+def test_block_limit_down_to_small_eigenvalues(mu):
+    """Long paths have eigenvalues down to ~1e-8 (10^4 followers): each block's certified limit,
+    solved in its modal coordinates, is the small-gain limit to 1e-3."""
+    pb = _problem(Network(np.zeros((1, 1)), [mu]))
+    r = certified_delta_theta(pb, model="real", profile="uniform", design=False, rtol=1e-5)
+    exact = _block_limit(PB, "real", mu)
+    assert r.max_delta_theta <= exact * (1 + 1e-9)
+    assert r.max_delta_theta == pytest.approx(exact, rel=1e-3)
+
+
+def _vertex_residuals(problem, P, b, kappa_a, box, D2_factor=1.0):
+    """The real loop's robust decay LMI at every vertex of the box, rebuilt here from M(Theta)
+    on a dense P."""
+    system = RealErrorSystem(problem, box)
+    out = []
+    for signs in itertools.product((-1.0, 1.0), repeat=problem.N):
+        M = system.matrix(np.array(signs) * box)
+        L = b * he(P @ M) + D2_factor * he(P @ system.D2) + kappa_a * P
+        scale = max(np.linalg.norm(b * he(P @ M)), np.linalg.norm(L - b * he(P @ M)))
+        out.append(np.linalg.eigvalsh(L)[-1] / scale)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def ring4():
+    return _problem(Network.ring(4))
+
+
+@pytest.fixture(scope="module")
+def eig_design(ring4):
+    return design_real_loop(ring4, kappa_a=0.001, method="eigenbasis")
+
+
+@pytest.fixture(scope="module")
+def full_design(ring4):
+    return design_real_loop(ring4, kappa_a=0.001, method="s-procedure")
+
+
+def test_least_b_equals_the_full_s_procedure(eig_design, full_design):
+    """The least b at the box, eigenbasis against today's full S-procedure (per-follower
+    multipliers): equal within the GEVP's b_rtol (1e-3), never above it."""
+    assert eig_design.certified and full_design.certified
+    assert eig_design.b <= full_design.b * (1 + 1e-3)
+    assert eig_design.b == pytest.approx(full_design.b, rel=1e-3)
+
+
+def test_eigenbasis_design_rechecked_on_its_assembled_P(ring4, eig_design):
+    """The design's P assembled to a dense matrix: positive definite, the robust decay LMI at
+    every vertex (eigenvalues here), failing at half its b; kappa_b bounds Young's term."""
+    d = eig_design
+    assert d.method == "eigenbasis" and isinstance(d.P, EigenbasisMatrix)
+    assert {"robust_decay", "robust_decay_assembled", "robust_decay_vertices"} <= set(
+        d.certificates)
+    P = d.P.toarray()
+    assert np.linalg.eigvalsh(P)[0] > 0
+    assert np.linalg.eigvalsh(P)[0] == pytest.approx(d.P.lambda_min(), rel=1e-9)
+    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta)
+                  <= CERTIFICATE_RTOL)
+    assert np.max(_vertex_residuals(ring4, P, 0.5 * d.b, d.kappa_a, d.delta_theta)) > 0
+    w, nN = d.phi_weight, ring4.nN
+    E = np.vstack([np.zeros((nN, nN)), np.eye(nN)])
+    J = np.kron(np.ones((2, 2)), np.eye(nN))
+    Q = w * P @ E @ E.T @ P + np.linalg.norm(ring4.A_rho, 2) ** 2 / w * J
+    assert sla.eigh(Q, P, eigvals_only=True)[-1] <= d.kappa_b * (1 + 1e-9)
+
+
+def test_eigenbasis_matrix_applies_as_its_dense_form():
+    """P @ x through the eigenvectors (several pieces) and per agent (one piece) against the
+    dense P built here entry by entry."""
+    net = Network.path(5)
+    pb = _problem(net)
+    lam = net.eigenvalues
+    rng = np.random.default_rng(0)
+    blocks = np.array([(lambda X: X @ X.T + 4 * np.eye(4))(rng.standard_normal((4, 4)))
+                       for _ in range(2)])
+    T = _eigen_transform(pb, 2)
+    for pieces, owner in (([[lam[0], lam[2]], [lam[3], lam[4]]], [0, 0, 0, 1, 1]),
+                          ([[lam[0], lam[4]]], [0] * 5)):
+        P = EigenbasisMatrix(net, 2, pieces, blocks[:len(pieces)])
+        dense = T.T @ sla.block_diag(*blocks[owner]) @ T
+        x = rng.standard_normal((3, 20))
+        np.testing.assert_allclose(P.toarray(), dense, atol=1e-12)
+        np.testing.assert_allclose(P @ x[0], dense @ x[0], atol=1e-12)
+        np.testing.assert_allclose(P @ x, x @ dense, atol=1e-12)
+
+
+def test_auto_takes_the_eigenbasis_for_a_uniform_box():
+    pb = _problem(Network.path(4))
+    assert resolve_method("auto", pb, np.full(4, 0.1), "real") == "eigenbasis"
+    assert resolve_method("auto", pb, PB.delta_theta, "real") == "s-procedure"
+    big = _problem(Network.path(30))
+    assert resolve_method("auto", big, np.linspace(0.05, 0.1, 30), "real") == "eigenbasis"
+    assert resolve_method("auto") == "auto"
+
+
+def test_a_box_that_is_not_uniform_is_certified_through_its_largest_entry():
+    """Sufficient, and said: the certified box is the uniform one of the largest entry."""
+    d = min_b_gevp(PB, model="real", method="eigenbasis", strict=False)
+    assert d.certified and "largest entry" in d.box_note
+    np.testing.assert_array_equal(d.delta_theta, np.full(PB.N, PB.delta_theta.max()))
+    r = certified_delta_theta(PB, model="real", method="eigenbasis", design=False)
+    assert "largest entry" in r.profile_note
+    np.testing.assert_allclose(r.delta_theta, np.full(PB.N, r.max_delta_theta))
+
+
+def test_practical_eigenbasis_design_meets_both_stages(ring4):
+    """Theorem 4 for the real loop with the eigenbasis method: b meets the decay LMI before t_f
+    and the constant-gain one after it, both rechecked on the assembled P at every vertex."""
+    x0 = np.vstack([np.zeros((1, 2)), np.arange(1, 5)[:, None] * np.ones((1, 2))])
+    d = design_real_loop(ring4, kappa_a=100.0, t_f=1.98, delta=0.02, x0=x0,
+                         method="eigenbasis")
+    assert d.certified and d.gamma > 0 and d.b >= d.b_star and d.omega_radius > 0
+    P = d.P.toarray()
+    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
+    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta, D2_factor=0.0)
+                  <= CERTIFICATE_RTOL)
+
+
+@pytest.mark.parametrize("theta", ["corner+", "corner-", "adversarial"])
+def test_eigenbasis_design_runs_converge_and_pass_the_lyapunov_check(theta):
+    """A ring of 6, linear chains, rho = 0: the real loop under the box's corners and the
+    adversary against the design's own V (applied through the eigenvectors)."""
+    pb = _problem(Network.ring(6), delta_theta=0.05, rho=0.0)
+    d = design_real_loop(pb, kappa_a=0.5)
+    assert d.method == "eigenbasis" and len(d.P.pieces) >= 1
+    dev = np.concatenate([[0.0], d.delta_theta])
+    model = {"corner+": ConstantSensitivity(1 + dev), "corner-": ConstantSensitivity(1 - dev),
+             "adversarial": AdversarialSensitivity()}[theta]
+    x0 = np.vstack([np.zeros((1, 2)), np.c_[np.linspace(-1, 1, 6), np.cos(np.arange(6))]])
+    r = simulate(d, IntegratorChain(2, 6), x0=x0, theta=model, t_end=pb.T, n_points=201)
+    check = r.check_lyapunov_decrease()
+    assert r.success and r.consensus and check.ok and check.design_certified
+
+
+def test_bad_inputs_of_the_eigenbasis_method():
+    with pytest.raises(ModelError, match="spectrum"):
+        certified_delta_theta(PB, model="real", method="eigenbasis", spectrum="nope")
+    with pytest.raises(ModelError, match="spectrum"):
+        design_real_loop(PB, spectrum=3)
+    with pytest.raises(ModelError, match="method"):
+        min_b_gevp(PB, method="eigen")

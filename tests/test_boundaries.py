@@ -561,6 +561,7 @@ def test_matrix_b_in_the_eigenbasis_equals_the_dense_form(paper_design, kappa_a)
         assert [t.value for t in blocks] == pytest.approx([t.value for t in dense], rel=1e-7)
 
 
+@pytest.mark.slow
 def test_threshold_residual_by_lanczos_beyond_the_dense_size():
     from lmi_ptc.tolerances import DENSE_EIGEN_MAX_SIZE
     m = DENSE_EIGEN_MAX_SIZE + 1

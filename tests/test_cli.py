@@ -1,6 +1,9 @@
+import pytest
+
 from lmi_ptc.cli import main
 
 
+@pytest.mark.slow
 def test_paper_command_prints_table_design_and_simulation(capsys, tmp_path):
     fig = tmp_path / "paper.png"
     assert main(["paper", "--figure", str(fig)]) == 0

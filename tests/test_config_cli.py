@@ -79,6 +79,7 @@ def test_sweep_command_writes_table_and_figures(tmp_path, capsys, strict_json):
     assert len(data["rows"]) == 9 and all(r["error"] is None for r in data["rows"])
 
 
+@pytest.mark.slow
 def test_simulate_command(tmp_path, capsys):
     fig = tmp_path / "sim.png"
     assert main(["simulate", str(EXAMPLES / "paper_simulate.toml"), "--figure", str(fig)]) == 0
@@ -95,6 +96,7 @@ def test_simulate_json_sensitivity_models(tmp_path, capsys, kind, strict_json):
     assert data["metrics"]["tracking_error_final"] < 1e-3 * data["metrics"]["tracking_error_initial"]
 
 
+@pytest.mark.slow
 def test_real_loop_config_designs_and_simulates(capsys, strict_json):
     """[design] model = "real": the real-loop design of Theorem 4, simulated against its own V."""
     path = str(Path(__file__).resolve().parent.parent / "examples" / "real_loop.toml")

@@ -406,6 +406,7 @@ def _weighted_pinned_path(N, seed=0):
                             K=[8, 9], G=[2, 2], delta_theta=1e-6, rho=0.1, T=1.0)
 
 
+@pytest.mark.slow
 def test_b_is_certified_on_the_returned_matrices():
     # On this path of 120 the eigenbasis blocks certify b = 90577123.67 (residual 1e-17), but on
     # the assembled Pc the design returns, b Q_b1 + Q_b2 <= 0 failed by 1.4e-8; b is now the

@@ -15,6 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TUTORIAL = (ROOT / "docs" / "tutorial.md").read_text()
 
 
+@pytest.mark.slow
 def test_tutorial_python_blocks_run():
     blocks = re.findall(r"```python\n(.*?)```", TUTORIAL, re.S)
     assert len(blocks) >= 6
@@ -27,6 +28,7 @@ def test_tutorial_python_blocks_run():
     assert namespace["design"].certified and "True" in text
 
 
+@pytest.mark.slow
 def test_tutorial_commands_run(tmp_path):
     commands = re.findall(r"^\$ lmi-ptc (.*)$", TUTORIAL, re.M)
     assert len(commands) >= 4
@@ -80,6 +82,7 @@ def test_reproduction_doc_is_current():
         assert (row.group(2) == "yes") == r.reproduced
 
 
+@pytest.mark.slow
 def test_docstring_examples_run():
     """The Examples sections of the public docstrings are doctests."""
     import doctest

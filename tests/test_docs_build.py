@@ -15,6 +15,8 @@ pytest.importorskip("sphinx")
 pytest.importorskip("numpydoc")
 pytest.importorskip("myst_parser")
 
+pytestmark = pytest.mark.slow     # one Sphinx build (about 11 s) for the module's tests
+
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 

@@ -235,6 +235,7 @@ def test_constant_theta_limit_vertex_count_limit():
 
 # -- docs/conventions.md §5.2: the certified sensitivity on the paper example ---------------------------------
 
+@pytest.mark.slow
 def test_conservatism_table_paper_uniform(paper_uniform_table):
     t = paper_uniform_table
     assert all(isinstance(r, ConservatismRow) for r in t.values())
@@ -366,6 +367,7 @@ def test_min_b_gevp_small_vertices_and_s_procedure(small):
     json.dumps(v.to_dict(matrices=False))
 
 
+@pytest.mark.slow
 def test_theorem3_design_satisfies_the_direct_lmi(paper):
     """The pencil design's P = blockdiag(Pc, c P0) at its b certifies the direct condition, so the GEVP's
     least b can only be smaller (docs/conventions.md §5.2 against §3)."""

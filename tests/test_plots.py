@@ -198,6 +198,7 @@ def failing_run():
     return r
 
 
+@pytest.mark.slow
 def test_run_figure_titles_events_and_time_axis(practical_run, tmp_path):
     fig = practical_run.plot()
     title = fig.get_suptitle()

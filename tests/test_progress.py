@@ -43,6 +43,7 @@ def test_certified_delta_theta_reports_every_sdp(paper):
     assert np.array_equal(res.Pc, plain.Pc) and res.b == plain.b
 
 
+@pytest.mark.slow
 def test_min_b_gevp_reports_every_sdp(paper):
     calls = Calls()
     res = min_b_gevp(paper, method="s-procedure", b_rtol=0.1, progress=calls)
@@ -67,6 +68,7 @@ def test_constant_theta_limit_reports_every_scale(paper):
     assert res.scale == constant_theta_limit(paper, profile="uniform", rtol=1e-3).scale
 
 
+@pytest.mark.slow
 def test_empirical_limit_reports_every_simulation(paper_design):
     # converging runs are fast (diverging ones take seconds): a strict criterion fails them
     kwargs = dict(upper_start=0.5, contraction=1e-13, rtol=0.1, max_runs=3)

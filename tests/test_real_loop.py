@@ -112,6 +112,7 @@ def _vertex_residuals(design, P, b, kappa_a, constant_gain=False):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_real_loop_design_rechecked_by_eigenvalues(real):
     """Every certificate of the real-loop design holds on the returned P and b (vertex form,
     eigenvalues, independent of the code that computed them), and kappa_b bounds the Phi term."""
@@ -157,6 +158,7 @@ def test_constant_theta_limits_by_model():
     assert real.max_delta_theta > 0.99 and real.model == "real"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("theta", ["corner+", "corner-", "paper", "random", "adversarial"])
 def test_real_loop_design_runs_converge_and_pass_the_lyapunov_check(real, theta):
     """The real-loop design at the example's profile and kappa_a = 0.001 on the manipulators:
@@ -181,6 +183,7 @@ def test_paper_design_does_not_decrease_along_the_real_loop(d3):
     assert check.n_vertices == 16 and "does NOT decrease" in d3.summary()
 
 
+@pytest.mark.slow
 def test_practical_real_loop_design():
     """Theorem 4 for the real loop: b meets both stages, (Kp) decides, the run reaches the
     neighbourhood at t_f and converges after it."""
@@ -203,6 +206,7 @@ def test_leader_bias_bound_and_its_warning():
         leader_bias_bound(1.0, 1.0)
 
 
+@pytest.mark.slow
 def test_bad_inputs_of_the_real_loop():
     with pytest.raises(ModelError, match="model"):
         certified_delta_theta(PB, model="nope")
@@ -239,6 +243,7 @@ def test_simulator_jacobian_in_error_coordinates_is_b_M(d3):
                                atol=1e-9 * np.abs(expected).max())
 
 
+@pytest.mark.slow
 def test_real_loop_design_without_nonlinearity_has_kappa_b_zero():
     """rho = 0: Phi vanishes, kappa_b = 0 and no Young certificate is needed; the run's V decays
     at the rate kappa_a along the real loop."""

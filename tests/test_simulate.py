@@ -636,6 +636,7 @@ def test_result_repr_is_short_and_summary_names_the_stop(practical_run, theorem3
     assert len(repr(practical_run.check_lyapunov_decrease())) < 300
 
 
+@pytest.mark.slow
 def test_plot_figure(practical_run):
     from matplotlib.figure import Figure
 
@@ -648,6 +649,7 @@ def test_plot_figure(practical_run):
     assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_plot_without_pyplot():
     code = ("import sys, io\n"
             "from lmi_ptc.examples import paper_problem, paper_initial_state\n"

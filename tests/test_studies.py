@@ -38,6 +38,7 @@ def test_non_hurwitz_configuration_is_an_error_row(paper):
     assert row["error"].startswith("NotHurwitzError")
 
 
+@pytest.mark.slow
 def test_process_pool_gives_the_same_rows(paper):
     grid = [{"c1": 0.7}, {"c1": 0.9, "topology": "ring", "N": 5}, {"c1": 2.0}]
     serial = sweep(paper, grid, ("c", "b"), executor="serial", progress=False)
@@ -49,6 +50,7 @@ def test_process_pool_gives_the_same_rows(paper):
             assert a["c"] == pytest.approx(b["c"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_identical_rows(paper):
     distributed = pytest.importorskip("dask.distributed")
     grid = {"c1": [0.6, 0.9]}
@@ -108,6 +110,7 @@ def test_plots_without_display(paper):
     assert isinstance(table, SweepTable)
 
 
+@pytest.mark.slow
 def test_empirical_limit_brackets_from_above_the_certified_values(paper_design):
     from lmi_ptc.robust import certified_delta_theta
     from lmi_ptc.studies import empirical_delta_theta_limit
@@ -121,6 +124,7 @@ def test_empirical_limit_brackets_from_above_the_certified_values(paper_design):
     assert certified_lmi <= emp.lower  # this adversary does not break what the direct LMI certifies
 
 
+@pytest.mark.slow
 def test_real_loop_measures(paper):
     """The real-loop measures of a sweep: its certified box beyond (33)'s, within its necessary
     limit, its design's b, the Theorem 3 design's own V failing along it."""

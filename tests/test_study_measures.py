@@ -52,6 +52,7 @@ def test_keyed_out_fields_do_not_change_the_robust_values(paper):
         assert a.max_delta_theta == b.max_delta_theta
 
 
+@pytest.mark.slow
 def test_direct_lmi_form_is_an_option_auto_the_s_procedure(paper, robust_calls):
     table = sweep(paper, {"robust_method": ["auto", "vertices"]}, ("direct_lmi",),
                   executor="serial", progress=False)
@@ -67,6 +68,7 @@ def test_direct_lmi_form_is_an_option_auto_the_s_procedure(paper, robust_calls):
     assert robust_calls == [("certified_delta_theta", "vertices", "real")]
 
 
+@pytest.mark.slow
 def test_direct_lmi_beyond_the_vertex_limit(paper):
     """N = 13 was an error row ("use method='s-procedure'"): "auto" is the S-procedure."""
     row = run_configuration(paper, {"N": 13, "topology": "ring"}, ("direct_lmi",))
@@ -151,6 +153,7 @@ def test_real_loop_design_shared_by_rows_of_other_theorem3_options(paper, monkey
     assert calls == [0.001, 0.01]
 
 
+@pytest.mark.slow
 def test_real_loop_least_b_searched_once_over_T(paper, monkeypatch):
     """The real loop's robust decay LMI has neither T nor rho: rows at T = 1, 2, 4 and another
     rho share one search from b >= REAL_B_FLOOR (it ran once per T), each row's b is within
@@ -208,6 +211,7 @@ def test_real_loop_least_b_at_T_rechecked_on_the_shared_P(paper):
         d.residual_at(-1.0)
 
 
+@pytest.mark.slow
 def test_real_loop_empirical_limit_keyed_on_what_its_runs_read(paper, monkeypatch):
     """empirical_limit_real was keyed on the whole problem: another rho (which its runs on the
     linear chains do not read) recomputed it. Rows differing in rho or c1 share one; another T
@@ -232,6 +236,7 @@ def test_real_loop_empirical_limit_keyed_on_what_its_runs_read(paper, monkeypatc
     assert calls == [(paper.T, 0.001), (3.0, 0.001), (paper.T, 0.01), (paper.T, 0.001)]
 
 
+@pytest.mark.slow
 def test_real_loop_empirical_limit_does_not_read_rho(paper):
     """The premise of that key, without the cache: rho does not change the limit."""
     from lmi_ptc.robust import design_real_loop

@@ -92,6 +92,7 @@ def study(tmp_path):
     return path
 
 
+@pytest.mark.slow
 @linux_only
 def test_sigint_stops_at_once_keeps_rows_and_resume_runs_only_the_missing(study, tmp_path):
     out = tmp_path / "out"
@@ -120,6 +121,7 @@ def test_sigint_stops_at_once_keeps_rows_and_resume_runs_only_the_missing(study,
     assert len(rows) == N_ROWS and not any(r["error"] for r in rows)
 
 
+@pytest.mark.slow
 @linux_only
 def test_a_killed_worker_loses_no_row(study, tmp_path):
     out = tmp_path / "out"
@@ -134,6 +136,7 @@ def test_a_killed_worker_loses_no_row(study, tmp_path):
     assert sum(r["retries"] for r in rows) <= 1
 
 
+@pytest.mark.slow
 @linux_only
 def test_workers_exit_when_the_parent_is_killed(study, tmp_path):
     out = tmp_path / "out"
@@ -148,6 +151,7 @@ def test_workers_exit_when_the_parent_is_killed(study, tmp_path):
     assert workers and not left
 
 
+@pytest.mark.slow
 def test_two_studies_into_one_out(tmp_path, capsys):
     first, second = tmp_path / "first.toml", tmp_path / "second.toml"
     first.write_text('[grid]\nc1 = [0.6, 0.9]\n[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
@@ -192,6 +196,7 @@ def test_script_without_main_guard_gets_one_clear_error(tmp_path):
     assert "ExecutorError" in done.stderr and "if __name__ == \"__main__\":" in done.stderr
 
 
+@pytest.mark.slow
 def test_python_m_lmi_ptc_runs_the_local_pool(tmp_path):
     """``python -m lmi_ptc``: multiprocessing does not re-run a package's __main__.py, whose
     module-level call is therefore not refused."""
@@ -213,6 +218,7 @@ class _KillsItsWorker(float):
         return 1.0
 
 
+@pytest.mark.slow
 def test_a_row_that_kills_its_worker_fails_alone_within_the_budget(paper):
     grid = [{"delta_theta_scale": 1.0}, {"delta_theta_scale": _KillsItsWorker(1.0)},
             {"delta_theta_scale": 0.5}]
@@ -224,6 +230,7 @@ def test_a_row_that_kills_its_worker_fails_alone_within_the_budget(paper):
     assert rows[0]["retries"] == rows[2]["retries"] == 0
 
 
+@pytest.mark.slow
 def test_local_pool_from_a_thread(paper):
     result = {}
     thread = threading.Thread(target=lambda: result.update(
@@ -233,6 +240,7 @@ def test_local_pool_from_a_thread(paper):
     assert [r["error"] for r in result["rows"]] == [None, None]
 
 
+@pytest.mark.slow
 def test_dask_survives_a_killed_worker(paper, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     grid = {"c1": [0.5, 0.6, 0.7, 0.8, 0.9], "margin": [0.05, 0.1, 0.2, 0.5]}

@@ -135,6 +135,7 @@ def _path_problem(N):
                             delta_theta=0.001, rho=0.1, T=1.0)
 
 
+@pytest.mark.slow
 def test_designs_from_threads_equal_the_serial_ones():
     # One compiled block SDP is shared by every design: without its lock, eight threads fail
     # with Clarabel's "Already mutably borrowed" or read each other's parameters.

@@ -15,6 +15,7 @@ References
 Paper (33), (30), (Ag), (29), (observer), (32).
 """
 
+import copy
 from functools import cached_property
 import itertools
 
@@ -262,6 +263,12 @@ class EigenvalueBlock:
     def nominal(self):
         """``M(mu) = base - mu slope``."""
         return self.base - self.mu * self.slope
+
+    def at(self, mu):
+        """The same block at another eigenvalue (its mu-free matrices shared, not rebuilt)."""
+        other = copy.copy(self)
+        other.mu = mu
+        return other
 
     def stability_system(self):
         """``(A, H, F)`` whose quadratic stability over the box the scale search tests: (33)'s

@@ -254,3 +254,37 @@ def test_bad_inputs_of_the_eigenbasis_method():
         design_real_loop(PB, spectrum=3)
     with pytest.raises(ModelError, match="method"):
         min_b_gevp(PB, method="eigen")
+
+
+def test_design_chart_points_are_the_blocks_limits_and_read_the_network():
+    """Each chart point is its block's certified limit (the small-gain limit, computed here);
+    charted at the example's own eigenvalues, the chart reads the network's certified box and
+    b (the least and greatest over them), as the network's own certificates give them."""
+    from lmi_ptc.robust import design_chart
+    lam = PB.network.eigenvalues
+    chart = design_chart(PB, mu=lam, box=0.1)
+    exact = np.array([_block_limit(PB, "real", m) for m in lam])
+    np.testing.assert_allclose(chart.delta_star, exact, rtol=1e-3)
+    assert np.all(chart.delta_star <= exact * (1 + 1e-9)) and np.all(chart.delta_residual < 0)
+    assert np.all(chart.b_residual <= CERTIFICATE_RTOL)
+    delta, b = chart.read()
+    network = certified_delta_theta(PB, model="real", profile="uniform", design=False)
+    assert delta == pytest.approx(network.max_delta_theta, rel=1e-3)
+    least = min_b_gevp(PB, model="real", delta_theta=0.1, method="eigenbasis", strict=False)
+    assert b == pytest.approx(least.b, rel=2e-3)
+    fig = chart.plot()
+    assert len(fig.axes) == 2 and "eigenvalues of Lbar" in [
+        t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "read off the chart (not a certificate)" in chart.summary()
+
+
+def test_design_chart_bad_inputs():
+    from lmi_ptc.robust import design_chart
+    with pytest.raises(ModelError, match="mu"):
+        design_chart(PB, mu=[-1.0, 1.0])
+    with pytest.raises(ModelError, match="box"):
+        design_chart(PB, mu=[1.0], box=1.5)
+    chart = design_chart(PB, mu=[0.5, 1.0], box=0.0)
+    assert np.all(np.isnan(chart.b_star)) and chart.plot() is not None
+    with pytest.raises(ModelError, match="within the chart's range"):
+        chart.read([0.1])

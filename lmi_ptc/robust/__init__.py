@@ -8,6 +8,9 @@
 ``bisection``    the certified bisection both searches share (internal)
 ``sensitivity``  the largest certified delta_theta scale and the Schur design there
 ``gevp``         the least b of the robust decay LMI at a given box (a GEVP)
+``spectral``     the eigenbasis method: one small LMI per eigenvalue (or interval of the
+                 spectrum) of Lbar, exact for a uniform box (docs/conventions.md §9)
+``chart``        the eigenbasis method's design chart, delta*(mu) and b*(mu)
 ``real_loop``    designs certified for the closed loop that runs (Theorems 3 and 4)
 ``table``        the conservatism table
 ``common``       shared checks and helpers (internal)
@@ -44,6 +47,8 @@ _WHERE = {
     "ConstantThetaLimit": ".hurwitz", "constant_theta_limit": ".hurwitz",
     "RobustPracticalDesign": ".real_loop", "design_real_loop": ".real_loop",
     "CertifiedSensitivity": ".sensitivity", "certified_delta_theta": ".sensitivity",
+    "DesignChart": ".chart", "design_chart": ".chart",
+    "SpectralSet": ".spectral", "spectral_set": ".spectral",
     "PUBLISHED_BOUND": ".table", "ConservatismRow": ".table", "conservatism_table": ".table",
     "format_conservatism": ".table",
 }
@@ -64,6 +69,10 @@ __all__ = [
     "design_real_loop",
     "CertifiedSensitivity",
     "certified_delta_theta",
+    "DesignChart",
+    "design_chart",
+    "SpectralSet",
+    "spectral_set",
     "ConservatismRow",
     "conservatism_table",
     "format_conservatism",

@@ -38,6 +38,7 @@ multipliers).
 """
 
 from dataclasses import dataclass
+import threading
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
@@ -58,7 +59,7 @@ from .forms import BisectionStep, RobustDecayForm
 
 __all__ = ["SPECTRUM_MODES", "SpectralSet", "spectral_set", "SpectralCover",
            "eigenbasis_matrix", "SpectralStabilityLmi", "SpectralGevpLmi", "SpectralForm",
-           "rho_norm"]
+           "stability_residual", "rho_norm"]
 
 @dataclass(frozen=True, repr=False)
 class SpectralSet(Result):
@@ -249,9 +250,10 @@ class _StabilityBlocks:
 
     def __init__(self, problem, model, dmax):
         self.problem, self.model, self.dmax = problem, model, dmax
+        self.block = EigenvalueBlock(problem, model, 1.0, 0.0)
 
     def terms(self, P, mu):
-        A, H, F = EigenvalueBlock(self.problem, self.model, 1.0, mu).stability_system()
+        A, H, F = self.block.at(mu).stability_system()
         return ineq.quadratic_stability_sprocedure(P, A, H, F, np.array([self.dmax ** 2]),
                                                    np.ones(1))
 
@@ -349,15 +351,34 @@ def _normalization(rates):
     return W / rates.max()
 
 
+def stability_residual(problem, model, s, P):
+    """The residual of an eigenbasis quadratic-stability certificate P (multipliers 1) over the
+    uniform box ``s``: the largest over its pieces, at both ends of each."""
+    blocks = _StabilityBlocks(problem, model, 1.0)
+    return max(blocks.residual(s, B, _Piece(lo, hi)) for B, (lo, hi) in zip(P.blocks, P.pieces))
+
+
+def _compiled(cls, n, model):
+    """The SDP ``cls(n, model)`` of this thread, built once: its data are all parameters, so it
+    depends on the agents' order and the model only, and CVXPY compiles it (DPP) on its first
+    solve only. Per thread, because a solve writes the parameters' values."""
+    cache = _THREAD.__dict__.setdefault("sdps", {})
+    key = (cls.__name__, n, model)
+    if key not in cache:
+        cache[key] = cls(n, model)
+    return cache[key]
+
+
+_THREAD = threading.local()
+
+
 class _StabilityPieceSdp:
     """The SDP of one piece, in its modal coordinates (:func:`modal_scaling`): one block matrix
     ``P'`` and multiplier with ``M0(mu) + s^2 N0(mu) <= -W`` at both ends of the piece
-    (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure` on the scaled ends; DPP:
-    compiled once)."""
+    (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure` on the scaled ends; DPP)."""
 
-    def __init__(self, problem, model, dmax):
-        self.problem, self.model, self.dmax = problem, model, dmax
-        size = (2 if model == "real" else 1) * problem.n
+    def __init__(self, n, model):
+        size = (2 if model == "real" else 1) * n
         self.ends = (_ScaledEnd(size, False), _ScaledEnd(size, False))
         self.W = cp.Parameter((size + 1, size + 1), symmetric=True)
         self.P = cp.Variable((size, size), symmetric=True)
@@ -371,13 +392,12 @@ class _StabilityPieceSdp:
         self.size = size + 1
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
-    def set(self, piece, s):
-        """The piece at scale s; returns the scaling T (``P = T^-T P' T^-1``)."""
-        center = EigenvalueBlock(self.problem, self.model, 1.0, _center(piece))
-        T, rates = modal_scaling([center.stability_system()[0]])
+    def set(self, block, piece, r):
+        """The piece of ``block`` (an EigenvalueBlock) with the channel weight r (the box); returns
+        the scaling T (``P = T^-T P' T^-1``)."""
+        T, rates = modal_scaling([block.at(_center(piece)).stability_system()[0]])
         for end, mu in zip(self.ends, (piece.lo, piece.hi)):
-            A, H, F = EigenvalueBlock(self.problem, self.model, 1.0, mu).stability_system()
-            end.set(A, H, F, T, s * self.dmax)
+            end.set(*block.at(mu).stability_system(), T, r)
         self.W.value = _normalization(rates)
         return T
 
@@ -410,7 +430,8 @@ class SpectralStabilityLmi:
     def __init__(self, problem, dmax, model, sset, time_limit=None):
         self.problem, self.model, self.sset = problem, model, sset
         self.blocks = _StabilityBlocks(problem, model, dmax)
-        self.sdp = _StabilityPieceSdp(problem, model, dmax)
+        self.unit_block = EigenvalueBlock(problem, model, 1.0, 0.0)
+        self.sdp = _compiled(_StabilityPieceSdp, problem.n, model)
         self.size = self.sdp.size
         self.time_limit = time_limit
         self.cover = SpectralCover(sset, self._solve, self._holds)
@@ -420,7 +441,7 @@ class SpectralStabilityLmi:
 
     def _solve(self, piece, s):
         sdp = self.sdp
-        T = sdp.set(piece, s)
+        T = sdp.set(self.unit_block, piece, s * self.blocks.dmax)
         what = f"{self.model} eigenbasis block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (scale {s:.6g})", time_limit=self.time_limit,
                          raise_on_failure=False)
@@ -521,8 +542,7 @@ class SpectralForm:
 
     def block_terms(self, P, mu, lam, D2=None):
         """``(U, K_decay, K_lam)`` of one eigenvalue's block."""
-        block = EigenvalueBlock(self.problem, self.model, self.delta, mu)
-        return ineq.robust_decay_sprocedure(P, block, self.kappa_a, np.array([lam]),
+        return ineq.robust_decay_sprocedure(P, self.system.at(mu), self.kappa_a, np.array([lam]),
                                             self.D2 if D2 is None else D2)
 
     def _ends(self, P, lam):
@@ -563,14 +583,12 @@ class _DecayPieceSdp:
     ``P' = blockdiag(Pc', P0t')`` with both ``>= W`` ((33), as (35); the scaling is block
     diagonal, so it keeps that form)."""
 
-    def __init__(self, form):
-        n = form.problem.n
-        self.form = form
+    def __init__(self, n, model):
         s = 2 * n
         self.ends = (_ScaledEnd(s, True), _ScaledEnd(s, True))
         self.beta_kappa = cp.Parameter(nonneg=True)
         self.W = cp.Parameter((s + 1, s + 1), symmetric=True)
-        if form.model == "paper":
+        if model == "paper":
             self.Pc = cp.Variable((n, n), symmetric=True)
             self.P0t = cp.Variable((n, n), symmetric=True)
             Z = np.zeros((n, n))
@@ -589,15 +607,15 @@ class _DecayPieceSdp:
         self.size = s + 1
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
-    def set(self, piece, b):
-        """The piece at b; returns the scaling T."""
-        form, n = self.form, self.form.problem.n
-        M = EigenvalueBlock(form.problem, form.model, form.delta, _center(piece)).nominal
+    def set(self, form, piece, b):
+        """The piece of ``form`` (a SpectralForm) at b; returns the scaling T."""
+        n, block = form.problem.n, form.system
+        M = block.at(_center(piece)).nominal
         # (33)'s P is block diagonal (as (35)): a block-diagonal scaling keeps it so
         T, rates = modal_scaling([M[:n, :n], M[n:, n:]] if form.model == "paper" else [M])
         for end, mu in zip(self.ends, (piece.lo, piece.hi)):
-            block = EigenvalueBlock(form.problem, form.model, form.delta, mu)
-            end.set(block.nominal, block.E, block.Fb, T, form.delta, form.D2 / b)
+            end_block = block.at(mu)
+            end.set(end_block.nominal, end_block.E, end_block.Fb, T, form.delta, form.D2 / b)
         self.beta_kappa.value = form.kappa_a / b
         self.W.value = _normalization(rates)
         return T
@@ -618,7 +636,7 @@ class SpectralGevpLmi:
 
     def __init__(self, form):
         self.form = form
-        self.sdp = _DecayPieceSdp(form)
+        self.sdp = _compiled(_DecayPieceSdp, form.problem.n, form.model)
         self.size = self.sdp.size
         self.time_limit = None
         self.cover = SpectralCover(form.sset, self._solve, self._holds)
@@ -632,7 +650,7 @@ class SpectralGevpLmi:
 
     def _solve(self, piece, b):
         sdp = self.sdp
-        T = sdp.set(piece, b)
+        T = sdp.set(self.form, piece, b)
         what = f"{self.form.model} eigenbasis decay block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (b = {b:.6g})", time_limit=self.time_limit,
                          raise_on_failure=False)

@@ -42,6 +42,7 @@ from .exceptions import ConfigError, ModelError
 from .studies import MEASURES
 from .studies.measures import ROBUST_METHODS as _ROBUST_METHODS  # the real loop's too
 from .studies.rows import TOPOLOGIES as _TOPOLOGIES
+from .robust.common import SPECTRUM_MODES as _SPECTRUM_MODES
 from .synthesis import METHODS as _SYNTHESIS_METHODS, OBJECTIVES as _OBJECTIVES
 
 if sys.version_info >= (3, 11):
@@ -146,8 +147,13 @@ _DESIGN = {
                      choices=_OBJECTIVES),
     "method": Key(_STR, '"decomposed" (model "paper"), "auto" (model "real")',
                   'the synthesis: decomposed, full or lyapunov (model "paper"); the robust '
-                  'LMI: auto, vertices or s-procedure (model "real")',
+                  'LMI: auto, vertices, s-procedure or eigenbasis (model "real"; auto: the '
+                  'eigenbasis for a uniform delta_theta, docs/conventions.md §9)',
                   choices=_SYNTHESIS_METHODS + _ROBUST_METHODS),
+    "spectrum": Key(_STR, '"auto"', 'model "real", method eigenbasis: cover every eigenvalue '
+                    'of Lbar ("eigenvalues", exact) or an enclosure of its spectrum ("interval", '
+                    'for very large networks); auto: the eigenvalues up to 2000 followers',
+                    choices=_SPECTRUM_MODES),
     "strict": Key((bool,), "true", "refuse a design whose certificate fails (false: report it)"),
 }
 
@@ -187,7 +193,8 @@ _GRID = {
     "margin": Key(_NUM, "0.1", "strictness mu of the LMIs", check=_margin),
     "objective": Key(_STR, '"allowable"', "what the synthesis optimizes", choices=_OBJECTIVES),
     "method": Key(_STR, '"decomposed"', "the synthesis", choices=_SYNTHESIS_METHODS),
-    "robust_method": Key(_STR, '"auto" (the S-procedure)', "the form of the direct robust LMI "
+    "robust_method": Key(_STR, '"auto" (the eigenbasis for a uniform box, else the S-procedure '
+                         'while small)', "the form of the direct robust LMI "
                          "(measures direct_lmi, direct_lmi_real)", choices=_ROBUST_METHODS),
 }
 
@@ -197,7 +204,8 @@ _SWEEP = {
     "executor": Key(_STR, '"process"', 'a local process pool ("process"), this process '
                     '("serial") or a Dask scheduler ("dask://HOST:PORT"); --executor overrides it',
                     check=_executor),
-    "robust_method": Key(_STR, '"auto" (the S-procedure)', "the form of the direct robust LMI "
+    "robust_method": Key(_STR, '"auto" (the eigenbasis for a uniform box, else the S-procedure '
+                         'while small)', "the form of the direct robust LMI "
                          "for configurations whose [grid] does not set it",
                          choices=_ROBUST_METHODS),
     "max_workers": Key((int,), "the number of CPUs", "workers of the process pool, >= 1",
@@ -270,10 +278,14 @@ def _check(data, source):
 
 
 def _check_design(design, source):
-    """[design] method: the synthesis's for the paper's model, the robust LMI's for the real."""
+    """[design] method: the synthesis's for the paper's model, the robust LMI's for the real;
+    spectrum: the real loop's only."""
+    model = design.get("model", "paper")
+    if "spectrum" in design and model != "real":
+        raise ConfigError(f'{source}: [design] spectrum applies to model = "real" (the '
+                          f"eigenbasis method); got model = {model!r}")
     if "method" not in design:
         return
-    model = design.get("model", "paper")
     allowed = _SYNTHESIS_METHODS if model == "paper" else _ROBUST_METHODS
     if design["method"] not in allowed:
         raise ConfigError(f"{source}: [design] method must be {_choices_text(allowed)} with "
@@ -445,18 +457,17 @@ def _real_loop_design(config, problem, d, theorem, progress):
     """[design] model = "real": lmi_ptc.design_real_loop (Theorem 3, or 4 with t_f, delta)."""
     from .examples import PAPER
     from .robust import design_real_loop
-    strict = d.pop("strict", True)
-    method = d.pop("method", "auto")
+    common = dict(method=d.pop("method", "auto"), spectrum=d.pop("spectrum", "auto"),
+                  strict=d.pop("strict", True), progress=progress)
     if theorem == 3:
         _only(d, {"kappa_a"}, "3 for the real loop")
-        return design_real_loop(problem, kappa_a=d.get("kappa_a", PAPER["kappa_a"]),
-                                method=method, strict=strict, progress=progress)
+        return design_real_loop(problem, kappa_a=d.get("kappa_a", PAPER["kappa_a"]), **common)
     if theorem == 4:
         _only(d, {"kappa_a", "t_f", "delta"}, "4 for the real loop")
         t_f, delta, x0 = _practical_stage(config, problem, d)
         return design_real_loop(problem.replace(T=t_f + delta),
-                                kappa_a=d.get("kappa_a", PAPER["kappa_a"]), method=method,
-                                t_f=t_f, delta=delta, x0=x0, strict=strict, progress=progress)
+                                kappa_a=d.get("kappa_a", PAPER["kappa_a"]), t_f=t_f,
+                                delta=delta, x0=x0, **common)
     raise ConfigError(f"[design] model = 'real' applies to theorem 3 or 4; got {theorem!r}")
 
 

@@ -15,7 +15,7 @@ def test_paper_command_prints_table_design_and_simulation(capsys, tmp_path):
     # the model check: the omitted terms, (33) unstable where the real loop converges, the
     # moving-leader bias, and the certified box by model
     assert "Model check" in out and "omits two terms" in out and "0.9524" in out
-    assert "0.2035 for (33), 0.5091 for the real loop" in out
+    assert "0.2035 for (33), 0.5092 for the real loop" in out
 
 
 def test_paper_json(capsys, strict_json):

@@ -233,7 +233,8 @@ def test_conservatism_table_reports_each_bound(paper):
     """conservatism_table runs a direct LMI per method and model (minutes from N = 8 with the
     vertices): a report after the pencil bounds, each direct LMI and each constant-theta limit."""
     calls = Calls()
-    rows = conservatism_table(paper, methods=("s-procedure",), progress=calls)
+    rows = conservatism_table(paper, methods=("s-procedure",), real_methods=("s-procedure",),
+                              progress=calls)
     total = check_reports(calls, 5)
     assert total == 5 and len(rows) == 1 + 6 + 4
     assert [c[2] for c in calls][0] == "the pencil bounds"

@@ -161,8 +161,20 @@ class RobustDesign(DesignResult):
                 f"construction {self.construction}, max delta_theta {self.max_delta_theta:.6g}, "
                 f"b = {format_value(self.b)}, kappa_b = {format_value(self.kappa_b)}, "
                 f"kappa_a = {format_value(self.kappa_a)}")
-        return "\n".join([head, format_table(["certificate", "residual", ""], rows),
+        return "\n".join([head, *self._eigenbasis_lines(),
+                          format_table(["certificate", "residual", ""], rows),
                           f"assumes: {self.assumption}", self.certified_line()])
+
+    def _eigenbasis_lines(self):
+        """What an eigenbasis design covers: the spectrum, its pieces, a non-uniform box."""
+        if self.method != "eigenbasis" or self.spectrum is None:
+            return []
+        sp = self.spectrum
+        covered = (f"every eigenvalue of Lbar ({sp.n_atoms} distinct)" if sp.mode == "eigenvalues"
+                   else "an enclosure of the spectrum of Lbar")
+        pieces = "" if self.P is None else f" in {len(self.P.pieces)} pieces"
+        return [f"eigenbasis: {covered} on [{sp.lower:.6g}, {sp.upper:.6g}]{pieces}, one "
+                f"{self.lmi_size}-sized LMI each"] + ([self.box_note] if self.box_note else [])
 
     def residual_at(self, b):
         """The robust decay LMI's residual on this design's P at another gain ``b`` (the

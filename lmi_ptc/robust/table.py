@@ -89,9 +89,11 @@ def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limi
     for method in methods:
         cert = certified_delta_theta(problem, method=method, profile=d, kappa_a=kappa_a, rtol=rtol,
                                      design=False, time_limit=time_limit, model=model)
+        scope = (f"the uniform box of the profile's largest entry ({cert.profile_note})"
+                 if cert.method == "eigenbasis" else f"along the profile ({note})")
         rows.append(row(f"direct LMI of {what} ({cert.method})", "direct LMI",
                         cert.max_delta_theta, where,
-                        f"along the profile ({note}); not certified at "
+                        f"{scope}; not certified at "
                         f"{cert.max_delta_theta_upper:.6g}; {len(cert.log)} SDPs, "
                         f"{cert.wall_time:.2f} s", model))
         report.step(f"direct LMI of {what} ({cert.method}): {cert.max_delta_theta:.6g}")
@@ -110,7 +112,8 @@ def _robust_rows(row, problem, d, note, model, methods, kappa_a, rtol, time_limi
 
 def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAULT_MARGIN,
                        profile=None, published=PUBLISHED_BOUND, methods=METHODS,
-                       real_methods=("s-procedure",), rtol=SCALE_RTOL, time_limit=None,
+                       real_methods=("s-procedure", "eigenbasis"), rtol=SCALE_RTOL,
+                       time_limit=None,
                        progress=None):
     """The sensitivity bounds of one problem side by side, as ``max_k delta_theta_k``.
 
@@ -153,11 +156,12 @@ def conservatism_table(problem, *, c1=0.9, kappa_a=DEFAULT_KAPPA_A, margin=DEFAU
         Default ``problem.delta_theta`` (ones when it is all zero).
     published : float
         The reference of the ratios.
-    methods : sequence of {"vertices", "s-procedure", "auto"}
-        The forms of (33)'s direct LMI.
-    real_methods : sequence of {"vertices", "s-procedure", "auto"}
-        The forms of the real loop's (default the S-procedure: its 2nN vertex LMIs cost
-        Clarabel far more).
+    methods : sequence of {"vertices", "s-procedure", "eigenbasis", "auto"}
+        The forms of (33)'s direct LMI (default all three; the eigenbasis row is of the uniform
+        box of the profile's largest entry, docs/conventions.md §9).
+    real_methods : sequence of {"vertices", "s-procedure", "eigenbasis", "auto"}
+        The forms of the real loop's (default the S-procedure and the eigenbasis method: its
+        2nN vertex LMIs cost Clarabel far more).
     rtol : float
         Relative width of the direct-LMI scale bracket.
     time_limit : float, optional

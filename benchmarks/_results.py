@@ -2,12 +2,42 @@
 row in a fresh process (shared by the benchmark scripts)."""
 
 import multiprocessing as mp
+import re
 import time
 from pathlib import Path
 
 from lmi_ptc import provenance, to_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
+DOCS_BENCHMARKS = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
+
+
+def section_markers(name, script):
+    """The comments around the section ``name`` that ``benchmarks/<script>`` writes into
+    docs/benchmarks.md."""
+    return f"<!-- {name}: benchmarks/{script} -->", f"<!-- end of {name} -->"
+
+
+def replace_section(text, name, script, section):
+    """``text`` with the section ``name`` replaced by ``section`` (appended when missing)."""
+    begin, end = section_markers(name, script)
+    block = f"{begin}\n{section}\n{end}"
+    if begin in text and end in text:
+        return text[:text.index(begin)] + block + text[text.index(end) + len(end):]
+    return text.rstrip() + "\n\n" + block + "\n"
+
+
+def replace_docs_section(name, script, section):
+    """Replace the section in docs/benchmarks.md (when that file exists)."""
+    if DOCS_BENCHMARKS.exists():
+        DOCS_BENCHMARKS.write_text(replace_section(DOCS_BENCHMARKS.read_text(), name, script,
+                                                   section))
+
+
+def marked_sections(text):
+    """Every section of ``text`` that a benchmark script wrote between its markers, in order."""
+    return [m.group(0) for m in
+            re.finditer(r"<!-- ([^:>]+): benchmarks/\S+ -->.*?<!-- end of \1 -->", text, re.S)]
 
 
 def run_meta(**extra):

@@ -19,14 +19,12 @@ of docs/benchmarks.md.
 
 import argparse
 import time
-from pathlib import Path
 
-from _results import run_in_fresh_process, run_meta, save
+from _results import replace_docs_section, run_in_fresh_process, run_meta, save
 
 from lmi_ptc._results import markdown_cell
 
-DOCS = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
-BEGIN, END = "<!-- robust LMIs: benchmarks/bench_robust.py -->", "<!-- end of robust LMIs -->"
+SECTION, SCRIPT = "robust LMIs", "bench_robust.py"
 NS = (4, 6, 8, 12, 20)
 CASES = [(2, graph, N) for graph in ("path", "ring") for N in NS] + [(3, "path", 6), (3, "ring", 6)]
 FORMS = [(model, method) for model in ("paper", "real") for method in ("vertices", "s-procedure")]
@@ -116,14 +114,6 @@ def targets(rows):
     return "\n".join(out)
 
 
-def replace_section(text, section):
-    """docs/benchmarks.md with its robust-LMI section replaced (appended when missing)."""
-    block = f"{BEGIN}\n{section}\n{END}"
-    if BEGIN in text and END in text:
-        return text[:text.index(BEGIN)] + block + text[text.index(END) + len(END):]
-    return text.rstrip() + "\n\n" + block + "\n"
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=int, default=max(NS))
@@ -155,8 +145,7 @@ def main(argv=None):
         "### Targets", "", targets(rows), "", table(rows)])
     print(section)
     save("robust", section, meta, rows)
-    if DOCS.exists():
-        DOCS.write_text(replace_section(DOCS.read_text(), section))
+    replace_docs_section(SECTION, SCRIPT, section)
     return 0
 
 

@@ -33,8 +33,7 @@ from pathlib import Path
 
 import scale_rows as rows_module
 from lmi_ptc import from_json, to_json
-from _results import RESULTS, run_in_fresh_process, run_meta, save
-from bench_robust import BEGIN, END
+from _results import RESULTS, marked_sections, run_in_fresh_process, run_meta, save
 from scale_report import report
 
 HERE = Path(__file__).resolve().parent
@@ -124,10 +123,8 @@ def main(argv=None):
     save("scale", text, meta, rows)
     DOCS.mkdir(exist_ok=True)
     old = DOCS / "benchmarks.md"
-    if old.exists() and BEGIN in old.read_text():   # keep bench_robust.py's section
-        kept = old.read_text()
-        text = text.rstrip() + "\n\n" + kept[kept.index(BEGIN):kept.index(END) + len(END)] + "\n"
-    old.write_text(text)
+    kept = marked_sections(old.read_text()) if old.exists() else []   # the other scripts'
+    old.write_text("\n\n".join([text.rstrip(), *kept]) + "\n")
     return 0
 
 

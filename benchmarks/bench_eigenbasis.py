@@ -1,0 +1,308 @@
+"""The real loop certified in the Laplacian eigenbasis (method="eigenbasis"), against today's full
+S-procedure and at scale.
+
+Parts (``--part``, default all):
+
+* ``agreement``: uniform boxes on paths, rings and stars of N in {4, 6, 8, 10, 12} followers and
+  ten random connected graphs of 5 to 10 followers (n = 2, the example's K, G, rho, T): the
+  certified box as b -> infinity and the least b at kappa_a = 0.001 and half that box, by the
+  full S-procedure (per-follower multipliers, one LMI of size 2nN + N) and by the eigenbasis
+  method; their relative difference (target: at most 1e-3, the eigenbasis never above the full
+  form's least b by more).
+* ``scale``: the certified real-loop box of paths, rings, stars and random geometric graphs of
+  100, 1000 and 10^4 followers and of a path of 10^5 (every eigenvalue up to 2000 followers, an
+  enclosure of the spectrum beyond), and ``design_real_loop`` (Theorems 3 and 4) for 1000
+  followers: time and peak memory, each row in a fresh process.
+
+Usage: python benchmarks/bench_eigenbasis.py [--part agreement|scale] [--row-timeout 900]
+Prints the tables, saves benchmarks/results/eigenbasis.{json,md} and replaces the eigenbasis
+section of docs/benchmarks.md. Rows are journaled to benchmarks/results/eigenbasis_rows.jsonl as
+they finish; ``--resume`` keeps those (an interrupted run loses no finished row).
+"""
+
+import argparse
+import json
+import resource
+import time
+
+import numpy as np
+from _results import RESULTS, replace_docs_section, run_in_fresh_process, run_meta, save
+
+from lmi_ptc._results import markdown_cell
+
+SECTION = "real loop in the eigenbasis"
+SCRIPT = "bench_eigenbasis.py"
+JOURNAL = RESULTS / "eigenbasis_rows.jsonl"
+AGREEMENT_NS = (4, 6, 8, 10, 12)
+SCALE_NS = (100, 1000, 10_000)
+KAPPA_A = 0.001
+
+
+def peak_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def random_connected(N, seed):
+    """A random connected graph: a random spanning tree plus each other edge with probability 0.3."""
+    rng = np.random.default_rng(seed)
+    A = np.zeros((N, N))
+    order = rng.permutation(N)
+    for i in range(1, N):
+        j = order[rng.integers(0, i)]
+        A[order[i], j] = A[j, order[i]] = 1.0
+    extra = np.triu(rng.random((N, N)) < 0.3, 1)
+    A = np.maximum(A, extra + extra.T)
+    np.fill_diagonal(A, 0.0)
+    return A
+
+
+def random_geometric(N, seed=0):
+    """A random geometric graph in the unit square, radius 1.6 sqrt(log N / N), made connected by
+    a path through the points in x order (scipy cKDTree; sparse)."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+    pts = np.random.default_rng(seed).random((N, 2))
+    pairs = cKDTree(pts).query_pairs(1.6 * np.sqrt(np.log(N) / N), output_type="ndarray")
+    order = np.argsort(pts[:, 0])
+    chain = np.c_[order[:-1], order[1:]]
+    ij = np.vstack([pairs, chain])
+    A = sp.coo_matrix((np.ones(len(ij)), (ij[:, 0], ij[:, 1])), shape=(N, N)).tocsr()
+    A = ((A + A.T) > 0).astype(float)
+    A.setdiag(0.0)
+    A.eliminate_zeros()
+    return A
+
+
+def network(graph, N, seed=0):
+    from lmi_ptc import Network
+    if graph == "random":
+        return Network(random_connected(N, seed), np.eye(1, N).ravel())
+    if graph == "geometric":
+        return Network(random_geometric(N, seed), np.eye(1, N).ravel())
+    return getattr(Network, graph)(N, pinned=(0,))
+
+
+def problem(graph, N, seed=0, box=0.05):
+    from lmi_ptc import ConsensusProblem
+    return ConsensusProblem(2, network(graph, N, seed), [8.0, 9.0], [2.0, 2.0], box, [1.8, 0.19],
+                            2.0)
+
+
+def agreement_row(graph, N, seed, method):
+    """The certified uniform box (b -> infinity) and the least b at half the eigenbasis box."""
+    from lmi_ptc.robust import certified_delta_theta
+    pb = problem(graph, N, seed)
+    certified_delta_theta(problem("path", 3), profile="uniform", model="real", method=method,
+                          design=False)        # compile the SDPs
+    t0 = time.perf_counter()
+    cert = certified_delta_theta(pb, profile="uniform", model="real", method=method,
+                                 design=False)
+    t1 = time.perf_counter()
+    box = 0.5 * cert.max_delta_theta if method == "eigenbasis" else None
+    return {"certified": cert.max_delta_theta, "certified_s": t1 - t0, "sdps": len(cert.statuses),
+            "box": box, "peak_mb": peak_mb()}
+
+
+def least_b_row(graph, N, seed, method, box):
+    from lmi_ptc.robust import min_b_gevp
+    t0 = time.perf_counter()
+    d = min_b_gevp(problem(graph, N, seed), delta_theta=box, kappa_a=KAPPA_A, model="real",
+                   method=method, strict=False)
+    return {"b": d.b, "b_certified": d.certified, "b_s": time.perf_counter() - t0,
+            "peak_mb": peak_mb()}
+
+
+def scale_row(graph, N, what):
+    """The certified box (``what = "certified"``) or a design at half of it (``"theorem3"``,
+    ``"theorem4"``), timed from the problem's construction."""
+    from lmi_ptc import design_real_loop
+    from lmi_ptc.robust import certified_delta_theta
+    certified_delta_theta(problem("path", 3), profile="uniform", model="real", design=False)
+    t0 = time.perf_counter()
+    pb = problem(graph, N)
+    t_problem = time.perf_counter() - t0
+    cert = certified_delta_theta(pb, profile="uniform", model="real", design=False)
+    out = {"problem_s": t_problem, "certified": cert.max_delta_theta,
+           "spectrum": cert.spectrum.mode, "lower": cert.spectrum.lower,
+           "upper": cert.spectrum.upper, "sdps": len(cert.statuses),
+           "certified_s": time.perf_counter() - t0}
+    if what != "certified":
+        box = 0.5 * cert.max_delta_theta
+        t1 = time.perf_counter()
+        practical = dict(t_f=1.98, delta=0.02, V0=1.0) if what == "theorem4" else {}
+        d = design_real_loop(pb.replace(delta_theta=box), kappa_a=KAPPA_A if what == "theorem3"
+                             else 1e3, strict=False, **practical)
+        out.update(design_s=time.perf_counter() - t1, b=d.b, kappa_b=d.kappa_b,
+                   design_certified=d.certified, pieces=len(d.P.pieces) if d.P is not None
+                   else None, failed=list(d.failed))
+    out["peak_mb"] = peak_mb()
+    return out
+
+
+def _journal(rows):
+    RESULTS.mkdir(exist_ok=True)
+    with JOURNAL.open("w") as fh:
+        for r in rows:
+            fh.write(json.dumps(r) + "\n")
+
+
+def _done(rows, key):
+    return next((r for r in rows if all(r.get(k) == v for k, v in key.items())), None)
+
+
+def run_agreement(rows, timeout):
+    cases = [(g, N, 0) for g in ("path", "ring", "star") for N in AGREEMENT_NS]
+    cases += [("random", 5 + s % 6, s) for s in range(10)]
+    for graph, N, seed in cases:
+        key = {"part": "agreement", "graph": graph, "N": N, "seed": seed}
+        if _done(rows, key):
+            continue
+        r = dict(key)
+        eig = run_in_fresh_process(agreement_row, graph, N, seed, "eigenbasis", timeout=timeout)
+        full = run_in_fresh_process(agreement_row, graph, N, seed, "s-procedure",
+                                    timeout=timeout)
+        r.update({f"eig_{k}": v for k, v in eig.items()})
+        r.update({f"full_{k}": v for k, v in full.items()})
+        box = eig.get("box")
+        if box:
+            for method, tag in (("eigenbasis", "eig"), ("s-procedure", "full")):
+                res = run_in_fresh_process(least_b_row, graph, N, seed, method, box,
+                                           timeout=timeout)
+                r.update({f"{tag}_{k}": v for k, v in res.items()})
+        rows.append(r)
+        _journal(rows)
+        print(f"  {key}: {r.get('eig_certified')} / {r.get('full_certified')}, b "
+              f"{r.get('eig_b')} / {r.get('full_b')}", flush=True)
+
+
+def run_scale(rows, timeout):
+    cases = [(g, N, "certified") for N in SCALE_NS for g in ("path", "ring", "star", "geometric")]
+    cases += [("path", 100_000, "certified"), ("ring", 1000, "theorem3"),
+              ("ring", 1000, "theorem4"), ("geometric", 1000, "theorem3")]
+    for graph, N, what in cases:
+        key = {"part": "scale", "graph": graph, "N": N, "what": what}
+        if _done(rows, key):
+            continue
+        r = dict(key, **run_in_fresh_process(scale_row, graph, N, what, timeout=timeout))
+        rows.append(r)
+        _journal(rows)
+        print(f"  {key}: {r.get('certified')} in {r.get('certified_s')} s, "
+              f"{r.get('peak_mb')} MB {r.get('error', '')}", flush=True)
+
+
+def _rel(a, b):
+    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or b == 0:
+        return float("nan")
+    return (a - b) / b
+
+
+def _cell(x, spec=".4g"):
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "-"
+    return markdown_cell(format(x, spec) if isinstance(x, (int, float)) else str(x))
+
+
+def agreement_table(rows):
+    head = ("| graph | N | seed | full S-procedure | eigenbasis | rel. diff | full (s) | "
+            "eigenbasis (s) | half box | least b, full | least b, eigenbasis | rel. diff | "
+            "full (s) | eigenbasis (s) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+            "---:|---:|---:|---:|")
+    lines = [head]
+    for r in rows:
+        if r["part"] != "agreement":
+            continue
+        lines.append("| " + " | ".join([
+            r["graph"], str(r["N"]), str(r["seed"]), _cell(r.get("full_certified")),
+            _cell(r.get("eig_certified")),
+            _cell(_rel(r.get("eig_certified"), r.get("full_certified")), ".1e"),
+            _cell(r.get("full_certified_s"), ".2f"), _cell(r.get("eig_certified_s"), ".2f"),
+            _cell(r.get("eig_box")), _cell(r.get("full_b")), _cell(r.get("eig_b")),
+            _cell(_rel(r.get("eig_b"), r.get("full_b")), ".1e"), _cell(r.get("full_b_s"), ".1f"),
+            _cell(r.get("eig_b_s"), ".2f")]) + " |")
+    return "\n".join(lines)
+
+
+def scale_table(rows):
+    head = ("| graph | N | what | spectrum | [lower, upper] | certified box | SDPs | problem (s) | "
+            "certified (s) | design (s) | b | pieces | peak MB | error |\n"
+            "|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    lines = [head]
+    for r in rows:
+        if r["part"] != "scale":
+            continue
+        rng = (f"[{r['lower']:.3g}, {r['upper']:.3g}]" if r.get("lower") is not None else "-")
+        lines.append("| " + " | ".join([
+            r["graph"], str(r["N"]), r["what"], _cell(r.get("spectrum")), rng,
+            _cell(r.get("certified")), _cell(r.get("sdps")), _cell(r.get("problem_s"), ".2f"),
+            _cell(r.get("certified_s"), ".2f"), _cell(r.get("design_s"), ".2f"),
+            _cell(r.get("b")), _cell(r.get("pieces")), _cell(r.get("peak_mb"), ".0f"),
+            markdown_cell(r.get("error", ""))]) + " |")
+    return "\n".join(lines)
+
+
+def targets(rows):
+    agree = [r for r in rows if r["part"] == "agreement"]
+    worst = max((abs(_rel(r.get("eig_certified"), r.get("full_certified"))) for r in agree),
+                default=float("nan"))
+    worst_b = max((_rel(r.get("eig_b"), r.get("full_b")) for r in agree
+                   if np.isfinite(_rel(r.get("eig_b"), r.get("full_b")))), default=float("nan"))
+
+    def scale(graph, N, what="certified"):
+        return _done(rows, {"part": "scale", "graph": graph, "N": N, "what": what}) or {}
+
+    def line(text, value, ok):
+        return f"| {text} | {value} | {ok} |"
+    t1k = max((scale(g, 1000).get("certified_s", np.inf) for g in ("ring", "path", "geometric")))
+    t10k = max((scale(g, 10_000).get("certified_s", np.inf)
+                for g in ("ring", "path", "geometric")))
+    p5 = scale("path", 100_000)
+    d3, d4 = scale("ring", 1000, "theorem3"), scale("ring", 1000, "theorem4")
+    return "\n".join([
+        "| target | measured | met |", "|---|---|---|",
+        line("uniform boxes, N <= 12: certified box equal to the full S-procedure's (rel. 1e-3)",
+             f"worst {worst:.1e}", bool(worst <= 1e-3)),
+        line("least b at kappa_a = 0.001 never above the full S-procedure's by more than 1e-3",
+             f"worst {worst_b:+.1e}", bool(worst_b <= 1e-3)),
+        line("certified box, 1000 followers (ring, path, geometric) <= 10 s", f"{t1k:.1f} s",
+             bool(t1k <= 10)),
+        line("certified box, 10^4 followers <= 60 s", f"{t10k:.1f} s", bool(t10k <= 60)),
+        line("path of 10^5 <= 300 s and 8 GB",
+             f"{p5.get('certified_s', float('nan')):.0f} s, {p5.get('peak_mb', float('nan')):.0f} MB",
+             bool(p5.get("certified_s", np.inf) <= 300 and p5.get("peak_mb", np.inf) <= 8192)),
+        line("design_real_loop, ring of 1000, Theorem 3 / 4 <= 30 s and 2 GB",
+             f"{d3.get('design_s', float('nan')):.1f} s / {d4.get('design_s', float('nan')):.1f}"
+             f" s, {max(d3.get('peak_mb', np.nan), d4.get('peak_mb', np.nan)):.0f} MB",
+             bool(max(d3.get("design_s", np.inf), d4.get("design_s", np.inf)) <= 30 and
+                  max(d3.get("peak_mb", np.inf), d4.get("peak_mb", np.inf)) <= 2048)),
+    ])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=("agreement", "scale"), default=None)
+    parser.add_argument("--row-timeout", type=float, default=900.0)
+    parser.add_argument("--resume", action="store_true")
+    args = parser.parse_args(argv)
+    rows = ([json.loads(line) for line in JOURNAL.read_text().splitlines()]
+            if args.resume and JOURNAL.exists() else [])
+    if args.part in (None, "agreement"):
+        run_agreement(rows, args.row_timeout)
+    if args.part in (None, "scale"):
+        run_scale(rows, args.row_timeout)
+    meta = run_meta()
+    section = "\n".join([
+        "## The real loop in the Laplacian eigenbasis", "",
+        f"{meta['date']}; {meta['machine']}. `python benchmarks/{SCRIPT}`: the eigenbasis method "
+        "(docs/conventions.md §9) against the full S-procedure on uniform boxes, and at scale. "
+        "Each row runs in a fresh process (its peak memory is its own); times are warm (a first "
+        "call on a path of 3 compiles the SDPs).", "", "### Targets", "", targets(rows), "",
+        "### Agreement with the full S-procedure (real loop, uniform box)", "",
+        agreement_table(rows), "", "### At scale", "", scale_table(rows)])
+    print(section)
+    save("eigenbasis", section, meta, rows)
+    replace_docs_section(SECTION, SCRIPT, section)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

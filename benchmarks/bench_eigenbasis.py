@@ -4,7 +4,7 @@ S-procedure and at scale.
 Parts (``--part``, default all):
 
 * ``agreement``: uniform boxes on paths, rings and stars of N in {4, 6, 8, 10, 12} followers and
-  ten random connected graphs of 5 to 10 followers (n = 2, the example's K, G, rho, T): the
+  ten random connected graphs of 5 to 10 followers (a study's ``topology = "random"``) (n = 2, the example's K, G, rho, T): the
   certified box as b -> infinity and the least b at kappa_a = 0.001 and half that box, by the
   full S-procedure (per-follower multipliers, one LMI of size 2nN + N) and by the eigenbasis
   method; their relative difference (target: at most 1e-3, the eigenbasis never above the full
@@ -42,20 +42,6 @@ def peak_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def random_connected(N, seed):
-    """A random connected graph: a random spanning tree plus each other edge with probability 0.3."""
-    rng = np.random.default_rng(seed)
-    A = np.zeros((N, N))
-    order = rng.permutation(N)
-    for i in range(1, N):
-        j = order[rng.integers(0, i)]
-        A[order[i], j] = A[j, order[i]] = 1.0
-    extra = np.triu(rng.random((N, N)) < 0.3, 1)
-    A = np.maximum(A, extra + extra.T)
-    np.fill_diagonal(A, 0.0)
-    return A
-
-
 def random_geometric(N, seed=0):
     """A random geometric graph in the unit square, radius 1.6 sqrt(log N / N), made connected by
     a path through the points in x order (scipy cKDTree; sparse)."""
@@ -73,19 +59,18 @@ def random_geometric(N, seed=0):
     return A
 
 
-def network(graph, N, seed=0):
-    from lmi_ptc import Network
-    if graph == "random":
-        return Network(random_connected(N, seed), np.eye(1, N).ravel())
-    if graph == "geometric":
-        return Network(random_geometric(N, seed), np.eye(1, N).ravel())
-    return getattr(Network, graph)(N, pinned=(0,))
-
-
 def problem(graph, N, seed=0, box=0.05):
-    from lmi_ptc import ConsensusProblem
-    return ConsensusProblem(2, network(graph, N, seed), [8.0, 9.0], [2.0, 2.0], box, [1.8, 0.19],
-                            2.0)
+    """n = 2, the example's K, G, rho and T, follower 1 pinned; ``"random"`` is a study's random
+    connected graph (a spanning tree and each other edge with probability 0.3)."""
+    from lmi_ptc import ConsensusProblem, Network
+    from lmi_ptc.studies.rows import build_problem
+    if graph == "random":
+        base = problem("path", 4, box=box)
+        return build_problem(base, {"N": N, "topology": "random", "seed": seed,
+                                    "edge_probability": 0.3})
+    net = (Network(random_geometric(N, seed), np.eye(1, N).ravel()) if graph == "geometric"
+           else getattr(Network, graph)(N, pinned=(0,)))
+    return ConsensusProblem(2, net, [8.0, 9.0], [2.0, 2.0], box, [1.8, 0.19], 2.0)
 
 
 def agreement_row(graph, N, seed, method):

@@ -39,6 +39,7 @@ multipliers).
 
 from dataclasses import dataclass
 import threading
+
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
@@ -60,6 +61,7 @@ from .forms import BisectionStep, RobustDecayForm
 __all__ = ["SPECTRUM_MODES", "SpectralSet", "spectral_set", "SpectralCover",
            "eigenbasis_matrix", "SpectralStabilityLmi", "SpectralGevpLmi", "SpectralForm",
            "stability_residual", "rho_norm"]
+
 
 @dataclass(frozen=True, repr=False)
 class SpectralSet(Result):

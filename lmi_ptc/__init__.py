@@ -30,8 +30,9 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 
 from ._lazy import lazy_names
 from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
-                         LmiPtcError, ModelError, NotCertifiedError, NotHurwitzError, PencilError,
-                         SensitivityError, SimulationWarning, SolverError, SweepInterrupted)
+                         LmiPtcError, MemoryBudgetError, ModelError, NotCertifiedError,
+                         NotHurwitzError, PencilError, SensitivityError, SimulationWarning,
+                         SolverError, SweepInterrupted)
 
 __version__ = "0.1.0"
 
@@ -48,7 +49,7 @@ __all__ = [
     "conservatism_table", "design_real_loop",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
-    "JournalError", "ExecutorError", "SweepInterrupted",
+    "JournalError", "ExecutorError", "SweepInterrupted", "MemoryBudgetError",
 ]
 
 #: Where each public name lives; it is imported on first use (PEP 562), so that

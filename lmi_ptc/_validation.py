@@ -10,7 +10,7 @@ import numbers
 
 import numpy as np
 
-from .exceptions import ModelError, SensitivityError
+from .exceptions import MemoryBudgetError, ModelError, SensitivityError
 from .tolerances import (DEFINITENESS_RTOL, DENSE_MEMORY_MAX_BYTES, MAGNITUDE_MAX,
                          SYMMETRY_RTOL, T_MATCH_RTOL, TINY)
 
@@ -31,6 +31,7 @@ __all__ = [
     "follower_indices",
     "dense_memory",
     "memory_budget",
+    "memory_limit",
     "magnitude",
     "fraction",
     "probability",
@@ -247,20 +248,52 @@ def follower_indices(value, name, N, *, permutation=False, error=ModelError):
 
 
 def dense_memory(count, size, who, which):
-    """Refuse (ModelError quoting the estimate) ``count`` dense float ``(size, size)`` matrices
-    beyond ``DENSE_MEMORY_MAX_BYTES``, before they are built; ``who`` is what needs them (e.g.
-    ``"N = 1000000 followers"``), ``which`` names them."""
+    """Refuse (MemoryBudgetError quoting the estimate) ``count`` dense float ``(size, size)``
+    matrices beyond the budget (:func:`memory_budget`), before they are built; ``who`` is what
+    needs them (e.g. ``"N = 1000000 followers"``), ``which`` names them."""
     memory_budget(8.0 * count * float(size) ** 2,
                   f"{who}: the {count} dense ({size} x {size}) matrices ({which})")
 
 
-def memory_budget(need, what):
-    """Refuse (ModelError quoting the estimate) ``need`` bytes beyond ``DENSE_MEMORY_MAX_BYTES``;
-    ``what`` says what asks for them."""
-    if need > DENSE_MEMORY_MAX_BYTES:
-        raise ModelError(f"{what} need ~{_bytes(need)}, beyond the "
-                         f"{_bytes(DENSE_MEMORY_MAX_BYTES)} budget "
-                         "(lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES)")
+def memory_budget(need, what, instead=None):
+    """Refuse (:class:`~lmi_ptc.exceptions.MemoryBudgetError`, a ModelError, quoting the
+    estimate) ``need`` bytes beyond the budget of :func:`memory_limit`; ``what`` says what asks
+    for them, ``instead`` (optional) what would fit."""
+    budget, source = memory_limit()
+    if need > budget:
+        hint = f"; {instead}" if instead else ""
+        raise MemoryBudgetError(f"{what} need ~{_bytes(need)}, beyond the {_bytes(budget)} "
+                                f"budget ({source}){hint}", need=float(need), budget=float(budget))
+
+
+def memory_limit():
+    """``(bytes, source)``: the memory budget in force, ``DENSE_MEMORY_MAX_BYTES``, or what the
+    process's address-space limit (``ulimit -v``, RLIMIT_AS) leaves when that is less: beyond it
+    an allocation fails, and in Clarabel's Rust code that aborts the process (SIGABRT) instead
+    of raising. The memory the machine has free is not consulted (it changes with what else
+    runs; docs/conventions.md §6)."""
+    left = _address_space_left()
+    if left is not None and left < DENSE_MEMORY_MAX_BYTES:
+        return left, "what the process's address-space limit, ulimit -v, leaves"
+    return DENSE_MEMORY_MAX_BYTES, "lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES"
+
+
+def _address_space_left():
+    """Bytes that the soft RLIMIT_AS leaves above the process's address space (Linux's
+    /proc/self/statm; 0 used elsewhere); None without a limit or a resource module."""
+    try:
+        import resource
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (ImportError, AttributeError, OSError, ValueError):
+        return None
+    if soft == resource.RLIM_INFINITY or soft < 0:
+        return None
+    try:
+        with open("/proc/self/statm") as f:
+            used = int(f.read().split()[0]) * resource.getpagesize()
+    except (OSError, ValueError, IndexError):
+        used = 0
+    return max(soft - used, 0)
 
 
 def _bytes(n):

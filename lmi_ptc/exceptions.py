@@ -9,6 +9,7 @@ Warnings go through :mod:`warnings` with the classes below.
 __all__ = [
     "LmiPtcError",
     "ModelError",
+    "MemoryBudgetError",
     "GraphError",
     "NotHurwitzError",
     "SensitivityError",
@@ -30,6 +31,29 @@ class LmiPtcError(Exception):
 
 class ModelError(LmiPtcError, ValueError):
     """An argument of the problem model has the wrong shape, type or value."""
+
+
+class MemoryBudgetError(ModelError, MemoryError):
+    """A request whose estimated memory exceeds the budget, refused before anything is allocated:
+    dense matrices, a simulation's samples, or an SDP's Clarabel solve (docs/conventions.md §6).
+
+    A :class:`ModelError` (the request is too large for this machine's settings) and a
+    :class:`MemoryError` (what numpy raises for the same request, and what Clarabel's Rust code
+    cannot raise: it aborts the process), so that ``except MemoryError`` catches both.
+
+    Attributes
+    ----------
+    need : float
+        The estimate, bytes.
+    budget : float
+        The budget it exceeds, bytes (:data:`lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`, or the
+        process's address-space limit when that is smaller).
+    """
+
+    def __init__(self, message, *, need=None, budget=None):
+        super().__init__(message)
+        self.need = need
+        self.budget = budget
 
 
 class GraphError(ModelError):

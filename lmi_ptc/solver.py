@@ -11,15 +11,16 @@ from functools import lru_cache
 import warnings
 
 from ._results import Result
-from ._validation import optional_time_limit
+from ._validation import memory_budget, optional_time_limit
 from .exceptions import InfeasibleError, SolverError
+from .tolerances import SDP_BASE_BYTES, SDP_CONE_BYTES, SDP_FACTOR_BYTES
 
 __all__ = [
     "SOLVED", "ALMOST_SOLVED", "PRIMAL_INFEASIBLE", "DUAL_INFEASIBLE",
     "ALMOST_PRIMAL_INFEASIBLE", "ALMOST_DUAL_INFEASIBLE", "MAX_ITERATIONS",
     "MAX_TIME", "NUMERICAL_ERROR", "INSUFFICIENT_PROGRESS", "UNSOLVED",
     "ACCEPTED", "INFEASIBLE", "FAILED", "OUTCOME",
-    "SolveInfo", "solve_sdp", "worst_status",
+    "SolveInfo", "solve_sdp", "worst_status", "svec_size", "sdp_memory", "check_sdp_memory",
 ]
 
 # Clarabel's statuses (clarabel.SolverStatus names).
@@ -149,6 +150,69 @@ def solve_sdp(problem, name, *, time_limit=None, raise_on_failure=True):
         raise SolverError(f"Clarabel did not solve {name} accurately (status {status})",
                           status=status, problem=name)
     return info
+
+
+def svec_size(d):
+    """``d (d + 1) / 2``: the scalars of a symmetric (d x d) matrix, the svec dimension of a PSD
+    cone of size d (and the variables of a symmetric (d x d) CVXPY variable)."""
+    return d * (d + 1) // 2
+
+
+def sdp_memory(cones, n_variables):
+    """Bytes that Clarabel is estimated to need for an SDP, from its sizes alone.
+
+    ``SDP_CONE_BYTES sum_i t_i^2 + SDP_FACTOR_BYTES (n + sum_i t_i)^2 + SDP_BASE_BYTES`` with
+    ``t_i`` the svec dimension of PSD cone i and n the variables (the constants and the
+    measurements behind them: :mod:`lmi_ptc.tolerances`, benchmarks/bench_sdp_memory.py). Each
+    PSD cone of svec dimension t keeps dense (t x t) blocks (its Nesterov-Todd scaling in the KKT
+    matrix), and the KKT matrix's LDL factor may fill up to ``(n + sum t_i)^2 / 2`` entries;
+    linear and second-order cones add rows with diagonal blocks only and are left out. The
+    estimate is computed before CVXPY builds anything, and is monotone in every size.
+
+    Parameters
+    ----------
+    cones : iterable of (int, int)
+        ``(d, count)``: ``count`` PSD cones (LMIs) of matrix size d.
+    n_variables : int
+        Scalar variables (a symmetric (d x d) matrix variable has :func:`svec_size` ``(d)``).
+
+    Returns
+    -------
+    float
+    """
+    s1 = s2 = 0.0
+    for d, count in cones:
+        t = float(svec_size(d))
+        s1 += count * t
+        s2 += count * t * t
+    return SDP_CONE_BYTES * s2 + SDP_FACTOR_BYTES * (float(n_variables) + s1) ** 2 + SDP_BASE_BYTES
+
+
+def check_sdp_memory(what, cones, n_variables, instead):
+    """Refuse an SDP whose :func:`sdp_memory` exceeds the memory budget, before it is built.
+
+    Parameters
+    ----------
+    what : str
+        The SDP, e.g. ``"the real loop's robust decay LMI (S-procedure, size 2nN + m = 200)"``.
+    cones, n_variables
+        As for :func:`sdp_memory`.
+    instead : str
+        What would fit (``'use method="decomposed" ...'``), quoted by the error.
+
+    Raises
+    ------
+    MemoryBudgetError
+        A :class:`~lmi_ptc.exceptions.ModelError` and a :class:`MemoryError`, naming the SDP, its
+        sizes, the estimate, the budget (:data:`lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`, or
+        the process's address-space limit when smaller) and ``instead``. Clarabel itself would
+        abort the process (SIGABRT) when an allocation fails, or be killed by the kernel.
+    """
+    cones = tuple(cones)
+    sizes = ", ".join(f"{count} x {d}" for d, count in cones)
+    memory_budget(sdp_memory(cones, n_variables),
+                  f"{what} (PSD cones {sizes}; {n_variables} variables): Clarabel's "
+                  "Nesterov-Todd blocks and KKT factor", instead)
 
 
 def worst_status(infos):

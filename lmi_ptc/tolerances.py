@@ -11,7 +11,8 @@ import numpy as np
 
 __all__ = [
     # input budgets
-    "DENSE_MEMORY_MAX_BYTES", "MAGNITUDE_MAX", "MAX_RESTARTS",
+    "DENSE_MEMORY_MAX_BYTES", "SDP_CONE_BYTES", "SDP_FACTOR_BYTES", "SDP_BASE_BYTES",
+    "MAGNITUDE_MAX", "MAX_RESTARTS",
     # certificates and definiteness
     "CERTIFICATE_RTOL", "DEFINITENESS_RTOL", "RANK_RTOL", "SYMMETRY_RTOL", "HURWITZ_ATOL", "TINY",
     # pencils and eigenvalues
@@ -46,10 +47,30 @@ __all__ = [
 # -- input budgets ----------------------------------------------------------------------------
 
 #: Largest memory, in bytes, that the dense matrices of one request may need: a network's
-#: (N x N) matrices, a problem's and its design's (nN x nN) ones, a simulation's samples. A
-#: larger request is refused before anything is allocated, with the estimate (numpy would raise
-#: MemoryError, or the machine would swap); 16 GiB, raise it here on a larger machine.
+#: (N x N) matrices, a problem's and its design's (nN x nN) ones, a simulation's samples, and
+#: Clarabel's solve of one SDP (its estimate :func:`lmi_ptc.solver.sdp_memory`). A larger request
+#: is refused before anything is allocated, with the estimate (numpy would raise MemoryError,
+#: Clarabel aborts the process or the kernel kills it); 16 GiB, raise it here on a larger
+#: machine. A smaller address-space limit of the process (``ulimit -v``) takes its place.
 DENSE_MEMORY_MAX_BYTES = 16 * 2 ** 30
+
+#: Clarabel's memory for an SDP with PSD cones of sizes d_i (svec dimensions
+#: ``t_i = d_i (d_i + 1) / 2``) and n scalar variables is estimated, before it is built, as
+#: ``SDP_CONE_BYTES sum_i t_i^2 + SDP_FACTOR_BYTES (n + sum_i t_i)^2 + SDP_BASE_BYTES``
+#: (:func:`lmi_ptc.solver.sdp_memory`). Each cone keeps dense (t_i x t_i) blocks: its
+#: Nesterov-Todd scaling, the KKT matrix's triangle of it with row indices, QDLDL's permuted copy
+#: and the maps between them; 44 bytes per t_i^2 measured on one dense cone besides its factor
+#: (benchmarks/results/sdp_memory.md), 48 here ...
+SDP_CONE_BYTES = 48.0
+#: ... the LDL factor of the KKT matrix has at most ``(n + sum t_i)^2 / 2`` entries of 16 bytes
+#: (value, row index), and AMD's ordering fills it almost completely for the S-procedure's
+#: coupled cones and for some vertex forms (a path of 5 or 6 followers, real loop); 8 bytes per
+#: ``(n + sum t_i)^2`` is that bound, 12 here, so that the estimate covers every measured peak by
+#: a factor of 1.1 at least ...
+SDP_FACTOR_BYTES = 12.0
+#: ... and a fixed part for the workspaces of CVXPY and Clarabel (2 to 10 MB measured on the
+#: smallest SDPs, where the other terms are below it).
+SDP_BASE_BYTES = 64 * 2 ** 20
 
 #: Largest magnitude of an entry of Lbar (graph weights) and of a given Lyapunov matrix (whose
 #: largest entry must also be at least the inverse): products of a few such factors stay far

@@ -40,6 +40,7 @@ from ..pencil import threshold
 from ..solver import ACCEPTED, solve_sdp
 from ..synthesis import lyapunov_equation_pair
 from .common import is_strict, largest_eigenvalue_or_nan, positive_definite, symmetric_value
+from .memory import check_gevp_memory, check_stability_memory
 
 __all__ = ["BisectionStep", "QuadraticStabilityLmi", "RobustDecayForm", "GevpLmi"]
 
@@ -116,6 +117,7 @@ class QuadraticStabilityLmi:
         self.m = system.m
         self.d2 = d[system.active] ** 2
         self.A, self.H, self.F = system.stability_system()
+        check_stability_memory(model, method, self.A.shape[0], self.m)
         self.E = ([system.stability_perturbation(dev) for dev in vertex_deviations(d)]
                   if method == "vertices" else [])
         size = self.A.shape[0]
@@ -282,6 +284,7 @@ class GevpLmi:
     def __init__(self, form, method):
         self.form, self.method = form, method
         nN, m = form.problem.nN, form.m
+        check_gevp_memory(form.model, method, nN, m)
         Zv = np.zeros((nN, nN))
         self.beta = cp.Parameter(nonneg=True)
         if form.model == "paper":   # V = etahat' Pc etahat + eps' P0t eps, as (35)

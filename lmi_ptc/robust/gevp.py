@@ -378,6 +378,10 @@ def min_b_gevp(problem, *, delta_theta=None, kappa_a=DEFAULT_KAPPA_A, method="au
     ModelError
         Bad arguments; ``method="vertices"`` with more than ``VERTEX_N_LIMIT``
         uncertain followers.
+    MemoryBudgetError
+        The LMI would not fit in the memory budget (:func:`lmi_ptc.solver.sdp_memory`; the
+        real loop's S-procedure LMI is 2nN + m-sized, a path of 40 followers is refused at
+        16 GiB); raised before it is built, naming the estimate and the form that fits.
     NotCertifiedError
         With ``strict=True`` only.
 

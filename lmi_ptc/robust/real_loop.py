@@ -153,6 +153,15 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
     RobustDesign or RobustPracticalDesign
         ``model == "real"``; ``design.assumption`` states what it is certified under.
 
+    Raises
+    ------
+    MemoryBudgetError
+        The real loop's robust decay LMI (2nN + m-sized for the S-procedure) would not fit in
+        the memory budget (:func:`lmi_ptc.solver.sdp_memory`; a path of 40 followers with
+        n = 2 needs ~92 GiB), before it is built; the message names the form that fits.
+    ModelError, NotCertifiedError
+        As for :func:`lmi_ptc.robust.min_b_gevp`.
+
     Examples
     --------
     >>> from lmi_ptc.examples import paper_problem

@@ -380,6 +380,9 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     ModelError
         Bad arguments; ``method="vertices"`` with more than ``VERTEX_N_LIMIT``
         uncertain followers.
+    MemoryBudgetError
+        The LMI would not fit in the memory budget (:func:`lmi_ptc.solver.sdp_memory`),
+        before it is built; the message names the estimate and the form that fits.
 
     References
     ----------

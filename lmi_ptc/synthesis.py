@@ -40,7 +40,7 @@ from .eigenbasis import assemble_from_eigenbasis
 from .exceptions import ModelError, SolverError
 from .inequalities import lyapunov_17_d, lyapunov_block
 from .model import he
-from .solver import solve_sdp, worst_status
+from .solver import check_sdp_memory, solve_sdp, svec_size, worst_status
 from .tolerances import (BLOCK_RESCALE_MAX, DEFAULT_MARGIN, EIGENVALUE_MERGE_RTOL,
                          SDP_FEASIBILITY_RTOL)
 
@@ -157,6 +157,19 @@ def _check_common(problem, objective, method, margin, allow_zero_margin):
     return mu
 
 
+def _check_memory(what, size, count, objective, instead):
+    """Refuse a synthesis SDP beyond the memory budget before it is built: ``count`` LMIs of
+    ``size`` in a symmetric (size x size) P (and the norm's epigraph variable for "allowable")."""
+    check_sdp_memory(what, ((size, count),), svec_size(size) + (objective == "allowable"),
+                     instead)
+
+
+#: What fits when the full SDP does not, and when a block SDP does not.
+_DECOMPOSED_HINT = ('use method="decomposed" (one n x n SDP per distinct eigenvalue of Lbar, '
+                    'exact: docs/conventions.md §6)')
+_LYAPUNOV_HINT = 'use method="lyapunov" (Lyapunov equations, no SDP)'
+
+
 # -- eigenbasis assembly ------------------------------------------------------
 
 def _unique_blocks(lams, rtol=EIGENVALUE_MERGE_RTOL):
@@ -216,6 +229,8 @@ def _block_problem(n, kind, objective):
     key = (n, kind, objective)
     if key in _BLOCK_PROBLEMS:
         return _BLOCK_PROBLEMS[key]
+    _check_memory(f"the ({kind}) block SDP (size n = {n})", n, 2 if kind == "17" else 1, objective,
+                  _LYAPUNOV_HINT)
     P = cp.Variable((n, n), symmetric=True)
     Acl = cp.Parameter((n, n))
     rhs = cp.Parameter(nonneg=True)
@@ -326,6 +341,10 @@ def synthesize_output_feedback(problem, *, c1, margin=DEFAULT_MARGIN, objective=
         Carrying Clarabel's status and the name of the failing SDP (block).
     SolverError
         Also when the eigenvalue recheck finds the margin not met.
+    MemoryBudgetError
+        ``method="full"`` when its (nN x nN) SDP would not fit in the memory budget
+        (:func:`lmi_ptc.solver.sdp_memory`), before it is built; the message gives the estimate
+        and names ``method="decomposed"``.
 
     References
     ----------
@@ -414,6 +433,8 @@ def _lyapunov_58_constraint(H, q):
 def _full_58(problem, c1, rhs_c, rhs_0, objective, time_limit):
     import cvxpy as cp   # on first use: import lmi_ptc does not load cvxpy
     nN = problem.nN
+    _check_memory(f"(58)'s full SDP of Pc, then of P0 (size nN = {nN})", nN, 1, objective,
+                  _DECOMPOSED_HINT)
     Pc = cp.Variable((nN, nN), symmetric=True)
     PA = Pc @ problem.Ac
     if objective == "allowable":
@@ -446,6 +467,13 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
     -------
     SynthesisResult
         With ``P0 = None`` and ``inequality = "(17)"``.
+
+    Raises
+    ------
+    InfeasibleError, SolverError
+        As for :func:`synthesize_output_feedback`.
+    MemoryBudgetError
+        ``method="full"`` beyond the memory budget, as for :func:`synthesize_output_feedback`.
 
     References
     ----------
@@ -480,6 +508,7 @@ def synthesize_state_feedback(problem, *, margin=DEFAULT_MARGIN, objective="trac
         Pc = assemble_from_eigenbasis(U, blocks)
     else:
         nN = problem.nN
+        _check_memory(f"(17)'s full SDP (size nN = {nN})", nN, 2, objective, _DECOMPOSED_HINT)
         P = cp.Variable((nN, nN), symmetric=True)
         PA = P @ problem.Ac
         obj = {"allowable": lambda: cp.norm(P @ problem.Ag[:, ::n], "fro"),

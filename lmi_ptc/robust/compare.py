@@ -32,7 +32,7 @@ from ..design import (CERTIFICATES, OutputFeedbackDesign, PracticalDesign,
 from ..eigen import inequality_residual
 from ..exceptions import ModelError, PencilError
 from ..model import he
-from ..solver import ACCEPTED, FAILED, INFEASIBLE, solve_sdp
+from ..solver import ACCEPTED, FAILED, INFEASIBLE, check_sdp_memory, solve_sdp, svec_size
 from ..tolerances import BALANCE_RATIO, LMI_AGREEMENT_RTOL, SDP_FEASIBILITY_RTOL
 
 __all__ = ["PencilLmiRow", "compare_pencil_lmi", "scalar_lmi"]
@@ -87,12 +87,25 @@ class PencilLmiRow(Result):
     _repr_fields = ("constant", "pencil_value", "lmi_value", "certified")
 
 
+def _check_memory(name, blocks, slack=False):
+    """Refuse the scalar LMI ``F0_j + s F1_j <= 0`` beyond the memory budget before it is built:
+    one PSD cone per block and the variable s; in standard form also each block's Z and its
+    equality rows (KKT rows like the variables')."""
+    sizes = [np.shape(F0)[-1] for F0, _ in blocks]
+    n_var = 1 + (sum(svec_size(d) + d * d for d in sizes) if slack else 0)
+    check_sdp_memory(f"the scalar LMI {name} ({'standard form, ' if slack else ''}blocks of "
+                     f"sizes {sizes})", [(d, 1) for d in sizes], n_var,
+                     "its pencil threshold (lmi_ptc.pencil.threshold, a design's own value) "
+                     "needs no SDP")
+
+
 def _solve_scalar(name, blocks, maximize, lower, time_limit, slack=False):
     """One normalized solve; returns (value or None, info, ref).
 
     ``slack=True`` writes each block as ``A0 + sigma A1 + Z = 0`` with a PSD
     variable Z (the same LMI in standard form).
     """
+    _check_memory(name, blocks, slack)
     n0 = max(np.linalg.norm(F0) for F0, _ in blocks)
     n1 = max(np.linalg.norm(F1) for _, F1 in blocks)
     if n1 == 0:
@@ -156,6 +169,14 @@ def scalar_lmi(name, blocks, *, maximize=False, lower=None, split=None, time_lim
     ``Pc`` proportional to I), the LMI is solved once more in standard form
     ``F0 + s F1 + Z = 0``, ``Z >= 0``; the result reports the status of the
     solve whose value it gives.
+
+    Raises
+    ------
+    PencilError
+        When no block depends on s.
+    MemoryBudgetError
+        When the SDP (or its standard form, when needed) would not fit in the memory budget
+        (:func:`lmi_ptc.solver.sdp_memory`), before it is built.
     """
     value, info, ref = _solve_scalar(name, blocks, maximize, lower, time_limit)
     if info.outcome == FAILED:
@@ -318,6 +339,9 @@ def compare_pencil_lmi(design, *, time_limit=None, progress=None):
     ------
     ModelError
         When ``design`` is not one of the design classes.
+    MemoryBudgetError
+        When one of the design's LMIs would not fit in the memory budget
+        (:func:`lmi_ptc.solver.sdp_memory`): checked for all of them before the first solve.
 
     References
     ----------
@@ -332,6 +356,9 @@ def compare_pencil_lmi(design, *, time_limit=None, progress=None):
         raise ModelError("design must be an OutputFeedbackDesign, PracticalDesign or "
                          f"StateFeedbackDesign; got {type(design).__name__}")
     time_limit = optional_time_limit(time_limit)
+    for inequality, _, undefined in inequalities:   # refuse before the first (long) solve
+        if not undefined:
+            _check_memory(f"{inequality.variable} LMI", inequality.lmi_blocks())
     rows = []
     with reporter(progress, len(inequalities), "pencil vs LMI") as report:
         for inequality, pencil, undefined in inequalities:

@@ -11,6 +11,7 @@
 ``real_loop``    designs certified for the closed loop that runs (Theorems 3 and 4)
 ``table``        the conservatism table
 ``common``       shared checks and helpers (internal)
+``memory``       the robust LMIs' sizes and memory guard (internal)
 ===============  ======================================================================
 
 Every robust LMI here is of an error system of :mod:`lmi_ptc.error_systems`: the

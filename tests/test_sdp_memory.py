@@ -15,7 +15,7 @@ from hypothesis import given, settings, strategies as st
 
 import lmi_ptc
 from lmi_ptc import ConsensusProblem, MemoryBudgetError, ModelError, Network
-from lmi_ptc._validation import memory_limit
+from lmi_ptc._validation import _bytes, memory_limit
 from lmi_ptc.robust import certified_delta_theta, compare_pencil_lmi, design_real_loop, min_b_gevp
 from lmi_ptc.robust import compare, forms, memory
 from lmi_ptc.robust.compare import scalar_lmi
@@ -51,13 +51,10 @@ def _refused(call):
     assert peak < REFUSAL_PYTHON_BYTES
     err = info.value
     assert isinstance(err, ModelError) and isinstance(err, MemoryError)
-    assert err.need > err.budget == memory_limit()[0]
-    assert f"~{_gib(err.need)} GiB" in str(err) or "TiB" in str(err)
+    assert DENSE_MEMORY_MAX_BYTES >= err.budget
+    assert err.need > err.budget
+    assert f"need ~{_bytes(err.need)}, beyond the {_bytes(err.budget)} budget" in str(err)
     return err
-
-
-def _gib(x):
-    return f"{x / 2 ** 30:.3g}"
 
 
 def test_real_loop_path_of_40_is_refused_before_building():
@@ -69,7 +66,6 @@ def test_real_loop_path_of_40_is_refused_before_building():
     assert "the real loop's robust decay LMI" in text
     assert f"size 2nN + m = {2 * problem.nN + problem.N}" in text
     assert f"{n_var} variables" in text
-    assert f"beyond the {_gib(err.budget)} GiB budget" in text
     assert 'method="eigenbasis"' in text
 
 

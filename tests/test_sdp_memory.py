@@ -58,8 +58,10 @@ def _refused(call):
 
 
 def test_real_loop_path_of_40_is_refused_before_building():
+    """The full S-procedure of a path of 40 (it aborted the process in Clarabel); "auto" takes
+    the eigenbasis method for this uniform box and certifies it."""
     problem = _path(40)
-    err = _refused(lambda: design_real_loop(problem))
+    err = _refused(lambda: design_real_loop(problem, method="s-procedure"))
     cones, n_var = memory.gevp_cones(problem.nN, problem.N, "s-procedure", "real")
     assert err.need == sdp_memory(cones, n_var)
     text = str(err)
@@ -67,12 +69,16 @@ def test_real_loop_path_of_40_is_refused_before_building():
     assert f"size 2nN + m = {2 * problem.nN + problem.N}" in text
     assert f"{n_var} variables" in text
     assert 'method="eigenbasis"' in text
+    auto = design_real_loop(problem, kappa_a=0.001, strict=False)
+    assert auto.method == "eigenbasis" and auto.spectrum.mode == "eigenvalues"
 
 
 def test_min_b_gevp_and_certified_delta_theta_beyond_the_budget():
     problem = _path(40)
-    for call, what in [(lambda: min_b_gevp(problem, model="paper"), "robust decay LMI of (33)"),
-                       (lambda: certified_delta_theta(problem, model="real"),
+    for call, what in [(lambda: min_b_gevp(problem, model="paper", method="s-procedure"),
+                        "robust decay LMI of (33)"),
+                       (lambda: certified_delta_theta(problem, model="real",
+                                                      method="s-procedure"),
                         "the real loop's quadratic-stability LMI")]:
         text = str(_refused(call))
         assert what in text and 'method="eigenbasis"' in text
@@ -258,7 +264,7 @@ from lmi_ptc._validation import memory_limit
 pb = ConsensusProblem(2, Network.path({N}), K=[8, 9], G=[2, 2], delta_theta=0.1,
                       rho=[1.8, 0.19], T=2)
 try:
-    design_real_loop(pb)
+    design_real_loop(pb, method="s-procedure")
 except MemoryBudgetError as err:
     print(err.budget, memory_limit()[0] < {limit}, str(err))
     sys.exit(0)

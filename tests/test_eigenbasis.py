@@ -288,3 +288,13 @@ def test_design_chart_bad_inputs():
     assert np.all(np.isnan(chart.b_star)) and chart.plot() is not None
     with pytest.raises(ModelError, match="within the chart's range"):
         chart.read([0.1])
+
+
+def test_an_eigenbasis_piece_beyond_the_memory_budget_is_refused():
+    """Every SDP is checked against the budget, the eigenbasis pieces too (only an absurd order
+    n reaches it)."""
+    from lmi_ptc import MemoryBudgetError
+    from lmi_ptc.robust.memory import check_piece_memory
+    check_piece_memory("stability", 2, "real")
+    with pytest.raises(MemoryBudgetError, match="eigenbasis piece's decay LMI"):
+        check_piece_memory("decay", 400, "real")

@@ -6,7 +6,7 @@ from .._validation import memory_limit
 from ..solver import check_sdp_memory, sdp_memory, svec_size
 
 __all__ = ["EIGENBASIS_HINT", "stability_cones", "gevp_cones", "check_stability_memory",
-           "check_gevp_memory"]
+           "check_gevp_memory", "check_piece_memory"]
 
 #: What fits when a robust LMI does not: the eigenbasis form.
 EIGENBASIS_HINT = ('use method="eigenbasis" (one (2n+1)-sized LMI per distinct eigenvalue of Lbar, '
@@ -75,3 +75,25 @@ def check_gevp_memory(model, method, nN, m):
             "the real loop's robust decay LMI")
     _check(f"{what} ({_form(method, m, 2 * nN, '2nN', '2 x ')})",
            lambda meth: gevp_cones(nN, m, meth, model), method)
+
+
+def check_piece_memory(kind, n, model):
+    """Refuse the SDP of one piece of the eigenbasis method (:mod:`lmi_ptc.robust.spectral`)
+    beyond the memory budget: ``kind = "stability"`` (two (q n + 1)-sized LMIs, q = 2 for the
+    real loop, 1 for (33)'s etahat block) or ``"decay"`` (``P >= W`` and four (2n + 1)-sized
+    LMIs). Only a very large agent order n reaches it; nothing smaller would fit.
+
+    Raises
+    ------
+    MemoryBudgetError
+    """
+    if kind == "stability":
+        size = (2 if model == "real" else 1) * n
+        cones, n_var = ((size + 1, 2),), svec_size(size) + 1
+    else:
+        cones = ((n, 2),) if model == "paper" else ((2 * n, 1),)
+        cones += ((2 * n + 1, 4),)
+        n_var = (2 * svec_size(n) if model == "paper" else svec_size(2 * n)) + 1
+    check_sdp_memory(f"an eigenbasis piece's {kind} LMI (n = {n}, model {model})", cones, n_var,
+                     "the eigenbasis blocks are the smallest form of the robust LMI: lower n or "
+                     "raise lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES")

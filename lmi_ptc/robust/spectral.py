@@ -57,6 +57,7 @@ from ..tolerances import (ASSEMBLED_RECHECK_MAX_SIZE, COVER_MIN_WIDTH_RTOL,
                           MODAL_COND_MAX, VERTEX_N_LIMIT)
 from .common import SPECTRUM_MODES, check_spectrum, is_strict, positive_definite, symmetric_value
 from .forms import BisectionStep, RobustDecayForm
+from .memory import check_piece_memory
 
 __all__ = ["SPECTRUM_MODES", "SpectralSet", "spectral_set", "SpectralCover",
            "eigenbasis_matrix", "SpectralStabilityLmi", "SpectralGevpLmi", "SpectralForm",
@@ -367,6 +368,7 @@ def _compiled(cls, n, model):
     cache = _THREAD.__dict__.setdefault("sdps", {})
     key = (cls.__name__, n, model)
     if key not in cache:
+        check_piece_memory(cls.kind, n, model)
         cache[key] = cls(n, model)
     return cache[key]
 
@@ -378,6 +380,8 @@ class _StabilityPieceSdp:
     """The SDP of one piece, in its modal coordinates (:func:`modal_scaling`): one block matrix
     ``P'`` and multiplier with ``M0(mu) + s^2 N0(mu) <= -W`` at both ends of the piece
     (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure` on the scaled ends; DPP)."""
+
+    kind = "stability"
 
     def __init__(self, n, model):
         size = (2 if model == "real" else 1) * n
@@ -584,6 +588,8 @@ class _DecayPieceSdp:
     ``beta kappa_a`` as parameters: DPP), with ``P' >= W`` (the real loop) or
     ``P' = blockdiag(Pc', P0t')`` with both ``>= W`` ((33), as (35); the scaling is block
     diagonal, so it keeps that form)."""
+
+    kind = "decay"
 
     def __init__(self, n, model):
         s = 2 * n

@@ -15,7 +15,7 @@ import numpy as np
 
 from ._validation import dense_memory
 from .model import he
-from .tolerances import SYMMETRY_RTOL
+from .tolerances import EIGENBASIS_DENSE_APPLY_MAX, SYMMETRY_RTOL
 
 __all__ = ["assemble_from_eigenbasis", "he_blocks", "Eigenbasis", "EigenbasisMatrix"]
 
@@ -116,7 +116,9 @@ class EigenbasisMatrix:
 
     Its eigenvalues are those of the blocks of the pieces that hold an eigenvalue; applying P
     needs the eigenvectors of Lbar unless there is a single piece (then ``P = kron(I_N, B)`` in
-    the agent-major order of each agent's q n-vectors, and nothing of size N x N is formed).
+    the agent-major order of each agent's q n-vectors, and nothing of size N x N is formed). Up
+    to ``EIGENBASIS_DENSE_APPLY_MAX`` rows P is applied as its dense form, built once (one
+    product instead of the transforms' overhead at every call).
 
     Parameters
     ----------
@@ -186,6 +188,9 @@ class EigenbasisMatrix:
         """``P xi`` split like ``xi``: for rows ``parts`` (q arrays of shape (M, nN), agent-major),
         the q arrays of rows of ``P xi``."""
         M, N, n, q = parts[0].shape[0], self.N, self.n, self.q
+        if not self.single and q * n * N <= EIGENBASIS_DENSE_APPLY_MAX:
+            W = np.concatenate(parts, axis=1) @ self._dense()   # one product: the adversary's
+            return tuple(W[:, j * n * N:(j + 1) * n * N] for j in range(q))
         X = np.concatenate([np.asarray(p, dtype=float).reshape(M, N, 1, n) for p in parts],
                            axis=2).reshape(M, N, q * n)
         if self.single:
@@ -197,6 +202,12 @@ class EigenbasisMatrix:
             W = np.matmul(U, Z.transpose(2, 0, 1))
         W = W.reshape(M, N, q, n)
         return tuple(W[:, :, j, :].reshape(M, N * n) for j in range(q))
+
+    def _dense(self):
+        """The dense P, cached (applied at every right-hand side of an adversarial run)."""
+        if getattr(self, "_cached_dense", None) is None:
+            self._cached_dense = self.toarray()
+        return self._cached_dense
 
     def _basis(self):
         """The eigenvectors of Lbar and the block of each eigenvalue (cached: the simulation's

@@ -29,6 +29,7 @@ __all__ = [
     "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_DECADES", "PHI_WEIGHT_STEPS",
     "SUMMARY_VERTEX_LIMIT", "EXACT_SPECTRUM_MAX_N", "EIGENVALUE_PAD_FACTOR", "COVER_MIN_WIDTH_RTOL",
     "FULL_FORM_MAX_SIZE", "ASSEMBLED_RECHECK_MAX_SIZE", "MODAL_COND_MAX",
+    "EIGENBASIS_DENSE_APPLY_MAX",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
@@ -246,6 +247,9 @@ EIGENVALUE_PAD_FACTOR = 8.0
 #: The interval cover of an enclosure splits a failing piece until it is narrower than this
 #: (relative to its upper end); a failing piece that narrow is not certified.
 COVER_MIN_WIDTH_RTOL = 1e-9
+#: An EigenbasisMatrix with at most this many rows (2nN) is applied as its dense form, built once
+#: (32 MB at 2000): a simulation's adversary applies it at every right-hand side.
+EIGENBASIS_DENSE_APPLY_MAX = 2000
 #: The eigenbasis SDPs are solved in the modal coordinates of their block unless its real
 #: eigenbasis has a condition number above this (a nearly defective block keeps its coordinates).
 MODAL_COND_MAX = 1e8

@@ -45,7 +45,7 @@ def test_config_functions_pass_progress_on(small_real_loop):
     design_calls, run_calls = Calls(), Calls()
     design = design_from_config(config, progress=design_calls)
     assert design.certified and design_calls[-1][2] == f"least b {design.b:.6g}"
-    assert len(design_calls) == len(design.solves) + 1
+    assert len(design_calls) == len(design.log) + 1    # a report per step of the search on b
     run = simulation_from_config(config, design, progress=run_calls)
     assert run_calls[-1] == (SIMULATION_PROGRESS_STEPS, SIMULATION_PROGRESS_STEPS,
                              f"integrated to t = {run.t_stop:.6g} (prescribed_time)")

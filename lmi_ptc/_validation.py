@@ -250,8 +250,9 @@ def dense_memory(count, size, who, which):
     """Refuse (ModelError quoting the estimate) ``count`` dense float ``(size, size)`` matrices
     beyond ``DENSE_MEMORY_MAX_BYTES``, before they are built; ``who`` is what needs them (e.g.
     ``"N = 1000000 followers"``), ``which`` names them."""
-    memory_budget(8.0 * count * float(size) ** 2,
-                  f"{who}: the {count} dense ({size} x {size}) matrices ({which})")
+    what = (f"{who}: {which}, a dense ({size} x {size}) matrix, would" if count == 1 else
+            f"{who}: the {count} dense ({size} x {size}) matrices ({which})")
+    memory_budget(8.0 * count * float(size) ** 2, what)
 
 
 def memory_budget(need, what):
@@ -328,12 +329,34 @@ def check_c1(c1):
 
 def check_symmetric(M, name, error=ModelError):
     """Raise ``error`` naming the most asymmetric entry unless ``||M - M'||_F`` is within
-    ``SYMMETRY_RTOL`` of ``max(||M||_F, 1)``."""
-    scale = max(np.linalg.norm(M), 1.0)
-    if np.linalg.norm(M - M.T) > SYMMETRY_RTOL * scale:
-        i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
+    ``SYMMETRY_RTOL`` of ``max(||M||_F, 1)``. ``M`` is a dense array or a scipy sparse matrix in
+    canonical CSR form (checked without densifying; the entry named is the same)."""
+    if _is_sparse(M):
+        diff = (M - M.T).tocsr()
+        diff.sort_indices()
+        norm, asym = np.linalg.norm(M.data), np.linalg.norm(diff.data)
+    else:
+        diff = M - M.T
+        norm, asym = np.linalg.norm(M), np.linalg.norm(diff)
+    if asym > SYMMETRY_RTOL * max(norm, 1.0):
+        i, j = _most_asymmetric(diff)
         raise error(f"{name} must be symmetric; entry [{i}, {j}] = {M[i, j]:g} but "
                     f"[{j}, {i}] = {M[j, i]:g}")
+
+
+def _is_sparse(M):
+    # scipy.sparse is imported only where sparse matrices exist (``import lmi_ptc`` stays light)
+    import sys
+    sparse = sys.modules.get("scipy.sparse")
+    return sparse is not None and sparse.issparse(M)
+
+
+def _most_asymmetric(diff):
+    """The (row, column) of the first largest ``|M - M'|`` entry, in row-major order."""
+    if not _is_sparse(diff):
+        return np.unravel_index(np.argmax(np.abs(diff)), diff.shape)
+    k = int(np.argmax(np.abs(diff.data)))
+    return int(np.searchsorted(diff.indptr, k, side="right") - 1), int(diff.indices[k])
 
 
 def given_spd_matrix(M, name, size):

@@ -10,6 +10,7 @@ are in docs/conventions.md, what the toolbox found about the paper in docs/findi
 ``eigen``            extreme eigenvalues and the residuals of matrix inequalities (conventions §4)
 ``pencil``           symmetric pencils and their thresholds (conventions §2, §4)
 ``eigenbasis``       the Laplacian eigenbasis, the structure used for scale (conventions §6)
+``spectrum``         the spectrum of Lbar: its eigenvalues or a rigorous enclosure (conventions §6)
 ``inequalities``     one builder per labelled matrix inequality of the paper
 ``error_systems``    the error system (33) with theta frozen (conventions §5.2, §8)
 ``design``           Theorems 2, 3 and 4, every constant with its certificate
@@ -71,7 +72,7 @@ _LAZY = {
 #: Subpackages and modules reachable as attributes (``lmi_ptc.robust``), imported on first use.
 _SUBMODULES = ("inequalities", "pencil", "robust", "simulation", "design", "studies", "model",
                "synthesis", "examples", "config", "cli", "eigen", "eigenbasis", "error_systems",
-               "lyapunov", "paper", "solver", "tolerances", "exceptions")
+               "lyapunov", "paper", "solver", "spectrum", "tolerances", "exceptions")
 
 
 __getattr__, __dir__ = lazy_names(__name__, _LAZY, _SUBMODULES)

@@ -13,16 +13,20 @@ References
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+import numbers
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 
 from ._validation import (check_symmetric, dense_memory, finite_array, follower_indices,
-                          magnitude, positive_int, positive_real, real_number, sensitivity_errors)
+                          magnitude, memory_budget, positive_int, positive_real, readonly,
+                          real_number, sensitivity_errors)
 from .exceptions import GraphError, ModelError, NotHurwitzError
-from .tolerances import HURWITZ_ATOL, SYMMETRY_RTOL
+from .tolerances import (BANDED_EIGEN_MAX_BANDWIDTH, DENSE_MEMORY_MAX_BYTES, HURWITZ_ATOL,
+                         NETWORK_DICT_DENSE_MAX, SMALL_NETWORK_MAX, SPARSE_NETWORK_MAX_FOLLOWERS,
+                         SYMMETRY_RTOL)
 
 __all__ = [
     "he",
@@ -59,22 +63,69 @@ def chain_of_integrators(n):
     return A, B, C
 
 
-#: Dense (N x N) matrices a Network keeps: adjacency, Laplacian, Lbar, its eigenvectors, and the
-#: workspace of the eigendecomposition.
+#: Dense (N x N) matrices of the up-front rule for a network beyond
+#: ``SPARSE_NETWORK_MAX_FOLLOWERS``: adjacency, Laplacian, Lbar, its eigenvectors, workspace.
 _NETWORK_MATRICES = 5
 #: Dense (nN x nN) matrices of a problem and its design: Ac, A0, D, Ag, A_rho, Pc, P0 and a
-#: product of two of them.
+#: product of two of them (checked up front on a small network, docs/conventions.md §6).
 _DESIGN_MATRICES = 8
+#: Dense (N x N) matrices of the eigendecomposition of Lbar: Lbar, LAPACK's copy of it, the
+#: eigenvectors and the workspace of the divide-and-conquer solver (two).
+_EIGH_MATRICES = 5
+#: ... and of the eigenvalues alone: Lbar and LAPACK's copy.
+_EIGVALSH_MATRICES = 2
+#: Dense (N x N) matrices a complete graph takes to build: the array, its checked and symmetrized
+#: copies, and the sparse adjacency and Lbar (about two each: values and column indices).
+_COMPLETE_MATRICES = 7
+#: Dense (n x n) matrices a problem on a large network builds at once: A, B K, a block
+#: A - lambda B K and LAPACK's copy of it.
+_AGENT_MATRICES = 4
 
 
 def _network_memory(N):
-    dense_memory(_NETWORK_MATRICES, N, f"N = {N} followers",
-                 "adjacency, Laplacian, Lbar, its eigenvectors, workspace")
+    """Beyond ``SPARSE_NETWORK_MAX_FOLLOWERS`` followers, refuse N whose five dense matrices do
+    not fit the memory budget (the rule for every network before the sparse route)."""
+    if N > SPARSE_NETWORK_MAX_FOLLOWERS:
+        dense_memory(_NETWORK_MATRICES, N,
+                     f"N = {N} followers (beyond the {SPARSE_NETWORK_MAX_FOLLOWERS} of a sparse "
+                     "network, lmi_ptc.tolerances.SPARSE_NETWORK_MAX_FOLLOWERS)",
+                     "adjacency, Laplacian, Lbar, its eigenvectors, workspace")
 
 
-def _adjacency_array(adjacency):
-    """``adjacency`` as a float array: a scipy sparse matrix made dense once its dense matrices
-    are known to fit; a networkx graph refused with the constructor that takes it."""
+def _fits(count, N):
+    """Whether ``count`` dense (N x N) matrices fit the memory budget."""
+    return 8.0 * count * float(N) ** 2 <= DENSE_MEMORY_MAX_BYTES
+
+
+def _canonical(M, name):
+    """A scipy sparse matrix as a float CSR array with sorted indices and no stored zeros; its
+    entries checked as :func:`finite_array` checks an array (same messages)."""
+    M = sp.csr_array(M)
+    M.sum_duplicates()
+    finite_array(M.data, name)
+    M = M.astype(float)
+    M.eliminate_zeros()
+    M.sort_indices()
+    return M
+
+
+def _readonly_sparse(M):
+    """``M`` (CSR) with its arrays read-only: what a network hands out cannot be changed."""
+    for a in (M.data, M.indices, M.indptr):
+        a.setflags(write=False)
+    return M
+
+
+def _first_entry(M, mask):
+    """(row, column) of the first stored entry of CSR ``M`` where ``mask`` (over ``M.data``) holds,
+    in row-major order."""
+    k = int(np.flatnonzero(mask)[0])
+    return int(np.searchsorted(M.indptr, k, side="right") - 1), int(M.indices[k])
+
+
+def _adjacency_input(adjacency):
+    """``adjacency`` as ``(canonical CSR, dense array or None)``: a dense input stays dense too;
+    a networkx graph is refused with the constructor that takes it."""
     if type(adjacency).__module__.split(".")[0] == "networkx":
         raise GraphError("adjacency is a networkx graph; build the network with "
                          "Network.from_networkx(graph, pinning=...)")
@@ -82,12 +133,75 @@ def _adjacency_array(adjacency):
         if adjacency.ndim != 2 or adjacency.shape[0] != adjacency.shape[1]:
             raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
         _network_memory(adjacency.shape[0])
-        adjacency = adjacency.toarray()
-    return finite_array(adjacency, "adjacency", ndim=2)
+        return _canonical(adjacency, "adjacency"), None
+    dense = finite_array(adjacency, "adjacency", ndim=2)
+    N = dense.shape[0]
+    if dense.shape != (N, N):
+        raise GraphError(f"adjacency must be square; got shape {dense.shape}")
+    return _canonical(sp.csr_array(dense), "adjacency"), dense
+
+
+def _check_weights(adjacency):
+    """The weight checks of :class:`Network` on the CSR adjacency, in this order: zero diagonal,
+    weights >= 0 and not too large, symmetric."""
+    diagonal = adjacency.diagonal()
+    if np.any(diagonal != 0):
+        k = int(np.flatnonzero(diagonal)[0])
+        raise GraphError(f"adjacency must have a zero diagonal (no self-loops); "
+                         f"adjacency[{k}, {k}] = {diagonal[k]:g}")
+    if np.any(adjacency.data < 0):
+        i, j = _first_entry(adjacency, adjacency.data < 0)
+        raise GraphError(f"adjacency weights must be >= 0; "
+                         f"adjacency[{i}, {j}] = {adjacency[i, j]:g}")
+    magnitude(adjacency.data, "adjacency", GraphError)
+    check_symmetric(adjacency, "adjacency (an undirected graph)", GraphError)
+
+
+def _check_connected(adjacency, N):
+    """The follower graph connected, else a GraphError listing the components (1-based)."""
+    n_comp, labels = connected_components(adjacency, directed=False)
+    if n_comp > 1:
+        comps = "; ".join(
+            "{" + ", ".join(str(k + 1) for k in np.flatnonzero(labels == c)) + "}"
+            for c in range(n_comp))
+        raise GraphError(
+            f"the follower graph (adjacency) must be connected; it has {n_comp} "
+            f"components (followers numbered 1..{N}): {comps}")
+
+
+def _pinning_input(pinning, N):
+    pinning = finite_array(pinning, "pinning")
+    if pinning.ndim == 0:
+        pinning = np.full(N, float(pinning))
+        pinning.setflags(write=False)
+    if pinning.shape != (N,):
+        raise GraphError(f"pinning must have shape ({N},) to match adjacency; "
+                         f"got {pinning.shape}")
+    return pinning
+
+
+def _check_pinning(pinning):
+    if np.any(pinning < 0):
+        k = int(np.flatnonzero(pinning < 0)[0])
+        raise GraphError(f"pinning weights must be >= 0; pinning[{k}] = {pinning[k]:g}")
+    magnitude(pinning, "pinning", GraphError)
+
+
+def _symmetrized(adjacency, dense):
+    """``(a + a') / 2`` as canonical CSR, its dense form (a dense input's, else None) and the
+    degrees ``a 1``, summed over the sorted rows of the CSR form whatever the input (so that
+    equal networks have the same Lbar to the last bit)."""
+    if dense is None:
+        sym = _canonical(0.5 * (adjacency + adjacency.T), "adjacency")
+    else:
+        dense = readonly(0.5 * (dense + dense.T))
+        sym = _canonical(sp.csr_array(dense), "adjacency")
+    return sym, dense, np.asarray(sym.sum(axis=1)).ravel()
 
 
 def _graph_adjacency(graph, weight):
-    """The dense adjacency of an undirected networkx graph, in the order of ``graph.nodes``."""
+    """The sparse adjacency of an undirected networkx graph, in the order of ``graph.nodes``
+    (networkx's scipy export, after checking the graph and every weight)."""
     import networkx as nx
     if not isinstance(graph, nx.Graph):
         raise GraphError(f"graph must be a networkx Graph; got {type(graph).__name__}")
@@ -98,16 +212,23 @@ def _graph_adjacency(graph, weight):
     if not nodes:
         raise GraphError("graph must have at least one node (follower); it is empty")
     _network_memory(len(nodes))
-    index = {node: k for k, node in enumerate(nodes)}
-    adjacency = np.zeros((len(nodes), len(nodes)))
-    edges = (((u, v, 1.0) for u, v in graph.edges) if weight is None
-             else graph.edges(data=weight, default=1.0))
-    for u, v, w in edges:
-        if u == v:
-            raise GraphError(f"graph has a self-loop at node {u!r}; followers have none")
-        w = real_number(w, f"the weight {weight!r} of edge ({u!r}, {v!r})", error=GraphError)
-        adjacency[index[u], index[v]] = adjacency[index[v], index[u]] = w
+    for u, _ in nx.selfloop_edges(graph):
+        raise GraphError(f"graph has a self-loop at node {u!r}; followers have none")
+    if weight is not None:
+        _check_graph_weights(graph, weight)
+    adjacency = nx.to_scipy_sparse_array(graph, nodelist=nodes, weight=weight, dtype=float,
+                                         format="csr")
     return adjacency, nodes
+
+
+def _check_graph_weights(graph, weight):
+    """Every edge weight a finite real number (no bool, text or complex: no coercion)."""
+    edges = list(graph.edges(data=weight, default=1.0))
+    ok = all(type(w) in (int, float) for _, _, w in edges)
+    if ok and np.all(np.isfinite(np.array([w for _, _, w in edges], dtype=float))):
+        return
+    for u, v, w in edges:   # the slow path, for the message naming the edge
+        real_number(w, f"the weight {weight!r} of edge ({u!r}, {v!r})", error=GraphError)
 
 
 def _graph_pinning(pinning, nodes):
@@ -125,19 +246,53 @@ def _graph_pinning(pinning, nodes):
     return p
 
 
+def _edge_list_adjacency(N, edges):
+    """The CSR adjacency of ``N`` followers from ``[[i, j, w], ...]`` (0-based, each pair once)."""
+    N = positive_int(N, "N")
+    _network_memory(N)
+    rows = np.empty((0, 3), dtype=object) if len(edges) == 0 else np.array(edges, dtype=object)
+    if rows.ndim != 2 or rows.shape[1] != 3:
+        raise GraphError("edges must be a list of [i, j, weight] triples (follower indices from "
+                         f"0); got an array of shape {rows.shape}")
+    if not all(isinstance(k, numbers.Integral) and not isinstance(k, (bool, np.bool_))
+               for k in rows[:, :2].flat):
+        raise GraphError("edges: the follower indices i, j of [i, j, weight] must be integers")
+    ij = rows[:, :2].astype(np.int64)
+    w = finite_array(rows[:, 2].tolist(), "edges: the weights")
+    bad = np.flatnonzero((ij < 0).any(axis=1) | (ij >= N).any(axis=1) | (ij[:, 0] == ij[:, 1]))
+    if bad.size:
+        k = int(bad[0])
+        raise GraphError(f"edges[{k}] = {rows[k].tolist()}: the followers i, j must be two "
+                         f"different indices in 0..{N - 1}")
+    pairs = np.sort(ij, axis=1)
+    _, first, counts = np.unique(pairs, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        k = int(np.setdiff1d(np.arange(len(pairs)), first)[0])
+        raise GraphError(f"edges[{k}] = {rows[k].tolist()} repeats an edge between followers "
+                         f"{pairs[k, 0]} and {pairs[k, 1]} (indices from 0); list each once")
+    coo = sp.coo_array((np.r_[w, w], (np.r_[ij[:, 0], ij[:, 1]], np.r_[ij[:, 1], ij[:, 0]])),
+                       shape=(N, N))
+    return coo.tocsr()
+
+
 class Network:
     """Weighted undirected graph of N followers with pinning to the leader.
 
     ``Lbar = L_G + diag(pinning)`` must be symmetric positive definite: the
     follower graph is connected and at least one follower is pinned (docs/conventions.md §1).
 
+    The network is kept in sparse form (``adjacency_sparse``, ``lbar_sparse``, scipy CSR
+    arrays): a path, a ring or a geometric graph of 10^5 followers is stated in a fraction of a
+    second, and its dense matrices (``adjacency``, ``laplacian``, ``lbar``, the eigenvectors) are
+    built only when asked for, each refused before allocation (ModelError naming its size) when
+    it does not fit the memory budget (:data:`~lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`).
+
     Parameters
     ----------
     adjacency : (N, N) array_like or scipy sparse matrix
-        Symmetric non-negative weights ``a[k, j]`` with zero diagonal. A sparse matrix is made
-        dense (the toolbox's matrices are dense) after checking that the network's dense
-        matrices fit the memory budget (:data:`~lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`).
-        A networkx graph goes through :meth:`from_networkx`.
+        Symmetric non-negative weights ``a[k, j]`` with zero diagonal, dense or sparse (checked
+        without densifying). A networkx graph goes through :meth:`from_networkx`. Up to
+        :data:`~lmi_ptc.tolerances.SPARSE_NETWORK_MAX_FOLLOWERS` followers.
     pinning : (N,) array_like
         Pinning weights ``p[k] >= 0``; ``p[k] > 0`` when follower k hears the leader.
 
@@ -145,101 +300,121 @@ class Network:
     ----------
     N : int
         Number of followers.
+    adjacency_sparse, lbar_sparse : (N, N) scipy.sparse.csr_array (read-only)
+        The adjacency (symmetrized) and ``Lbar``, always available.
     adjacency, pinning : ndarray (read-only)
+        ``adjacency`` dense, built on first use (a dense input is kept as given).
     laplacian : (N, N) ndarray
-        ``L_G = diag(adjacency @ 1) - adjacency``.
+        ``L_G = diag(adjacency @ 1) - adjacency``, dense, built on first use.
     lbar : (N, N) ndarray
-        ``L_G + diag(pinning)``.
+        ``L_G + diag(pinning)``, dense, built on first use.
     eigenvalues : (N,) ndarray
-        Eigenvalues of Lbar, ascending (all > 0).
+        Eigenvalues of Lbar, ascending (all > 0), computed on first use: from the dense
+        eigendecomposition when it fits the memory budget (then with ``eigenvectors``), else from
+        the banded LAPACK solver when Lbar is banded after reverse Cuthill-McKee reordering
+        (paths, rings: :data:`~lmi_ptc.tolerances.BANDED_EIGEN_MAX_BANDWIDTH`), else from the
+        dense eigenvalue-only solver when that fits; otherwise a ModelError naming the memory.
     eigenvectors : (N, N) ndarray
-        Orthogonal U with ``Lbar = U diag(eigenvalues) U'`` (docs/conventions.md §6).
+        Orthogonal U with ``Lbar = U diag(eigenvalues) U'`` (docs/conventions.md §6), from the
+        dense eigendecomposition, refused (ModelError) when it does not fit the memory budget.
 
     Notes
     -----
     Followers are indexed from 0 in this API (Python indices: ``adjacency[k]``, ``pinned=(0,)``);
     every message, legend and table numbers them 1..N as the paper does, the leader being agent
-    0 (docs/conventions.md §1).
+    0 (docs/conventions.md §1). :func:`lmi_ptc.spectrum.eigenvalue_enclosure` bounds the
+    eigenvalues without computing them.
     """
 
     def __init__(self, adjacency, pinning):
-        adjacency = _adjacency_array(adjacency)
+        adjacency, dense = _adjacency_input(adjacency)
         N = adjacency.shape[0]
-        if adjacency.shape != (N, N):
-            raise GraphError(f"adjacency must be square; got shape {adjacency.shape}")
         if N < 1:
             raise GraphError("adjacency must describe at least one follower; got an empty matrix")
         _network_memory(N)
-        pinning = finite_array(pinning, "pinning")
-        if pinning.ndim == 0:
-            pinning = np.full(N, float(pinning))
-            pinning.setflags(write=False)
-        if pinning.shape != (N,):
-            raise GraphError(f"pinning must have shape ({N},) to match adjacency; "
-                             f"got {pinning.shape}")
-        if np.any(np.diag(adjacency) != 0):
-            k = int(np.flatnonzero(np.diag(adjacency))[0])
-            raise GraphError(f"adjacency must have a zero diagonal (no self-loops); "
-                             f"adjacency[{k}, {k}] = {adjacency[k, k]:g}")
-        if np.any(adjacency < 0):
-            i, j = np.argwhere(adjacency < 0)[0]
-            raise GraphError(f"adjacency weights must be >= 0; "
-                             f"adjacency[{i}, {j}] = {adjacency[i, j]:g}")
-        magnitude(adjacency, "adjacency", GraphError)
-        check_symmetric(adjacency, "adjacency (an undirected graph)", GraphError)
-        if np.any(pinning < 0):
-            k = int(np.flatnonzero(pinning < 0)[0])
-            raise GraphError(f"pinning weights must be >= 0; pinning[{k}] = {pinning[k]:g}")
-        magnitude(pinning, "pinning", GraphError)
-        n_comp, labels = connected_components(adjacency > 0, directed=False)
-        if n_comp > 1:
-            comps = "; ".join(
-                "{" + ", ".join(str(k + 1) for k in np.flatnonzero(labels == c)) + "}"
-                for c in range(n_comp))
-            raise GraphError(
-                f"the follower graph (adjacency) must be connected; it has {n_comp} "
-                f"components (followers numbered 1..{N}): {comps}")
+        pinning = _pinning_input(pinning, N)
+        _check_weights(adjacency)
+        _check_pinning(pinning)
+        _check_connected(adjacency, N)
         if not np.any(pinning > 0):
             raise GraphError("pinning must pin at least one follower to the leader; "
                              "all pinning weights are 0")
-        self._adjacency = 0.5 * (adjacency + adjacency.T)
-        self._adjacency.setflags(write=False)
+        self._N = N
         self._pinning = pinning
+        adjacency, self._dense_adjacency, degree = _symmetrized(adjacency, dense)
+        self._adjacency_sparse = _readonly_sparse(adjacency)
+        lbar = (sp.diags_array(degree + pinning) - adjacency).tocsr()
+        lbar.sort_indices()
+        self._lbar_sparse = _readonly_sparse(lbar)
+        self._degree = degree
 
     # -- constructors -------------------------------------------------------
     @classmethod
     def from_lbar(cls, lbar):
-        """Recover adjacency and pinning from ``Lbar = L_G + diag(p)``.
+        """Recover adjacency and pinning from ``Lbar = L_G + diag(p)`` (dense or scipy sparse).
 
-        The off-diagonal entries give ``-a[k, j]`` and the row sums give ``p``.
+        The off-diagonal entries give ``-a[k, j]`` and the diagonal minus the degree
+        ``sum_j a[k, j]`` gives ``p`` (summed as :class:`Network` sums degrees, so that
+        ``from_lbar(net.lbar) == net`` whenever no pinning weight exceeds its follower's degree).
         """
-        lbar = finite_array(lbar, "lbar", ndim=2)
-        if lbar.shape[0] != lbar.shape[1]:
-            raise GraphError(f"lbar must be square; got shape {lbar.shape}")
-        if lbar.size == 0:
+        if sp.issparse(lbar):
+            if lbar.ndim != 2 or lbar.shape[0] != lbar.shape[1]:
+                raise GraphError(f"lbar must be square; got shape {lbar.shape}")
+            _network_memory(lbar.shape[0])
+            csr = _canonical(lbar, "lbar")
+        else:
+            lbar = finite_array(lbar, "lbar", ndim=2)
+            if lbar.shape[0] != lbar.shape[1]:
+                raise GraphError(f"lbar must be square; got shape {lbar.shape}")
+            csr = _canonical(sp.csr_array(lbar), "lbar")
+        if csr.shape[0] == 0:
             raise GraphError("lbar must describe at least one follower; got an empty matrix")
-        magnitude(lbar, "lbar", GraphError)
-        check_symmetric(lbar, "lbar (an undirected graph)", GraphError)
-        adjacency = -(lbar - np.diag(np.diag(lbar)))
-        if np.any(adjacency < 0):
-            i, j = np.argwhere(adjacency < 0)[0]
+        magnitude(csr.data, "lbar", GraphError)
+        check_symmetric(csr, "lbar (an undirected graph)", GraphError)
+        diagonal = csr.diagonal()
+        off = _canonical(csr - sp.diags_array(diagonal), "lbar")
+        if np.any(off.data > 0):
+            i, j = _first_entry(off, off.data > 0)
             raise GraphError(f"lbar off-diagonal entries must be <= 0 (weights >= 0); "
-                             f"lbar[{i}, {j}] = {lbar[i, j]:g}")
-        pinning = lbar.sum(axis=1)
-        scale = max(np.abs(lbar).max(), 1.0)
-        pinning = np.where(np.abs(pinning) <= SYMMETRY_RTOL * scale, 0.0, pinning)
-        if np.any(pinning < 0):
-            k = int(np.flatnonzero(pinning < 0)[0])
-            raise GraphError(f"lbar row sums are the pinning weights and must be >= 0; "
-                             f"row {k} sums to {pinning[k]:g}")
-        return cls(adjacency, pinning)
+                             f"lbar[{i}, {j}] = {csr[i, j]:g}")
+        scale = max(float(np.abs(csr.data).max(initial=0.0)), 1.0)
+        degree = np.asarray((-off).sum(axis=1)).ravel()
+        return cls(-off, _lbar_pinning(diagonal - degree, scale))
+
+    @classmethod
+    def from_dict(cls, data):
+        """The network of a :meth:`to_dict` dict, either form.
+
+        Parameters
+        ----------
+        data : dict
+            ``{"adjacency": N x N list, "pinning": ...}`` or ``{"N": int, "edges": [[i, j, w],
+            ...], "pinning": ...}`` (follower indices from 0, each edge once, ``i != j``).
+
+        Returns
+        -------
+        Network
+
+        Raises
+        ------
+        GraphError
+            Other keys, a malformed edge list (naming the edge); then as :class:`Network`.
+        """
+        keys = sorted(data) if isinstance(data, dict) else None
+        if keys == ["adjacency", "pinning"]:
+            return cls(data["adjacency"], data["pinning"])
+        if keys == ["N", "edges", "pinning"]:
+            return cls(_edge_list_adjacency(data["N"], data["edges"]), data["pinning"])
+        raise GraphError("a network dict has the keys adjacency and pinning, or N, edges and "
+                         f"pinning (Network.to_dict); got {keys if keys is not None else data!r}")
 
     @classmethod
     def from_networkx(cls, graph, pinning, weight="weight"):
         """The network of an undirected networkx graph (networkx is an optional extra).
 
         Follower k (0-based, follower k + 1 in messages) is the k-th node of ``graph.nodes``
-        (insertion order): ``list(graph.nodes)`` maps followers back to the graph's nodes.
+        (insertion order): ``list(graph.nodes)`` maps followers back to the graph's nodes. The
+        adjacency comes from networkx's scipy sparse export (no dense matrix).
 
         Parameters
         ----------
@@ -286,103 +461,203 @@ class Network:
 
     @staticmethod
     def _size_and_weight(N, weight):
-        """N (checked, and its dense matrices within the memory budget) and the edge weight."""
+        """N (checked, within ``SPARSE_NETWORK_MAX_FOLLOWERS``) and the edge weight."""
         N = positive_int(N, "N")
         _network_memory(N)
         return N, real_number(weight, "weight", error=GraphError)
 
+    @staticmethod
+    def _sparse_edges(N, rows, cols, weight):
+        """The symmetric CSR adjacency with ``weight`` on the edges ``(rows[e], cols[e])``."""
+        w = np.full(len(rows), weight)
+        return sp.coo_array((np.r_[w, w], (np.r_[rows, cols], np.r_[cols, rows])),
+                            shape=(N, N)).tocsr()
+
     @classmethod
     def path(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
         """Path of followers 1 - 2 - ... - N; the followers of Python indices ``pinned``
-        (0-based: ``(0,)`` is follower 1) hear the leader."""
+        (0-based: ``(0,)`` is follower 1) hear the leader. Sparse (10^5 followers in ~0.1 s)."""
         N, weight = cls._size_and_weight(N, weight)
-        adj = weight * (np.eye(N, k=1) + np.eye(N, k=-1))
-        return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
+        k = np.arange(N - 1)
+        return cls(cls._sparse_edges(N, k, k + 1, weight),
+                   cls._pinning_vector(N, pinned, pin_weight))
 
     @classmethod
     def ring(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Cycle on N followers (a path for N <= 2)."""
+        """Cycle on N followers (a path for N <= 2). Sparse."""
         N, weight = cls._size_and_weight(N, weight)
-        adj = np.eye(N, k=1) + np.eye(N, k=-1)
-        if N > 2:
-            adj[0, -1] = adj[-1, 0] = 1.0
-        return cls(weight * adj, cls._pinning_vector(N, pinned, pin_weight))
+        k = np.arange(N - 1)
+        rows, cols = (np.r_[k, 0], np.r_[k + 1, N - 1]) if N > 2 else (k, k + 1)
+        return cls(cls._sparse_edges(N, rows, cols, weight),
+                   cls._pinning_vector(N, pinned, pin_weight))
 
     @classmethod
     def star(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Star with follower 1 (index 0) at the centre."""
+        """Star with follower 1 (index 0) at the centre. Sparse."""
         N, weight = cls._size_and_weight(N, weight)
-        adj = np.zeros((N, N))
-        adj[0, 1:] = adj[1:, 0] = weight
-        return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
+        leaves = np.arange(1, N)
+        return cls(cls._sparse_edges(N, np.zeros(N - 1, dtype=int), leaves, weight),
+                   cls._pinning_vector(N, pinned, pin_weight))
 
     @classmethod
     def complete(cls, N, pinned=(0,), weight=1.0, pin_weight=1.0):
-        """Complete graph on N followers."""
+        """Complete graph on N followers (dense by nature: its matrices are checked first)."""
         N, weight = cls._size_and_weight(N, weight)
+        dense_memory(_COMPLETE_MATRICES, N, f"N = {N} followers",
+                     "the complete graph's adjacency, its copies, sparse adjacency and Lbar")
         adj = weight * (np.ones((N, N)) - np.eye(N))
         return cls(adj, cls._pinning_vector(N, pinned, pin_weight))
 
     # -- attributes ---------------------------------------------------------
     @property
     def N(self):
-        return self._adjacency.shape[0]
-
-    @property
-    def adjacency(self):
-        return self._adjacency
+        return self._N
 
     @property
     def pinning(self):
         return self._pinning
 
+    @property
+    def adjacency_sparse(self):
+        return self._adjacency_sparse
+
+    @property
+    def lbar_sparse(self):
+        return self._lbar_sparse
+
+    def _dense(self, what):
+        """Refuse one more dense (N x N) matrix ``what`` before it is built, if it does not fit."""
+        dense_memory(1, self.N, f"N = {self.N} followers", what)
+
+    @cached_property
+    def adjacency(self):
+        if self._dense_adjacency is not None:
+            return self._dense_adjacency
+        self._dense("the dense adjacency")
+        return readonly(self._adjacency_sparse.toarray())
+
     @cached_property
     def laplacian(self):
-        L = np.diag(self._adjacency.sum(axis=1)) - self._adjacency
-        L.setflags(write=False)
-        return L
+        self._dense("the dense Laplacian L_G")
+        return readonly((sp.diags_array(self._degree) - self._adjacency_sparse).toarray())
 
     @cached_property
     def lbar(self):
-        Lb = self.laplacian + np.diag(self._pinning)
-        Lb.setflags(write=False)
-        return Lb
+        self._dense("the dense Lbar")
+        return readonly(self._lbar_sparse.toarray())
 
     @cached_property
     def _eig(self):
+        dense_memory(_EIGH_MATRICES, self.N, f"N = {self.N} followers",
+                     "the eigenvectors of Lbar: Lbar, LAPACK's copy, the eigenvectors, the "
+                     "workspace")
         lam, U = np.linalg.eigh(self.lbar)
-        lam.setflags(write=False)
-        U.setflags(write=False)
-        return lam, U
+        return readonly(lam), readonly(U)
+
+    def _eigenvalue_route(self):
+        """How :attr:`eigenvalues` are (or were) computed: ``"dense"`` (with the eigenvectors),
+        ``"banded"`` or ``"dense values"``; a ModelError when none fits the memory budget."""
+        if "_eig" in self.__dict__ or _fits(_EIGH_MATRICES, self.N):
+            return "dense"
+        if self._band is not None:
+            return "banded"
+        dense_memory(_EIGVALSH_MATRICES, self.N, f"N = {self.N} followers",
+                     "the eigenvalues of Lbar (not banded in reverse Cuthill-McKee order: "
+                     f"bandwidth above BANDED_EIGEN_MAX_BANDWIDTH = {BANDED_EIGEN_MAX_BANDWIDTH})"
+                     ": Lbar and LAPACK's copy")
+        return "dense values"
+
+    @cached_property
+    def _band(self):
+        """Lbar in LAPACK's upper band storage after reverse Cuthill-McKee reordering (same
+        eigenvalues), or None when its bandwidth exceeds ``BANDED_EIGEN_MAX_BANDWIDTH``."""
+        order = reverse_cuthill_mckee(self._lbar_sparse, symmetric_mode=True)
+        P = self._lbar_sparse[order][:, order].tocoo()
+        width = int(np.max(P.col - P.row))
+        if width > BANDED_EIGEN_MAX_BANDWIDTH:
+            return None
+        memory_budget(8.0 * self.N * 3 * (width + 1),
+                      f"N = {self.N} followers: Lbar in band storage and LAPACK's copies")
+        band = np.zeros((width + 1, self.N))
+        upper = P.row <= P.col
+        band[width + P.row[upper] - P.col[upper], P.col[upper]] = P.data[upper]
+        return band
+
+    @cached_property
+    def _eigenvalues(self):
+        route = self._eigenvalue_route()
+        if route == "dense":
+            return self._eig[0]
+        if route == "banded":
+            return readonly(sla.eigvals_banded(self._band, lower=False))
+        lbar = self.lbar if "lbar" in self.__dict__ else self._lbar_sparse.toarray()
+        return readonly(np.linalg.eigvalsh(lbar))
+
+    def _has_eigenvalues(self):
+        """Whether the eigenvalues are already computed (then free to use)."""
+        return "_eigenvalues" in self.__dict__ or "_eig" in self.__dict__
 
     @property
     def eigenvalues(self):
-        return self._eig[0]
+        return self._eigenvalues
 
     @property
     def eigenvectors(self):
         return self._eig[1]
 
+    @cached_property
+    def _enclosure(self):
+        from .spectrum import eigenvalue_enclosure
+        return eigenvalue_enclosure(self)
+
     def permuted(self, order):
         """The same network with followers relabelled: new follower k is old ``order[k]``
         (``order`` a permutation of 0..N-1)."""
         order = follower_indices(order, "order", self.N, permutation=True, error=GraphError)
-        return Network(self._adjacency[np.ix_(order, order)], self._pinning[order])
+        if self._dense_adjacency is not None:
+            return Network(self._dense_adjacency[np.ix_(order, order)], self._pinning[order])
+        return Network(self._adjacency_sparse[order][:, order], self._pinning[order])
 
     def to_dict(self):
-        return {"adjacency": self._adjacency.tolist(), "pinning": self._pinning.tolist()}
+        """``{"adjacency": N x N list, "pinning": list}`` up to
+        :data:`~lmi_ptc.tolerances.NETWORK_DICT_DENSE_MAX` followers, else
+        ``{"N": N, "edges": [[i, j, weight], ...], "pinning": list}`` (each edge once, ``i < j``,
+        indices from 0); :meth:`from_dict` reads either."""
+        pinning = self._pinning.tolist()
+        if self.N <= NETWORK_DICT_DENSE_MAX:
+            return {"adjacency": self.adjacency.tolist(), "pinning": pinning}
+        upper = sp.triu(self._adjacency_sparse, k=1).tocoo()
+        edges = [list(e) for e in zip(upper.row.tolist(), upper.col.tolist(), upper.data.tolist())]
+        return {"N": self.N, "edges": edges, "pinning": pinning}
 
     def __eq__(self, other):
-        return (isinstance(other, Network) and self.N == other.N
-                and np.array_equal(self._adjacency, other._adjacency)
-                and np.array_equal(self._pinning, other._pinning))
+        if not isinstance(other, Network) or self.N != other.N:
+            return False
+        a, b = self._adjacency_sparse, other._adjacency_sparse
+        return (np.array_equal(self._pinning, other._pinning) and a.nnz == b.nnz
+                and np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+                and np.array_equal(a.data, b.data))
 
     def __hash__(self):
-        return hash((self.N, self._adjacency.tobytes(), self._pinning.tobytes()))
+        a = self._adjacency_sparse
+        return hash((self.N, a.indptr.astype(np.int64).tobytes(),
+                     a.indices.astype(np.int64).tobytes(), a.data.tobytes(),
+                     (self._pinning + 0.0).tobytes()))   # + 0.0: -0.0 == 0.0 hashes alike
 
     def __repr__(self):
-        return (f"Network(N={self.N}, edges={int(np.count_nonzero(self._adjacency) // 2)}, "
+        return (f"Network(N={self.N}, edges={self._adjacency_sparse.nnz // 2}, "
                 f"pinned={np.flatnonzero(self._pinning).tolist()})")
+
+
+def _lbar_pinning(row_sums, scale):
+    """The pinning weights of Lbar's row sums: those within ``SYMMETRY_RTOL`` of zero (relative
+    to the largest entry, at least 1) are 0; a negative one is an error."""
+    pinning = np.where(np.abs(row_sums) <= SYMMETRY_RTOL * scale, 0.0, row_sums)
+    if np.any(pinning < 0):
+        k = int(np.flatnonzero(pinning < 0)[0])
+        raise GraphError(f"lbar row sums are the pinning weights and must be >= 0; "
+                         f"row {k} sums to {pinning[k]:g}")
+    return pinning
 
 
 def _as_gain_row(value, n, name):
@@ -431,6 +706,18 @@ class ConsensusProblem:
     ModelError, SensitivityError, NotHurwitzError
         On wrong shapes, NaN/inf, ``delta_theta`` outside [0, 1), negative
         ``rho``, ``T <= 0`` or a non-Hurwitz closed loop (the failing block is named).
+        On a small network (:data:`~lmi_ptc.tolerances.SMALL_NETWORK_MAX` followers at most) a
+        ModelError also when the eight dense (nN x nN) matrices of a design would not fit the
+        memory budget.
+
+    Notes
+    -----
+    The stacked matrices are dense and built on first use; each is refused before allocation
+    (ModelError naming its size) when it does not fit
+    :data:`~lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES`. :meth:`times_Ac`, :meth:`times_A0` and
+    :meth:`times_Ag_columns` use the sparse Lbar and work at any size. On a large network Ac is
+    proven Hurwitz from the enclosure of the spectrum of Lbar (:mod:`lmi_ptc.spectrum`), so a
+    problem of 10^5 followers is stated in seconds.
     """
 
     n: int
@@ -447,8 +734,12 @@ class ConsensusProblem:
             raise ModelError(f"network must be a lmi_ptc.Network; "
                              f"got {type(self.network).__name__}")
         N = self.network.N
-        dense_memory(_DESIGN_MATRICES, n * N, f"N = {N} followers, n = {n}",
-                     "Ac, A0, D, Ag, A_rho, a design's Pc and P0, a product")
+        if N <= SMALL_NETWORK_MAX:   # refused at once, as its designs build all of them
+            dense_memory(_DESIGN_MATRICES, n * N, f"N = {N} followers, n = {n}",
+                         "Ac, A0, D, Ag, A_rho, a design's Pc and P0, a product")
+        else:                        # each stacked matrix is checked when it is built
+            dense_memory(_AGENT_MATRICES, n, f"n = {n}",
+                         "the agent's A, B K, a block A - lambda B K and LAPACK's copy")
         K = _as_gain_row(self.K, n, "K")
         G = _as_gain_row(self.G, n, "G")
         dth = sensitivity_errors(self.delta_theta, "delta_theta", N)
@@ -475,8 +766,27 @@ class ConsensusProblem:
 
     # -- checks -------------------------------------------------------------
     def _check_hurwitz(self):
-        A, B, C = self.agent_matrices
-        for i, lam in enumerate(self.network.eigenvalues):
+        """Ac and A0 Hurwitz (eigenvalues with real part below ``-HURWITZ_ATOL``). Ac through
+        the exact eigenvalues of Lbar on a small network (or when they are already computed),
+        else through :func:`lmi_ptc.spectrum.eigenvalue_enclosure` inside the exact Hurwitz set
+        of :func:`lmi_ptc.spectrum.hurwitz_gains`, the eigenvalues computed only when that
+        fails and they fit the memory budget."""
+        net = self.network
+        if net.N <= SMALL_NETWORK_MAX or net._has_eigenvalues():
+            self._check_blocks(net.eigenvalues)
+        else:
+            self._prove_blocks()
+        A, _, C = self.agent_matrices
+        abscissa = np.linalg.eigvals(A - self.G.T @ C).real.max()
+        if abscissa >= -HURWITZ_ATOL:
+            raise NotHurwitzError(
+                f"A0 is not Hurwitz: A - G' C has an eigenvalue with real part {abscissa:.3g}; "
+                f"choose G = {self.G.ravel().tolist()} differently")
+
+    def _check_blocks(self, eigenvalues):
+        """Every block ``A - lambda_i B K`` Hurwitz, the first that is not named."""
+        A, B, _ = self.agent_matrices
+        for i, lam in enumerate(eigenvalues):
             abscissa = np.linalg.eigvals(A - lam * B @ self.K).real.max()
             if abscissa >= -HURWITZ_ATOL:
                 raise NotHurwitzError(
@@ -484,11 +794,31 @@ class ConsensusProblem:
                     f"{lam:.6g} (eigenvalue {i + 1} of the {self.N} of Lbar, ascending) has an "
                     f"eigenvalue with real part {abscissa:.3g}; choose "
                     f"K = {self.K.ravel().tolist()} differently")
-        abscissa = np.linalg.eigvals(A - self.G.T @ C).real.max()
-        if abscissa >= -HURWITZ_ATOL:
+
+    def _prove_blocks(self):
+        """Ac Hurwitz from the enclosure of the spectrum of Lbar (:meth:`_check_hurwitz`)."""
+        from .spectrum import hurwitz_gains
+        A, B, _ = self.agent_matrices
+        box = self.network._enclosure
+        gains = hurwitz_gains(A, B, self.K, margin=HURWITZ_ATOL)
+        if gains.interval_containing(box.lower, box.upper) is not None:
+            return
+        where = (f"every eigenvalue of Lbar lies in [{box.lower:.6g}, {box.upper:.6g}] "
+                 "(lmi_ptc.spectrum.eigenvalue_enclosure)")
+        hurwitz = ("; ".join(f"({lo:.6g}, {hi:.6g})" for lo, hi in gains.intervals)
+                   or "no mu >= 0")
+        K = self.K.ravel().tolist()
+        if not gains.meets(box.lower, box.upper):
+            raise NotHurwitzError(f"Ac is not Hurwitz: {where}, and A - mu B K is Hurwitz only "
+                                  f"for mu in {hurwitz}; choose K = {K} differently")
+        try:
+            eigenvalues = self.network.eigenvalues
+        except ModelError as exc:
             raise NotHurwitzError(
-                f"A0 is not Hurwitz: A - G' C has an eigenvalue with real part {abscissa:.3g}; "
-                f"choose G = {self.G.ravel().tolist()} differently")
+                f"Ac could not be proven Hurwitz: {where}, an interval not inside one where "
+                f"A - mu B K is Hurwitz (mu in {hurwitz}), and the exact eigenvalues cannot be "
+                f"computed ({exc})") from None
+        self._check_blocks(eigenvalues)
 
     # -- sizes and agent matrices ----------------------------------------
     @property
@@ -523,7 +853,8 @@ class ConsensusProblem:
     def block_closed_loops(self):
         """The blocks ``A - lambda_i B K`` of Ac in the eigenbasis of Lbar, shape (N, n, n).
 
-        See docs/conventions.md §6.
+        See docs/conventions.md §6. Needs ``network.eigenvalues`` (computed on first use by the
+        route :attr:`Network.eigenvalues` describes).
         """
         A, B, _ = self.agent_matrices
         return A[None] - self.network.eigenvalues[:, None, None] * (B @ self.K)[None]
@@ -535,10 +866,16 @@ class ConsensusProblem:
         return A - self.G.T @ C
 
     # -- stacked matrices (docs/conventions.md §2) ---------------------------------------
+    def _dense(self, name):
+        """Refuse the dense (nN x nN) matrix ``name`` before it is built, if it does not fit."""
+        dense_memory(1, self.nN, f"N = {self.N} followers, n = {self.n}", name)
+
     @cached_property
     def Ac(self):
+        self._dense("Ac")
         A, B, _ = self.agent_matrices
-        return np.kron(np.eye(self.N), A) - np.kron(self.network.lbar, B @ self.K)
+        Ac = sp.kron(sp.eye_array(self.N), A) - sp.kron(self._lbar_sparse, B @ self.K)
+        return Ac.toarray()
 
     def times_Ac(self, P):
         """``P @ Ac`` without the dense product: ``Ac = kron(I, A) - kron(Lbar, B K)``.
@@ -564,16 +901,18 @@ class ConsensusProblem:
         P = np.asarray(P, dtype=float)
         return (P.reshape(P.shape[0], self.N, self.n) @ self.observer_block).reshape(P.shape)
 
-    @cached_property
+    @property
     def _lbar_sparse(self):
-        return sp.csr_matrix(self.network.lbar)
+        return self.network.lbar_sparse
 
     @cached_property
     def A0(self):
+        self._dense("A0")
         return np.kron(np.eye(self.N), self.observer_block)
 
     @cached_property
     def D(self):
+        self._dense("D")
         return np.kron(np.eye(self.N), self.Dc)
 
     def times_Ag_columns(self, P):
@@ -584,17 +923,20 @@ class ConsensusProblem:
 
     @cached_property
     def Ag(self):
+        self._dense("Ag")
         block = np.zeros((self.n, self.n))
         block[:, 0] = self.G.ravel()
         return np.kron(np.eye(self.N), block)
 
     @cached_property
     def A_rho(self):
+        self._dense("A_rho")
         blocks = [np.tril(np.tile(self.rho[k], (self.n, 1))) for k in range(self.N)]
         return sla.block_diag(*blocks)
 
     @property
     def I_dtheta(self):
+        dense_memory(1, self.N, f"N = {self.N} followers", "I_dtheta")
         return np.diag(self.delta_theta)
 
     # -- convenience --------------------------------------------------------

@@ -12,6 +12,12 @@ import numpy as np
 __all__ = [
     # input budgets
     "DENSE_MEMORY_MAX_BYTES", "MAGNITUDE_MAX", "MAX_RESTARTS",
+    # networks and the spectrum of Lbar
+    "SPARSE_NETWORK_MAX_FOLLOWERS", "SMALL_NETWORK_MAX", "NETWORK_DICT_DENSE_MAX",
+    "BANDED_EIGEN_MAX_BANDWIDTH", "SPECTRUM_INVERSE_STEPS", "SPECTRUM_RTOL",
+    "SPECTRUM_LANCZOS_TOL", "SPECTRUM_LANCZOS_MAXITER", "SPECTRUM_POLISH_STEPS",
+    "SPECTRUM_POWER_STEPS",
+    "HURWITZ_ROOT_RTOL",
     # certificates and definiteness
     "CERTIFICATE_RTOL", "DEFINITENESS_RTOL", "RANK_RTOL", "SYMMETRY_RTOL", "HURWITZ_ATOL", "TINY",
     # pencils and eigenvalues
@@ -58,6 +64,60 @@ MAGNITUDE_MAX = 1e100
 
 #: Largest number of integrator restarts (jumps of a piecewise-constant sensitivity) in one run.
 MAX_RESTARTS = 100_000
+
+# -- networks and the spectrum of Lbar --------------------------------------------------------
+
+#: Largest network stated from its sparse Lbar alone (lmi_ptc.model.Network): up to this many
+#: followers its dense matrices are built only on request, each checked against
+#: ``DENSE_MEMORY_MAX_BYTES``. Beyond it the former up-front rule applies (the network's five
+#: dense N x N matrices must fit the budget), which refuses any such size. The sparse route is
+#: tested and measured up to 10^5 followers (tests/test_sparse_network.py); raise this after
+#: measuring larger ones.
+SPARSE_NETWORK_MAX_FOLLOWERS = 2 * 10 ** 5
+
+#: A network of at most this many followers is small: a problem on it is refused up front when
+#: the eight dense (nN x nN) matrices its designs build do not fit the memory budget (one message
+#: naming them all), and its Hurwitz check uses the exact eigenvalues of Lbar (dense LAPACK,
+#: about a second at 1000). On a larger network each dense matrix is checked when it is first
+#: built, and the Hurwitz check goes through the enclosure of lmi_ptc.spectrum.
+SMALL_NETWORK_MAX = 1000
+
+#: ``Network.to_dict()`` writes the dense adjacency (an N x N list) up to this many followers, as
+#: it always did, and the edge list ``{"N", "edges", "pinning"}`` above (10^5 followers would be
+#: a 10^10-entry list).
+NETWORK_DICT_DENSE_MAX = 1000
+
+#: ``Network.eigenvalues`` beyond the dense eigendecomposition's memory comes from the banded
+#: LAPACK solver (``scipy.linalg.eigvals_banded``, backward stable like the dense one) when Lbar,
+#: in reverse Cuthill-McKee order, has at most this many nonzero superdiagonals (1 for a path, 2
+#: for a ring); its cost grows as N^2 times the bandwidth.
+BANDED_EIGEN_MAX_BANDWIDTH = 16
+
+#: The enclosure's lower end (lmi_ptc.spectrum): at most this many inverse-iteration steps
+#: ``x <- Lbar^-1 x`` for a positive vector near the Perron vector of ``Lbar^-1`` ...
+SPECTRUM_INVERSE_STEPS = 30
+#: ... stopped once the Collatz-Wielandt ratios ``x_k / (Lbar^-1 x)_k`` agree to this (relative);
+#: the rigorous bound's own rounding floor is near ``1e-15 ||Lbar|| / lambda_min`` relative.
+SPECTRUM_RTOL = 1e-12
+#: When inverse iteration has not converged (``lambda_2`` close to ``lambda_1``), Lanczos (ARPACK,
+#: shift-invert) for the Perron vector of ``Lbar^-1``: its tolerance and most iterations. Only
+#: the tightness depends on them; any positive vector gives a rigorous bound.
+SPECTRUM_LANCZOS_TOL = 1e-10
+SPECTRUM_LANCZOS_MAXITER = 30   #: Most Lanczos iterations: :data:`SPECTRUM_LANCZOS_TOL`.
+#: Steps of inverse (lower end) or power (upper end) iteration applied to a Lanczos or dense
+#: eigenvector: they make it positive (its absolute value is used) and can only improve its
+#: Collatz-Wielandt bound.
+SPECTRUM_POLISH_STEPS = 2
+#: The upper end above ``DENSE_EIGEN_MAX_SIZE`` followers: power-iteration steps ``x <- |Lbar| x``
+#: from ``x = 1`` (which is Gershgorin's bound). 50 steps take a ring of 10^5 from 5 to 4.24
+#: (``rho(|Lbar|) = 4.236``) and cost a few sparse products.
+SPECTRUM_POWER_STEPS = 50
+
+#: ``lmi_ptc.spectrum.hurwitz_gains``: a root ``nu`` of the crossing polynomial counts as real
+#: (a gain where a closed-loop root meets the line ``Re s = -margin``) when
+#: ``|Im nu| <= HURWITZ_ROOT_RTOL (1 + |nu|)``. A spurious boundary only splits an interval (each
+#: piece is tested); a missed one would not, hence the generous value.
+HURWITZ_ROOT_RTOL = 1e-6
 
 # -- certificates and definiteness --------------------------------------------------------------
 
@@ -109,7 +169,9 @@ CHOLESKY_ROUTE_SHIFT = 1.25
 #: solver), use dense LAPACK.
 LANCZOS_RTOL = 1e-13
 LANCZOS_MAX_RESTARTS = 10     #: Least Lanczos restarts before dense LAPACK: :data:`LANCZOS_RTOL`.
-DENSE_EIGEN_MAX_SIZE = 600    #: Largest matrix whose extreme eigenvalues are dense LAPACK's.
+#: Largest matrix whose extreme eigenvalues are dense LAPACK's (and largest Lbar whose
+#: enclosure, lmi_ptc.spectrum, takes its vectors from dense LAPACK).
+DENSE_EIGEN_MAX_SIZE = 600
 #: Up to this size a definite pencil is reduced by one eigendecomposition of its
 #: definite side (above it, for one extreme eigenvalue of a clearly definite
 #: non-diagonal side, by its Cholesky factor), threshold residuals are exact

@@ -117,9 +117,12 @@ _PROBLEM = {
     "adjacency": Key(_LIST, "the paper's path", "N x N adjacency of the followers (with "
                      "pinning)"),
     "pinning": Key(_LIST + _NUM, "the paper's", "leader-to-follower weights, one per follower "
-                   "(with adjacency)"),
+                   "(with adjacency or edges)"),
     "lbar": Key(_LIST, "the paper's", "the matrix Lbar = L + diag(pinning), instead of "
                 "adjacency and pinning"),
+    "N": Key((int,), "none", "number of followers (with edges and pinning)", check=positive_int),
+    "edges": Key(_LIST, "none", "the followers' edges [i, j, weight], indices from 0, each once "
+                 "(with N and pinning), instead of adjacency: Network.to_dict's sparse form"),
     "K": Key(_LIST, "the paper's [8, 9]; required without example", "feedback gain, n values"),
     "G": Key(_LIST, "the paper's [2, 2]; required without example", "observer gain, n values"),
     "delta_theta": Key(_LIST + _NUM, "the paper's [0.08, 0.09, 0.08, 0.09]; 0 without example",
@@ -340,24 +343,16 @@ def load_config(path):
 def problem_from_config(config):
     """The ConsensusProblem of a configuration's [problem] section (default: the paper example)."""
     from .examples import paper_problem
-    from .model import ConsensusProblem, Network
+    from .model import ConsensusProblem
     p = dict(config.get("problem", {}))
     example = p.pop("example", "paper" if not p else None)
     if example not in (None, "paper"):
         raise ConfigError(f"[problem] example must be 'paper'; got {example!r}")
     base = paper_problem() if example == "paper" else None
-    if "lbar" in p and ("adjacency" in p or "pinning" in p):
-        raise ConfigError("[problem]: give either lbar or adjacency with pinning, not both")
-    if "lbar" in p:
-        network = Network.from_lbar(p.pop("lbar"))
-    elif "adjacency" in p or "pinning" in p:
-        if "adjacency" not in p or "pinning" not in p:
-            raise ConfigError("[problem]: adjacency and pinning go together")
-        network = Network(p.pop("adjacency"), p.pop("pinning"))
-    elif base is not None:
-        network = base.network
-    else:
+    network = _config_network(p)
+    if network is None and base is None:
         raise ConfigError("[problem]: give the network as lbar, or adjacency with pinning")
+    network = network if network is not None else base.network
     if base is None:
         missing = [k for k in ("n", "K", "G") if k not in p]
         if missing:
@@ -372,6 +367,28 @@ def problem_from_config(config):
         fields["rho"] = base.rho[0]
     fields.update(p)
     return base.replace(**fields)
+
+
+def _config_network(p):
+    """The network of a [problem] section (its keys taken out of ``p``), or None if it names
+    none: lbar, adjacency with pinning, or edges with N and pinning (Network.to_dict's forms)."""
+    from .model import Network
+    if "lbar" in p and ("adjacency" in p or "pinning" in p):
+        raise ConfigError("[problem]: give either lbar or adjacency with pinning, not both")
+    if "edges" in p and ("adjacency" in p or "lbar" in p):
+        raise ConfigError("[problem]: give either edges (with N and pinning) or "
+                          f"{'adjacency' if 'adjacency' in p else 'lbar'}, not both")
+    if "lbar" in p:
+        return Network.from_lbar(p.pop("lbar"))
+    if "edges" in p or "N" in p:
+        if not all(k in p for k in ("edges", "N", "pinning")):
+            raise ConfigError("[problem]: edges, N and pinning go together")
+        return Network.from_dict({k: p.pop(k) for k in ("N", "edges", "pinning")})
+    if "adjacency" in p or "pinning" in p:
+        if "adjacency" not in p or "pinning" not in p:
+            raise ConfigError("[problem]: adjacency and pinning go together")
+        return Network(p.pop("adjacency"), p.pop("pinning"))
+    return None
 
 
 def design_from_config(config, problem=None, *, progress=None):

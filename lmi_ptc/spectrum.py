@@ -113,8 +113,8 @@ def eigenvalue_enclosure(network):
     Examples
     --------
     >>> from lmi_ptc import Network
-    >>> e = eigenvalue_enclosure(Network.path(4))
-    >>> bool(e.contains(Network.path(4).eigenvalues).all())
+    >>> net = Network.path(5)
+    >>> bool(eigenvalue_enclosure(net).contains(net.eigenvalues).all())
     True
     """
     from .model import Network
@@ -314,7 +314,10 @@ def hurwitz_gains(A, B, K, *, margin=0.0):
     on the line ``s = -margin + j w`` iff ``mu = -(s^n) / q(s)`` is real there, a real polynomial
     equation in ``w`` (even in w, so solved in ``w^2``); those ``mu >= 0`` and ``mu = 0`` split
     ``[0, inf)`` into pieces on which the number of roots in ``Re s < -margin`` is constant, and
-    one eigenvalue test inside each piece decides it.
+    one eigenvalue test inside each piece decides it. Nothing is sampled: the set is exact up to
+    the floating-point accuracy of those polynomial roots (a root counts as real within
+    ``HURWITZ_ROOT_RTOL``; a spurious boundary only splits an interval, and neighbours that are
+    both Hurwitz across a boundary that is Hurwitz too are joined again).
 
     Parameters
     ----------
@@ -341,7 +344,8 @@ def hurwitz_gains(A, B, K, *, margin=0.0):
     Examples
     --------
     >>> from lmi_ptc.model import chain_of_integrators
-    >>> A, B, _ = chain_of_integrators(2)
+    >>> n = 2
+    >>> A, B, _ = chain_of_integrators(n)
     >>> hurwitz_gains(A, B, [8.0, 9.0]).intervals
     ((0.0, inf),)
     """

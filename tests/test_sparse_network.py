@@ -409,16 +409,15 @@ def _verdict(n, net, K, G):
 @pytest.mark.slow
 def test_enclosure_route_agrees_with_the_exact_route(exact_route):
     N = SMALL_NETWORK_MAX + 1
-    cases = [(2, Network.ring(N), K2), (2, Network.ring(N), [-1.0, 1.0]),
-             (3, Network.path(N, pinned=(0, N - 1)), [6.0, 11.0, 6.0]),
-             (3, Network.ring(N), [1.0, 1.0, 1.0]),          # boundary inside the box
-             (3, Network.ring(N, weight=0.01), [1.0, 1.0, 1.0]),
-             (3, Network.ring(N, weight=5.0, pin_weight=3.0), [1.0, 1.0, 1.0])]
+    ring, path = Network.ring(N), Network.path(N, pinned=(0, N - 1))
+    light, heavy = Network.ring(N, weight=0.01), Network.ring(N, weight=5.0, pin_weight=3.0)
+    cases = [(2, ring, K2), (2, ring, [-1.0, 1.0]), (3, path, [6.0, 11.0, 6.0]),
+             (3, ring, [1.0, 1.0, 1.0]),                     # a boundary inside the box
+             (3, light, [1.0, 1.0, 1.0]), (3, heavy, [1.0, 1.0, 1.0])]
     G = {2: G2, 3: [6.0, 11.0, 6.0]}
     enclosed = [_verdict(n, net, K, G[n]) for n, net, K in cases]
-    exact_route()
-    exact = [_verdict(n, Network(net.adjacency_sparse, net.pinning), K, G[n])
-             for n, net, K in cases]
+    exact_route()                   # the same networks: eigenvalues computed once, then cached
+    exact = [_verdict(n, net, K, G[n]) for n, net, K in cases]
     for a, b in zip(enclosed, exact):
         assert (a is None) == (b is None)
         if a is not None and "its block" in a:

@@ -232,18 +232,27 @@ def _check_big_problem(pb, lbar_expected):
     assert not net._has_eigenvalues() and "lbar" not in net.__dict__   # proven from the box
     nN = 2 * net.N
     gib = f"{8 * nN ** 2 / 2 ** 30:.3g} GiB"
-    for name in ("Ac", "A0", "D", "Ag", "A_rho"):
-        with pytest.raises(ModelError, match=rf"N = {net.N} followers, n = 2: {name}, a dense "
-                                             rf"\({nN} x {nN}\) matrix, would need ~{gib}"):
-            getattr(pb, name)
-    with pytest.raises(ModelError, match="I_dtheta"):
-        pb.I_dtheta
+    tracemalloc.start()
+    try:
+        for name in ("Ac", "A0", "D", "Ag", "A_rho"):
+            with pytest.raises(ModelError, match=rf"N = {net.N} followers, n = 2: {name}, a "
+                                                 rf"dense \({nN} x {nN}\) matrix, would need "
+                                                 rf"~{gib}"):
+                getattr(pb, name)
+        with pytest.raises(ModelError, match="I_dtheta"):
+            pb.I_dtheta
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50 * 2 ** 20          # refused before anything was allocated
     # the sparse products work at this size: against the sparse Ac built here
     A, B, _ = chain_of_integrators(2)
     Ac = sp.kron(sp.eye_array(net.N), A) - sp.kron(lbar_expected, B @ np.atleast_2d(K2))
     P = np.random.default_rng(0).standard_normal((3, nN))
     np.testing.assert_allclose(pb.times_Ac(P), (Ac.T @ P.T).T, rtol=0, atol=1e-12)
     np.testing.assert_allclose(pb.times_Ag_columns(P), P.reshape(3, net.N, 2) @ G2, atol=1e-12)
+    A0 = sp.kron(sp.eye_array(net.N), A - np.atleast_2d(G2).T @ np.array([[1.0, 0.0]]))
+    np.testing.assert_allclose(pb.times_A0(P), (A0.T @ P.T).T, rtol=0, atol=1e-12)
 
 
 def test_path_of_1e5_followers_is_stated_cheaply():

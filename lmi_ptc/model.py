@@ -650,8 +650,9 @@ class Network:
 
 
 def _lbar_pinning(row_sums, scale):
-    """The pinning weights of Lbar's row sums: those within ``SYMMETRY_RTOL`` of zero (relative
-    to the largest entry, at least 1) are 0; a negative one is an error."""
+    """The pinning weights of Lbar's row sums (its diagonal minus the degrees): those within
+    ``SYMMETRY_RTOL`` of zero (relative to the largest entry, at least 1) are 0; a negative one
+    is an error."""
     pinning = np.where(np.abs(row_sums) <= SYMMETRY_RTOL * scale, 0.0, row_sums)
     if np.any(pinning < 0):
         k = int(np.flatnonzero(pinning < 0)[0])

@@ -312,11 +312,13 @@ def test_hurwitz_checks_at_scale():
 
 # -- the enclosure -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("net", small_networks() + [
+# beyond DENSE_EIGEN_MAX_SIZE the vectors come from power iteration and Lanczos (slow: the
+# reference eigenvalues are dense LAPACK's)
+@pytest.mark.parametrize("net", small_networks() + [pytest.param(net, marks=pytest.mark.slow) for net in (
     Network(geometric_graph(DENSE_EIGEN_MAX_SIZE + 100, seed=5),
             pinned_first(DENSE_EIGEN_MAX_SIZE + 100)),
     Network.ring(DENSE_EIGEN_MAX_SIZE + 101, pinned=(0, 300), weight=0.7),
-    Network.star(DENSE_EIGEN_MAX_SIZE + 1, pinned=(4,), weight=0.3)],
+    Network.star(DENSE_EIGEN_MAX_SIZE + 1, pinned=(4,), weight=0.3))],
     ids=lambda net: repr(net)[:40])
 def test_enclosure_contains_the_eigenvalues(net):
     box = eigenvalue_enclosure(net)

@@ -71,8 +71,9 @@ MAX_RESTARTS = 100_000
 #: followers its dense matrices are built only on request, each checked against
 #: ``DENSE_MEMORY_MAX_BYTES``. Beyond it the former up-front rule applies (the network's five
 #: dense N x N matrices must fit the budget), which refuses any such size. The sparse route is
-#: tested and measured up to 10^5 followers (tests/test_sparse_network.py); raise this after
-#: measuring larger ones.
+#: tested and measured up to 10^5 followers (tests/test_sparse_network.py; a path of 10^6 states
+#: in about 3 s and 0.7 GB, untested); tests/test_bad_inputs.py and tests/test_network_inputs.py
+#: pin the refusal of 10^6 followers.
 SPARSE_NETWORK_MAX_FOLLOWERS = 2 * 10 ** 5
 
 #: A network of at most this many followers is small: a problem on it is refused up front when

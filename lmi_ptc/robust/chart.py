@@ -170,8 +170,8 @@ def _default_grid(problem, n_points):
         lo, hi, rug = float(lam[0]), float(lam[-1]), np.array(lam)
     else:
         from ..spectrum import eigenvalue_enclosure
-        box = eigenvalue_enclosure(problem.network)
-        lo, hi, rug = box.lower, box.upper, None
+        enclosure = eigenvalue_enclosure(problem.network)
+        lo, hi, rug = enclosure.lower, enclosure.upper, None
     return np.geomspace(lo / 10.0, hi * 10.0, n_points), rug
 
 

@@ -124,7 +124,8 @@ def spectral_set(network, mode="auto"):
         from ..spectrum import eigenvalue_enclosure
         box = eigenvalue_enclosure(network)
         return SpectralSet("interval", np.array([[box.lower, box.upper]]), None,
-                           f"enclosure of the spectrum: {box.source}", N)
+                           f"enclosure of the spectrum: lower end by {box.lower_method}, upper "
+                           f"end by {box.upper_method}", N)
     lam = np.asarray(network.eigenvalues, dtype=float)
     pad = EIGENVALUE_PAD_FACTOR * N * np.finfo(float).eps * float(np.abs(lam).max())
     starts = [0] + [i for i in range(1, N) if lam[i] - lam[i - 1] >

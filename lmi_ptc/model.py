@@ -593,6 +593,18 @@ class Network:
         lbar = self.lbar if "lbar" in self.__dict__ else self._lbar_sparse.toarray()
         return readonly(np.linalg.eigvalsh(lbar))
 
+    def banded_eigenvalues(self):
+        """The eigenvalues of Lbar, ascending, by LAPACK's banded solver when Lbar is banded after
+        reverse Cuthill-McKee reordering (bandwidth at most ``BANDED_EIGEN_MAX_BANDWIDTH``: paths,
+        rings), without any N x N matrix (about a second at 10^4 followers, where the dense route
+        takes minutes); None when it is not banded. The eigenvalues already computed are returned
+        as they are."""
+        if self._has_eigenvalues():
+            return self.eigenvalues
+        if self._band is None:
+            return None
+        return readonly(sla.eigvals_banded(self._band, lower=False))
+
     def _has_eigenvalues(self):
         """Whether the eigenvalues are already computed (then free to use)."""
         return "_eigenvalues" in self.__dict__ or "_eig" in self.__dict__
@@ -609,6 +621,12 @@ class Network:
     def _enclosure(self):
         from .spectrum import eigenvalue_enclosure
         return eigenvalue_enclosure(self)
+
+    @property
+    def enclosure(self):
+        """A rigorous enclosure ``[lower, upper]`` of the eigenvalues of Lbar from its sparse form
+        (:func:`lmi_ptc.spectrum.eigenvalue_enclosure`; computed once)."""
+        return self._enclosure
 
     def permuted(self, order):
         """The same network with followers relabelled: new follower k is old ``order[k]``

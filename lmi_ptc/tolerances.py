@@ -32,8 +32,10 @@ __all__ = [
     "B_GROWTH", "MAX_B_STEPS", "REAL_B_FLOOR", "HURWITZ_GRID", "HURWITZ_RTOL",
     "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
+    "GAIN_MIN_RTOL",
     "ANALYTIC_START_BACKOFF", "CONSTANT_THETA_SAMPLES", "PHI_WEIGHT_DECADES", "PHI_WEIGHT_STEPS",
-    "SUMMARY_VERTEX_LIMIT", "EXACT_SPECTRUM_MAX_N", "EIGENVALUE_PAD_FACTOR", "COVER_MIN_WIDTH_RTOL",
+    "SUMMARY_VERTEX_LIMIT", "EXACT_SPECTRUM_MAX_N", "EIGENVALUE_PAD_FACTOR",
+    "COVER_MIN_WIDTH_RTOL",
     "FULL_FORM_MAX_SIZE", "ASSEMBLED_RECHECK_MAX_SIZE", "MODAL_COND_MAX",
     "EIGENBASIS_DENSE_APPLY_MAX",
     # simulation
@@ -282,8 +284,12 @@ DESIGN_ATTEMPTS = 8
 #: A certificate is moved to (1 -/+ the first of these that rechecks strictly) times its own
 #: pencil limit (both certified searches).
 EXTEND_BACKOFFS = (1e-6, 1e-4, 1e-3, 1e-2)
-#: Certified-scale search: the next trial is the lower end plus this times the last extension.
+#: Certified-scale search: the next trial is the lower end plus this times the last extension ...
 GAIN_FACTOR = 2.0
+#: ... when that extension moved the lower end by at least this much (relative); a smaller one
+#: says nothing of where the limit is (a cover of the spectrum whose tightest piece is fresh at
+#: every trial crept by 1e-4 a step), so the search bisects instead.
+GAIN_MIN_RTOL = 1e-2
 #: The analytic (Lyapunov-equation) certificate enters the design attempts this far (relative)
 #: inside its own limit.
 ANALYTIC_START_BACKOFF = 1e-3

@@ -298,3 +298,51 @@ def test_an_eigenbasis_piece_beyond_the_memory_budget_is_refused():
     check_piece_memory("stability", 2, "real")
     with pytest.raises(MemoryBudgetError, match="eigenbasis piece's decay LMI"):
         check_piece_memory("decay", 400, "real")
+
+
+def test_interval_cover_certifies_every_mu_of_the_enclosure():
+    """spectrum="interval": the pieces cover the rigorous enclosure of the spectrum, and each
+    piece's block holds on a grid of mu inside it (eigenvalues computed here); its box is at most
+    the per-eigenvalue one (sufficient) and close to it here."""
+    from lmi_ptc.spectrum import eigenvalue_enclosure
+    pb = _problem(Network.path(30))
+    exact = certified_delta_theta(pb, model="real", design=False)
+    cover = certified_delta_theta(pb, model="real", design=False, spectrum="interval")
+    box = eigenvalue_enclosure(pb.network)
+    assert exact.spectrum.mode == "eigenvalues" and cover.spectrum.mode == "interval"
+    assert cover.max_delta_theta <= exact.max_delta_theta * (1 + 1e-4)
+    assert cover.max_delta_theta >= 0.9 * exact.max_delta_theta
+    P = cover.Pc_stability
+    assert P.pieces[0, 0] <= box.lower and P.pieces[-1, 1] >= box.upper
+    assert np.all(P.pieces[1:, 0] <= P.pieces[:-1, 1])          # no gap between pieces
+    s = cover.max_delta_theta
+    for B, (lo, hi) in zip(P.blocks, P.pieces):
+        for mu in np.linspace(lo, hi, 7):
+            block = EigenvalueBlock(pb, "real", 1.0, mu)
+            M, e, f = block.nominal, block.E, block.Fb
+            L = np.block([[he(B @ M) + s * s * (f.T @ f), B @ e], [e.T @ B, -np.eye(1)]])
+            assert np.linalg.eigvalsh(L)[-1] < 0
+
+
+def test_interval_cover_design_rechecked_on_its_assembled_P():
+    pb = _problem(Network.ring(8), delta_theta=0.05)
+    d = design_real_loop(pb, kappa_a=0.001, spectrum="interval")
+    assert d.certified and d.spectrum.mode == "interval"
+    assert "robust_decay_assembled" in d.certificates and "enclosure" in d.summary()
+    P = d.P.toarray()
+    assert np.all(_vertex_residuals(pb, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
+
+
+def test_ten_thousand_followers_from_their_sparse_laplacian():
+    """A path of 10^4 followers, every one pinned, is stated from its sparse Laplacian and
+    certified through an enclosure of its spectrum (in [1, 5]) with no dense N x N matrix: the
+    certified box lies between the least and the greatest block limit over the enclosure."""
+    net = Network.path(10_000, pinned=np.arange(10_000))
+    pb = _problem(net, delta_theta=0.05)
+    r = certified_delta_theta(pb, model="real", design=False)
+    box = net.enclosure
+    assert r.method == "eigenbasis" and r.spectrum.mode == "interval"
+    assert r.spectrum.lower == box.lower and 1.0 - 1e-9 <= box.lower
+    limits = [_block_limit(pb, "real", mu) for mu in np.linspace(box.lower, box.upper, 9)]
+    assert 0.99 * min(limits) <= r.max_delta_theta <= min(limits) * (1 + 1e-9)
+    assert "lbar" not in net.__dict__ and "_eig" not in net.__dict__   # nothing dense built

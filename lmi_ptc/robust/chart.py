@@ -169,8 +169,7 @@ def _default_grid(problem, n_points):
         lam = problem.network.eigenvalues
         lo, hi, rug = float(lam[0]), float(lam[-1]), np.array(lam)
     else:
-        from ..spectrum import eigenvalue_enclosure
-        enclosure = eigenvalue_enclosure(problem.network)
+        enclosure = problem.network.enclosure
         lo, hi, rug = enclosure.lower, enclosure.upper, None
     return np.geomspace(lo / 10.0, hi * 10.0, n_points), rug
 

@@ -26,7 +26,8 @@ from .._progress import reporter
 from .._results import Result
 from .._validation import (check_problem, flag, optional_time_limit, positive_int, positive_real,
                            relative_tolerance)
-from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAMMA_B_SLACK,
+from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAIN_MIN_RTOL,
+                          GAMMA_B_SLACK,
                           GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
 from .bisection import Bracket, back_off
 from ..eigenbasis import EigenbasisMatrix
@@ -279,7 +280,7 @@ class _ScaleSearch:
     def next_trial(self):
         lo, rtol = self.bracket.certified, self.rtol
         mid = self.bracket.midpoint(4.0)
-        if np.isfinite(self.gain) and self.gain > 0:
+        if np.isfinite(self.gain) and self.gain > GAIN_MIN_RTOL * lo:
             # The remaining gap is comparable to the last extension: try just beyond it (at least
             # rtol beyond lo, so that a negative answer can close the bracket).
             mid = min(mid, lo + max(GAIN_FACTOR * self.gain, 1.01 * rtol * lo / (1.0 - rtol)))

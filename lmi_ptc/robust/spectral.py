@@ -110,31 +110,41 @@ class SpectralSet(Result):
 def spectral_set(network, mode="auto"):
     """The :class:`SpectralSet` of ``network``'s Lbar in ``mode`` (:data:`SPECTRUM_MODES`).
 
-    ``"eigenvalues"``: the dense eigenvalues of Lbar, merged within ``EIGENVALUE_MERGE_RTOL``
-    and padded by ``EIGENVALUE_PAD_FACTOR N eps lambda_max`` on each side (LAPACK's symmetric
-    eigensolvers are backward stable: each computed eigenvalue lies within ``p(N) eps ||Lbar||``
-    of an exact one, with p(N) of modest growth). ``"interval"``: a rigorous enclosure of the
-    spectrum from the sparse Lbar (:func:`lmi_ptc.spectrum.eigenvalue_enclosure`).
+    ``"eigenvalues"``: the eigenvalues of Lbar (dense up to ``EXACT_SPECTRUM_MAX_N`` followers,
+    else LAPACK's banded solver when Lbar is banded,
+    :meth:`lmi_ptc.model.Network.banded_eigenvalues`, else dense), merged within
+    ``EIGENVALUE_MERGE_RTOL`` and padded by ``EIGENVALUE_PAD_FACTOR N eps lambda_max`` on each side
+    (LAPACK's symmetric eigensolvers are backward stable: each computed eigenvalue lies within
+    ``p(N) eps ||Lbar||`` of an exact one, with p(N) of modest growth), clipped to the rigorous
+    enclosure beyond ``EXACT_SPECTRUM_MAX_N``. ``"interval"``: that enclosure of the spectrum from
+    the sparse Lbar (:attr:`lmi_ptc.model.Network.enclosure`). ``"auto"``: the eigenvalues up to
+    ``EXACT_SPECTRUM_MAX_N`` followers, the enclosure beyond.
+
+    The pad grows with N while a long path's smallest eigenvalues shrink like 1/N^2, and their
+    blocks need pieces of relative width about ``sqrt(mu)`` (docs/conventions.md §9): beyond a
+    few thousand followers on a path pinned at one end the padded smallest atom is already too
+    wide for one block matrix, and ``"eigenvalues"`` certifies nothing there.
     """
     mode = check_spectrum(mode)
     N = network.N
-    if mode == "auto":
-        mode = "eigenvalues" if N <= EXACT_SPECTRUM_MAX_N else "interval"
-    if mode == "interval":
-        from ..spectrum import eigenvalue_enclosure
-        box = eigenvalue_enclosure(network)
+    if mode == "interval" or (mode == "auto" and N > EXACT_SPECTRUM_MAX_N):
+        box = network.enclosure
         return SpectralSet("interval", np.array([[box.lower, box.upper]]), None,
                            f"enclosure of the spectrum: lower end by {box.lower_method}, upper "
                            f"end by {box.upper_method}", N)
-    lam = np.asarray(network.eigenvalues, dtype=float)
+    lam = network.banded_eigenvalues() if N > EXACT_SPECTRUM_MAX_N else None
+    lam = np.asarray(network.eigenvalues if lam is None else lam, dtype=float)
     pad = EIGENVALUE_PAD_FACTOR * N * np.finfo(float).eps * float(np.abs(lam).max())
     starts = [0] + [i for i in range(1, N) if lam[i] - lam[i - 1] >
                     2 * pad + EIGENVALUE_MERGE_RTOL * max(1.0, abs(lam[i]))]
     ends = starts[1:] + [N]
     atoms = np.array([[lam[i] - pad, lam[j - 1] + pad] for i, j in zip(starts, ends)])
+    if N > EXACT_SPECTRUM_MAX_N:    # no atom beyond what Lbar can hold
+        box = network.enclosure
+        atoms = np.clip(atoms, box.lower, box.upper)
     counts = np.array([j - i for i, j in zip(starts, ends)], dtype=float)
     return SpectralSet("eigenvalues", atoms, counts,
-                       f"dense eigenvalues of Lbar, padded by {pad:.2g}", N)
+                       f"eigenvalues of Lbar, padded by {pad:.2g}", N)
 
 
 def rho_norm(problem):

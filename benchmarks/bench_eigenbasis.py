@@ -4,8 +4,8 @@ S-procedure and at scale.
 Parts (``--part``, default all):
 
 * ``agreement``: uniform boxes on paths, rings and stars of N in {4, 6, 8, 10, 12} followers and
-  ten random connected graphs of 5 to 10 followers (a study's ``topology = "random"``) (n = 2, the example's K, G, rho, T): the
-  certified box as b -> infinity and the least b at kappa_a = 0.001 and half that box, by the
+  ten random connected graphs of 5 to 10 followers (a study's ``topology = "random"``; n = 2,
+  the example's K, G, rho, T): the certified box as b -> infinity and the least b at kappa_a = 0.001 and half that box, by the
   full S-procedure (per-follower multipliers, one LMI of size 2nN + N) and by the eigenbasis
   method; their relative difference (target: at most 1e-3, the eigenbasis never above the full
   form's least b by more).
@@ -13,8 +13,12 @@ Parts (``--part``, default all):
   100, 1000 and 10^4 followers and of a path of 10^5 (every eigenvalue up to 2000 followers, an
   enclosure of the spectrum beyond), and ``design_real_loop`` (Theorems 3 and 4) for 1000
   followers: time and peak memory, each row in a fresh process.
+* ``simulation``: the real-loop design of a ring (its box half the certified one) simulated on
+  the linear chains at the box's two corners (1000 followers) and under the adversary against its
+  own V (100 followers): consensus before T and ``check_lyapunov_decrease()``.
 
-Usage: python benchmarks/bench_eigenbasis.py [--part agreement|scale] [--row-timeout 900]
+Usage: python benchmarks/bench_eigenbasis.py [--part agreement|scale|simulation]
+[--row-timeout 900]
 Prints the tables, saves benchmarks/results/eigenbasis.{json,md} and replaces the eigenbasis
 section of docs/benchmarks.md. Rows are journaled to benchmarks/results/eigenbasis_rows.jsonl as
 they finish; ``--resume`` keeps those (an interrupted run loses no finished row).
@@ -122,6 +126,59 @@ def scale_row(graph, N, what):
                    else None, failed=list(d.failed))
     out["peak_mb"] = peak_mb()
     return out
+
+
+def simulation_row(N, which):
+    """The ring's real-loop design simulated at a corner of its box or under the adversary."""
+    from lmi_ptc import design_real_loop
+    from lmi_ptc.robust import certified_delta_theta
+    from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                                    simulate)
+    pb = problem("ring", N)
+    box = 0.5 * certified_delta_theta(pb, profile="uniform", model="real",
+                                      design=False).max_delta_theta
+    t0 = time.perf_counter()
+    d = design_real_loop(pb.replace(delta_theta=box), kappa_a=KAPPA_A)
+    t1 = time.perf_counter()
+    dev = np.concatenate([[0.0], d.delta_theta])
+    theta = {"corner+": ConstantSensitivity(1 + dev), "corner-": ConstantSensitivity(1 - dev),
+             "adversarial": AdversarialSensitivity()}[which]
+    x0 = np.vstack([np.zeros((1, 2)), np.c_[np.sin(np.arange(N)), np.cos(np.arange(N))]])
+    r = simulate(d, IntegratorChain(2, N), x0=x0, theta=theta, t_end=pb.T, n_points=201)
+    check = r.check_lyapunov_decrease()
+    return {"box": box, "b": d.b, "design_certified": d.certified, "design_s": t1 - t0,
+            "simulation_s": time.perf_counter() - t1, "success": r.success,
+            "consensus": r.consensus, "lyapunov_ok": check.ok, "stop": r.stop_reason,
+            "error_final": r.metrics.get("tracking_error_final"), "peak_mb": peak_mb()}
+
+
+def run_simulation(rows, timeout):
+    for N, which in ((1000, "corner+"), (1000, "corner-"), (100, "adversarial")):
+        key = {"part": "simulation", "graph": "ring", "N": N, "what": which}
+        if _done(rows, key):
+            continue
+        r = dict(key, **run_in_fresh_process(simulation_row, N, which, timeout=timeout))
+        rows.append(r)
+        _journal(rows)
+        print(f"  {key}: consensus {r.get('consensus')}, Lyapunov {r.get('lyapunov_ok')}, "
+              f"{r.get('simulation_s')} s {r.get('error', '')}", flush=True)
+
+
+def simulation_table(rows):
+    head = ("| graph | N | theta | box | b | design (s) | simulation (s) | consensus | "
+            "Lyapunov check | final error | peak MB | error |\n"
+            "|---|---:|---|---:|---:|---:|---:|---|---|---:|---:|---|")
+    lines = [head]
+    for r in rows:
+        if r["part"] != "simulation":
+            continue
+        lines.append("| " + " | ".join([
+            r["graph"], str(r["N"]), r["what"], _cell(r.get("box")), _cell(r.get("b")),
+            _cell(r.get("design_s"), ".1f"), _cell(r.get("simulation_s"), ".1f"),
+            _cell(r.get("consensus")), _cell(r.get("lyapunov_ok")),
+            _cell(r.get("error_final"), ".2e"), _cell(r.get("peak_mb"), ".0f"),
+            markdown_cell(r.get("error", ""))]) + " |")
+    return "\n".join(lines)
 
 
 def _journal(rows):
@@ -251,8 +308,8 @@ def targets(rows):
         line("certified box, 1000 followers (ring, path, geometric) <= 10 s", f"{t1k:.1f} s",
              bool(t1k <= 10)),
         line("certified box, 10^4 followers <= 60 s", f"{t10k:.1f} s", bool(t10k <= 60)),
-        line("path of 10^5 <= 300 s and 8 GB",
-             f"{p5.get('certified_s', float('nan')):.0f} s, {p5.get('peak_mb', float('nan')):.0f} MB",
+        line("path of 10^5 <= 300 s and 8 GB", f"{p5.get('certified_s', float('nan')):.0f} s, "
+             f"{p5.get('peak_mb', float('nan')):.0f} MB",
              bool(p5.get("certified_s", np.inf) <= 300 and p5.get("peak_mb", np.inf) <= 8192)),
         line("design_real_loop, ring of 1000, Theorem 3 / 4 <= 30 s and 2 GB",
              f"{d3.get('design_s', float('nan')):.1f} s / {d4.get('design_s', float('nan')):.1f}"
@@ -264,7 +321,7 @@ def targets(rows):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("agreement", "scale"), default=None)
+    parser.add_argument("--part", choices=("agreement", "scale", "simulation"), default=None)
     parser.add_argument("--row-timeout", type=float, default=900.0)
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
@@ -274,6 +331,8 @@ def main(argv=None):
         run_agreement(rows, args.row_timeout)
     if args.part in (None, "scale"):
         run_scale(rows, args.row_timeout)
+    if args.part in (None, "simulation"):
+        run_simulation(rows, args.row_timeout)
     meta = run_meta()
     section = "\n".join([
         "## The real loop in the Laplacian eigenbasis", "",
@@ -282,7 +341,8 @@ def main(argv=None):
         "Each row runs in a fresh process (its peak memory is its own); times are warm (a first "
         "call on a path of 3 compiles the SDPs).", "", "### Targets", "", targets(rows), "",
         "### Agreement with the full S-procedure (real loop, uniform box)", "",
-        agreement_table(rows), "", "### At scale", "", scale_table(rows)])
+        agreement_table(rows), "", "### At scale", "", scale_table(rows), "",
+        "### Simulation of a ring's real-loop design", "", simulation_table(rows)])
     print(section)
     save("eigenbasis", section, meta, rows)
     replace_docs_section(SECTION, SCRIPT, section)

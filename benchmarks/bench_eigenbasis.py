@@ -6,9 +6,9 @@ Parts (``--part``, default all):
 * ``agreement``: uniform boxes on paths, rings and stars of N in {4, 6, 8, 10, 12} followers and
   ten random connected graphs of 5 to 10 followers (a study's ``topology = "random"``; n = 2,
   the example's K, G, rho, T): the certified box as b -> infinity and the least b at
-  kappa_a = 0.001 and half that box, by the full S-procedure (per-follower multipliers, one LMI of size 2nN + N) and by the eigenbasis
-  method; their relative difference (target: at most 1e-3, the eigenbasis never above the full
-  form's least b by more).
+  kappa_a = 0.001 and half that box, by the full S-procedure (per-follower multipliers, one LMI
+  of size 2nN + N) and by the eigenbasis method; their relative difference (target: at most
+  1e-3, the eigenbasis never above the full form's least b by more).
 * ``scale``: the certified real-loop box of paths, rings, stars and random geometric graphs of
   100, 1000 and 10^4 followers and of a path of 10^5 (every eigenvalue up to 2000 followers, an
   enclosure of the spectrum beyond), and ``design_real_loop`` (Theorems 3 and 4) for 1000

@@ -335,6 +335,8 @@ def modal_scaling(blocks):
 
 
 def _real_eigenbasis(X):
+    """``(T, rates)`` of one matrix for :func:`modal_scaling` (identity and unit rates when its
+    eigenbasis is ill-conditioned or it is not Hurwitz)."""
     n = X.shape[0]
     w, V = np.linalg.eig(X)
     cols, rates, done = [], [], np.zeros(n, dtype=bool)
@@ -447,7 +449,6 @@ class SpectralStabilityLmi:
     def __init__(self, problem, dmax, model, sset, time_limit=None):
         self.problem, self.model, self.sset = problem, model, sset
         self.blocks = _StabilityBlocks(problem, model, dmax)
-        self.unit_block = EigenvalueBlock(problem, model, 1.0, 0.0)
         self.sdp = _compiled(_StabilityPieceSdp, problem.n, model)
         self.size = self.sdp.size
         self.time_limit = time_limit
@@ -458,7 +459,7 @@ class SpectralStabilityLmi:
 
     def _solve(self, piece, s):
         sdp = self.sdp
-        T = sdp.set(self.unit_block, piece, s * self.blocks.dmax)
+        T = sdp.set(self.blocks.block, piece, s * self.blocks.dmax)
         what = f"{self.model} eigenbasis block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (scale {s:.6g})", time_limit=self.time_limit,
                          raise_on_failure=False)

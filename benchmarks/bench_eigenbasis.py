@@ -119,8 +119,9 @@ def scale_row(graph, N, what):
         box = 0.5 * cert.max_delta_theta
         t1 = time.perf_counter()
         practical = dict(t_f=1.98, delta=0.02, V0=1.0) if what == "theorem4" else {}
+        # Theorem 4's (Kp) needs kappa_a > kappa_b T: about 4700 for the ring of 1000
         d = design_real_loop(pb.replace(delta_theta=box), kappa_a=KAPPA_A if what == "theorem3"
-                             else 1e3, strict=False, **practical)
+                             else 1e4, strict=False, **practical)
         out.update(design_s=time.perf_counter() - t1, b=d.b, kappa_b=d.kappa_b,
                    design_certified=d.certified, pieces=len(d.P.pieces) if d.P is not None
                    else None, failed=list(d.failed))
@@ -294,29 +295,38 @@ def targets(rows):
 
     def line(text, value, ok):
         return f"| {text} | {value} | {ok} |"
-    t1k = max((scale(g, 1000).get("certified_s", np.inf) for g in ("ring", "path", "geometric")))
-    t10k = max((scale(g, 10_000).get("certified_s", np.inf)
-                for g in ("ring", "path", "geometric")))
+
+    def certified_in(N, graphs, seconds):
+        rows_ = [scale(g, N) for g in graphs]
+        t = max(r.get("certified_s", np.inf) for r in rows_)
+        ok = t <= seconds and all(r.get("certified", 0) > 0 for r in rows_)
+        return ", ".join(f"{g} {r.get('certified_s', float('nan')):.1f} s" for g, r in
+                         zip(graphs, rows_)), bool(ok)
     p5 = scale("path", 100_000)
     d3, d4 = scale("ring", 1000, "theorem3"), scale("ring", 1000, "theorem4")
-    return "\n".join([
-        "| target | measured | met |", "|---|---|---|",
-        line("uniform boxes, N <= 12: certified box equal to the full S-procedure's (rel. 1e-3)",
-             f"worst {worst:.1e}", bool(worst <= 1e-3)),
-        line("least b at kappa_a = 0.001 never above the full S-procedure's by more than 1e-3",
-             f"worst {worst_b:+.1e}", bool(worst_b <= 1e-3)),
-        line("certified box, 1000 followers (ring, path, geometric) <= 10 s", f"{t1k:.1f} s",
-             bool(t1k <= 10)),
-        line("certified box, 10^4 followers <= 60 s", f"{t10k:.1f} s", bool(t10k <= 60)),
-        line("path of 10^5 <= 300 s and 8 GB", f"{p5.get('certified_s', float('nan')):.0f} s, "
-             f"{p5.get('peak_mb', float('nan')):.0f} MB",
-             bool(p5.get("certified_s", np.inf) <= 300 and p5.get("peak_mb", np.inf) <= 8192)),
-        line("design_real_loop, ring of 1000, Theorem 3 / 4 <= 30 s and 2 GB",
-             f"{d3.get('design_s', float('nan')):.1f} s / {d4.get('design_s', float('nan')):.1f}"
-             f" s, {max(d3.get('peak_mb', np.nan), d4.get('peak_mb', np.nan)):.0f} MB",
-             bool(max(d3.get("design_s", np.inf), d4.get("design_s", np.inf)) <= 30 and
-                  max(d3.get("peak_mb", np.inf), d4.get("peak_mb", np.inf)) <= 2048)),
-    ])
+    lines = ["| target | measured | met |", "|---|---|---|",
+             line("uniform boxes, N <= 12: certified box equal to the full S-procedure's "
+                  "(rel. 1e-3)", f"worst {worst:.1e}", bool(worst <= 1e-3)),
+             line("least b at kappa_a = 0.001 never above the full S-procedure's by more than "
+                  "1e-3", f"worst {worst_b:+.1e}", bool(worst_b <= 1e-3)),
+             line("certified box (> 0), 1000 followers <= 10 s",
+                  *certified_in(1000, ("ring", "path", "geometric"), 10)),
+             line("certified box (> 0), 10^4 followers <= 60 s",
+                  *certified_in(10_000, ("ring", "path", "geometric", "star"), 60)),
+             line("path of 10^5: certified box > 0 within 300 s and 8 GB",
+                  f"{p5.get('certified', float('nan')):.3g} in "
+                  f"{p5.get('certified_s', float('nan')):.0f} s, "
+                  f"{p5.get('peak_mb', float('nan')):.0f} MB",
+                  bool(p5.get("certified", 0) > 0 and p5.get("certified_s", np.inf) <= 300 and
+                       p5.get("peak_mb", np.inf) <= 8192)),
+             line("design_real_loop, ring of 1000, Theorem 3 / 4 certified within 30 s and 2 GB",
+                  f"{d3.get('design_s', float('nan')):.1f} s / "
+                  f"{d4.get('design_s', float('nan')):.1f} s, "
+                  f"{max(d3.get('peak_mb', np.nan), d4.get('peak_mb', np.nan)):.0f} MB",
+                  bool(d3.get("design_certified") and d4.get("design_certified") and
+                       max(d3.get("design_s", np.inf), d4.get("design_s", np.inf)) <= 30 and
+                       max(d3.get("peak_mb", np.inf), d4.get("peak_mb", np.inf)) <= 2048))]
+    return "\n".join(lines)
 
 
 def main(argv=None):

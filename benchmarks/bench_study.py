@@ -1,9 +1,10 @@
 """A study of 200 configurations with the robust measures of both error models, in one journaled
 run: rings and stars, N = 4..8, two c1, two margins, five T (2 x 5 x 2 x 2 x 5 = 200).
 
-Target (issue #18): every measure, both models' direct LMIs included, in at most 5 minutes on a
-2-core machine. The two empirical limits (adversarial simulations, one per Theorem 3 design, or
-per real-loop design) are timed on a sample and extrapolated, unless ``--all`` runs them in the
+Target: every measure, both models' direct LMIs included, in at most 60 s on a 2-core machine
+(the real loop's measures by the eigenbasis method for these uniform boxes; 5 minutes before
+it). The two empirical limits (adversarial simulations, one per Theorem 3 design, or per
+real-loop design) are timed on a sample and extrapolated, unless ``--all`` runs them in the
 study too (hours).
 
 Usage: python benchmarks/bench_study.py [--all] [--workers 2] [--skip MEASURE ...]
@@ -27,7 +28,7 @@ EMPIRICAL = ("empirical_limit", "empirical_limit_real")
 #: rows on which the empirical limits are timed (serial), to extrapolate to the study
 SAMPLE = [{"topology": "ring", "N": 4, "T": 2.0, "c1": 0.9, "margin": 0.1},
           {"topology": "ring", "N": 8, "T": 2.0, "c1": 0.9, "margin": 0.1}]
-TARGET_S = 300
+TARGET_S = 60
 
 
 def _study(pb, measures, workers):

@@ -258,18 +258,18 @@ def _design_kappa(form, method, P, ledger):
     every eigenbasis design (its bound commutes with the eigenbasis, docs/conventions.md §9)."""
     from .spectral import rho_norm
     problem, nan = form.problem, float("nan")
-    if method == "eigenbasis":
-        counts = form.piece_counts(P)
-        kb, weight = _young_kappa(rho_norm(problem), lambda w: ineq.phi_young(
-            P.blocks, form.system, rho_norm(problem), w, counts), ledger)
-        return nan, kb, weight, None, None
-    if form.model == "paper":
+    if form.model == "paper" and method != "eigenbasis":
         nN = problem.nN
         Pc, P0t = P[:nN, :nN], P[nN:, nN:]
         kbt, kb = _direct_kappa(problem, Pc, P0t, ledger)
         return kbt, kb, nan, Pc, P0t
-    kb, weight = _young_kappa(rho_norm(problem), lambda w: ineq.phi_young(
-        P, form.system, rho_norm(problem), w), ledger)
+    rho = rho_norm(problem)
+    if method == "eigenbasis":   # block by block, each standing for its eigenvalues
+        counts = form.piece_counts(P)
+        kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(P.blocks, form.system, rho, w,
+                                                                counts), ledger)
+    else:
+        kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(P, form.system, rho, w), ledger)
     return nan, kb, weight, None, None
 
 

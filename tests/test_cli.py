@@ -1,3 +1,5 @@
+import re
+
 import pytest
 
 from lmi_ptc.cli import main
@@ -15,7 +17,10 @@ def test_paper_command_prints_table_design_and_simulation(capsys, tmp_path):
     # the model check: the omitted terms, (33) unstable where the real loop converges, the
     # moving-leader bias, and the certified box by model
     assert "Model check" in out and "omits two terms" in out and "0.9524" in out
-    assert "0.2035 for (33), 0.5092 for the real loop" in out
+    # the real loop's box within the bisection's 1e-4 below its smallest eigenvalue's block
+    # limit, 0.50915 (tests/test_eigenbasis.py computes it by a frequency sweep)
+    real = re.search(r"0\.2035 for \(33\), (0\.\d{4}) for the real loop", out)
+    assert real and 0.50915 - 1.1e-4 <= float(real.group(1)) <= 0.50915
 
 
 def test_paper_json(capsys, strict_json):

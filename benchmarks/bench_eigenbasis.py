@@ -167,23 +167,6 @@ def run_simulation(rows, timeout):
               f"{r.get('simulation_s')} s {r.get('error', '')}", flush=True)
 
 
-def simulation_table(rows):
-    head = ("| graph | N | theta | box | b | design (s) | simulation (s) | consensus | "
-            "Lyapunov check | final error | peak MB | error |\n"
-            "|---|---:|---|---:|---:|---:|---:|---|---|---:|---:|---|")
-    lines = [head]
-    for r in rows:
-        if r["part"] != "simulation":
-            continue
-        lines.append("| " + " | ".join([
-            r["graph"], str(r["N"]), r["what"], _cell(r.get("box")), _cell(r.get("b")),
-            _cell(r.get("design_s"), ".1f"), _cell(r.get("simulation_s"), ".1f"),
-            _cell(r.get("consensus")), _cell(r.get("lyapunov_ok")),
-            _cell(r.get("error_final"), ".2e"), _cell(r.get("peak_mb"), ".0f"),
-            markdown_cell(r.get("error", ""))]) + " |")
-    return "\n".join(lines)
-
-
 def _journal(rows):
     RESULTS.mkdir(exist_ok=True)
     with JOURNAL.open("w") as fh:
@@ -248,42 +231,56 @@ def _cell(x, spec=".4g"):
     return markdown_cell(format(x, spec) if isinstance(x, (int, float)) else str(x))
 
 
-def agreement_table(rows):
-    head = ("| graph | N | seed | full S-procedure | eigenbasis | rel. diff | full (s) | "
-            "eigenbasis (s) | half box | least b, full | least b, eigenbasis | rel. diff | "
-            "full (s) | eigenbasis (s) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-            "---:|---:|---:|---:|")
-    lines = [head]
-    for r in rows:
-        if r["part"] != "agreement":
-            continue
-        lines.append("| " + " | ".join([
-            r["graph"], str(r["N"]), str(r["seed"]), _cell(r.get("full_certified")),
-            _cell(r.get("eig_certified")),
-            _cell(_rel(r.get("eig_certified"), r.get("full_certified")), ".1e"),
-            _cell(r.get("full_certified_s"), ".2f"), _cell(r.get("eig_certified_s"), ".2f"),
-            _cell(r.get("eig_box")), _cell(r.get("full_b")), _cell(r.get("eig_b")),
-            _cell(_rel(r.get("eig_b"), r.get("full_b")), ".1e"), _cell(r.get("full_b_s"), ".1f"),
-            _cell(r.get("eig_b_s"), ".2f")]) + " |")
-    return "\n".join(lines)
+def _table(rows, part, columns):
+    """The Markdown table of the rows of ``part``: ``columns`` are ``(title, alignment, cell)``
+    with ``cell(row)`` the cell's text."""
+    head = "| " + " | ".join(c[0] for c in columns) + " |"
+    rule = "|" + "|".join("---:" if c[1] == "r" else "---" for c in columns) + "|"
+    body = ["| " + " | ".join(c[2](r) for c in columns) + " |" for r in rows
+            if r["part"] == part]
+    return "\n".join([head, rule, *body])
 
 
-def scale_table(rows):
-    head = ("| graph | N | what | spectrum | [lower, upper] | certified box | SDPs | problem (s) | "
-            "certified (s) | design (s) | b | pieces | peak MB | error |\n"
-            "|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-    lines = [head]
-    for r in rows:
-        if r["part"] != "scale":
-            continue
-        rng = (f"[{r['lower']:.3g}, {r['upper']:.3g}]" if r.get("lower") is not None else "-")
-        lines.append("| " + " | ".join([
-            r["graph"], str(r["N"]), r["what"], _cell(r.get("spectrum")), rng,
-            _cell(r.get("certified")), _cell(r.get("sdps")), _cell(r.get("problem_s"), ".2f"),
-            _cell(r.get("certified_s"), ".2f"), _cell(r.get("design_s"), ".2f"),
-            _cell(r.get("b")), _cell(r.get("pieces")), _cell(r.get("peak_mb"), ".0f"),
-            markdown_cell(r.get("error", ""))]) + " |")
-    return "\n".join(lines)
+def _key(name):
+    return lambda r: markdown_cell(str(r.get(name, "")))
+
+
+def _num(name, spec=".4g"):
+    return lambda r: _cell(r.get(name), spec)
+
+
+def _error(r):
+    return markdown_cell(r.get("error", ""))
+
+
+AGREEMENT_COLUMNS = [
+    ("graph", "l", _key("graph")), ("N", "r", _key("N")), ("seed", "r", _key("seed")),
+    ("full S-procedure", "r", _num("full_certified")), ("eigenbasis", "r", _num("eig_certified")),
+    ("rel. diff", "r", lambda r: _cell(_rel(r.get("eig_certified"), r.get("full_certified")),
+                                       ".1e")),
+    ("full (s)", "r", _num("full_certified_s", ".2f")),
+    ("eigenbasis (s)", "r", _num("eig_certified_s", ".2f")), ("half box", "r", _num("eig_box")),
+    ("least b, full", "r", _num("full_b")), ("least b, eigenbasis", "r", _num("eig_b")),
+    ("rel. diff", "r", lambda r: _cell(_rel(r.get("eig_b"), r.get("full_b")), ".1e")),
+    ("full (s)", "r", _num("full_b_s", ".1f")), ("eigenbasis (s)", "r", _num("eig_b_s", ".2f"))]
+SCALE_COLUMNS = [
+    ("graph", "l", _key("graph")), ("N", "r", _key("N")), ("what", "l", _key("what")),
+    ("spectrum", "l", _num("spectrum")),
+    ("[lower, upper]", "l", lambda r: f"[{r['lower']:.3g}, {r['upper']:.3g}]"
+     if r.get("lower") is not None else "-"),
+    ("certified box", "r", _num("certified")), ("SDPs", "r", _num("sdps")),
+    ("problem (s)", "r", _num("problem_s", ".2f")),
+    ("certified (s)", "r", _num("certified_s", ".2f")),
+    ("design (s)", "r", _num("design_s", ".2f")), ("b", "r", _num("b")),
+    ("pieces", "r", _num("pieces")), ("peak MB", "r", _num("peak_mb", ".0f")),
+    ("error", "l", _error)]
+SIMULATION_COLUMNS = [
+    ("graph", "l", _key("graph")), ("N", "r", _key("N")), ("theta", "l", _key("what")),
+    ("box", "r", _num("box")), ("b", "r", _num("b")), ("design (s)", "r", _num("design_s", ".1f")),
+    ("simulation (s)", "r", _num("simulation_s", ".1f")), ("consensus", "l", _key("consensus")),
+    ("Lyapunov check", "l", _key("lyapunov_ok")),
+    ("final error", "r", _num("error_final", ".2e")), ("peak MB", "r", _num("peak_mb", ".0f")),
+    ("error", "l", _error)]
 
 
 def targets(rows):
@@ -360,8 +357,9 @@ def main(argv=None):
         "Each row runs in a fresh process (its peak memory is its own); times are warm (a first "
         "call on a path of 3 compiles the SDPs).", "", "### Targets", "", targets(rows), "",
         "### Agreement with the full S-procedure (real loop, uniform box)", "",
-        agreement_table(rows), "", "### At scale", "", scale_table(rows), "",
-        "### Simulation of a ring's real-loop design", "", simulation_table(rows)])
+        _table(rows, "agreement", AGREEMENT_COLUMNS), "", "### At scale", "",
+        _table(rows, "scale", SCALE_COLUMNS), "", "### Simulation of a ring's real-loop design",
+        "", _table(rows, "simulation", SIMULATION_COLUMNS)])
     print(section)
     save("eigenbasis", section, meta, rows)
     replace_docs_section(SECTION, SCRIPT, section)

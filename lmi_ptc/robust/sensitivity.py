@@ -9,7 +9,9 @@ full design from the certificate (:func:`schur_design`). For the real loop
 (``model="real"``, docs/conventions.md §8) the eps block depends on theta and
 there is no such reduction: the bisection is on the quadratic stability of the
 whole 2nN system, and its certificate P is itself the design's Lyapunov matrix
-(:func:`direct_design`).
+(:func:`direct_design`). With ``method="eigenbasis"`` the test is the cover of the spectrum of
+Lbar by small block LMIs (:class:`~lmi_ptc.robust.spectral.SpectralStabilityLmi`,
+docs/conventions.md §9), for either model.
 
 References
 ----------
@@ -26,11 +28,10 @@ from .._progress import reporter
 from .._results import Result
 from .._validation import (check_problem, flag, optional_time_limit, positive_int, positive_real,
                            relative_tolerance)
-from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAIN_MIN_RTOL,
-                          GAMMA_B_SLACK,
-                          GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
-from .bisection import Bracket, back_off
 from ..eigenbasis import EigenbasisMatrix
+from ..tolerances import (ANALYTIC_START_BACKOFF, DESIGN_ATTEMPTS, GAIN_FACTOR, GAIN_MIN_RTOL,
+                          GAMMA_B_SLACK, GAMMA_DECADES, HURWITZ_BRACKET_RTOL, SCALE_RTOL)
+from .bisection import Bracket, back_off
 from .common import (DEFAULT_KAPPA_A, check_model, check_spectrum, check_vertex_count, is_strict,
                      largest_eigenvalue_or_nan, resolve_method, resolve_profile,
                      uniform_box_note)
@@ -396,13 +397,17 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
     Parameters
     ----------
     problem : ConsensusProblem
-    method : {"auto", "vertices", "s-procedure"}
-        ``"auto"`` (default): the S-procedure, for both models and at every size, the faster
-        certified form (one LMI of size nN + m, or 2nN + m for the real loop, instead of 2^m
-        vertex LMIs; :func:`lmi_ptc.robust.common.resolve_method`, docs/conventions.md §5.2
-        has the measured times). ``"vertices"`` is exact for quadratic stability (the
-        S-procedure's diagonal multipliers may certify less) for at most ``VERTEX_N_LIMIT``
-        uncertain followers. The result's ``method`` says which form was used.
+    method : {"auto", "vertices", "s-procedure", "eigenbasis"}
+        ``"eigenbasis"``: one (2n + 1)-sized LMI (n + 1 for (33)'s etahat block) per piece of
+        the spectrum of Lbar with a full-block multiplier, exact for a uniform box; a profile
+        that is not uniform is certified through the uniform box of its largest entry
+        (docs/conventions.md §9). ``"s-procedure"``: one LMI of size nN + m (2nN + m for the
+        real loop) with diagonal multipliers, instead of 2^m vertex LMIs. ``"vertices"`` is
+        exact for quadratic stability for at most ``VERTEX_N_LIMIT`` uncertain followers.
+        ``"auto"`` (default): the eigenbasis method for a uniform profile, the S-procedure for
+        another while its LMI is small, the eigenbasis method beyond
+        (:func:`lmi_ptc.robust.common.resolve_method`). The result's ``method`` says which
+        form was used.
     profile : None, "uniform" or (N,) array_like
         The direction d. Default ``problem.delta_theta``; when that is all
         zero, a uniform profile of ones (with a warning, and said so in
@@ -425,6 +430,11 @@ def certified_delta_theta(problem, *, method="auto", profile=None, kappa_a=DEFAU
         ``progress(done, total, message)`` is called after each SDP step (``total = max_iter``,
         the message the trial max delta_theta and whether it is certified), before the design
         and once more with ``done == total`` at the end.
+    spectrum : {"auto", "eigenvalues", "interval"}
+        The eigenbasis method: cover every distinct eigenvalue of Lbar (exact), or a rigorous
+        enclosure of its spectrum (sufficient; few pieces on well-connected networks, many on
+        long paths); ``"auto"`` the eigenvalues up to ``EXACT_SPECTRUM_MAX_N`` followers
+        (:func:`lmi_ptc.robust.spectral.spectral_set`).
 
     Returns
     -------

@@ -24,12 +24,13 @@ ROOT = Path(__file__).resolve().parent.parent
 linux_only = pytest.mark.skipif(not Path("/proc/self/task").exists(),
                                 reason="finds worker processes through /proc")
 
-#: 5 x 8 = 40 rows of the paper's example, one design each, on 2 local-pool workers
+#: 5 x 24 = 120 rows of the paper's example, one design each, on 2 local-pool workers (enough
+#: that a sweep cannot finish between its third row and the test's interrupt)
 STUDY = """[problem]
 example = "paper"
 [grid]
 c1 = [0.5, 0.6, 0.7, 0.8, 0.9]
-margin = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0]
+margin = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1, 1.05, 1.1, 1.15, 1.2]
 [sweep]
 measures = ["c"]
 executor = "process"
@@ -38,7 +39,7 @@ max_workers = 2
 x = "margin"
 y = "c"
 """
-N_ROWS = 40
+N_ROWS = 120
 
 
 def _env():

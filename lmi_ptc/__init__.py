@@ -47,7 +47,7 @@ __all__ = [
     "simulation", "simulate", "SimulationResult", "SimulationWarning", "robot_manipulators",
     "inequalities", "robust",
     "compare_pencil_lmi", "certified_delta_theta", "min_b_gevp", "constant_theta_limit",
-    "conservatism_table", "design_real_loop",
+    "conservatism_table", "design_real_loop", "codesign",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
     "JournalError", "ExecutorError", "SweepInterrupted", "MemoryBudgetError",
@@ -68,7 +68,7 @@ _LAZY = {
     "simulate": ".simulation",
     "certified_delta_theta": ".robust", "compare_pencil_lmi": ".robust",
     "conservatism_table": ".robust", "constant_theta_limit": ".robust",
-    "design_real_loop": ".robust", "min_b_gevp": ".robust",
+    "design_real_loop": ".robust", "min_b_gevp": ".robust", "codesign": ".robust",
 }
 #: Subpackages and modules reachable as attributes (``lmi_ptc.robust``), imported on first use.
 _SUBMODULES = ("inequalities", "pencil", "robust", "simulation", "design", "studies", "model",

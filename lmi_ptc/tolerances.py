@@ -38,6 +38,9 @@ __all__ = [
     "COVER_MIN_WIDTH_RTOL",
     "FULL_FORM_MAX_SIZE", "ASSEMBLED_RECHECK_MAX_SIZE", "MODAL_COND_MAX",
     "EIGENBASIS_DENSE_APPLY_MAX",
+    # gain co-design
+    "CODESIGN_DECADES", "CODESIGN_SAMPLES", "CODESIGN_MAX_EVALUATIONS", "CODESIGN_RTOL",
+    "CODESIGN_XATOL",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
@@ -334,6 +337,23 @@ ASSEMBLED_RECHECK_MAX_SIZE = 1200
 #: Random vertices sampled (besides the two uniform ones) for the constant-theta limit of a
 #: conservatism table with more than ``VERTEX_N_LIMIT`` uncertain followers.
 CONSTANT_THETA_SAMPLES = 512
+
+# -- gain co-design ---------------------------------------------------------------------------
+
+#: The co-design searches the gains' entries on ``[bound 10^-CODESIGN_DECADES, bound]`` in log
+#: coordinates (a chain of integrators with its first state measured needs positive entries for
+#: ``A - mu B K`` and ``A - G' C`` to be Hurwitz).
+CODESIGN_DECADES = 4.0
+#: Points of the co-design's global start (a Latin hypercube in those log coordinates), besides
+#: the problem's own gains.
+CODESIGN_SAMPLES = 16
+#: Certified evaluations the co-design may spend (start, samples and local polish together).
+CODESIGN_MAX_EVALUATIONS = 300
+#: The relative width of each evaluation's bisection during the search (the result is certified
+#: again at the searches' own defaults, ``SCALE_RTOL`` and ``B_RTOL``).
+CODESIGN_RTOL = 1e-3
+#: The local polish stops when its simplex is this small in the log coordinates of the gains.
+CODESIGN_XATOL = 1e-3
 
 # -- simulation -------------------------------------------------------------------------------
 

@@ -6,22 +6,22 @@ assembled P by eigenvalues written here, at every vertex. Every SDP is small (at
 followers, n = 2).
 """
 
-import itertools
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from scipy.optimize import minimize_scalar
 
 from lmi_ptc import ConsensusProblem, ModelError, Network, design_real_loop
 from lmi_ptc.eigenbasis import EigenbasisMatrix
 from lmi_ptc.error_systems import EigenvalueBlock, RealErrorSystem, error_system
-from lmi_ptc.examples import paper_initial_state, paper_problem
+from lmi_ptc.examples import paper_problem
 from lmi_ptc.model import he
 from lmi_ptc.robust import certified_delta_theta, min_b_gevp
 from lmi_ptc.robust.common import resolve_method
-from lmi_ptc.simulation import AdversarialSensitivity, ConstantSensitivity, IntegratorChain, simulate
+from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                                simulate)
 from lmi_ptc.tolerances import CERTIFICATE_RTOL
+
+from independent_checks import hinf_limit, vertex_residuals
 
 PB = paper_problem()
 
@@ -43,28 +43,10 @@ def _eigen_transform(problem, q):
     return T
 
 
-def _hinf_limit(M, e, f):
-    """``1 / ||f (sI - M)^-1 e||_inf`` by a frequency sweep refined by a bounded search (the
-    small-gain limit of one scalar uncertainty channel; infinite gain when M is not Hurwitz)."""
-    if np.linalg.eigvals(M).real.max() >= 0:
-        return 0.0
-    eye = np.eye(len(M))
-
-    def gain(w):
-        return abs((f @ np.linalg.solve(1j * w * eye - M, e)).item())
-    ws = np.logspace(-6, 4, 3000)
-    g = np.array([gain(w) for w in ws])
-    k = int(g.argmax())
-    lo, hi = np.log(ws[max(k - 1, 0)]), np.log(ws[min(k + 1, ws.size - 1)])
-    r = minimize_scalar(lambda lw: -gain(np.exp(lw)), bounds=(lo, hi), method="bounded",
-                        options={"xatol": 1e-12})
-    return 1.0 / max(g.max(), -r.fun, gain(0.0))
-
-
 def _block_limit(problem, model, mu):
     block = EigenvalueBlock(problem, model, 1.0, mu)
     A, H, F = block.stability_system()
-    return _hinf_limit(A, H, F)
+    return hinf_limit(A, H, F)
 
 
 @pytest.mark.parametrize("model", ["real", "paper"])
@@ -123,19 +105,6 @@ def test_block_limit_down_to_small_eigenvalues(mu):
     assert r.max_delta_theta == pytest.approx(exact, rel=1e-3)
 
 
-def _vertex_residuals(problem, P, b, kappa_a, box, D2_factor=1.0):
-    """The real loop's robust decay LMI at every vertex of the box, rebuilt here from M(Theta)
-    on a dense P."""
-    system = RealErrorSystem(problem, box)
-    out = []
-    for signs in itertools.product((-1.0, 1.0), repeat=problem.N):
-        M = system.matrix(np.array(signs) * box)
-        L = b * he(P @ M) + D2_factor * he(P @ system.D2) + kappa_a * P
-        scale = max(np.linalg.norm(b * he(P @ M)), np.linalg.norm(L - b * he(P @ M)))
-        out.append(np.linalg.eigvalsh(L)[-1] / scale)
-    return np.array(out)
-
-
 @pytest.fixture(scope="module")
 def ring4():
     return _problem(Network.ring(4))
@@ -169,9 +138,9 @@ def test_eigenbasis_design_rechecked_on_its_assembled_P(ring4, eig_design):
     P = d.P.toarray()
     assert np.linalg.eigvalsh(P)[0] > 0
     assert np.linalg.eigvalsh(P)[0] == pytest.approx(d.P.lambda_min(), rel=1e-9)
-    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta)
+    assert np.all(vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta)
                   <= CERTIFICATE_RTOL)
-    assert np.max(_vertex_residuals(ring4, P, 0.5 * d.b, d.kappa_a, d.delta_theta)) > 0
+    assert np.max(vertex_residuals(ring4, P, 0.5 * d.b, d.kappa_a, d.delta_theta)) > 0
     w, nN = d.phi_weight, ring4.nN
     E = np.vstack([np.zeros((nN, nN)), np.eye(nN)])
     J = np.kron(np.ones((2, 2)), np.eye(nN))
@@ -226,8 +195,8 @@ def test_practical_eigenbasis_design_meets_both_stages(ring4):
                          method="eigenbasis")
     assert d.certified and d.gamma > 0 and d.b >= d.b_star and d.omega_radius > 0
     P = d.P.toarray()
-    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
-    assert np.all(_vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta, D2_factor=0.0)
+    assert np.all(vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
+    assert np.all(vertex_residuals(ring4, P, d.b, d.kappa_a, d.delta_theta, D2_factor=0.0)
                   <= CERTIFICATE_RTOL)
 
 
@@ -330,7 +299,7 @@ def test_interval_cover_design_rechecked_on_its_assembled_P():
     assert d.certified and d.spectrum.mode == "interval"
     assert "robust_decay_assembled" in d.certificates and "enclosure" in d.summary()
     P = d.P.toarray()
-    assert np.all(_vertex_residuals(pb, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
+    assert np.all(vertex_residuals(pb, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
 
 
 def test_ten_thousand_followers_from_their_sparse_laplacian():

@@ -1,21 +1,22 @@
 """Direct LMI feasibility: the pencil inequalities as SDPs, and the robust LMIs of (33).
 
-===============  ======================================================================
-``compare``      each pencil constant of a design against the same inequality as an SDP
-                 (docs/conventions.md §5.1)
-``hurwitz``      the constant-theta limit (eigenvalues only), a necessary condition
-``forms``        the robust LMIs as CVXPY problems and their eigenvalue rechecks
-``bisection``    the certified bisection both searches share (internal)
-``sensitivity``  the largest certified delta_theta scale and the Schur design there
-``gevp``         the least b of the robust decay LMI at a given box (a GEVP)
-``spectral``     the eigenbasis method: one small LMI per eigenvalue (or interval of the
-                 spectrum) of Lbar, exact for a uniform box (docs/conventions.md §9)
-``chart``        the eigenbasis method's design chart, delta*(mu) and b*(mu)
-``real_loop``    designs certified for the closed loop that runs (Theorems 3 and 4)
-``table``        the conservatism table
-``common``       shared checks and helpers (internal)
-``memory``       the robust LMIs' sizes and memory guard (internal)
-===============  ======================================================================
+=================  ======================================================================
+``compare``        each pencil constant of a design against the same inequality as an SDP
+                   (docs/conventions.md §5.1)
+``hurwitz``        the constant-theta limit (eigenvalues only), a necessary condition
+``forms``          the robust LMIs as CVXPY problems and their eigenvalue rechecks
+``bisection``      the certified bisection both searches share (internal)
+``sensitivity``    the largest certified delta_theta scale and the Schur design there
+``gevp``           the least b of the robust decay LMI at a given box (a GEVP)
+``spectral``       the eigenbasis method: one small LMI per eigenvalue (or interval of the
+                   spectrum) of Lbar, exact for a uniform box (docs/conventions.md §9)
+``chart``          the eigenbasis method's design chart, delta*(mu) and b*(mu)
+``real_loop``      designs certified for the closed loop that runs (Theorems 3 and 4)
+``gain_codesign``  gains K and G co-designed for the real loop's certified box or least b
+``table``          the conservatism table
+``common``         shared checks and helpers (internal)
+``memory``         the robust LMIs' sizes and memory guard (internal)
+=================  ======================================================================
 
 Every robust LMI here is of an error system of :mod:`lmi_ptc.error_systems`: the
 paper's (33) [1]_ (``model="paper"``, the default) or the real closed loop
@@ -50,6 +51,8 @@ _WHERE = {
     "CertifiedSensitivity": ".sensitivity", "certified_delta_theta": ".sensitivity",
     "DesignChart": ".chart", "design_chart": ".chart",
     "SpectralSet": ".spectral", "spectral_set": ".spectral",
+    "OBJECTIVES": ".gain_codesign", "CodesignResult": ".gain_codesign",
+    "codesign": ".gain_codesign",
     "PUBLISHED_BOUND": ".table", "ConservatismRow": ".table", "conservatism_table": ".table",
     "format_conservatism": ".table",
 }
@@ -74,6 +77,9 @@ __all__ = [
     "design_chart",
     "SpectralSet",
     "spectral_set",
+    "OBJECTIVES",
+    "CodesignResult",
+    "codesign",
     "ConservatismRow",
     "conservatism_table",
     "format_conservatism",

@@ -1,0 +1,170 @@
+"""Gain co-design (lmi_ptc.robust.gain_codesign): the co-designed gains' certified figures checked by
+other formulations (the full S-procedure, the small-gain limit of every eigenvalue block by a
+frequency sweep, the constant-theta limit) and by simulation of their design; bad input refused
+before any SDP."""
+
+import numpy as np
+import pytest
+
+from lmi_ptc import ConsensusProblem, ModelError, Network, codesign, to_json
+from lmi_ptc.error_systems import EigenvalueBlock
+from lmi_ptc.examples import paper_problem
+from lmi_ptc.robust import certified_delta_theta, constant_theta_limit, min_b_gevp
+from lmi_ptc.robust import gain_codesign as codesign_module
+from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                                simulate)
+from lmi_ptc.tolerances import CERTIFICATE_RTOL
+
+from independent_checks import hinf_limit, vertex_residuals
+
+PB = paper_problem()
+
+
+@pytest.fixture(scope="module")
+def widest():
+    return codesign(PB, objective="max_delta_theta", max_evaluations=30)
+
+
+@pytest.fixture(scope="module")
+def least_b():
+    return codesign(PB, objective="min_b", max_evaluations=24)
+
+
+@pytest.fixture(scope="module")
+def ring():
+    pb = ConsensusProblem(2, Network.ring(6), K=[8, 9], G=[2, 2], delta_theta=0.05, rho=0.0, T=2)
+    return codesign(pb, objective="min_b", kappa_a=0.5, max_evaluations=10)
+
+
+def _entries(result):
+    return np.concatenate([result.K.ravel(), result.G.ravel()])
+
+
+@pytest.mark.slow
+def test_widest_box_improves_on_the_papers_gains_within_the_bounds(widest):
+    r = widest
+    assert r.success and r.model == "real" and r.objective == "max_delta_theta"
+    assert r.value > r.start_value > 0 and r.residual < 0 and r.start_residual < 0
+    assert np.all(_entries(r) > 0) and np.all(_entries(r) <= 50)
+    np.testing.assert_array_equal(r.codesigned.K, r.K)
+    np.testing.assert_array_equal(r.codesigned.G, r.G)
+    assert r.n_evaluations == 30 and len(r.phases) == 30 and r.phases[0] == "start"
+    assert r.n_sdps > r.n_evaluations
+    # the history holds the result: its best certified value is the result's gains'
+    k = int(np.nanargmax(r.evaluated_values))
+    np.testing.assert_allclose(r.evaluated_gains[k], _entries(r))
+
+
+@pytest.mark.slow
+def test_widest_box_is_every_blocks_small_gain_limit(widest):
+    """Independently of the SDPs: for one scalar uncertainty channel, quadratic stability with a
+    full-block multiplier is the small-gain limit 1 / ||f (sI - M)^-1 e||_inf of each eigenvalue
+    block; the network's box is the least over Lbar's eigenvalues, for both gains."""
+    for problem, value in ((PB, widest.start_value), (widest.codesigned, widest.value)):
+        limits = [hinf_limit(*EigenvalueBlock(problem, "real", 1.0, mu).stability_system())
+                  for mu in problem.network.eigenvalues]
+        assert value <= min(limits) * (1 + 1e-9)
+        np.testing.assert_allclose(value, min(limits), rtol=2e-3)
+
+
+@pytest.mark.slow
+def test_widest_box_holds_on_the_assembled_P_at_every_vertex(widest):
+    """Quadratic stability of the full 2nN-sized real loop, rebuilt here: He(P M(Theta)) < 0 at
+    every vertex of the certified box, and not at every vertex of a box 1 % wider."""
+    P = widest.certificate.Pc_stability.toarray()
+    box = np.full(PB.N, widest.value)
+    assert np.all(vertex_residuals(widest.codesigned, P, 1.0, 0.0, box, D2_factor=0.0) < 0)
+    assert vertex_residuals(widest.codesigned, P, 1.0, 0.0, 1.01 * box, D2_factor=0.0).max() > 0
+
+
+@pytest.mark.slow
+def test_widest_box_against_the_full_s_procedure_and_the_constant_theta_limit(widest):
+    """The full S-procedure (the 2nN-sized LMI) certifies about as much for the co-designed
+    gains (within 1 %: with entries from 0.03 to 40 Clarabel stops certifying it a little
+    below, docs/findings.md), and the constant-theta limit, a necessary condition, is not
+    below."""
+    full = certified_delta_theta(widest.codesigned, profile="uniform", model="real",
+                                 method="s-procedure", design=False)
+    assert widest.value * 0.99 <= full.max_delta_theta <= widest.value * (1 + 2e-3)
+    limit = constant_theta_limit(widest.codesigned, model="real", profile="uniform")
+    assert limit.max_delta_theta >= widest.value * (1 - 1e-3)
+
+
+@pytest.mark.slow
+def test_least_b_improves_and_its_design_holds_at_every_vertex(least_b):
+    r = least_b
+    assert r.success and r.value < r.start_value and r.residual <= CERTIFICATE_RTOL
+    assert np.all(_entries(r) > 0) and np.all(_entries(r) <= 50)
+    d = r.design
+    assert d is not None and d.certified and d.method == "eigenbasis"
+    assert d.b >= r.value * (1 - 1e-9)
+    P = d.P.toarray()
+    residuals = vertex_residuals(r.codesigned, P, d.b, d.kappa_a, d.delta_theta)
+    assert np.all(residuals <= CERTIFICATE_RTOL)
+    # the full S-procedure with the problem's own profile (less conservative than the uniform
+    # box of its largest entry) needs no more b for the same gains
+    full = min_b_gevp(r.codesigned, model="real", method="s-procedure", kappa_a=d.kappa_a,
+                      strict=False)
+    assert full.certified and full.b <= r.value * (1 + 1e-2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("theta", ["corner+", "corner-", "adversarial"])
+def test_codesigned_design_runs_converge_and_pass_the_lyapunov_check(ring, theta):
+    """A ring of 6, linear chains: the design of the co-designed gains under the box's corners
+    and the adversary converges before T with its own V decreasing."""
+    d = ring.design
+    assert ring.success and d.certified
+    dev = np.concatenate([[0.0], d.delta_theta])
+    model = {"corner+": ConstantSensitivity(1 + dev), "corner-": ConstantSensitivity(1 - dev),
+             "adversarial": AdversarialSensitivity()}[theta]
+    x0 = np.vstack([np.zeros((1, 2)), np.c_[np.linspace(-1, 1, 6), np.cos(np.arange(6))]])
+    run = simulate(d, IntegratorChain(2, 6), x0=x0, theta=model, t_end=ring.problem.T,
+                   n_points=201)
+    check = run.check_lyapunov_decrease()
+    assert run.success and run.consensus and check.ok and check.design_certified
+
+
+@pytest.mark.slow
+def test_no_time_keeps_the_problems_gains_certified():
+    """With no time for the search, the result is the problem's own gains, certified."""
+    r = codesign(PB, objective="min_b", time_limit=1e-9)
+    assert r.n_evaluations == 0 and r.success
+    np.testing.assert_array_equal(r.K, PB.K)
+    np.testing.assert_array_equal(r.G, PB.G)
+    assert r.value == r.start_value and r.design is not None
+    assert "Gain co-design" in r.summary() and "NOT" not in r.summary().splitlines()[0]
+    assert '"objective": "min_b"' in to_json(r, matrices=False)
+    assert r.plot() is not None
+
+
+@pytest.fixture
+def no_sdp(monkeypatch):
+    """Any certified evaluation fails the test: the errors come before any SDP."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("an SDP was started")
+    monkeypatch.setattr(codesign_module, "certified_objective", refuse)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"objective": "max_b"}, "objective"),
+    ({"gain_bound": float("nan")}, "gain_bound"),
+    ({"gain_bound": -1.0}, "gain_bound"),
+    ({"gain_bound": [50, 50, 50]}, "gain_bound"),
+    ({"gain_bound": "big"}, "gain_bound"),
+    ({"max_evaluations": 2.5}, "max_evaluations"),
+    ({"n_samples": -1}, "n_samples"),
+    ({"kappa_a": 0.0}, "kappa_a"),
+])
+def test_bad_inputs_are_refused_before_any_sdp(no_sdp, kwargs, match):
+    with pytest.raises(ModelError, match=match):
+        codesign(PB, **kwargs)
+
+
+def test_bounds_that_exclude_every_hurwitz_pair_are_refused_before_any_sdp(no_sdp):
+    """Third order: A - mu B K is Hurwitz only if mu k2 k3 > k1, which no K in these bounds
+    meets at Lbar's eigenvalues (and the problem's own K is outside them)."""
+    pb = ConsensusProblem(3, Network.path(3), K=[1, 3, 3], G=[3, 3, 1], delta_theta=0.1,
+                          rho=0.0, T=2)
+    with pytest.raises(ModelError, match="gain_bound.*Hurwitz"):
+        codesign(pb, gain_bound=[0.5, 1e-3, 1e-3, 50, 50, 50])

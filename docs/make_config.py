@@ -12,7 +12,7 @@ INTRO = """\
 # Configuration files
 
 Generated from `lmi_ptc.config.SCHEMA` by `docs/make_config.py` (a test checks that this file is
-current). The command line (`lmi-ptc design | simulate | sweep FILE.toml`) reads a TOML file of
+current). The command line (`lmi-ptc design | simulate | codesign | sweep FILE.toml`) reads a TOML file of
 these sections. Every key is checked before any work: an unknown section or key, a wrong type, a
 value that is not one of the allowed ones or a number out of its range is refused with a one-line
 ConfigError naming the file, the section and the key (exit status 2). Lists and matrices
@@ -33,6 +33,10 @@ SECTION_NOTES = {
              "every N (column `delta_theta_used` of the table)."),
     "sweep": "How a study runs.",
     "plots": "The figures a study writes to `--out`.",
+    "codesign": ("The gain co-design of the `codesign` command (`lmi_ptc.codesign`, "
+                 "docs/conventions.md §10); with `front`, the trade-off front "
+                 "(`lmi_ptc.robust.codesign_front`), whose designs are simulated under the "
+                 "adversary when the file has a `[simulation]` section."),
 }
 
 

@@ -12,6 +12,10 @@
 ``lmi-ptc simulate CONFIG.toml``
     The design, then its closed-loop simulation ([simulation]), the Lyapunov
     check and, with ``--figure``, the plot.
+``lmi-ptc codesign CONFIG.toml``
+    Gain co-design of the real loop ([codesign], :func:`lmi_ptc.codesign`; with ``front``, the
+    trade-off front :func:`lmi_ptc.robust.codesign_front`): the summary, or ``--json``; its
+    certified evaluations reported on stderr (``--quiet``: not); ``--figure`` saves the plot.
 ``lmi-ptc sweep STUDY.toml``
     A conservatism study: writes the table (CSV, JSON) and figures into ``--out``. Rows are
     journaled to ``--out``/journal.jsonl as they finish; Ctrl-C stops at once, keeps them and
@@ -241,6 +245,22 @@ def _cmd_simulate(args):
     return 0
 
 
+def _cmd_codesign(args):
+    from .config import codesign_from_config, load_config
+    config = load_config(args.config)
+    figure = output_file(args.figure, "--figure", figure=True) if args.figure else None
+    result = codesign_from_config(config, progress=_progress(not args.quiet, "codesign"))
+    if figure:
+        result.plot().savefig(figure, dpi=110)
+    if args.json:
+        _print_json(result.to_dict(matrices=args.matrices))
+        return 0
+    print(result.summary())
+    if figure:
+        print(f"figure: {args.figure}")
+    return 0
+
+
 def _cmd_sweep(args):
     from .config import DEFAULT_MEASURES, load_config, problem_from_config
     from .exceptions import SweepInterrupted
@@ -394,6 +414,8 @@ examples:
                                         design, simulate, check the Lyapunov bound, plot
   lmi-ptc simulate examples/real_loop.toml --json --progress
                                         the progress of the design and the run on stderr
+  lmi-ptc codesign examples/codesign.toml --figure search.png
+                                        gains K, G co-designed for the real loop, certified
   lmi-ptc sweep examples/study_paper.toml --out study --executor serial
                                         a conservatism study: table.csv, table.json, figures
   lmi-ptc sweep examples/study_paper.toml --out study --resume
@@ -443,6 +465,17 @@ def build_parser():
     p.add_argument("--figure", help="save the plot to this file (png, pdf, svg, ...)")
     _add_progress_option(p, "the design (a real-loop design's search on b) and the simulation")
     p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("codesign",
+                       help="co-design the gains K and G for the real loop from a configuration")
+    p.add_argument("config", help="TOML configuration: [problem], [codesign] (see lmi_ptc.config)")
+    p.add_argument("--json", action="store_true",
+                   help="print the result (with provenance) as strict JSON on stdout")
+    p.add_argument("--matrices", action="store_true",
+                   help="with --json, include the matrices (certificates' P)")
+    p.add_argument("--figure", help="save the search's (or the front's) plot to this file")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (a bar with tqdm, else a line a step on stderr)")
+    p.set_defaults(func=_cmd_codesign)
     p = sub.add_parser("sweep", help="run a conservatism study from a TOML file")
     p.add_argument("config", help="TOML study: [problem], [grid], [sweep], [plots]")
     p.add_argument("--out", default="study-out", help="output folder (default: study-out)")

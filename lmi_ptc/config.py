@@ -43,6 +43,7 @@ from .studies import MEASURES
 from .studies.measures import ROBUST_METHODS as _ROBUST_METHODS  # the real loop's too
 from .studies.rows import TOPOLOGIES as _TOPOLOGIES
 from .robust.common import SPECTRUM_MODES as _SPECTRUM_MODES
+from .robust.gain_codesign import OBJECTIVES as _CODESIGN_OBJECTIVES
 from .synthesis import METHODS as _SYNTHESIS_METHODS, OBJECTIVES as _OBJECTIVES
 
 if sys.version_info >= (3, 11):
@@ -51,7 +52,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_config", "problem_from_config", "design_from_config", "simulation_from_config",
-           "Key", "SCHEMA", "SECTIONS", "DEFAULT_MEASURES"]
+           "codesign_from_config", "Key", "SCHEMA", "SECTIONS", "DEFAULT_MEASURES"]
 
 #: The measures a study evaluates when its [sweep] section names none.
 DEFAULT_MEASURES = ["c", "b", "allowable_frobenius", "allowable_spectral", "allowable_exact"]
@@ -223,9 +224,48 @@ _PLOTS = {
                           "an N axis in [grid])"),
 }
 
+def _boxes(value, name):
+    boxes = [v for v in value if isinstance(v, _NUM) and not isinstance(v, bool) and 0 < v < 1]
+    if not value or len(boxes) != len(value):
+        raise ModelError(f"{name} must be a list of numbers in (0, 1); got {value!r}")
+    return value
+
+
+def _gain_bound(value, name):
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(v, _NUM) and not isinstance(v, bool) and 0 < v < np.inf
+                             for v in values):
+        raise ModelError(f"{name} must be a positive number or a list of 2n of them; "
+                         f"got {value!r}")
+    return value
+
+
+_CODESIGN = {
+    "objective": Key(_STR, '"max_delta_theta"', "the largest certified real-loop box with b "
+                     'free, or "min_b", the least certified b at the problem\'s box',
+                     choices=_CODESIGN_OBJECTIVES),
+    "gain_bound": Key(_LIST + _NUM, "50", "the largest magnitude of each entry of K and G: one "
+                      "number, or 2n (K's entries, then G's)", check=_gain_bound),
+    "kappa_a": Key(_NUM, "0.001", "the decay rate of min_b and of the design, > 0",
+                   check=positive_real),
+    "b_max": Key(_NUM, "1e8", "the largest b the least-b searches try, > 0",
+                 check=positive_real),
+    "max_evaluations": Key((int,), "300", "certified evaluations the search may spend, >= 1",
+                           check=positive_int),
+    "n_samples": Key((int,), "16", "points of the global start besides the problem's gains, "
+                     ">= 0", check=_nonnegative_int),
+    "seed": Key((int,), "0", "seed of the global start, >= 0", check=_nonnegative_int),
+    "time_limit": Key(_NUM, "none", "seconds the search may take (of each box's, with front)",
+                      check=positive_real),
+    "spectrum": Key(_STR, '"auto"', "how the eigenbasis method covers the spectrum of Lbar",
+                    choices=_SPECTRUM_MODES),
+    "front": Key(_LIST, "none", "boxes of a trade-off front (lmi_ptc.robust.codesign_front): "
+                 "the least b co-designed at each, each in (0, 1)", check=_boxes),
+}
+
 #: section -> key -> :class:`Key`: every key of a configuration file.
 SCHEMA = {"problem": _PROBLEM, "design": _DESIGN, "simulation": _SIMULATION, "grid": _GRID,
-          "sweep": _SWEEP, "plots": _PLOTS}
+          "sweep": _SWEEP, "plots": _PLOTS, "codesign": _CODESIGN}
 
 #: section -> key -> accepted Python types (derived from :data:`SCHEMA`).
 SECTIONS = {section: {key: spec.types for key, spec in keys.items()}
@@ -521,25 +561,12 @@ def simulation_from_config(config, design, *, progress=None):
         its bound, a bad ``progress``).
     """
     from .examples import PAPER
-    from .simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
-                             PiecewiseConstantSensitivity, SinusoidalSensitivity,
-                             robot_manipulators, simulate)
+    from .simulation import (AdversarialSensitivity, ConstantSensitivity,
+                             PiecewiseConstantSensitivity, SinusoidalSensitivity, simulate)
     pb = design.problem
     sim = dict(config.get("simulation", {}))
     is_paper_size = pb.N == 4 and pb.n == 2
-    plant_name = sim.get("plant", "robot" if is_paper_size else "linear")
-    if plant_name == "robot":
-        if not is_paper_size:
-            raise ConfigError("[simulation] plant = 'robot' is the paper's 4 followers with "
-                              "n = 2; use 'linear'")
-        plant = robot_manipulators()
-    elif plant_name == "linear":
-        plant = IntegratorChain(pb.n, pb.N)
-    else:
-        raise ConfigError(f"[simulation] plant must be 'robot' or 'linear'; got {plant_name!r}")
-    x0 = sim.get("x0")
-    if x0 is None:
-        x0 = np.repeat(np.arange(pb.N + 1, dtype=float)[:, None], pb.n, axis=1)
+    plant, x0 = _plant_and_x0(sim, pb)
     kind = sim.get("sensitivity", "paper")
     if kind == "paper":
         alternating = pb.delta_theta * np.where(np.arange(pb.N) % 2 == 0, 1, -1)
@@ -558,3 +585,61 @@ def simulation_from_config(config, design, *, progress=None):
     t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
     return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end,
                     progress=progress)
+
+
+def _plant_and_x0(sim, pb):
+    """The plant and the initial state of a [simulation] section for the problem ``pb``."""
+    from .simulation import IntegratorChain, robot_manipulators
+    is_paper_size = pb.N == 4 and pb.n == 2
+    plant_name = sim.get("plant", "robot" if is_paper_size else "linear")
+    if plant_name == "robot":
+        if not is_paper_size:
+            raise ConfigError("[simulation] plant = 'robot' is the paper's 4 followers with "
+                              "n = 2; use 'linear'")
+        plant = robot_manipulators()
+    elif plant_name == "linear":
+        plant = IntegratorChain(pb.n, pb.N)
+    else:
+        raise ConfigError(f"[simulation] plant must be 'robot' or 'linear'; got {plant_name!r}")
+    x0 = sim.get("x0")
+    if x0 is None:
+        x0 = np.repeat(np.arange(pb.N + 1, dtype=float)[:, None], pb.n, axis=1)
+    return plant, x0
+
+
+def codesign_from_config(config, problem=None, *, progress=None):
+    """Run the gain co-design that a configuration's [codesign] section asks for.
+
+    Parameters
+    ----------
+    config : dict
+        A checked configuration (:func:`load_config`).
+    problem : ConsensusProblem, optional
+        The problem whose gains to co-design (default: :func:`problem_from_config`).
+    progress : None, bool or callable
+        A report per certified evaluation (per box with ``front``).
+
+    With ``front`` and a [simulation] section, each box's designs are simulated under the
+    adversary on its plant from its x0 (for their peak control input).
+
+    Returns
+    -------
+    CodesignResult or CodesignFront
+        :func:`lmi_ptc.codesign`, or :func:`lmi_ptc.robust.codesign_front` when [codesign]
+        has ``front``.
+    """
+    from .robust import codesign, codesign_front
+    progress = progress_option(progress)
+    problem = problem if problem is not None else problem_from_config(config)
+    options = dict(config.get("codesign", {}))
+    boxes = options.pop("front", None)
+    if boxes is None:
+        return codesign(problem, progress=progress, **options)
+    objective = options.pop("objective", "min_b")
+    if objective != "min_b":
+        raise ConfigError(f"[codesign] front co-designs the least b at each box; objective "
+                          f"must be 'min_b' with it, got {objective!r}")
+    plant, x0 = (_plant_and_x0(config["simulation"], problem) if "simulation" in config
+                 else (None, None))
+    return codesign_front(problem, boxes, plant=plant, x0=x0, progress=progress, **options)
+

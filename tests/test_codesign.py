@@ -168,3 +168,92 @@ def test_bounds_that_exclude_every_hurwitz_pair_are_refused_before_any_sdp(no_sd
                           rho=0.0, T=2)
     with pytest.raises(ModelError, match="gain_bound.*Hurwitz"):
         codesign(pb, gain_bound=[0.5, 1e-3, 1e-3, 50, 50, 50])
+
+
+def test_min_b_stops_once_b_reaches_T(monkeypatch):
+    """b >= T is part of every design: once an evaluation certifies b = T the search stops
+    (here every evaluation is made to certify T; no SDP runs)."""
+    calls = []
+
+    def at_floor(problem, objective, *args):
+        calls.append(problem)
+        return float(problem.T), -1.0, None, 1
+    monkeypatch.setattr(codesign_module, "certified_objective", at_floor)
+    monkeypatch.setattr(codesign_module, "_design", lambda *args: (None, "not built here"))
+    r = codesign(PB, objective="min_b")
+    assert r.n_evaluations == 1 and r.value == PB.T and "b = T = 2 reached" in r.message
+    assert len(calls) == 3        # the one evaluation, then the start and the result certified
+
+
+@pytest.fixture(scope="module")
+def front():
+    from lmi_ptc.examples import paper_initial_state
+    from lmi_ptc.robust import codesign_front
+    from lmi_ptc.simulation import robot_manipulators
+    return codesign_front(PB, [0.3, 0.1], max_evaluations=12, delta_limit=False,
+                          x0=paper_initial_state(), plant=robot_manipulators())
+
+
+@pytest.mark.slow
+def test_front_is_monotone_no_worse_than_the_problems_gains_and_holds_at_every_vertex(front):
+    f = front
+    np.testing.assert_array_equal(f.boxes, [0.1, 0.3])
+    assert f.success and f.model == "real" and f.delta_limit is None
+    assert f.b[0] <= f.b[1] * (1 + 2e-3)
+    assert np.all(f.b <= f.start_b * (1 + 2e-3))
+    for box, point in zip(f.boxes, f.points):
+        d = point.design
+        assert d.certified and np.all(d.delta_theta == box)
+        residuals = vertex_residuals(point.codesigned, d.P.toarray(), d.b, d.kappa_a,
+                                     d.delta_theta)
+        assert np.all(residuals <= CERTIFICATE_RTOL)
+    assert np.all(f.simulations_ok) and np.all(np.isfinite(f.peak_input))
+    assert np.all(np.isfinite(f.start_peak_input))
+    assert "box against b" in f.summary() and f.plot() is not None
+
+
+def test_front_bad_boxes_are_refused_before_any_sdp(no_sdp):
+    from lmi_ptc.robust import codesign_front
+    for boxes in ([], [0.1, 1.0], [float("nan")], "wide"):
+        with pytest.raises(ModelError, match="boxes"):
+            codesign_front(PB, boxes)
+    with pytest.raises(ModelError, match="gain_bound"):
+        codesign_front(PB, [0.1], gain_bound=-1.0)
+
+
+# -- the command line ----------------------------------------------------------------------------
+
+def _config(tmp_path, text):
+    path = tmp_path / "c.toml"
+    path.write_text("[problem]\nexample = \"paper\"\n" + text)
+    return path
+
+
+@pytest.mark.slow
+def test_codesign_command_prints_json_with_provenance_and_saves_the_figure(tmp_path, capsys,
+                                                                          strict_json):
+    from lmi_ptc.cli import main
+    fig = tmp_path / "search.png"
+    cfg = _config(tmp_path, "[codesign]\nobjective = \"min_b\"\nmax_evaluations = 6\n")
+    assert main(["codesign", str(cfg), "--json", "--figure", str(fig)]) == 0
+    out = capsys.readouterr()
+    data = strict_json(out.out)
+    assert data["objective"] == "min_b" and data["model"] == "real" and data["success"]
+    assert data["value"] <= data["start_value"] and "git_commit" in data["provenance"]
+    assert len(data["evaluated_values"]) == 6 and fig.stat().st_size > 5000
+    assert "codesign" in out.err          # the progress, on stderr
+
+
+@pytest.mark.parametrize("text, match", [
+    ("objective = \"widest\"\n", "objective"),
+    ("gain_bound = -1\n", "gain_bound"),
+    ("gain_bound = [50, \"x\"]\n", "gain_bound"),
+    ("front = [0.1, 1.5]\n", "front"),
+    ("max_evaluations = 2.5\n", "max_evaluations"),
+    ("front = [0.1]\nobjective = \"max_delta_theta\"\n", "front co-designs the least b"),
+])
+def test_codesign_command_refuses_bad_configurations(tmp_path, capsys, no_sdp, text, match):
+    from lmi_ptc.cli import main
+    assert main(["codesign", str(_config(tmp_path, "[codesign]\n" + text))]) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err

@@ -52,7 +52,8 @@ _WHERE = {
     "DesignChart": ".chart", "design_chart": ".chart",
     "SpectralSet": ".spectral", "spectral_set": ".spectral",
     "OBJECTIVES": ".gain_codesign", "CodesignResult": ".gain_codesign",
-    "codesign": ".gain_codesign",
+    "codesign": ".gain_codesign", "CodesignFront": ".gain_codesign",
+    "codesign_front": ".gain_codesign",
     "PUBLISHED_BOUND": ".table", "ConservatismRow": ".table", "conservatism_table": ".table",
     "format_conservatism": ".table",
 }
@@ -80,6 +81,8 @@ __all__ = [
     "OBJECTIVES",
     "CodesignResult",
     "codesign",
+    "CodesignFront",
+    "codesign_front",
     "ConservatismRow",
     "conservatism_table",
     "format_conservatism",

@@ -27,6 +27,7 @@ for function minimization", *The Computer Journal* 7 (1965) 308-313.
 
 from dataclasses import dataclass
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from ..tolerances import (B_MAX, B_RTOL, CODESIGN_DECADES, CODESIGN_MAX_EVALUATI
                           CODESIGN_RTOL, CODESIGN_SAMPLES, CODESIGN_XATOL, SCALE_RTOL)
 from .common import DEFAULT_KAPPA_A, check_spectrum
 
-__all__ = ["OBJECTIVES", "CodesignResult", "codesign"]
+__all__ = ["OBJECTIVES", "CodesignResult", "codesign", "CodesignFront", "codesign_front"]
 
 #: What the co-design optimizes: the real loop's largest certified uniform box with b free
 #: (b -> infinity), or its least certified b at the problem's box and kappa_a.
@@ -205,8 +206,12 @@ class _Evaluator:
         self.cache, self.gains, self.values, self.phases = {}, [], [], []
         self.phase, self.n_sdps = "start", 0
 
+    def floor_reached(self):
+        """``"min_b"`` has certified b = T, the least b the design admits (``b >= T``)."""
+        return self.objective == "min_b" and any(v <= self.problem.T for v in self.values)
+
     def exhausted(self):
-        return (len(self.values) >= self.budget
+        return (len(self.values) >= self.budget or self.floor_reached()
                 or (self.deadline is not None and time.perf_counter() > self.deadline))
 
     def loss(self, x):
@@ -291,12 +296,22 @@ def _starts(problem, bound, n_samples, seed):
     the pairs that are not Hurwitz left out: ``(start or None, samples)``."""
     from scipy.stats import qmc
     lo, hi = _log_box(bound)
-    own = np.concatenate([problem.K.ravel(), problem.G.ravel()])
-    start = np.log10(own) if np.all(own > 0) and np.all(own <= bound) else None
+    start = _log_gains(_entries(problem), bound)
     unit = qmc.LatinHypercube(d=bound.size, seed=seed).random(n_samples) if n_samples else \
         np.empty((0, bound.size))
     samples = [x for x in lo + unit * (hi - lo) if with_gains(problem, 10.0 ** x) is not None]
     return start, samples
+
+
+def _entries(problem):
+    """K's entries, then G's."""
+    return np.concatenate([problem.K.ravel(), problem.G.ravel()])
+
+
+def _log_gains(gains, bound):
+    """``log10(gains)``, or None when an entry is not in ``(0, bound]``."""
+    gains = np.asarray(gains, dtype=float)
+    return np.log10(gains) if np.all(gains > 0) and np.all(gains <= bound) else None
 
 
 def _initial_simplex(x0, lo, hi):
@@ -362,6 +377,40 @@ def _check_bound(gain_bound, n):
     if not np.all(np.isfinite(bound)) or np.any(bound <= 0):
         raise ModelError(f"gain_bound must be finite and positive; got {bound.tolist()}")
     return bound
+
+
+class _Options(NamedTuple):
+    """The checked arguments of a co-design."""
+    objective: str
+    bound: np.ndarray
+    kappa_a: float
+    b_max: float
+    max_evaluations: int
+    n_samples: int
+    seed: int
+    time_limit: object
+    spectrum: str
+
+
+def _checked(problem, objective, gain_bound, kappa_a, b_max, max_evaluations, n_samples, seed,
+             time_limit, spectrum):
+    """The arguments of :func:`codesign`, checked (before any SDP)."""
+    check_problem(problem)
+    return _Options(one_of(objective, "objective", OBJECTIVES), _check_bound(gain_bound, problem.n),
+            positive_real(kappa_a, "kappa_a"), positive_real(b_max, "b_max"),
+            positive_int(max_evaluations, "max_evaluations"),
+            integer(n_samples, "n_samples", minimum=0), integer(seed, "seed", minimum=0),
+            optional_time_limit(time_limit), check_spectrum(spectrum))
+
+
+def _hurwitz_starts(problem, bound, n_samples, seed):
+    """:func:`_starts`, refused when no start is Hurwitz."""
+    start, samples = _starts(problem, bound, n_samples, seed)
+    if start is None and not samples:
+        raise ModelError(f"gain_bound {bound.tolist()}: neither the problem's gains nor any of "
+                         f"the {n_samples} sampled pairs within it make A - mu B K and A - G' C "
+                         f"Hurwitz")
+    return start, samples
 
 
 def _design(codesigned, objective, value, kappa_a, b_max, spectrum):
@@ -430,26 +479,24 @@ def codesign(problem, *, objective="max_delta_theta", gain_bound=50.0, kappa_a=D
     Examples
     --------
     >>> from lmi_ptc.examples import paper_problem
-    >>> result = codesign(paper_problem(), max_evaluations=40)
+    >>> result = codesign(paper_problem(), max_evaluations=20)
     >>> bool(result.value > result.start_value)
     True
     """
     t0 = time.perf_counter()
-    check_problem(problem)
-    objective = one_of(objective, "objective", OBJECTIVES)
-    bound = _check_bound(gain_bound, problem.n)
-    kappa_a = positive_real(kappa_a, "kappa_a")
-    b_max = positive_real(b_max, "b_max")
-    max_evaluations = positive_int(max_evaluations, "max_evaluations")
-    n_samples = integer(n_samples, "n_samples", minimum=0)
-    seed = integer(seed, "seed", minimum=0)
-    time_limit = optional_time_limit(time_limit)
-    spectrum = check_spectrum(spectrum)
-    start, samples = _starts(problem, bound, n_samples, seed)
-    if start is None and not samples:
-        raise ModelError(f"gain_bound {bound.tolist()}: neither the problem's gains nor any of "
-                         f"the {n_samples} sampled pairs within it make A - mu B K and A - G' C "
-                         f"Hurwitz")
+    checked = _checked(problem, objective, gain_bound, kappa_a, b_max, max_evaluations,
+                       n_samples, seed, time_limit, spectrum)
+    return _codesign(problem, checked, progress, t0)
+
+
+def _codesign(problem, options, progress, t0, also=()):
+    """The search from the problem's gains, the samples and the gains ``also`` (each a vector
+    of K's then G's entries, taken when within the bounds and Hurwitz)."""
+    objective, bound, kappa_a, b_max, max_evaluations, n_samples, seed, time_limit, spectrum = \
+        options
+    start, samples = _hurwitz_starts(problem, bound, n_samples, seed)
+    samples = [x for x in (_log_gains(g, bound) for g in also)
+               if x is not None and with_gains(problem, 10.0 ** x) is not None] + samples
     deadline = None if time_limit is None else t0 + time_limit
     with reporter(progress, max_evaluations, "codesign") as report:
         evaluator = _Evaluator(problem, objective, kappa_a, b_max, spectrum, max_evaluations,
@@ -463,10 +510,11 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
     """The final certifications (the searches' default widths), the design and the result."""
     objective = evaluator.objective
     final_rtol = SCALE_RTOL if objective == "max_delta_theta" else B_RTOL
-    own = np.concatenate([problem.K.ravel(), problem.G.ravel()])
+    own = _entries(problem)
     start_value, start_residual, start_cert, _ = evaluator.certify(own, final_rtol)
     best = _best(evaluator)
-    gains = own if best is None else best
+    # the start's log coordinates round-trip to within 1e-9: keep the problem's own gains exact
+    gains = own if best is None or np.allclose(best, own, rtol=1e-8, atol=0) else best
     value, residual, cert, codesigned = evaluator.certify(gains, final_rtol)
     if codesigned is None:
         codesigned = problem
@@ -477,7 +525,7 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
         evaluator.n_sdps += len(design.solves)
     n = problem.n
     message = _message(objective, success, start_value, value, len(evaluator.values),
-                       evaluator.exhausted())
+                       _stop_reason(evaluator))
     return CodesignResult(
         problem=problem, codesigned=codesigned, objective=objective, model="real",
         K=codesigned.K, G=codesigned.G, value=value, start_value=start_value,
@@ -489,13 +537,224 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
         wall_time=time.perf_counter() - t0, success=bool(success), message=message)
 
 
-def _message(objective, success, start_value, value, k, spent):
+def _stop_reason(evaluator):
+    if evaluator.floor_reached():
+        return f"b = T = {evaluator.problem.T:g} reached, the least b a design admits"
+    return "budget or time limit spent" if evaluator.exhausted() else "the polish converged"
+
+
+def _message(objective, success, start_value, value, k, how):
     if not success:
         return f"no gains certified in {k} evaluations"
-    how = "budget or time limit spent" if spent else "the polish converged"
     if _loss(start_value, objective) == np.inf:
         return f"the problem's own gains are not certified; {how}"
     gain = (value / start_value - 1.0) if objective == "max_delta_theta" else \
         (1.0 - value / start_value)
     better = "larger" if objective == "max_delta_theta" else "smaller"
     return f"{100 * gain:.1f} % {better} than with the problem's own gains; {how}"
+
+
+# -- the trade-off front -------------------------------------------------------------------------
+
+@dataclass(frozen=True, repr=False)
+class CodesignFront(Result):
+    """The certified trade-off between the real loop's box and its gain b: gains co-designed for
+    the least b at each of several boxes, beside the problem's own gains.
+
+    Attributes
+    ----------
+    problem : ConsensusProblem
+    model : str
+        ``"real"``.
+    boxes : (m,) ndarray
+        The uniform boxes, increasing.
+    b, start_b : (m,) ndarray
+        The least certified b at each box for the co-designed gains and for the problem's own
+        (NaN where none is certified).
+    points : tuple of CodesignResult
+        The co-design at each box (``"min_b"``), each with its gains, certificate and design.
+    delta_limit : CodesignResult or None
+        The b-free end of the front (``"max_delta_theta"``), when asked for.
+    peak_input, start_peak_input : (m,) ndarray
+        The largest ``|u_k(t)|`` of a simulation of each design under the box's adversary (NaN
+        where there is no certified design or no simulation was asked for).
+    simulations_ok : (m,) ndarray of bool
+        The co-designed designs' runs converged and passed ``check_lyapunov_decrease()``.
+    n_sdps : int
+    wall_time : float
+    success : bool
+        Every box certified for its co-designed gains.
+    message : str
+    """
+
+    problem: object
+    model: str
+    boxes: np.ndarray
+    b: np.ndarray
+    start_b: np.ndarray
+    points: tuple
+    delta_limit: object
+    peak_input: np.ndarray
+    start_peak_input: np.ndarray
+    simulations_ok: np.ndarray
+    n_sdps: int
+    wall_time: float
+    success: bool
+    message: str
+
+    _repr_fields = ("model", "success", "wall_time")
+
+    def summary(self):
+        simulated = bool(np.isfinite(self.peak_input).any()
+                         or np.isfinite(self.start_peak_input).any())
+        lines = [f"Certified trade-off of the real loop, box against b (eigenbasis method): "
+                 f"{'certified' if self.success else 'NOT all certified'}",
+                 "  box        b (co-designed)  b (problem's gains)" +
+                 ("  peak |u| under the adversary (co-designed / problem's)" if simulated
+                  else "")]
+        for i, box in enumerate(self.boxes):
+            peaks = (f"  {format_value(self.peak_input[i])} / "
+                     f"{format_value(self.start_peak_input[i])}" if simulated else "")
+            lines.append(f"  {box:<9.4g}  {format_value(self.b[i]):<15}  "
+                         f"{format_value(self.start_b[i]):<19}{peaks}")
+        if self.delta_limit is not None:
+            lines.append(f"  b -> infinity: box {format_value(self.delta_limit.value)} "
+                         f"(problem's gains {format_value(self.delta_limit.start_value)})")
+        lines.append(f"  {self.n_sdps} SDPs, {self.wall_time:.1f} s; {self.message}")
+        return "\n".join(lines)
+
+    def plot(self):
+        """The certified box against the least b (left) and against the peak control input of
+        the adversary's run (right), for the co-designed gains and the problem's own.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+        fig, (left, right) = plt.subplots(1, 2, figsize=(9.6, 3.8))
+        for b, peak, label, marker in ((self.b, self.peak_input, "co-designed gains", "o"),
+                                       (self.start_b, self.start_peak_input, "problem's gains",
+                                        "s")):
+            left.plot(b, self.boxes, marker + "-", label=label)
+            right.plot(peak, self.boxes, marker, ls="none", label=label)   # one run per point
+        left.set_xscale("log")
+        left.set_xlabel("least certified b")
+        right.set_xscale("log")
+        right.set_xlabel("peak |u| under the box's adversary")
+        title = None if self.delta_limit is None else \
+            f"b -> infinity: {format_value(self.delta_limit.value)} (co-designed)"
+        for ax in (left, right):
+            ax.set_ylabel("certified uniform box delta_theta")
+            ax.legend(loc="best", fontsize="small", title=title if ax is left else None,
+                      title_fontsize="small")
+        fig.suptitle("real loop (the closed loop that runs): certified trade-off",
+                     fontsize="medium")
+        fig.tight_layout()
+        return fig
+
+
+def codesign_front(problem, boxes, *, gain_bound=50.0, kappa_a=DEFAULT_KAPPA_A, b_max=B_MAX,
+                   max_evaluations=40, n_samples=CODESIGN_SAMPLES, seed=0, time_limit=None,
+                   delta_limit=True, plant=None, x0=None, spectrum="auto", progress=None):
+    """The certified trade-off front of the real loop: the least b at each box, with gains
+    co-designed for it (:func:`codesign`, ``"min_b"``), against the problem's own gains.
+
+    The boxes are taken from the widest down, each co-design starting from the gains of the one
+    before (a continuation) besides its own global start: gains certified at a box are certified
+    at every smaller one with no larger b, so the front's b does not grow as the box shrinks
+    (up to the bisections' width); the problem's own gains are one of every box's starts. The
+    b-free end starts from the problem's gains. With ``x0`` each box's two designs (co-designed
+    and the problem's gains) are simulated under the box's adversary
+    (:class:`lmi_ptc.simulation.AdversarialSensitivity`) on ``plant`` to read their peak control
+    input.
+
+    Parameters
+    ----------
+    problem : ConsensusProblem
+    boxes : array_like
+        Uniform boxes, each in (0, 1).
+    gain_bound, kappa_a, b_max, n_samples, seed, spectrum
+        As :func:`codesign`.
+    max_evaluations : int
+        Certified evaluations of each box's co-design.
+    time_limit : float, optional
+        Seconds each box's search may take.
+    delta_limit : bool
+        Also co-design the front's b-free end (``"max_delta_theta"``).
+    plant : Plant, optional
+        The plant of the simulations (default the chains of integrators,
+        :class:`lmi_ptc.simulation.IntegratorChain`).
+    x0 : (N + 1, n) array_like, optional
+        The initial state of the simulations; none without it.
+    progress : None, bool or callable
+
+    Returns
+    -------
+    CodesignFront
+    """
+    t0 = time.perf_counter()
+    check_problem(problem)
+    boxes = np.sort(real_array(boxes, "boxes").ravel())
+    if boxes.size == 0 or not np.all((boxes > 0) & (boxes < 1)):
+        raise ModelError(f"boxes must be one or more numbers in (0, 1); got {boxes.tolist()}")
+    options = _checked(problem, "min_b", gain_bound, kappa_a, b_max, max_evaluations,
+                       n_samples, seed, time_limit, spectrum)
+    _hurwitz_starts(problem, options.bound, options.n_samples, options.seed)   # before any SDP
+    if x0 is not None:
+        x0 = real_array(x0, "x0")
+        if x0.shape != (problem.N + 1, problem.n):
+            raise ModelError(f"x0 must be (N + 1) x n = {problem.N + 1} x {problem.n} (the "
+                             f"leader first); got shape {x0.shape}")
+    points, start_b, current = [], [], problem
+    with reporter(progress, boxes.size + bool(delta_limit), "front") as report:
+        for box in boxes[::-1]:
+            at_box = current.replace(delta_theta=float(box))
+            points.insert(0, _codesign(at_box, options, None, time.perf_counter(),
+                                       also=[_entries(problem)]))
+            start_b.insert(0, certified_objective(
+                problem.replace(delta_theta=float(box)), "min_b", options.kappa_a,
+                options.b_max, options.spectrum, B_RTOL)[0])
+            current = points[0].codesigned
+            report.step(f"box {box:g}: b {format_value(points[0].value)}")
+        limit = _codesign(problem, options._replace(objective="max_delta_theta"), None,
+                          time.perf_counter()) if delta_limit else None
+        report.finish("front done")
+    peaks = _peaks(problem, points, plant, x0, kappa_a, b_max, spectrum)
+    b = np.array([p.value for p in points])
+    success = bool(np.all(np.isfinite(b)))
+    return CodesignFront(
+        problem=problem, model="real", boxes=boxes, b=b, start_b=np.array(start_b),
+        points=tuple(points), delta_limit=limit, peak_input=peaks[0], start_peak_input=peaks[1],
+        simulations_ok=peaks[2],
+        n_sdps=sum(p.n_sdps for p in points) + (limit.n_sdps if limit is not None else 0),
+        wall_time=time.perf_counter() - t0, success=success,
+        message="every box certified" if success else "some boxes not certified")
+
+
+def _peaks(problem, points, plant, x0, kappa_a, b_max, spectrum):
+    """``(peak |u| co-designed, peak |u| problem's gains, runs ok)`` of the adversary's runs."""
+    m = len(points)
+    peak, start_peak, ok = np.full(m, np.nan), np.full(m, np.nan), np.zeros(m, dtype=bool)
+    if x0 is None:
+        return peak, start_peak, ok
+    from .real_loop import design_real_loop
+    for i, point in enumerate(points):
+        if point.design is not None and point.design.certified:
+            peak[i], ok[i] = _adversary_run(point.design, plant, x0)
+        own = design_real_loop(problem.replace(delta_theta=point.problem.delta_theta),
+                               kappa_a=kappa_a, method="eigenbasis", b_max=b_max, strict=False,
+                               spectrum=spectrum)
+        if own.certified:
+            start_peak[i] = _adversary_run(own, plant, x0)[0]
+    return peak, start_peak, ok
+
+
+def _adversary_run(design, plant, x0):
+    from ..simulation import AdversarialSensitivity, IntegratorChain, simulate
+    problem = design.problem
+    plant = IntegratorChain(problem.n, problem.N) if plant is None else plant
+    run = simulate(design, plant, x0=x0, theta=AdversarialSensitivity(), t_end=problem.T,
+                   n_points=201)
+    ok = bool(run.success and run.consensus and run.check_lyapunov_decrease().ok)
+    return float(run.metrics["peak_abs_u"]), ok

@@ -104,11 +104,12 @@ def test_sigint_stops_at_once_keeps_rows_and_resume_runs_only_the_missing(study,
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole process group
     _, err = proc.communicate(timeout=30)
     stopped = time.monotonic() - t0
-    assert proc.returncode == 130 and stopped < 5
+    kept = _journal_lines(out)
+    # (the journal's length and stderr say, on a failure, whether the sweep had finished)
+    assert proc.returncode == 130 and stopped < 5, (len(kept), err)
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert f"--out {out} --resume" in err and "rows kept in" in err
     assert workers and not _wait_gone(workers, 3)
-    kept = _journal_lines(out)
     assert 3 <= len(kept) - 1 < N_ROWS
     resumed = _start_sweep(study, out, "--resume")
     text, err = resumed.communicate(timeout=60)
@@ -314,3 +315,24 @@ def test_journal_is_strict_json_and_keeps_non_finite_values(paper, tmp_path, mon
     rows = read_journal(journal)["rows"]
     got = [rows[i]["odd"] for i in range(3)]
     assert got[0] == float("inf") and got[1] != got[1] and got[2] == -float("inf")
+
+
+def test_an_interrupt_swallowed_where_it_was_raised_still_stops_the_pool():
+    """A Ctrl-C raised inside a finalizer is printed and dropped by Python ("Exception ignored
+    in ..."): the local pool remembers it and stops at the next finished row."""
+    import concurrent.futures as cf
+    from lmi_ptc.studies import executors
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with executors._sticky_interrupt() as interrupted:
+        assert not interrupted()
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass        # dropped, as in a finalizer
+        assert interrupted()
+        done = cf.Future()
+        done.set_result({})
+        with pytest.raises(KeyboardInterrupt):
+            executors._collect_pool({done: 0}, [{}], [], None, {0: 0}, interrupted)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

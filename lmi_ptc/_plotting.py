@@ -22,15 +22,16 @@ def distinct_colors(n):
     return [cmap(float(s)) for s in np.linspace(0.05, 0.95, n)]
 
 
-def set_log_axis(ax, which):
+def set_log_axis(ax, which, narrow_ratio=10.0):
     """Log scale on the ``which`` (``"x"`` or ``"y"``) axis of ``ax``, called after the data
-    are drawn: labels at the decades (and at 2 and 5 when the view spans less than a decade),
-    unlabelled minor ticks, so that tick labels never overlap."""
+    are drawn: labels at the decades (and at 2 and 5 when the view spans less than
+    ``narrow_ratio``, a decade by default), unlabelled minor ticks, so that tick labels never
+    overlap."""
     from matplotlib.ticker import LogFormatterSciNotation, LogLocator, NullFormatter
     (ax.set_xscale if which == "x" else ax.set_yscale)("log")
     axis = ax.xaxis if which == "x" else ax.yaxis
     lo, hi = sorted(axis.get_view_interval())
-    narrow = lo > 0 and hi / lo < 10.0
+    narrow = lo > 0 and hi / lo < narrow_ratio
     axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0) if narrow else (1.0,),
                                       numticks=12))
     axis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False))

@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._plotting import set_log_axis
 from .._progress import reporter
 from .._results import Result, format_value
 from .._validation import (check_problem, integer, one_of, optional_time_limit, positive_int,
@@ -170,7 +171,7 @@ class CodesignResult(Result):
         ax.set_xlabel("certified evaluation")
         ax.set_ylabel(_WHAT[self.objective])
         if self.objective == "min_b":
-            ax.set_yscale("log")
+            set_log_axis(ax, "y", narrow_ratio=100.0)
         ax.set_title("gain co-design of the real loop (every point certified)",
                      fontsize="medium")
         ax.legend(loc="best", fontsize="small")
@@ -396,11 +397,14 @@ def _checked(problem, objective, gain_bound, kappa_a, b_max, max_evaluations, n_
              time_limit, spectrum):
     """The arguments of :func:`codesign`, checked (before any SDP)."""
     check_problem(problem)
-    return _Options(one_of(objective, "objective", OBJECTIVES), _check_bound(gain_bound, problem.n),
-            positive_real(kappa_a, "kappa_a"), positive_real(b_max, "b_max"),
-            positive_int(max_evaluations, "max_evaluations"),
-            integer(n_samples, "n_samples", minimum=0), integer(seed, "seed", minimum=0),
-            optional_time_limit(time_limit), check_spectrum(spectrum))
+    return _Options(
+        objective=one_of(objective, "objective", OBJECTIVES),
+        bound=_check_bound(gain_bound, problem.n), kappa_a=positive_real(kappa_a, "kappa_a"),
+        b_max=positive_real(b_max, "b_max"),
+        max_evaluations=positive_int(max_evaluations, "max_evaluations"),
+        n_samples=integer(n_samples, "n_samples", minimum=0),
+        seed=integer(seed, "seed", minimum=0), time_limit=optional_time_limit(time_limit),
+        spectrum=check_spectrum(spectrum))
 
 
 def _hurwitz_starts(problem, bound, n_samples, seed):
@@ -516,8 +520,10 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
     # the start's log coordinates round-trip to within 1e-9: keep the problem's own gains exact
     gains = own if best is None or np.allclose(best, own, rtol=1e-8, atol=0) else best
     value, residual, cert, codesigned = evaluator.certify(gains, final_rtol)
-    if codesigned is None:
-        codesigned = problem
+    if codesigned is None or _loss(value, objective) > _loss(start_value, objective):
+        # certified at the final width, the search's best is no better than the start: keep it
+        gains, codesigned = own, problem
+        value, residual, cert = start_value, start_residual, start_cert
     success = _loss(value, objective) < np.inf
     design, note = (None, "no certified gains") if not success else _design(
         codesigned, objective, value, kappa_a, b_max, spectrum)
@@ -638,9 +644,10 @@ class CodesignFront(Result):
                                         "s")):
             left.plot(b, self.boxes, marker + "-", label=label)
             right.plot(peak, self.boxes, marker, ls="none", label=label)   # one run per point
-        left.set_xscale("log")
+        set_log_axis(left, "x", narrow_ratio=100.0)     # b spans about a decade: label 2, 5
         left.set_xlabel("least certified b")
-        right.set_xscale("log")
+        if np.isfinite(np.concatenate([self.peak_input, self.start_peak_input])).any():
+            set_log_axis(right, "x", narrow_ratio=100.0)
         right.set_xlabel("peak |u| under the box's adversary")
         title = None if self.delta_limit is None else \
             f"b -> infinity: {format_value(self.delta_limit.value)} (co-designed)"

@@ -46,10 +46,18 @@ def _env():
     return dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
 
 
+def _default_sigint():
+    # a shell without job control starts background jobs with SIGINT ignored, and an ignored
+    # signal stays ignored across exec: a suite run as `... &` would pass that on to the sweep,
+    # which then runs to its end under the test's Ctrl-C (exit status 0, every row journaled)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_sweep(study, out, *extra):
     return subprocess.Popen([sys.executable, "-m", "lmi_ptc.cli", "sweep", str(study), "--out",
                              str(out), "--quiet", *extra], env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
 
 
 def _journal_lines(out):
@@ -315,24 +323,3 @@ def test_journal_is_strict_json_and_keeps_non_finite_values(paper, tmp_path, mon
     rows = read_journal(journal)["rows"]
     got = [rows[i]["odd"] for i in range(3)]
     assert got[0] == float("inf") and got[1] != got[1] and got[2] == -float("inf")
-
-
-def test_an_interrupt_swallowed_where_it_was_raised_still_stops_the_pool():
-    """A Ctrl-C raised inside a finalizer is printed and dropped by Python ("Exception ignored
-    in ..."): the local pool remembers it and stops at the next finished row."""
-    import concurrent.futures as cf
-    from lmi_ptc.studies import executors
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    with executors._sticky_interrupt() as interrupted:
-        assert not interrupted()
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass        # dropped, as in a finalizer
-        assert interrupted()
-        done = cf.Future()
-        done.set_result({})
-        with pytest.raises(KeyboardInterrupt):
-            executors._collect_pool({done: 0}, [{}], [], None, {0: 0}, interrupted)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -102,27 +102,16 @@ def run_local_pool(base_problem, configs, measures, todo, workers, collect):
     _check_main_guard()
     retries = dict.fromkeys(todo, 0)
     stalled, started_ever = 0, False
-    with _sticky_interrupt() as interrupted:
-        while todo:
-            todo, stalled, started_ever = _next_round(
-                base_problem, configs, measures, todo, workers, collect, retries, stalled,
-                started_ever, interrupted)
-        if interrupted():
-            raise KeyboardInterrupt
-
-
-def _next_round(base_problem, configs, measures, todo, workers, collect, retries, stalled,
-                started_ever, interrupted):
-    """One pool round; ``(rows still to run, rounds stalled, any row ever started)``."""
-    remaining, started = _pool_round(base_problem, configs, measures, todo, workers, collect,
-                                     retries, interrupted)
-    # a row that finished was started too (its marker is removed when it finishes)
-    started_ever = started_ever or bool(started) or len(remaining) < len(todo)
-    stalled = stalled + 1 if len(remaining) == len(todo) else 0
-    if remaining and stalled > SWEEP_WORKER_RETRIES:
-        _give_up(remaining, configs, measures, collect, retries, stalled, started_ever)
-        return [], stalled, started_ever
-    return remaining, stalled, started_ever
+    while todo:
+        remaining, started = _pool_round(base_problem, configs, measures, todo, workers,
+                                          collect, retries)
+        # a row that finished was started too (its marker is removed when it finishes)
+        started_ever = started_ever or bool(started) or len(remaining) < len(todo)
+        stalled = stalled + 1 if len(remaining) == len(todo) else 0
+        todo = remaining
+        if todo and stalled > SWEEP_WORKER_RETRIES:
+            _give_up(todo, configs, measures, collect, retries, stalled, started_ever)
+            return
 
 
 def _give_up(todo, configs, measures, collect, retries, stalled, started_ever):
@@ -139,7 +128,7 @@ def _give_up(todo, configs, measures, collect, retries, stalled, started_ever):
                 lost=True)
 
 
-def _pool_round(base_problem, configs, measures, todo, workers, collect, retries, interrupted):
+def _pool_round(base_problem, configs, measures, todo, workers, collect, retries):
     """One local pool over the rows ``todo``. Returns the rows still to run (none unless the pool
     broke) and the rows that were running when it broke (a row's marker is removed when it
     finishes). A row left unfinished by a worker that died counts a retry;
@@ -154,7 +143,7 @@ def _pool_round(base_problem, configs, measures, todo, workers, collect, retries
             with _single_thread_blas(), _sigint_ignored():
                 futures = {pool.submit(run_row, base_problem, configs[i], measures,
                                        os.path.join(started_dir, str(i))): i for i in todo}
-            broken = _collect_pool(futures, configs, measures, collect, retries, interrupted)
+            broken = _collect_pool(futures, configs, measures, collect, retries)
         finally:
             exit_codes = _stop_pool(pool, broken)
         started = {int(name): int(Path(started_dir, name).read_text() or 0)
@@ -174,12 +163,10 @@ def _pool_round(base_problem, configs, measures, todo, workers, collect, retries
     return remaining, started
 
 
-def _collect_pool(futures, configs, measures, collect, retries, interrupted):
+def _collect_pool(futures, configs, measures, collect, retries):
     """Record the rows of a local pool as they finish; True when the pool broke."""
     broken = False
     for fut in cf.as_completed(futures):
-        if interrupted():
-            raise KeyboardInterrupt
         i = futures[fut]
         try:
             row = fut.result()
@@ -223,28 +210,6 @@ def _single_thread_blas():
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-
-
-@contextlib.contextmanager
-def _sticky_interrupt():
-    """While local pools run, a Ctrl-C is remembered as well as raised: one raised where Python
-    cannot propagate it (in a finalizer: "Exception ignored in ...") still stops the sweep at the
-    next finished row. Yields ``interrupted()``. Main thread with Python's default SIGINT
-    handler only (a handler of the caller's stays as it is)."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield lambda: False
-        return
-    hit = threading.Event()
-
-    def remember_and_raise(signum, frame):
-        hit.set()
-        signal.default_int_handler(signum, frame)
-    previous = signal.signal(signal.SIGINT, remember_and_raise)
-    try:
-        yield hit.is_set
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager

@@ -6,10 +6,11 @@ Rows (each in a fresh process, gain entries bounded by 50):
 * the example, ``"max_delta_theta"`` (b free) within 2 minutes, with the real loop's
   constant-theta limit of the co-designed gains (how close the certified box comes to it);
 * the example, ``"min_b"`` at its own box and kappa_a = 0.001, within 2 minutes;
+* the example, ``"max_delta_theta"`` at b <= 10 (``b_bound``), within 2 minutes;
 * a path of 12 and a star of 10 followers (the example's K, G, rho, T; follower 1 pinned),
   ``"max_delta_theta"`` within 2 minutes each;
 * a ring of 1000 followers, ``"max_delta_theta"`` within 5 minutes (the search's time limit
-  4.5 minutes, the final certification and the design after it);
+  4 minutes, the final certification and the design after it: about 35 s);
 * the path and the star, ``"min_b"`` at their box 0.05 (kappa_a = 0.001);
 * the example's trade-off front (``lmi_ptc.robust.codesign_front``) at the boxes
   ``FRONT_BOXES``, each design simulated on the paper's manipulators from the paper's initial
@@ -34,14 +35,15 @@ from lmi_ptc._results import markdown_cell
 SECTION = "gain co-design"
 SCRIPT = "bench_codesign.py"
 JOURNAL = RESULTS / "codesign_rows.jsonl"
-#: (network, N, objective, search time limit in s, target in s)
-CASES = [("example", 4, "max_delta_theta", 110.0, 120.0),
-         ("example", 4, "min_b", 110.0, 120.0),
-         ("path", 12, "max_delta_theta", 110.0, 120.0),
-         ("star", 10, "max_delta_theta", 110.0, 120.0),
-         ("ring", 1000, "max_delta_theta", 270.0, 300.0),
-         ("path", 12, "min_b", 110.0, 120.0),
-         ("star", 10, "min_b", 110.0, 120.0)]
+#: (network, N, objective, bound on b or None, search time limit in s)
+CASES = [("example", 4, "max_delta_theta", None, 110.0),
+         ("example", 4, "min_b", None, 110.0),
+         ("example", 4, "max_delta_theta", 10.0, 110.0),
+         ("path", 12, "max_delta_theta", None, 110.0),
+         ("star", 10, "max_delta_theta", None, 110.0),
+         ("ring", 1000, "max_delta_theta", None, 240.0),
+         ("path", 12, "min_b", None, 110.0),
+         ("star", 10, "min_b", None, 110.0)]
 #: The example's trade-off front: its boxes and each box's evaluations.
 FRONT_BOXES = (0.05, 0.1, 0.2, 0.3, 0.4)
 FRONT_EVALUATIONS = 40
@@ -57,11 +59,11 @@ def problem(network, N):
                             0.05, [1.8, 0.19], 2.0)
 
 
-def codesign_row(network, N, objective, time_limit):
+def codesign_row(network, N, objective, b_bound, time_limit):
     from lmi_ptc import codesign
     from lmi_ptc.robust import constant_theta_limit
     pb = problem(network, N)
-    r = codesign(pb, objective=objective, time_limit=time_limit, kappa_a=0.001)
+    r = codesign(pb, objective=objective, time_limit=time_limit, kappa_a=0.001, b_bound=b_bound)
     row = {"start": r.start_value, "value": r.value, "residual": r.residual,
            "K": r.K.ravel().tolist(), "G": r.G.ravel().tolist(),
            "evaluations": r.n_evaluations, "sdps": r.n_sdps, "time_s": r.wall_time,
@@ -69,7 +71,7 @@ def codesign_row(network, N, objective, time_limit):
            "design_b": None if r.design is None else r.design.b,
            "design_kappa_b": None if r.design is None else r.design.kappa_b,
            "design_certified": None if r.design is None else r.design.certified}
-    if objective == "max_delta_theta" and N <= 12:
+    if objective == "max_delta_theta" and b_bound is None and N <= 12:
         limit = constant_theta_limit(r.codesigned, model="real", profile="uniform")
         row["constant_theta_limit"] = limit.max_delta_theta
     row["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -128,6 +130,7 @@ def _cell(x, spec=".4g"):
 
 
 COLUMNS = [("network", "network", "s"), ("N", "N", "d"), ("objective", "objective", "s"),
+           ("b bound", "b_bound", ".4g"),
            ("paper's gains", "start", ".6g"), ("co-designed", "value", ".6g"),
            ("residual", "residual", ".1e"), ("K", "K", ".4g"), ("G", "G", ".4g"),
            ("constant-theta limit", "constant_theta_limit", ".4g"),
@@ -147,8 +150,8 @@ def table(rows):
 
 def targets(rows):
     def row(network, objective):
-        return next((r for r in rows if r["network"] == network and r["objective"] == objective),
-                    {})
+        return next((r for r in rows if r["network"] == network and r["objective"] == objective
+                     and r.get("b_bound") is None), {})
     widest, least, ring = (row("example", "max_delta_theta"), row("example", "min_b"),
                            row("ring", "max_delta_theta"))
 
@@ -178,12 +181,12 @@ def main(argv=None):
     args = parser.parse_args(argv)
     rows = ([json.loads(line) for line in JOURNAL.read_text().splitlines()]
             if args.resume and JOURNAL.exists() else [])
-    for network, N, objective, limit, _ in CASES:
-        key = {"network": network, "N": N, "objective": objective}
+    for network, N, objective, b_bound, limit in CASES:
+        key = {"network": network, "N": N, "objective": objective, "b_bound": b_bound}
         if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
             continue
         t0 = time.perf_counter()
-        r = dict(key, **run_in_fresh_process(codesign_row, network, N, objective, limit,
+        r = dict(key, **run_in_fresh_process(codesign_row, network, N, objective, b_bound, limit,
                                              timeout=args.row_timeout))
         rows.append(r)
         _journal(rows)

@@ -250,6 +250,8 @@ _CODESIGN = {
                    check=positive_real),
     "b_max": Key(_NUM, "1e8", "the largest b the least-b searches try, > 0",
                  check=positive_real),
+    "b_bound": Key(_NUM, "none (b free)", 'objective "max_delta_theta": the widest certified '
+                   "box at b <= b_bound, >= T", check=positive_real),
     "max_evaluations": Key((int,), "300", "certified evaluations the search may spend, >= 1",
                            check=positive_int),
     "n_samples": Key((int,), "16", "points of the global start besides the problem's gains, "
@@ -636,9 +638,10 @@ def codesign_from_config(config, problem=None, *, progress=None):
     if boxes is None:
         return codesign(problem, progress=progress, **options)
     objective = options.pop("objective", "min_b")
-    if objective != "min_b":
+    if objective != "min_b" or "b_bound" in options:
         raise ConfigError(f"[codesign] front co-designs the least b at each box; objective "
-                          f"must be 'min_b' with it, got {objective!r}")
+                          f"must be 'min_b' and b_bound is not taken with it (got objective "
+                          f"{objective!r}, b_bound {options.get('b_bound')!r})")
     plant, x0 = (_plant_and_x0(config["simulation"], problem) if "simulation" in config
                  else (None, None))
     return codesign_front(problem, boxes, plant=plant, x0=x0, progress=progress, **options)

@@ -138,6 +138,28 @@ def test_no_time_keeps_the_problems_gains_certified():
     assert r.plot() is not None
 
 
+@pytest.fixture(scope="module")
+def widest_at_b():
+    return codesign(PB, objective="max_delta_theta", b_bound=10.0, n_samples=4,
+                    max_evaluations=16)
+
+
+@pytest.mark.slow
+def test_widest_box_at_bounded_b_improves_and_its_design_holds_at_every_vertex(widest_at_b):
+    """b <= 10: the certificate is the least-b design at the certified box, rechecked here on
+    its assembled P at every vertex; 1 % wider, the least b exceeds the bound."""
+    r = widest_at_b
+    assert r.success and r.b_bound == 10.0 and r.value > r.start_value > 0
+    assert "b <= 10" in r.summary()
+    d = r.certificate
+    assert d.certified and d.b <= 10.0 and np.all(d.delta_theta == r.value)
+    residuals = vertex_residuals(r.codesigned, d.P.toarray(), d.b, d.kappa_a, d.delta_theta)
+    assert np.all(residuals <= CERTIFICATE_RTOL)
+    wider = min_b_gevp(r.codesigned, delta_theta=1.01 * r.value, model="real",
+                       method="eigenbasis", kappa_a=d.kappa_a, strict=False)
+    assert not (wider.certified and wider.b <= 10.0)
+
+
 @pytest.fixture
 def no_sdp(monkeypatch):
     """Any certified evaluation fails the test: the errors come before any SDP."""
@@ -155,6 +177,9 @@ def no_sdp(monkeypatch):
     ({"max_evaluations": 2.5}, "max_evaluations"),
     ({"n_samples": -1}, "n_samples"),
     ({"kappa_a": 0.0}, "kappa_a"),
+    ({"b_bound": float("nan")}, "b_bound"),
+    ({"b_bound": 1.0}, "b_bound = 1 must be at least T"),
+    ({"b_bound": 10.0, "objective": "min_b"}, "b_bound bounds the b"),
 ])
 def test_bad_inputs_are_refused_before_any_sdp(no_sdp, kwargs, match):
     with pytest.raises(ModelError, match=match):
@@ -251,6 +276,8 @@ def test_codesign_command_prints_json_with_provenance_and_saves_the_figure(tmp_p
     ("front = [0.1, 1.5]\n", "front"),
     ("max_evaluations = 2.5\n", "max_evaluations"),
     ("front = [0.1]\nobjective = \"max_delta_theta\"\n", "front co-designs the least b"),
+    ("front = [0.1]\nb_bound = 10\n", "front co-designs the least b"),
+    ("b_bound = 1\n", "b_bound = 1 must be at least T"),
 ])
 def test_codesign_command_refuses_bad_configurations(tmp_path, capsys, no_sdp, text, match):
     from lmi_ptc.cli import main

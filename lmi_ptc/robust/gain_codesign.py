@@ -14,8 +14,9 @@ value), but cheap: a few small SDPs per eigenvalue of Lbar. The co-design theref
    the evaluation budget or the time limit is spent.
 
 Each evaluation is :func:`lmi_ptc.robust.certified_delta_theta` (``"max_delta_theta"``, b free:
-quadratic stability) or :func:`lmi_ptc.robust.min_b_gevp` (``"min_b"``, at the problem's box and
-kappa_a) of the real loop with ``method="eigenbasis"``, at the relative width ``CODESIGN_RTOL``;
+quadratic stability), :func:`box_at_b` (``"max_delta_theta"`` with ``b_bound``) or
+:func:`lmi_ptc.robust.min_b_gevp` (``"min_b"``, at the problem's box and kappa_a) of the real
+loop with ``method="eigenbasis"``, at the relative width ``CODESIGN_RTOL``;
 the result's gains are certified again at the searches' defaults, and the design
 :func:`lmi_ptc.robust.design_real_loop` is built on them.
 
@@ -81,6 +82,8 @@ class CodesignResult(Result):
     gain_bound : (2n,) ndarray
         The bound on each entry's magnitude, K's entries first.
     b_max : float
+    b_bound : float or None
+        The bound on b of ``"max_delta_theta"`` (None: b free).
     evaluated_gains : (k, 2n) ndarray
         Every point evaluated, in order (K's entries, then G's).
     evaluated_values : (k,) ndarray
@@ -112,6 +115,7 @@ class CodesignResult(Result):
     design_note: str
     gain_bound: np.ndarray
     b_max: float
+    b_bound: object
     evaluated_gains: np.ndarray
     evaluated_values: np.ndarray
     phases: tuple
@@ -122,12 +126,17 @@ class CodesignResult(Result):
 
     _repr_fields = ("objective", "value", "start_value", "n_evaluations", "model")
 
+    def _what(self):
+        if self.b_bound is not None:
+            return f"certified uniform box delta_theta at b <= {self.b_bound:g}"
+        return _WHAT[self.objective]
+
     @property
     def n_evaluations(self):
         return int(self.evaluated_values.size)
 
     def summary(self):
-        what = _WHAT[self.objective]
+        what = self._what()
         lines = [
             f"Gain co-design of the real loop ({what}; eigenbasis method): "
             f"{'certified' if self.success else 'NOT certified'}",
@@ -169,7 +178,7 @@ class CodesignResult(Result):
         best = _best_so_far(self.evaluated_values, self.objective)
         ax.plot(k, best, "-", color="k", lw=1, label="best so far")
         ax.set_xlabel("certified evaluation")
-        ax.set_ylabel(_WHAT[self.objective])
+        ax.set_ylabel(self._what())
         if self.objective == "min_b":
             set_log_axis(ax, "y", narrow_ratio=100.0)
         ax.set_title("gain co-design of the real loop (every point certified)",
@@ -200,10 +209,11 @@ class _Evaluator:
     the search; ``loss`` is what Nelder-Mead minimizes (``-delta`` or ``b``; +inf where nothing
     is certified or the gains are not Hurwitz)."""
 
-    def __init__(self, problem, objective, kappa_a, b_max, spectrum, budget, deadline, report):
-        self.problem, self.objective, self.kappa_a = problem, objective, kappa_a
-        self.b_max, self.spectrum, self.report = b_max, spectrum, report
-        self.budget, self.deadline = budget, deadline
+    def __init__(self, problem, options, deadline, report):
+        self.problem, self.objective, self.kappa_a = problem, options.objective, options.kappa_a
+        self.b_max, self.spectrum, self.report = options.b_max, options.spectrum, report
+        self.b_bound, self.budget, self.deadline = (options.b_bound, options.max_evaluations,
+                                                    deadline)
         self.cache, self.gains, self.values, self.phases = {}, [], [], []
         self.phase, self.n_sdps = "start", 0
 
@@ -240,7 +250,8 @@ class _Evaluator:
         if candidate is None:
             return float("nan"), float("nan"), None, None
         value, residual, cert, n = certified_objective(
-            candidate, self.objective, self.kappa_a, self.b_max, self.spectrum, rtol)
+            candidate, self.objective, self.kappa_a, self.b_max, self.spectrum, rtol,
+            self.b_bound)
         self.n_sdps += n
         return value, residual, cert, candidate
 
@@ -265,13 +276,53 @@ def with_gains(problem, gains):
         return None
 
 
-def certified_objective(problem, objective, kappa_a, b_max, spectrum, rtol):
+def box_at_b(problem, b, kappa_a, spectrum, rtol):
+    """``(box, residual, SDPs)``: the largest uniform box at which the real loop's robust decay
+    LMI (9.2) holds at this b, by the eigenbasis method (a bisection on the box to the relative
+    width ``rtol``; the LMI at fixed b only gets harder as the box grows); NaN when it fails at
+    the box 0."""
+    from .spectral import SpectralForm, SpectralGevpLmi, spectral_set
+    sset = spectral_set(problem.network, spectrum)
+    n_sdps = 0
+
+    def holds(box):
+        nonlocal n_sdps
+        step, infos, _, _ = SpectralGevpLmi(SpectralForm(problem, box, kappa_a, "real",
+                                                         sset)).step(b)
+        n_sdps += len(infos)
+        return step.certified, step.residual
+    ok, residual = holds(0.0)
+    if not ok:
+        return float("nan"), float("nan"), n_sdps
+    lo, hi = 0.0, 1.0
+    while hi - lo > rtol * max(lo, rtol):
+        mid = np.sqrt(lo * hi) if lo > 0 and hi > 4 * lo else 0.5 * (lo + hi)
+        ok, r = holds(mid)
+        if ok:
+            lo, residual = mid, r
+        else:
+            hi = mid
+    return lo, residual, n_sdps
+
+
+def certified_objective(problem, objective, kappa_a, b_max, spectrum, rtol, b_bound=None):
     """``(value, residual, certificate, SDPs)`` of the real loop of ``problem`` by the eigenbasis
-    method: the certified uniform box (b free) or the least certified b at the problem's box
-    (NaN when none)."""
+    method: the certified uniform box (b free, or at ``b <= b_bound``) or the least certified b
+    at the problem's box (NaN when none). The certificate of a box at ``b <= b_bound`` is the
+    least-b design there (:func:`lmi_ptc.robust.min_b_gevp`) when ``rtol`` is the final one,
+    else None."""
     from .gevp import min_b_gevp
     from .sensitivity import certified_delta_theta
     from .spectral import stability_residual
+    if objective == "max_delta_theta" and b_bound is not None:
+        box, residual, n = box_at_b(problem, b_bound, kappa_a, spectrum, rtol)
+        if not box > 0 or rtol > SCALE_RTOL:
+            return box, residual, None, n
+        d = min_b_gevp(problem, delta_theta=box, kappa_a=kappa_a, method="eigenbasis",
+                       model="real", b_max=b_bound, strict=False, spectrum=spectrum)
+        if not (d.certified and d.b <= b_bound):
+            return float("nan"), float("nan"), d, n + len(d.solves)
+        return box, float(d.certificates["robust_decay"]), d, n + len(d.solves)
     if objective == "max_delta_theta":
         r = certified_delta_theta(problem, method="eigenbasis", profile="uniform", model="real",
                                   design=False, rtol=rtol, spectrum=spectrum)
@@ -391,20 +442,30 @@ class _Options(NamedTuple):
     seed: int
     time_limit: object
     spectrum: str
+    b_bound: object
 
 
 def _checked(problem, objective, gain_bound, kappa_a, b_max, max_evaluations, n_samples, seed,
-             time_limit, spectrum):
+             time_limit, spectrum, b_bound=None):
     """The arguments of :func:`codesign`, checked (before any SDP)."""
     check_problem(problem)
+    objective = one_of(objective, "objective", OBJECTIVES)
+    if b_bound is not None:
+        b_bound = positive_real(b_bound, "b_bound")
+        if objective != "max_delta_theta":
+            raise ModelError(f"b_bound bounds the b of objective 'max_delta_theta'; 'min_b' "
+                             f"takes b_max. Got b_bound = {b_bound:g} with {objective!r}")
+        if b_bound < problem.T:
+            raise ModelError(f"b_bound = {b_bound:g} must be at least T = {problem.T:g} "
+                             f"(every design has b >= T)")
     return _Options(
-        objective=one_of(objective, "objective", OBJECTIVES),
+        objective=objective,
         bound=_check_bound(gain_bound, problem.n), kappa_a=positive_real(kappa_a, "kappa_a"),
         b_max=positive_real(b_max, "b_max"),
         max_evaluations=positive_int(max_evaluations, "max_evaluations"),
         n_samples=integer(n_samples, "n_samples", minimum=0),
         seed=integer(seed, "seed", minimum=0), time_limit=optional_time_limit(time_limit),
-        spectrum=check_spectrum(spectrum))
+        spectrum=check_spectrum(spectrum), b_bound=b_bound)
 
 
 def _hurwitz_starts(problem, bound, n_samples, seed):
@@ -417,21 +478,21 @@ def _hurwitz_starts(problem, bound, n_samples, seed):
     return start, samples
 
 
-def _design(codesigned, objective, value, kappa_a, b_max, spectrum):
+def _design(codesigned, value, options):
     """The real-loop design of the co-designed gains at the problem's box, or None and why."""
     from .real_loop import design_real_loop
     box = float(codesigned.delta_theta.max())
-    if objective == "max_delta_theta" and not box < value:
+    if options.objective == "max_delta_theta" and not box < value:
         return None, (f"the problem's box {box:g} is not below the certified box "
                       f"{format_value(value)}")
-    design = design_real_loop(codesigned, kappa_a=kappa_a, method="eigenbasis", b_max=b_max,
-                              strict=False, spectrum=spectrum)
+    design = design_real_loop(codesigned, kappa_a=options.kappa_a, method="eigenbasis",
+                              b_max=options.b_max, strict=False, spectrum=options.spectrum)
     return design, ""
 
 
 def codesign(problem, *, objective="max_delta_theta", gain_bound=50.0, kappa_a=DEFAULT_KAPPA_A,
              b_max=B_MAX, max_evaluations=CODESIGN_MAX_EVALUATIONS, n_samples=CODESIGN_SAMPLES,
-             seed=0, time_limit=None, spectrum="auto", progress=None):
+             seed=0, time_limit=None, spectrum="auto", b_bound=None, progress=None):
     """Co-design the gains K and G for the real loop's largest certified box or least certified
     b (docs/conventions.md §10).
 
@@ -466,6 +527,10 @@ def codesign(problem, *, objective="max_delta_theta", gain_bound=50.0, kappa_a=D
         Seconds the search may take (the final certification and the design come after).
     spectrum : {"auto", "eigenvalues", "interval"}
         How the eigenbasis method covers the spectrum of Lbar.
+    b_bound : float, optional
+        ``"max_delta_theta"`` only: the largest certified box at ``b <= b_bound`` (the robust
+        decay LMI at ``kappa_a``) instead of b free; its certificate is the least-b design at
+        that box.
     progress : None, bool or callable
         A report per evaluation (as the other long calls).
 
@@ -489,28 +554,26 @@ def codesign(problem, *, objective="max_delta_theta", gain_bound=50.0, kappa_a=D
     """
     t0 = time.perf_counter()
     checked = _checked(problem, objective, gain_bound, kappa_a, b_max, max_evaluations,
-                       n_samples, seed, time_limit, spectrum)
+                       n_samples, seed, time_limit, spectrum, b_bound)
     return _codesign(problem, checked, progress, t0)
 
 
 def _codesign(problem, options, progress, t0, also=()):
     """The search from the problem's gains, the samples and the gains ``also`` (each a vector
     of K's then G's entries, taken when within the bounds and Hurwitz)."""
-    objective, bound, kappa_a, b_max, max_evaluations, n_samples, seed, time_limit, spectrum = \
-        options
+    bound, n_samples, seed = options.bound, options.n_samples, options.seed
     start, samples = _hurwitz_starts(problem, bound, n_samples, seed)
     samples = [x for x in (_log_gains(g, bound) for g in also)
                if x is not None and with_gains(problem, 10.0 ** x) is not None] + samples
-    deadline = None if time_limit is None else t0 + time_limit
-    with reporter(progress, max_evaluations, "codesign") as report:
-        evaluator = _Evaluator(problem, objective, kappa_a, b_max, spectrum, max_evaluations,
-                               deadline, report)
+    deadline = None if options.time_limit is None else t0 + options.time_limit
+    with reporter(progress, options.max_evaluations, "codesign") as report:
+        evaluator = _Evaluator(problem, options, deadline, report)
         _search(evaluator, start, samples, bound)
         report.finish(f"{len(evaluator.values)} certified evaluations")
-    return _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0)
+    return _result(problem, evaluator, options, t0)
 
 
-def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
+def _result(problem, evaluator, options, t0):
     """The final certifications (the searches' default widths), the design and the result."""
     objective = evaluator.objective
     final_rtol = SCALE_RTOL if objective == "max_delta_theta" else B_RTOL
@@ -526,7 +589,7 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
         value, residual, cert = start_value, start_residual, start_cert
     success = _loss(value, objective) < np.inf
     design, note = (None, "no certified gains") if not success else _design(
-        codesigned, objective, value, kappa_a, b_max, spectrum)
+        codesigned, value, options)
     if design is not None:
         evaluator.n_sdps += len(design.solves)
     n = problem.n
@@ -536,8 +599,9 @@ def _result(problem, evaluator, bound, b_max, kappa_a, spectrum, t0):
         problem=problem, codesigned=codesigned, objective=objective, model="real",
         K=codesigned.K, G=codesigned.G, value=value, start_value=start_value,
         residual=residual, start_residual=start_residual, certificate=cert,
-        start_certificate=start_cert, design=design, design_note=note, gain_bound=bound,
-        b_max=b_max, evaluated_gains=np.array(evaluator.gains).reshape(-1, 2 * n),
+        start_certificate=start_cert, design=design, design_note=note,
+        gain_bound=options.bound, b_max=options.b_max, b_bound=options.b_bound,
+        evaluated_gains=np.array(evaluator.gains).reshape(-1, 2 * n),
         evaluated_values=np.array(evaluator.values, dtype=float),
         phases=tuple(evaluator.phases), n_sdps=evaluator.n_sdps,
         wall_time=time.perf_counter() - t0, success=bool(success), message=message)

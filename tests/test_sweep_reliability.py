@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 linux_only = pytest.mark.skipif(not Path("/proc/self/task").exists(),
                                 reason="finds worker processes through /proc")
 
-#: 5 x 24 = 120 rows of the paper's example, one design each, on 2 local-pool workers (enough
-#: that a sweep cannot finish between its third row and the test's interrupt)
+#: 5 x 24 = 120 rows of the paper's example, one design each, on 2 local-pool workers: a sweep
+#: of a few seconds, still running when the test's Ctrl-C follows its third row
 STUDY = """[problem]
 example = "paper"
 [grid]

@@ -240,6 +240,7 @@ def test_figure_checked_before_work(figure, fragment, tmp_path, capsys, nothing_
     assert nothing_runs == []
 
 
+@pytest.mark.slow
 def test_figure_folder_is_created(tmp_path, capsys):
     fig = tmp_path / "new" / "deeper" / "sim.svg"
     assert main(["simulate", str(_write(tmp_path, LINEAR)), "--figure", str(fig)]) == 0

@@ -120,6 +120,7 @@ def full_design(ring4):
     return design_real_loop(ring4, kappa_a=0.001, method="s-procedure")
 
 
+@pytest.mark.slow
 def test_least_b_equals_the_full_s_procedure(eig_design, full_design):
     """The least b at the box, eigenbasis against today's full S-procedure (per-follower
     multipliers): equal within the GEVP's b_rtol (1e-3), never above it."""
@@ -128,6 +129,7 @@ def test_least_b_equals_the_full_s_procedure(eig_design, full_design):
     assert eig_design.b == pytest.approx(full_design.b, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_eigenbasis_design_rechecked_on_its_assembled_P(ring4, eig_design):
     """The design's P assembled to a dense matrix: positive definite, the robust decay LMI at
     every vertex (eigenvalues here), failing at half its b; kappa_b bounds Young's term."""
@@ -225,6 +227,7 @@ def test_bad_inputs_of_the_eigenbasis_method():
         min_b_gevp(PB, method="eigen")
 
 
+@pytest.mark.slow
 def test_design_chart_points_are_the_blocks_limits_and_read_the_network():
     """Each chart point is its block's certified limit (the small-gain limit, computed here);
     charted at the example's own eigenvalues, the chart reads the network's certified box and
@@ -269,6 +272,7 @@ def test_an_eigenbasis_piece_beyond_the_memory_budget_is_refused():
         check_piece_memory("decay", 400, "real")
 
 
+@pytest.mark.slow
 def test_interval_cover_certifies_every_mu_of_the_enclosure():
     """spectrum="interval": the pieces cover the rigorous enclosure of the spectrum, and each
     piece's block holds on a grid of mu inside it (eigenvalues computed here); its box is at most
@@ -293,6 +297,7 @@ def test_interval_cover_certifies_every_mu_of_the_enclosure():
             assert np.linalg.eigvalsh(L)[-1] < 0
 
 
+@pytest.mark.slow
 def test_interval_cover_design_rechecked_on_its_assembled_P():
     pb = _problem(Network.ring(8), delta_theta=0.05)
     d = design_real_loop(pb, kappa_a=0.001, spectrum="interval")
@@ -302,6 +307,7 @@ def test_interval_cover_design_rechecked_on_its_assembled_P():
     assert np.all(vertex_residuals(pb, P, d.b, d.kappa_a, d.delta_theta) <= CERTIFICATE_RTOL)
 
 
+@pytest.mark.slow
 def test_ten_thousand_followers_from_their_sparse_laplacian():
     """A path of 10^4 followers, every one pinned, is stated from its sparse Laplacian and
     certified through an enclosure of its spectrum (in [1, 5]) with no dense N x N matrix: the

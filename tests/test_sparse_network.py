@@ -182,6 +182,7 @@ def test_sparse_input_refused_with_the_dense_message(adjacency):
     assert str(sparse.value) == str(dense.value)
 
 
+@pytest.mark.slow
 def test_graph_checks_run_on_sparse_data_at_scale():
     """Each check of 10^5 followers answers as for a small graph, without densifying (a dense
     10^5 x 10^5 adjacency would be refused by the memory budget)."""

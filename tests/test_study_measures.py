@@ -40,6 +40,7 @@ def test_robust_measures_computed_once_per_what_they_depend_on(paper, robust_cal
     assert [c[0] for c in robust_calls] == ["certified_delta_theta", "constant_theta_limit"] * 2
 
 
+@pytest.mark.slow
 def test_keyed_out_fields_do_not_change_the_robust_values(paper):
     """The cache's premise, without the cache: the values do not depend on T or rho."""
     from lmi_ptc.robust import certified_delta_theta, constant_theta_limit

@@ -43,7 +43,10 @@ from .studies import MEASURES
 from .studies.measures import ROBUST_METHODS as _ROBUST_METHODS  # the real loop's too
 from .studies.rows import TOPOLOGIES as _TOPOLOGIES
 from .robust.common import SPECTRUM_MODES as _SPECTRUM_MODES
-from .robust.gain_codesign import OBJECTIVES as _CODESIGN_OBJECTIVES
+# the co-design's own checks, so that a file and the library accept the same values
+from .robust.gain_codesign import (OBJECTIVES as _CODESIGN_OBJECTIVES,
+                                   check_boxes as _check_boxes,
+                                   gain_bound_values as _gain_bound_values)
 from .synthesis import METHODS as _SYNTHESIS_METHODS, OBJECTIVES as _OBJECTIVES
 
 if sys.version_info >= (3, 11):
@@ -224,28 +227,12 @@ _PLOTS = {
                           "an N axis in [grid])"),
 }
 
-def _boxes(value, name):
-    boxes = [v for v in value if isinstance(v, _NUM) and not isinstance(v, bool) and 0 < v < 1]
-    if not value or len(boxes) != len(value):
-        raise ModelError(f"{name} must be a list of numbers in (0, 1); got {value!r}")
-    return value
-
-
-def _gain_bound(value, name):
-    values = value if isinstance(value, list) else [value]
-    if not values or not all(isinstance(v, _NUM) and not isinstance(v, bool) and 0 < v < np.inf
-                             for v in values):
-        raise ModelError(f"{name} must be a positive number or a list of 2n of them; "
-                         f"got {value!r}")
-    return value
-
-
 _CODESIGN = {
     "objective": Key(_STR, '"max_delta_theta"', "the largest certified real-loop box with b "
                      'free, or "min_b", the least certified b at the problem\'s box',
                      choices=_CODESIGN_OBJECTIVES),
     "gain_bound": Key(_LIST + _NUM, "50", "the largest magnitude of each entry of K and G: one "
-                      "number, or 2n (K's entries, then G's)", check=_gain_bound),
+                      "number, or 2n (K's entries, then G's)", check=_gain_bound_values),
     "kappa_a": Key(_NUM, "0.001", "the decay rate of min_b and of the design, > 0",
                    check=positive_real),
     "b_max": Key(_NUM, "1e8", "the largest b the least-b searches try, > 0",
@@ -262,7 +249,7 @@ _CODESIGN = {
     "spectrum": Key(_STR, '"auto"', "how the eigenbasis method covers the spectrum of Lbar",
                     choices=_SPECTRUM_MODES),
     "front": Key(_LIST, "none", "boxes of a trade-off front (lmi_ptc.robust.codesign_front): "
-                 "the least b co-designed at each, each in (0, 1)", check=_boxes),
+                 "the least b co-designed at each, each in (0, 1)", check=_check_boxes),
 }
 
 #: section -> key -> :class:`Key`: every key of a configuration file.
@@ -645,4 +632,3 @@ def codesign_from_config(config, problem=None, *, progress=None):
     plant, x0 = (_plant_and_x0(config["simulation"], problem) if "simulation" in config
                  else (None, None))
     return codesign_front(problem, boxes, plant=plant, x0=x0, progress=progress, **options)
-

@@ -419,15 +419,32 @@ def _best(evaluator):
 
 # -- the driver ----------------------------------------------------------------------------------
 
+def gain_bound_values(value, name="gain_bound"):
+    """The entries of a gain bound, each finite and positive (the size is checked against n by
+    :func:`codesign`; the configuration files check their values with this too)."""
+    bound = real_array(value, name).ravel()
+    if bound.size == 0 or not np.all(np.isfinite(bound)) or np.any(bound <= 0):
+        raise ModelError(f"{name} must be one or more finite, positive numbers; got "
+                         f"{bound.tolist()}")
+    return bound
+
+
+def check_boxes(value, name="boxes"):
+    """The boxes of a trade-off front, increasing, each in (0, 1) (also the configuration files'
+    check of [codesign] front)."""
+    boxes = np.sort(real_array(value, name).ravel())
+    if boxes.size == 0 or not np.all((boxes > 0) & (boxes < 1)):
+        raise ModelError(f"{name} must be one or more numbers in (0, 1); got {boxes.tolist()}")
+    return boxes
+
+
 def _check_bound(gain_bound, n):
-    bound = real_array(gain_bound, "gain_bound").ravel()
+    bound = gain_bound_values(gain_bound)
     if bound.size == 1:
         bound = np.full(2 * n, bound[0])
     if bound.size != 2 * n:
         raise ModelError(f"gain_bound must be one number or 2n = {2 * n} numbers (K's entries, "
                          f"then G's); got {bound.size}")
-    if not np.all(np.isfinite(bound)) or np.any(bound <= 0):
-        raise ModelError(f"gain_bound must be finite and positive; got {bound.tolist()}")
     return bound
 
 
@@ -766,9 +783,7 @@ def codesign_front(problem, boxes, *, gain_bound=50.0, kappa_a=DEFAULT_KAPPA_A, 
     """
     t0 = time.perf_counter()
     check_problem(problem)
-    boxes = np.sort(real_array(boxes, "boxes").ravel())
-    if boxes.size == 0 or not np.all((boxes > 0) & (boxes < 1)):
-        raise ModelError(f"boxes must be one or more numbers in (0, 1); got {boxes.tolist()}")
+    boxes = check_boxes(boxes)
     options = _checked(problem, "min_b", gain_bound, kappa_a, b_max, max_evaluations,
                        n_samples, seed, time_limit, spectrum)
     _hurwitz_starts(problem, options.bound, options.n_samples, options.seed)   # before any SDP
@@ -777,47 +792,51 @@ def codesign_front(problem, boxes, *, gain_bound=50.0, kappa_a=DEFAULT_KAPPA_A, 
         if x0.shape != (problem.N + 1, problem.n):
             raise ModelError(f"x0 must be (N + 1) x n = {problem.N + 1} x {problem.n} (the "
                              f"leader first); got shape {x0.shape}")
-    points, start_b, current = [], [], problem
+    points, own, current = [], [], problem
     with reporter(progress, boxes.size + bool(delta_limit), "front") as report:
         for box in boxes[::-1]:
             at_box = current.replace(delta_theta=float(box))
             points.insert(0, _codesign(at_box, options, None, time.perf_counter(),
                                        also=[_entries(problem)]))
-            start_b.insert(0, certified_objective(
-                problem.replace(delta_theta=float(box)), "min_b", options.kappa_a,
-                options.b_max, options.spectrum, B_RTOL)[0])
+            own.insert(0, _own_design(problem.replace(delta_theta=float(box)), options))
             current = points[0].codesigned
             report.step(f"box {box:g}: b {format_value(points[0].value)}")
         limit = _codesign(problem, options._replace(objective="max_delta_theta"), None,
                           time.perf_counter()) if delta_limit else None
         report.finish("front done")
-    peaks = _peaks(problem, points, plant, x0, kappa_a, b_max, spectrum)
+    start_b = [d.b if d.certified else float("nan") for d in own]
+    peaks = _peaks(points, own, plant, x0)
     b = np.array([p.value for p in points])
     success = bool(np.all(np.isfinite(b)))
     return CodesignFront(
         problem=problem, model="real", boxes=boxes, b=b, start_b=np.array(start_b),
         points=tuple(points), delta_limit=limit, peak_input=peaks[0], start_peak_input=peaks[1],
         simulations_ok=peaks[2],
-        n_sdps=sum(p.n_sdps for p in points) + (limit.n_sdps if limit is not None else 0),
+        n_sdps=(sum(p.n_sdps for p in points) + sum(len(d.solves) for d in own)
+                + (limit.n_sdps if limit is not None else 0)),
         wall_time=time.perf_counter() - t0, success=success,
         message="every box certified" if success else "some boxes not certified")
 
 
-def _peaks(problem, points, plant, x0, kappa_a, b_max, spectrum):
+def _own_design(problem, options):
+    """The real-loop design of the problem's own gains at its box: its least certified b is
+    the front's reference, and the design is simulated beside the co-designed one."""
+    from .real_loop import design_real_loop
+    return design_real_loop(problem, kappa_a=options.kappa_a, method="eigenbasis",
+                            b_max=options.b_max, strict=False, spectrum=options.spectrum)
+
+
+def _peaks(points, own, plant, x0):
     """``(peak |u| co-designed, peak |u| problem's gains, runs ok)`` of the adversary's runs."""
     m = len(points)
     peak, start_peak, ok = np.full(m, np.nan), np.full(m, np.nan), np.zeros(m, dtype=bool)
     if x0 is None:
         return peak, start_peak, ok
-    from .real_loop import design_real_loop
-    for i, point in enumerate(points):
+    for i, (point, design) in enumerate(zip(points, own)):
         if point.design is not None and point.design.certified:
             peak[i], ok[i] = _adversary_run(point.design, plant, x0)
-        own = design_real_loop(problem.replace(delta_theta=point.problem.delta_theta),
-                               kappa_a=kappa_a, method="eigenbasis", b_max=b_max, strict=False,
-                               spectrum=spectrum)
-        if own.certified:
-            start_peak[i] = _adversary_run(own, plant, x0)[0]
+        if design.certified:
+            start_peak[i] = _adversary_run(design, plant, x0)[0]
     return peak, start_peak, ok
 
 

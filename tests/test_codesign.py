@@ -215,7 +215,7 @@ def front():
     from lmi_ptc.examples import paper_initial_state
     from lmi_ptc.robust import codesign_front
     from lmi_ptc.simulation import robot_manipulators
-    return codesign_front(PB, [0.3, 0.1], max_evaluations=12, delta_limit=False,
+    return codesign_front(PB, [0.3, 0.1], max_evaluations=12, n_samples=2, delta_limit=False,
                           x0=paper_initial_state(), plant=robot_manipulators())
 
 
@@ -225,7 +225,7 @@ def test_front_is_monotone_no_worse_than_the_problems_gains_and_holds_at_every_v
     np.testing.assert_array_equal(f.boxes, [0.1, 0.3])
     assert f.success and f.model == "real" and f.delta_limit is None
     assert f.b[0] <= f.b[1] * (1 + 2e-3)
-    assert np.all(f.b <= f.start_b * (1 + 2e-3))
+    assert np.all(f.b <= f.start_b * (1 + 2e-3)) and np.all(f.b < f.start_b)   # improved
     for box, point in zip(f.boxes, f.points):
         d = point.design
         assert d.certified and np.all(d.delta_theta == box)
@@ -235,6 +235,29 @@ def test_front_is_monotone_no_worse_than_the_problems_gains_and_holds_at_every_v
     assert np.all(f.simulations_ok) and np.all(np.isfinite(f.peak_input))
     assert np.all(np.isfinite(f.start_peak_input))
     assert "box against b" in f.summary() and f.plot() is not None
+
+
+@pytest.mark.slow
+def test_front_reference_b_and_peak_inputs_against_other_computations(front):
+    """The problem's gains' b at each box against the full S-procedure (the 2nN-sized LMI), and
+    each reported peak input against max |u_k(t)| of a run made here."""
+    from lmi_ptc.examples import paper_initial_state
+    from lmi_ptc.robust import design_real_loop
+    from lmi_ptc.simulation import robot_manipulators
+    full = [min_b_gevp(PB.replace(delta_theta=box), model="real", method="s-procedure",
+                       kappa_a=front.points[0].design.kappa_a, strict=False).b
+            for box in front.boxes]
+    np.testing.assert_allclose(front.start_b, full, rtol=2e-3)
+
+    def peak(design):
+        run = simulate(design, robot_manipulators(), x0=paper_initial_state(),
+                       theta=AdversarialSensitivity(), t_end=PB.T, n_points=201)
+        return np.abs(run.u).max()
+    for i, (box, point) in enumerate(zip(front.boxes, front.points)):
+        assert front.peak_input[i] == pytest.approx(peak(point.design), rel=1e-9)
+        own = design_real_loop(PB.replace(delta_theta=box), kappa_a=point.design.kappa_a,
+                               method="eigenbasis", strict=False)
+        assert front.start_peak_input[i] == pytest.approx(peak(own), rel=1e-9)
 
 
 def test_front_bad_boxes_are_refused_before_any_sdp(no_sdp):

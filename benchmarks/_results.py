@@ -1,6 +1,7 @@
 """What every benchmark script records about the run, how it saves a table, and how it runs a
 row in a fresh process (shared by the benchmark scripts)."""
 
+import json
 import multiprocessing as mp
 import re
 import time
@@ -61,6 +62,26 @@ def _child(conn, fn, args):
     except Exception as exc:  # the row records the failure; the suite goes on
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     conn.close()
+
+
+def read_rows(journal, resume):
+    """The rows journaled in ``journal`` (a JSON-lines file) when ``resume`` and it exists, else
+    none: a benchmark run with ``--resume`` keeps the rows an interrupted run finished."""
+    return ([json.loads(line) for line in journal.read_text().splitlines()]
+            if resume and journal.exists() else [])
+
+
+def write_rows(journal, rows):
+    """Journal every row so far (JSON lines), after each row finishes."""
+    journal.parent.mkdir(exist_ok=True)
+    with journal.open("w") as fh:
+        for r in rows:
+            fh.write(json.dumps(r) + "\n")
+
+
+def find_row(rows, key):
+    """The first row whose fields include every item of ``key``, or None."""
+    return next((r for r in rows if all(r.get(k) == v for k, v in key.items())), None)
 
 
 def run_in_fresh_process(fn, *args, timeout=None, key=None):

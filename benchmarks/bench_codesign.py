@@ -24,11 +24,11 @@ finish; ``--resume`` keeps those.
 """
 
 import argparse
-import json
 import resource
 import time
 
-from _results import RESULTS, replace_docs_section, run_in_fresh_process, run_meta, save
+from _results import (RESULTS, find_row, read_rows, replace_docs_section, run_in_fresh_process,
+                      run_meta, save, write_rows)
 
 from lmi_ptc._results import markdown_cell
 
@@ -113,13 +113,6 @@ def front_table(row):
     return "\n".join(lines)
 
 
-def _journal(rows):
-    RESULTS.mkdir(exist_ok=True)
-    with JOURNAL.open("w") as fh:
-        for r in rows:
-            fh.write(json.dumps(r) + "\n")
-
-
 def _cell(x, spec=".4g"):
     if x is None:
         return "-"
@@ -179,23 +172,22 @@ def main(argv=None):
     parser.add_argument("--row-timeout", type=float, default=900.0)
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    rows = ([json.loads(line) for line in JOURNAL.read_text().splitlines()]
-            if args.resume and JOURNAL.exists() else [])
+    rows = read_rows(JOURNAL, args.resume)
     for network, N, objective, b_bound, limit in CASES:
         key = {"network": network, "N": N, "objective": objective, "b_bound": b_bound}
-        if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
+        if find_row(rows, key):
             continue
         t0 = time.perf_counter()
         r = dict(key, **run_in_fresh_process(codesign_row, network, N, objective, b_bound, limit,
                                              timeout=args.row_timeout))
         rows.append(r)
-        _journal(rows)
+        write_rows(JOURNAL, rows)
         print(f"  {key}: {r.get('start')} -> {r.get('value')} in "
               f"{time.perf_counter() - t0:.1f} s {r.get('error', '')}", flush=True)
     key = {"network": "example", "N": 4, "objective": "front"}
-    if not any(all(r.get(k) == v for k, v in key.items()) for r in rows):
+    if not find_row(rows, key):
         rows.append(dict(key, **run_in_fresh_process(front_row, timeout=args.row_timeout)))
-        _journal(rows)
+        write_rows(JOURNAL, rows)
         print(f"  front: {rows[-1].get('b')} {rows[-1].get('error', '')}", flush=True)
     front = next(r for r in rows if r["objective"] == "front")
     meta = run_meta()

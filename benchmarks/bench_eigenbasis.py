@@ -30,7 +30,8 @@ import resource
 import time
 
 import numpy as np
-from _results import RESULTS, replace_docs_section, run_in_fresh_process, run_meta, save
+from _results import (RESULTS, find_row, read_rows, replace_docs_section, run_in_fresh_process,
+                      run_meta, save, write_rows)
 
 from lmi_ptc._results import markdown_cell
 
@@ -158,24 +159,13 @@ def simulation_row(N, which):
 def run_simulation(rows, timeout):
     for N, which in ((1000, "corner+"), (1000, "corner-"), (100, "adversarial")):
         key = {"part": "simulation", "graph": "ring", "N": N, "what": which}
-        if _done(rows, key):
+        if find_row(rows, key):
             continue
         r = dict(key, **run_in_fresh_process(simulation_row, N, which, timeout=timeout))
         rows.append(r)
-        _journal(rows)
+        write_rows(JOURNAL, rows)
         print(f"  {key}: consensus {r.get('consensus')}, Lyapunov {r.get('lyapunov_ok')}, "
               f"{r.get('simulation_s')} s {r.get('error', '')}", flush=True)
-
-
-def _journal(rows):
-    RESULTS.mkdir(exist_ok=True)
-    with JOURNAL.open("w") as fh:
-        for r in rows:
-            fh.write(json.dumps(r) + "\n")
-
-
-def _done(rows, key):
-    return next((r for r in rows if all(r.get(k) == v for k, v in key.items())), None)
 
 
 def run_agreement(rows, timeout):
@@ -183,7 +173,7 @@ def run_agreement(rows, timeout):
     cases += [("random", 5 + s % 6, s) for s in range(10)]
     for graph, N, seed in cases:
         key = {"part": "agreement", "graph": graph, "N": N, "seed": seed}
-        if _done(rows, key):
+        if find_row(rows, key):
             continue
         r = dict(key)
         eig = run_in_fresh_process(agreement_row, graph, N, seed, "eigenbasis", timeout=timeout)
@@ -198,7 +188,7 @@ def run_agreement(rows, timeout):
                                            timeout=timeout)
                 r.update({f"{tag}_{k}": v for k, v in res.items()})
         rows.append(r)
-        _journal(rows)
+        write_rows(JOURNAL, rows)
         print(f"  {key}: {r.get('eig_certified')} / {r.get('full_certified')}, b "
               f"{r.get('eig_b')} / {r.get('full_b')}", flush=True)
 
@@ -210,11 +200,11 @@ def run_scale(rows, timeout):
               ("geometric", 1000, "theorem4")]
     for graph, N, what in cases:
         key = {"part": "scale", "graph": graph, "N": N, "what": what}
-        if _done(rows, key):
+        if find_row(rows, key):
             continue
         r = dict(key, **run_in_fresh_process(scale_row, graph, N, what, timeout=timeout))
         rows.append(r)
-        _journal(rows)
+        write_rows(JOURNAL, rows)
         print(f"  {key}: {r.get('certified')} in {r.get('certified_s')} s, "
               f"{r.get('peak_mb')} MB {r.get('error', '')}", flush=True)
 
@@ -291,7 +281,7 @@ def targets(rows):
                    if np.isfinite(_rel(r.get("eig_b"), r.get("full_b")))), default=float("nan"))
 
     def scale(graph, N, what="certified"):
-        return _done(rows, {"part": "scale", "graph": graph, "N": N, "what": what}) or {}
+        return find_row(rows, {"part": "scale", "graph": graph, "N": N, "what": what}) or {}
 
     def line(text, value, ok):
         return f"| {text} | {value} | {ok} |"
@@ -341,8 +331,7 @@ def main(argv=None):
     parser.add_argument("--row-timeout", type=float, default=900.0)
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    rows = ([json.loads(line) for line in JOURNAL.read_text().splitlines()]
-            if args.resume and JOURNAL.exists() else [])
+    rows = read_rows(JOURNAL, args.resume)
     if args.part in (None, "agreement"):
         run_agreement(rows, args.row_timeout)
     if args.part in (None, "scale"):

@@ -1,5 +1,5 @@
 """Checks shared by the tests and independent of the library's own code paths: the small-gain
-limit of one scalar uncertainty channel by a frequency sweep, and the real loop's robust decay LMI
+limit of one scalar uncertainty channel by a frequency sweep (and of an eigenvalue block), and the real loop's robust decay LMI
 rebuilt at every vertex of a box on a dense P."""
 
 import itertools
@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from lmi_ptc.error_systems import RealErrorSystem
+from lmi_ptc.error_systems import EigenvalueBlock, RealErrorSystem
 from lmi_ptc.model import he
 
 
@@ -27,6 +27,13 @@ def hinf_limit(M, e, f):
     r = minimize_scalar(lambda lw: -gain(np.exp(lw)), bounds=(lo, hi), method="bounded",
                         options={"xatol": 1e-12})
     return 1.0 / max(g.max(), -r.fun, gain(0.0))
+
+
+def block_limit(problem, model, mu):
+    """The small-gain limit of the eigenvalue block mu of ``model`` (b -> infinity): the largest
+    uniform box the block's quadratic stability can certify."""
+    A, H, F = EigenvalueBlock(problem, model, 1.0, mu).stability_system()
+    return hinf_limit(A, H, F)
 
 
 def vertex_residuals(problem, P, b, kappa_a, box, D2_factor=1.0):

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from lmi_ptc import ConsensusProblem, ModelError, Network, codesign, to_json
-from lmi_ptc.error_systems import EigenvalueBlock
 from lmi_ptc.examples import paper_problem
 from lmi_ptc.robust import certified_delta_theta, constant_theta_limit, min_b_gevp
 from lmi_ptc.robust import gain_codesign as codesign_module
@@ -15,7 +14,7 @@ from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, Int
                                 simulate)
 from lmi_ptc.tolerances import CERTIFICATE_RTOL
 
-from independent_checks import hinf_limit, vertex_residuals
+from independent_checks import block_limit, vertex_residuals
 
 PB = paper_problem()
 
@@ -61,8 +60,7 @@ def test_widest_box_is_every_blocks_small_gain_limit(widest):
     full-block multiplier is the small-gain limit 1 / ||f (sI - M)^-1 e||_inf of each eigenvalue
     block; the network's box is the least over Lbar's eigenvalues, for both gains."""
     for problem, value in ((PB, widest.start_value), (widest.codesigned, widest.value)):
-        limits = [hinf_limit(*EigenvalueBlock(problem, "real", 1.0, mu).stability_system())
-                  for mu in problem.network.eigenvalues]
+        limits = [block_limit(problem, "real", mu) for mu in problem.network.eigenvalues]
         assert value <= min(limits) * (1 + 1e-9)
         np.testing.assert_allclose(value, min(limits), rtol=2e-3)
 

@@ -21,7 +21,7 @@ from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, Int
                                 simulate)
 from lmi_ptc.tolerances import CERTIFICATE_RTOL
 
-from independent_checks import hinf_limit, vertex_residuals
+from independent_checks import block_limit, vertex_residuals
 
 PB = paper_problem()
 
@@ -41,12 +41,6 @@ def _eigen_transform(problem, q):
             for a in range(n):
                 T[i * q * n + j * n + a, j * n * N:(j + 1) * n * N] = W[:, i * n + a]
     return T
-
-
-def _block_limit(problem, model, mu):
-    block = EigenvalueBlock(problem, model, 1.0, mu)
-    A, H, F = block.stability_system()
-    return hinf_limit(A, H, F)
 
 
 @pytest.mark.parametrize("model", ["real", "paper"])
@@ -83,12 +77,12 @@ def test_a_block_is_the_error_system_of_one_follower_pinned_with_weight_mu():
 
 
 @pytest.mark.parametrize("model", ["real", "paper"])
-def test_certified_box_is_the_least_block_limit(model):
+def test_certified_box_is_the_leastblock_limit(model):
     """The network's certified box equals the least of its eigenvalues' small-gain limits (an
     independent computation, frequency domain), within the bisection's tolerance."""
     pb = _problem(Network.path(6))
     r = certified_delta_theta(pb, model=model, design=False, rtol=1e-5)
-    exact = min(_block_limit(pb, model, mu) for mu in pb.network.eigenvalues)
+    exact = min(block_limit(pb, model, mu) for mu in pb.network.eigenvalues)
     assert r.method == "eigenbasis" and r.spectrum.mode == "eigenvalues"
     assert r.max_delta_theta <= exact * (1 + 1e-9)
     assert r.max_delta_theta == pytest.approx(exact, rel=1e-3)
@@ -100,7 +94,7 @@ def test_block_limit_down_to_small_eigenvalues(mu):
     solved in its modal coordinates, is the small-gain limit to 1e-3."""
     pb = _problem(Network(np.zeros((1, 1)), [mu]))
     r = certified_delta_theta(pb, model="real", profile="uniform", design=False, rtol=1e-5)
-    exact = _block_limit(PB, "real", mu)
+    exact = block_limit(PB, "real", mu)
     assert r.max_delta_theta <= exact * (1 + 1e-9)
     assert r.max_delta_theta == pytest.approx(exact, rel=1e-3)
 
@@ -235,7 +229,7 @@ def test_design_chart_points_are_the_blocks_limits_and_read_the_network():
     from lmi_ptc.robust import design_chart
     lam = PB.network.eigenvalues
     chart = design_chart(PB, mu=lam, box=0.1)
-    exact = np.array([_block_limit(PB, "real", m) for m in lam])
+    exact = np.array([block_limit(PB, "real", m) for m in lam])
     np.testing.assert_allclose(chart.delta_star, exact, rtol=1e-3)
     assert np.all(chart.delta_star <= exact * (1 + 1e-9)) and np.all(chart.delta_residual < 0)
     assert np.all(chart.b_residual <= CERTIFICATE_RTOL)
@@ -318,6 +312,6 @@ def test_ten_thousand_followers_from_their_sparse_laplacian():
     box = net.enclosure
     assert r.method == "eigenbasis" and r.spectrum.mode == "interval"
     assert r.spectrum.lower == box.lower and 1.0 - 1e-9 <= box.lower
-    limits = [_block_limit(pb, "real", mu) for mu in np.linspace(box.lower, box.upper, 9)]
+    limits = [block_limit(pb, "real", mu) for mu in np.linspace(box.lower, box.upper, 9)]
     assert 0.99 * min(limits) <= r.max_delta_theta <= min(limits) * (1 + 1e-9)
     assert "lbar" not in net.__dict__ and "_eig" not in net.__dict__   # nothing dense built

@@ -40,7 +40,7 @@ __all__ = [
     "EIGENBASIS_DENSE_APPLY_MAX",
     # gain co-design
     "CODESIGN_DECADES", "CODESIGN_SAMPLES", "CODESIGN_MAX_EVALUATIONS", "CODESIGN_RTOL",
-    "CODESIGN_XATOL",
+    "CODESIGN_XATOL", "CODESIGN_KEY_DECIMALS",
     # simulation
     "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
@@ -354,6 +354,10 @@ CODESIGN_MAX_EVALUATIONS = 300
 CODESIGN_RTOL = 1e-3
 #: The local polish stops when its simplex is this small in the log coordinates of the gains.
 CODESIGN_XATOL = 1e-3
+#: Gains whose log10 coordinates agree to this many decimals are one point of the search (one
+#: certified evaluation, cached); the problem's own gains, whose coordinates round-trip only to
+#: that accuracy, are kept exact when the search's best is that point.
+CODESIGN_KEY_DECIMALS = 9
 
 # -- simulation -------------------------------------------------------------------------------
 

@@ -38,8 +38,9 @@ from .._results import Result, format_value
 from .._validation import (check_problem, integer, one_of, optional_time_limit, positive_int,
                            positive_real, real_array)
 from ..exceptions import ModelError, NotHurwitzError
-from ..tolerances import (B_MAX, B_RTOL, CODESIGN_DECADES, CODESIGN_MAX_EVALUATIONS,
-                          CODESIGN_RTOL, CODESIGN_SAMPLES, CODESIGN_XATOL, SCALE_RTOL)
+from ..tolerances import (B_MAX, B_RTOL, CODESIGN_DECADES, CODESIGN_KEY_DECIMALS,
+                          CODESIGN_MAX_EVALUATIONS, CODESIGN_RTOL, CODESIGN_SAMPLES,
+                          CODESIGN_XATOL, SCALE_RTOL)
 from .common import DEFAULT_KAPPA_A, check_spectrum
 
 __all__ = ["OBJECTIVES", "CodesignResult", "codesign", "CodesignFront", "codesign_front"]
@@ -226,7 +227,7 @@ class _Evaluator:
                 or (self.deadline is not None and time.perf_counter() > self.deadline))
 
     def loss(self, x):
-        key = tuple(np.round(np.asarray(x, dtype=float), 9))
+        key = _key(x)
         if key not in self.cache:
             if self.exhausted():
                 raise _Spent
@@ -241,7 +242,7 @@ class _Evaluator:
 
     def loss_of(self, x):
         """The cached loss of a point already evaluated (+inf for one the budget cut off)."""
-        return self.cache.get(tuple(np.round(np.asarray(x, dtype=float), 9)), np.inf)
+        return self.cache.get(_key(x), np.inf)
 
     def certify(self, gains, rtol):
         """``(value, residual, certificate, problem)`` of the gains (NaN value, None certificate
@@ -254,6 +255,11 @@ class _Evaluator:
             self.b_bound)
         self.n_sdps += n
         return value, residual, cert, candidate
+
+
+def _key(x):
+    """The cache key of a point of the search (log10 coordinates of the gains)."""
+    return tuple(np.round(np.asarray(x, dtype=float), CODESIGN_KEY_DECIMALS))
 
 
 class _Spent(Exception):
@@ -597,8 +603,11 @@ def _result(problem, evaluator, options, t0):
     own = _entries(problem)
     start_value, start_residual, start_cert, _ = evaluator.certify(own, final_rtol)
     best = _best(evaluator)
-    # the start's log coordinates round-trip to within 1e-9: keep the problem's own gains exact
-    gains = own if best is None or np.allclose(best, own, rtol=1e-8, atol=0) else best
+    # the start's log coordinates round-trip only to CODESIGN_KEY_DECIMALS: keep the problem's
+    # own gains exact (10^(10^-d) - 1 < 10^(1 - d) relative)
+    same = best is not None and np.allclose(best, own, rtol=10.0 ** (1 - CODESIGN_KEY_DECIMALS),
+                                            atol=0)
+    gains = own if best is None or same else best
     value, residual, cert, codesigned = evaluator.certify(gains, final_rtol)
     if codesigned is None or _loss(value, objective) > _loss(start_value, objective):
         # certified at the final width, the search's best is no better than the start: keep it

@@ -115,7 +115,8 @@ def scale_row(graph, N, what):
     out = {"problem_s": t_problem, "certified": cert.max_delta_theta,
            "spectrum": cert.spectrum.mode, "lower": cert.spectrum.lower,
            "upper": cert.spectrum.upper, "sdps": len(cert.statuses),
-           "certified_s": time.perf_counter() - t0}
+           "certified_s": time.perf_counter() - t0,
+           "cert_pieces": None if cert.Pc_stability is None else len(cert.Pc_stability.pieces)}
     if what != "certified":
         box = 0.5 * cert.max_delta_theta
         t1 = time.perf_counter()
@@ -157,7 +158,8 @@ def simulation_row(N, which):
 
 
 def run_simulation(rows, timeout):
-    for N, which in ((1000, "corner+"), (1000, "corner-"), (100, "adversarial")):
+    for N, which in ((1000, "corner+"), (1000, "corner-"), (100, "adversarial"),
+                     (1000, "adversarial")):
         key = {"part": "simulation", "graph": "ring", "N": N, "what": which}
         if find_row(rows, key):
             continue
@@ -168,12 +170,32 @@ def run_simulation(rows, timeout):
               f"{r.get('simulation_s')} s {r.get('error', '')}", flush=True)
 
 
-def run_agreement(rows, timeout):
+def refresh_certified_box(row, timeout):
+    """A journaled agreement row with its eigenbasis box recomputed by today's code, the full
+    S-procedure's columns and both least b (at the journaled half box, ``eig_box``) kept: the
+    eigenbasis method's scale search changed (affine pieces), its GEVP and the full forms did
+    not."""
+    eig = run_in_fresh_process(agreement_row, row["graph"], row["N"], row["seed"], "eigenbasis",
+                               timeout=timeout)
+    for k in ("certified", "certified_s", "sdps", "error"):
+        row.pop(f"eig_{k}", None)
+        if k in eig:
+            row[f"eig_{k}"] = eig[k]
+    row["eig_refreshed"] = run_meta()["date"]
+
+
+def run_agreement(rows, timeout, refresh=False):
     cases = [(g, N, 0) for g in ("path", "ring", "star") for N in AGREEMENT_NS]
     cases += [("random", 5 + s % 6, s) for s in range(10)]
     for graph, N, seed in cases:
         key = {"part": "agreement", "graph": graph, "N": N, "seed": seed}
-        if find_row(rows, key):
+        old = find_row(rows, key)
+        if old and refresh:
+            refresh_certified_box(old, timeout)
+            write_rows(JOURNAL, rows)
+            print(f"  {key}: refreshed {old.get('eig_certified')} / "
+                  f"{old.get('full_certified')}", flush=True)
+        if old:
             continue
         r = dict(key)
         eig = run_in_fresh_process(agreement_row, graph, N, seed, "eigenbasis", timeout=timeout)
@@ -259,6 +281,7 @@ SCALE_COLUMNS = [
     ("[lower, upper]", "l", lambda r: f"[{r['lower']:.3g}, {r['upper']:.3g}]"
      if r.get("lower") is not None else "-"),
     ("certified box", "r", _num("certified")), ("SDPs", "r", _num("sdps")),
+    ("its pieces", "r", _num("cert_pieces")),
     ("problem (s)", "r", _num("problem_s", ".2f")),
     ("certified (s)", "r", _num("certified_s", ".2f")),
     ("design (s)", "r", _num("design_s", ".2f")), ("b", "r", _num("b")),
@@ -325,15 +348,32 @@ def targets(rows):
     return "\n".join(lines)
 
 
+def refreshed_note(rows):
+    """What ``--refresh-eigenbasis`` recomputed, if it ran."""
+    dates = sorted({r["eig_refreshed"] for r in rows if r.get("eig_refreshed")})
+    if not dates:
+        return ""
+    return (f" The agreement rows' eigenbasis boxes were recomputed on {', '.join(dates)} (affine "
+            "pieces, docs/conventions.md §9); their full S-procedure columns and both least b "
+            "are from the first run, at its half box.")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("agreement", "scale", "simulation"), default=None)
     parser.add_argument("--row-timeout", type=float, default=900.0)
     parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--refresh-eigenbasis", action="store_true",
+                        help="with --resume: recompute the eigenbasis columns of the journaled "
+                             "rows (the agreement part's certified box; every scale and "
+                             "simulation row), keeping the full S-procedure's")
     args = parser.parse_args(argv)
     rows = read_rows(JOURNAL, args.resume)
+    if args.refresh_eigenbasis:
+        rows[:] = [r for r in rows if r["part"] == "agreement" or
+                   (args.part is not None and r["part"] != args.part)]
     if args.part in (None, "agreement"):
-        run_agreement(rows, args.row_timeout)
+        run_agreement(rows, args.row_timeout, args.refresh_eigenbasis)
     if args.part in (None, "scale"):
         run_scale(rows, args.row_timeout)
     if args.part in (None, "simulation"):
@@ -344,7 +384,8 @@ def main(argv=None):
         f"{meta['date']}; {meta['machine']}. `python benchmarks/{SCRIPT}`: the eigenbasis method "
         "(docs/conventions.md §9) against the full S-procedure on uniform boxes, and at scale. "
         "Each row runs in a fresh process (its peak memory is its own); times are warm (a first "
-        "call on a path of 3 compiles the SDPs).", "", "### Targets", "", targets(rows), "",
+        "call on a path of 3 compiles the SDPs)." + refreshed_note(rows), "", "### Targets", "",
+        targets(rows), "",
         "### Agreement with the full S-procedure (real loop, uniform box)", "",
         _table(rows, "agreement", AGREEMENT_COLUMNS), "", "### At scale", "",
         _table(rows, "scale", SCALE_COLUMNS), "", "### Simulation of a ring's real-loop design",

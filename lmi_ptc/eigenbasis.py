@@ -114,11 +114,17 @@ class EigenbasisMatrix:
     n-vectors of eigenvalue ``lambda_i``), and ``p(i)`` is the piece (an interval of the
     spectrum) that contains ``lambda_i``.
 
-    Its eigenvalues are those of the blocks of the pieces that hold an eigenvalue; applying P
-    needs the eigenvectors of Lbar unless there is a single piece (then ``P = kron(I_N, B)`` in
-    the agent-major order of each agent's q n-vectors, and nothing of size N x N is formed). Up
-    to ``EIGENBASIS_DENSE_APPLY_MAX`` rows P is applied as its dense form, built once (one
-    product instead of the transforms' overhead at every call).
+    A piece's block may be **affine in the eigenvalue**: given at both ends of its interval
+    (``blocks`` at ``lo``, ``blocks_hi`` at ``hi``), the block of an eigenvalue mu inside is the
+    linear interpolation ``B(mu) = B_lo + (mu - lo) / (hi - lo) (B_hi - B_lo)``
+    (docs/conventions.md §9, affine pieces). Without ``blocks_hi`` every piece is constant.
+
+    Its eigenvalues are those of the blocks of the eigenvalues; applying P needs the
+    eigenvectors of Lbar unless there is a single piece: then ``P = kron(I_N, B)`` (constant) or
+    ``P = kron(I_N, C0) + kron(Lbar, C1)`` (affine, ``B(mu) = C0 + mu C1``) in the agent-major
+    order of each agent's q n-vectors, and nothing of size N x N is formed. Up to
+    ``EIGENBASIS_DENSE_APPLY_MAX`` rows P is applied as its dense form, built once (one product
+    instead of the transforms' overhead at every call).
 
     Parameters
     ----------
@@ -129,23 +135,30 @@ class EigenbasisMatrix:
     pieces : (k, 2) array_like
         ``[lo, hi]`` of each piece, ascending and disjoint.
     blocks : (k, q n, q n) array_like
-        The block of each piece.
+        The block of each piece (at its lower end when ``blocks_hi`` is given).
     eigenvalue_piece : (N,) array_like of int, optional
         The piece of each eigenvalue of Lbar, in the order of ``network.eigenvalues``; found
         from the eigenvalues when first needed (not needed for a single piece).
+    blocks_hi : (k, q n, q n) array_like, optional
+        The block of each piece at its upper end (affine pieces).
 
     Attributes
     ----------
     N, n, q : int
     pieces, blocks : ndarray
+    blocks_hi : ndarray or None
     shape : tuple
         ``(q n N, q n N)``.
     """
 
-    def __init__(self, network, n, pieces, blocks, eigenvalue_piece=None):
+    def __init__(self, network, n, pieces, blocks, eigenvalue_piece=None, blocks_hi=None):
         self.network, self.n = network, int(n)
         self.pieces = np.array(pieces, dtype=float).reshape(-1, 2)
         self.blocks = np.array(blocks, dtype=float)
+        self.blocks_hi = None if blocks_hi is None else np.array(blocks_hi, dtype=float)
+        if self.blocks_hi is not None and self.blocks_hi.shape != self.blocks.shape:
+            raise ValueError(f"blocks_hi has shape {self.blocks_hi.shape}; blocks have "
+                             f"{self.blocks.shape}")
         self.N = network.N
         self.q = self.blocks.shape[-1] // self.n
         size = self.q * self.n * self.N
@@ -154,13 +167,45 @@ class EigenbasisMatrix:
                                   else np.asarray(eigenvalue_piece, dtype=int))
 
     def __repr__(self):
+        affine = ", affine" if self.affine else ""
         return (f"EigenbasisMatrix(N={self.N}, n={self.n}, q={self.q}, "
-                f"pieces={len(self.pieces)})")
+                f"pieces={len(self.pieces)}{affine})")
+
+    @property
+    def affine(self):
+        """Whether the pieces' blocks are given at both ends (affine in the eigenvalue)."""
+        return self.blocks_hi is not None
 
     @property
     def single(self):
-        """One piece: ``P = kron(I_N, B)`` (per agent), without the eigenvectors."""
+        """One piece: ``P = kron(I_N, B)`` or ``kron(I_N, C0) + kron(Lbar, C1)`` (per agent),
+        without the eigenvectors."""
         return len(self.blocks) == 1
+
+    def end_blocks(self):
+        """``(k, 2, q n, q n)``: every piece's block at its lower and at its upper end (equal for
+        a constant piece). Each inequality of the eigenbasis method that is convex in the block
+        and affine in mu along a piece is checked at these ends."""
+        hi = self.blocks if self.blocks_hi is None else self.blocks_hi
+        return np.stack([self.blocks, hi], axis=1)
+
+    def _affine_terms(self, k=0):
+        """``(C0, C1)`` with piece k's block ``B(mu) = C0 + mu C1``."""
+        lo, hi = self.pieces[k]
+        if self.blocks_hi is None or hi == lo:
+            return self.blocks[k], np.zeros_like(self.blocks[k])
+        C1 = (self.blocks_hi[k] - self.blocks[k]) / (hi - lo)
+        return self.blocks[k] - lo * C1, C1
+
+    def eigenvalue_blocks(self):
+        """``(N, q n, q n)``: the block of each eigenvalue of Lbar (ascending)."""
+        k = self.eigenvalue_piece()
+        if self.blocks_hi is None:
+            return self.blocks[k]
+        lo, hi = self.pieces[k, 0], self.pieces[k, 1]
+        width = np.where(hi > lo, hi - lo, 1.0)
+        t = np.clip((self.network.eigenvalues - lo) / width, 0.0, 1.0)[:, None, None]
+        return (1.0 - t) * self.blocks[k] + t * self.blocks_hi[k]
 
     def eigenvalue_piece(self):
         """The piece of each eigenvalue of Lbar (ascending), from ``network.eigenvalues``."""
@@ -174,15 +219,16 @@ class EigenbasisMatrix:
         return self._eigenvalue_piece
 
     def lambda_min(self):
-        """The smallest eigenvalue of P: the least over the pieces' blocks (exact when every
-        piece holds an eigenvalue, as the searches' pieces do in the per-eigenvalue mode; a
-        lower bound otherwise)."""
-        return float(np.linalg.eigvalsh(self.blocks)[:, 0].min())
+        """The smallest eigenvalue of P: the least over the pieces' blocks at their ends (exact
+        when every piece is constant and holds an eigenvalue, as the searches' pieces do in the
+        per-eigenvalue mode; a lower bound otherwise: lambda_min is concave along an affine
+        piece)."""
+        return float(np.linalg.eigvalsh(self.end_blocks())[..., 0].min())
 
     def lambda_max(self):
-        """The largest eigenvalue of P (the greatest over the blocks; an upper bound as for
-        :meth:`lambda_min`)."""
-        return float(np.linalg.eigvalsh(self.blocks)[:, -1].max())
+        """The largest eigenvalue of P (the greatest over the blocks at their ends; an upper
+        bound as for :meth:`lambda_min`, lambda_max being convex along a piece)."""
+        return float(np.linalg.eigvalsh(self.end_blocks())[..., -1].max())
 
     def weights(self, parts):
         """``P xi`` split like ``xi``: for rows ``parts`` (q arrays of shape (M, nN), agent-major),
@@ -194,7 +240,11 @@ class EigenbasisMatrix:
         X = np.concatenate([np.asarray(p, dtype=float).reshape(M, N, 1, n) for p in parts],
                            axis=2).reshape(M, N, q * n)
         if self.single:
-            W = X @ self.blocks[0]
+            C0, C1 = self._affine_terms()
+            W = X @ C0
+            if self.affine:     # + kron(Lbar, C1): Lbar acts on the agent index
+                LX = self.network.lbar_sparse @ X.transpose(1, 0, 2).reshape(N, M * q * n)
+                W = W + LX.reshape(N, M, q * n).transpose(1, 0, 2) @ C1
         else:
             U, C = self._basis()
             Z = np.matmul(U.T, X)                              # (M, N, q n) eigen-coordinates
@@ -213,7 +263,7 @@ class EigenbasisMatrix:
         """The eigenvectors of Lbar and the block of each eigenvalue (cached: the simulation's
         adversary applies P at every right-hand side)."""
         if getattr(self, "_cached_basis", None) is None:
-            self._cached_basis = (self.network.eigenvectors, self.blocks[self.eigenvalue_piece()])
+            self._cached_basis = (self.network.eigenvectors, self.eigenvalue_blocks())
         return self._cached_basis
 
     def __matmul__(self, x):
@@ -231,8 +281,11 @@ class EigenbasisMatrix:
         dense_memory(2, q * n * N, f"the dense eigenbasis matrix of N = {N} followers",
                      "P and a workspace")
         if self.single:
-            B = self.blocks[0].reshape(q, n, q, n)          # B[part, state, part, state]
-            return np.einsum("jakb,xy->jxakyb", B, np.eye(N)).reshape(self.shape)
+            C0, C1 = (C.reshape(q, n, q, n) for C in self._affine_terms())   # [part, state, ..]
+            out = np.einsum("jakb,xy->jxakyb", C0, np.eye(N))
+            if self.affine:
+                out = out + np.einsum("jakb,xy->jxakyb", C1, self.network.lbar)
+            return out.reshape(self.shape)
         U, C = self._basis()                              # C: (N, q n, q n), eigen index first
         out = np.empty((q, N, n, q, N, n))
         for a in range(q * n):
@@ -242,5 +295,8 @@ class EigenbasisMatrix:
         return 0.5 * (out + out.T)
 
     def to_dict(self):
-        return {"N": self.N, "n": self.n, "pieces": self.pieces.tolist(),
-                "blocks": self.blocks.tolist()}
+        out = {"N": self.N, "n": self.n, "pieces": self.pieces.tolist(),
+               "blocks": self.blocks.tolist()}
+        if self.affine:
+            out["blocks_hi"] = self.blocks_hi.tolist()
+        return out

@@ -253,6 +253,9 @@ class EigenvalueBlock:
         self.m = 1
         self.base = np.block([[A, G @ e1], [Z, A - G @ C]])
         self.slope = np.block([[B @ problem.K, Z], [Z, Z]])
+        # slope = slope_range @ [K, 0]: a block matrix P1 with P1 @ slope_range = 0 makes
+        # (P0 + mu P1) M(mu) affine in mu (the affine pieces of docs/conventions.md §9)
+        self.slope_range = np.vstack([B, np.zeros_like(B)])
         self.E = np.vstack([G, np.zeros((n, 1)) if self.model == "paper" else -G])
         self.Fb = np.hstack([e1, e1])
         self.H, self.F = G, e1
@@ -278,6 +281,14 @@ class EigenvalueBlock:
             n = self.problem.n
             return self.nominal[:n, :n], self.H, self.F
         return self.nominal, self.E, self.Fb
+
+    def stability_slope(self):
+        """``(slope, slope_range)`` of the matrix of :meth:`stability_system`: its A is
+        ``base - mu slope`` and ``slope = slope_range @ (a row)``."""
+        if self.model == "paper":
+            n = self.problem.n
+            return self.slope[:n, :n], self.slope_range[:n]
+        return self.slope, self.slope_range
 
 
 #: The error systems by name.

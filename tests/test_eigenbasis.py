@@ -164,6 +164,77 @@ def test_eigenbasis_matrix_applies_as_its_dense_form():
         np.testing.assert_allclose(P @ x, x @ dense, atol=1e-12)
 
 
+def test_affine_eigenbasis_matrix_applies_as_its_dense_form():
+    """Affine pieces (blocks at both ends, docs/conventions.md §9): P @ x and toarray() against
+    the dense P built here from each eigenvalue's interpolated block, for several pieces
+    (through the eigenvectors) and for one piece (``kron(I_N, C0) + kron(Lbar, C1)``, through
+    the sparse Lbar); the eigenvalue bounds over the ends bracket the dense P's."""
+    net = Network.path(5)
+    pb = _problem(net)
+    lam = net.eigenvalues
+    rng = np.random.default_rng(1)
+    spd = [(lambda X: X @ X.T + 4 * np.eye(4))(rng.standard_normal((4, 4))) for _ in range(4)]
+    lo, hi = np.array(spd[:2]), np.array(spd[2:])
+    T = _eigen_transform(pb, 2)
+    for pieces, owner in (([[lam[0], lam[2]], [lam[3], lam[4]]], [0, 0, 0, 1, 1]),
+                          ([[lam[0] / 2, lam[4] * 2]], [0] * 5)):
+        k = len(pieces)
+        P = EigenbasisMatrix(net, 2, pieces, lo[:k], blocks_hi=hi[:k])
+        per_eigenvalue = []
+        for i, j in enumerate(owner):
+            a, b = pieces[j]
+            t = (lam[i] - a) / (b - a)
+            per_eigenvalue.append((1 - t) * lo[j] + t * hi[j])
+        dense = T.T @ sla.block_diag(*per_eigenvalue) @ T
+        x = rng.standard_normal((3, 20))
+        assert P.affine and P.single == (k == 1)
+        np.testing.assert_allclose(P.toarray(), dense, atol=1e-12)
+        np.testing.assert_allclose(P @ x[0], dense @ x[0], atol=1e-12)
+        np.testing.assert_allclose(P @ x, x @ dense, atol=1e-12)
+        w = np.linalg.eigvalsh(dense)
+        assert P.lambda_min() <= w[0] + 1e-12 and P.lambda_max() >= w[-1] - 1e-12
+
+
+def test_a_pair_that_is_not_affine_along_its_piece_certifies_nothing():
+    """A piece's two blocks must differ only off the slope's input ([B; 0]): a change on it makes
+    the LMI quadratic in mu, and its two ends say nothing of its inside. The stability residual
+    and the design's pencils refuse such a pair; the projection makes it affine exactly."""
+    from lmi_ptc.robust.spectral import (SpectralForm, affine_pair, is_affine_pair,
+                                         spectral_set, stability_residual)
+    pb = _problem(Network.path(4))
+    cert = certified_delta_theta(pb, model="real", design=False, spectrum="interval")
+    P = cert.Pc_stability
+    assert P.affine and np.isfinite(stability_residual(pb, "real", cert.scale, P))
+    block = EigenvalueBlock(pb, "real", 1.0, 0.0)
+    bent = P.blocks_hi.copy()
+    bent[0][1, 3] += 1e-9          # the 2nd coordinate is the chain's input (n = 2)
+    bent[0][3, 1] += 1e-9
+    assert not is_affine_pair(np.stack([P.blocks[0], bent[0]]), block.slope)
+    Q = EigenbasisMatrix(pb.network, 2, P.pieces, P.blocks, blocks_hi=bent)
+    assert stability_residual(pb, "real", cert.scale, Q) == np.inf
+    form = SpectralForm(pb, cert.max_delta_theta / 2, 0.001, "real",
+                        spectral_set(pb.network, "interval"))
+    assert form.threshold_b("eigenbasis", Q, np.ones(len(Q.pieces))) == np.inf
+    fixed = affine_pair(P.blocks[0], bent[0], block.slope_range)
+    assert is_affine_pair(fixed, block.slope)
+    np.testing.assert_allclose(fixed[1], P.blocks_hi[0], atol=1e-8)
+
+
+@pytest.mark.slow
+def test_interval_cover_of_a_long_path_reaches_the_small_gain_limit_of_its_lowest_blocks():
+    """A path of 800 pinned at one end (interval cover, lambda_min about 3.8e-6): the affine
+    pieces certify within 1e-3 of the small-gain limit of its three lowest eigenvalues' blocks
+    (frequency sweeps, computed here), never above it, in a few pieces (constant pieces needed
+    about 2 / sqrt(lambda_min), a thousand)."""
+    pb = _problem(Network.path(800))
+    cert = certified_delta_theta(pb, model="real", design=False, spectrum="interval")
+    limit = min(block_limit(pb, "real", mu) for mu in pb.network.eigenvalues[:3])
+    assert cert.spectrum.mode == "interval" and cert.Pc_stability.affine
+    assert cert.max_delta_theta <= limit * (1 + 1e-6)
+    assert cert.max_delta_theta >= limit * (1 - 1e-3)
+    assert len(cert.Pc_stability.pieces) <= 40
+
+
 def test_auto_takes_the_eigenbasis_for_a_uniform_box():
     pb = _problem(Network.path(4))
     assert resolve_method("auto", pb, np.full(4, 0.1), "real") == "eigenbasis"
@@ -269,8 +340,9 @@ def test_an_eigenbasis_piece_beyond_the_memory_budget_is_refused():
 @pytest.mark.slow
 def test_interval_cover_certifies_every_mu_of_the_enclosure():
     """spectrum="interval": the pieces cover the rigorous enclosure of the spectrum, and each
-    piece's block holds on a grid of mu inside it (eigenvalues computed here); its box is at most
-    the per-eigenvalue one (sufficient) and close to it here."""
+    piece's block, interpolated here between its two ends (affine pieces), holds on a grid of mu
+    inside it (eigenvalues computed here); its box is at most the per-eigenvalue one
+    (sufficient) and close to it here."""
     from lmi_ptc.spectrum import eigenvalue_enclosure
     pb = _problem(Network.path(30))
     exact = certified_delta_theta(pb, model="real", design=False)
@@ -283,8 +355,9 @@ def test_interval_cover_certifies_every_mu_of_the_enclosure():
     assert P.pieces[0, 0] <= box.lower and P.pieces[-1, 1] >= box.upper
     assert np.all(P.pieces[1:, 0] <= P.pieces[:-1, 1])          # no gap between pieces
     s = cover.max_delta_theta
-    for B, (lo, hi) in zip(P.blocks, P.pieces):
-        for mu in np.linspace(lo, hi, 7):
+    for (B_lo, B_hi), (lo, hi) in zip(P.end_blocks(), P.pieces):
+        for t in np.linspace(0.0, 1.0, 7):
+            mu, B = lo + t * (hi - lo), (1 - t) * B_lo + t * B_hi
             block = EigenvalueBlock(pb, "real", 1.0, mu)
             M, e, f = block.nominal, block.E, block.Fb
             L = np.block([[he(B @ M) + s * s * (f.T @ f), B @ e], [e.T @ B, -np.eye(1)]])

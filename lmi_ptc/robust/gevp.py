@@ -265,8 +265,13 @@ def _design_kappa(form, method, P, ledger):
         return kbt, kb, nan, Pc, P0t
     rho = rho_norm(problem)
     if method == "eigenbasis":   # block by block, each standing for its eigenvalues
-        counts = form.piece_counts(P)
-        kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(P.blocks, form.system, rho, w,
+        blocks, counts = P.blocks, form.piece_counts(P)
+        if P.affine:
+            # both ends of every piece: Young's bound is an LMI in the block (a Schur
+            # complement), so holding at the ends of an affine piece it holds along it
+            blocks = P.end_blocks().reshape(-1, *P.blocks.shape[1:])
+            counts = None if counts is None else np.repeat(counts, 2) / 2.0
+        kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(blocks, form.system, rho, w,
                                                                 counts), ledger)
     else:
         kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(P, form.system, rho, w), ledger)

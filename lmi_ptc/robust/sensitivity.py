@@ -49,8 +49,10 @@ def _with_observer_block(Pc, p0, gamma):
     (n-sized blocks) the eigenbasis matrix with blocks ``blockdiag(Pc_j, gamma p0)`` (the
     observer block ``kron(I_N, p0)`` is the same in every basis)."""
     if isinstance(Pc, EigenbasisMatrix):
-        blocks = np.array([sla.block_diag(B, gamma * p0) for B in Pc.blocks])
-        return EigenbasisMatrix(Pc.network, Pc.n, Pc.pieces, blocks, Pc._eigenvalue_piece)
+        ends = [[sla.block_diag(B, gamma * p0) for B in pair] for pair in Pc.end_blocks()]
+        ends = np.array(ends)
+        return EigenbasisMatrix(Pc.network, Pc.n, Pc.pieces, ends[:, 0], Pc._eigenvalue_piece,
+                                blocks_hi=ends[:, 1] if Pc.affine else None)
     return sla.block_diag(Pc, np.kron(np.eye(Pc.shape[0] // p0.shape[0]), gamma * p0))
 
 

@@ -8,7 +8,10 @@ eigenbasis of Lbar the LMI splits exactly into one block per eigenvalue mu, the 
 error system of a single follower pinned with weight mu
 (:class:`~lmi_ptc.error_systems.EigenvalueBlock`, built by the same builders of
 :mod:`lmi_ptc.inequalities` as the whole system). ``M(mu)`` is affine in mu, so one block
-matrix feasible at both ends of an interval ``[mu_a, mu_b]`` certifies every eigenvalue in it.
+matrix feasible at both ends of an interval ``[mu_a, mu_b]`` certifies every eigenvalue in it;
+so does a block matrix affine in mu whose change along the interval is zero on the input of the
+slope of M(mu) (an *affine piece*, (9.3) of docs/conventions.md §9: the scale search's pieces),
+each end with its own block.
 
 :class:`SpectralSet`
     what must be covered: every distinct eigenvalue of Lbar, padded by the error bound of its
@@ -27,8 +30,9 @@ matrix feasible at both ends of an interval ``[mu_a, mu_b]`` certifies every eig
     blocks are homogeneous), so that the assembled matrix is a certificate of the full-block
     S-procedure in the agent basis too.
 
-Every piece's answer is rechecked by eigenvalues at both ends of its interval (the LMI is
-affine in mu, so its largest eigenvalue is convex in mu and greatest at an end).
+Every piece's answer is rechecked by eigenvalues at both ends of its interval, each end with its
+own block (the LMI is affine in mu along the piece, so its largest eigenvalue is convex in mu and
+greatest at an end).
 
 References
 ----------
@@ -61,7 +65,7 @@ from .memory import check_piece_memory
 
 __all__ = ["SPECTRUM_MODES", "SpectralSet", "spectral_set", "SpectralCover",
            "eigenbasis_matrix", "SpectralStabilityLmi", "SpectralGevpLmi", "SpectralForm",
-           "stability_residual", "rho_norm"]
+           "stability_residual", "rho_norm", "affine_pair", "is_affine_pair"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -120,10 +124,9 @@ def spectral_set(network, mode="auto"):
     the sparse Lbar (:attr:`lmi_ptc.model.Network.enclosure`). ``"auto"``: the eigenvalues up to
     ``EXACT_SPECTRUM_MAX_N`` followers, the enclosure beyond.
 
-    The pad grows with N while a long path's smallest eigenvalues shrink like 1/N^2, and their
-    blocks need pieces of relative width about ``sqrt(mu)`` (docs/conventions.md §9): beyond a
-    few thousand followers on a path pinned at one end the padded smallest atom is already too
-    wide for one block matrix, and ``"eigenvalues"`` certifies nothing there.
+    The pad grows with N while a long path's smallest eigenvalues shrink like 1/N^2: a constant
+    block matrix serves a relative width of only about ``sqrt(mu)``, an affine piece (the scale
+    search's) a few times mu (docs/conventions.md §9).
     """
     mode = check_spectrum(mode)
     N = network.N
@@ -235,8 +238,10 @@ def eigenbasis_matrix(problem, sset, pieces, blocks):
         for k, p in enumerate(pieces):
             per_atom[p.first:p.last] = k
         owner = np.repeat(per_atom, sset.counts.astype(int))
-    return EigenbasisMatrix(problem.network, problem.n, [[p.lo, p.hi] for p in pieces], blocks,
-                            owner)
+    blocks = np.asarray(blocks)
+    lo, hi = (blocks[:, 0], blocks[:, 1]) if blocks.ndim == 4 else (blocks, None)
+    return EigenbasisMatrix(problem.network, problem.n, [[p.lo, p.hi] for p in pieces], lo,
+                            owner, blocks_hi=hi)
 
 
 def _unit_multiplier(block, lam):
@@ -271,16 +276,22 @@ class _StabilityBlocks:
         return ineq.quadratic_stability_sprocedure(P, A, H, F, np.array([self.dmax ** 2]),
                                                    np.ones(1))
 
-    def residual(self, s, P, piece):
+    def residual(self, s, pair, piece):
+        """The largest residual at the piece's two ends, each with its own block of ``pair``
+        (``(P_lo, P_hi)``); inf when the pair is not exactly affine along the piece."""
+        if not is_affine_pair(pair, self.block.stability_slope()[0]):
+            return float("inf")
         return max(inequality_residual(M0, s * s * N0) for M0, N0 in
-                   (self.terms(P, mu) for mu in (piece.lo, piece.hi)))
+                   (self.terms(B, mu) for B, mu in zip(pair, (piece.lo, piece.hi))))
 
-    def extend(self, P, piece):
-        """The largest scale at which P still holds at both ends (NaN when ``M0`` is not negative
-        definite)."""
+    def extend(self, pair, piece):
+        """The largest scale at which the pair still holds at both ends (NaN when ``M0`` is not
+        negative definite or the pair is not affine)."""
+        if not is_affine_pair(pair, self.block.stability_slope()[0]):
+            return float("nan")
         limits = []
-        for mu in (piece.lo, piece.hi):
-            M0, N0 = self.terms(P, mu)
+        for B, mu in zip(pair, (piece.lo, piece.hi)):
+            M0, N0 = self.terms(B, mu)
             try:
                 top = sla.eigh(N0, -M0, eigvals_only=True, subset_by_index=[len(M0) - 1] * 2)[0]
             except (np.linalg.LinAlgError, ValueError):
@@ -360,18 +371,50 @@ def _real_eigenbasis(X):
     return T, rates
 
 
-def _normalization(rates):
+def _normalization(rates, Q=None):
     """``diag(rates, min(rates)) / max(rates)``: the scaled SDP's ``-W`` (the last entry for the
-    multiplier's row)."""
+    multiplier's row); with ``Q``, its state part in the coordinates ``x' = Q x''``."""
     W = np.diag(np.append(rates, rates.min()))
+    if Q is not None:
+        W[:-1, :-1] = Q.T @ W[:-1, :-1] @ Q
+        W = 0.5 * (W + W.T)
     return W / rates.max()
+
+
+# -- affine pieces: the block matrix linear in mu along a piece ---------------------------------
+
+def _range_last(v):
+    """An orthogonal Q whose last ``v.shape[1]`` columns span range(v): in the coordinates
+    ``x = Q x''`` a symmetric change with zero last rows and columns is exactly a change ``dP``
+    with ``dP v = 0``."""
+    r = v.shape[1]
+    Qf = np.linalg.qr(v, mode="complete")[0]
+    return np.hstack([Qf[:, r:], Qf[:, :r]])
+
+
+def affine_pair(P_lo, P_hi, slope_range):
+    """``(P_lo, P_hi)`` with the change ``P_hi - P_lo`` projected onto ``dP slope_range = 0``
+    (the solver meets that constraint only to its tolerance; for the chain of integrators
+    the projector is diagonal with entries 0 and 1, so the projection is exact)."""
+    Pi = np.eye(len(P_lo)) - slope_range @ np.linalg.pinv(slope_range)
+    dP = Pi @ (P_hi - P_lo) @ Pi
+    return np.stack([P_lo, P_lo + 0.5 * (dP + dP.T)])
+
+
+def is_affine_pair(pair, slope):
+    """Whether ``(P_lo, P_hi)`` makes ``P(mu) M(mu)`` exactly affine along its piece, M(mu) =
+    base - mu slope: ``(P_hi - P_lo) slope == 0`` in floating point (docs/conventions.md §9,
+    affine pieces). Then ``P(mu)``'s LMI at mu is the convex combination of the LMIs at the
+    ends, each with its own block, and holding at both ends it holds along the piece."""
+    return not np.any((pair[1] - pair[0]) @ slope)
 
 
 def stability_residual(problem, model, s, P):
     """The residual of an eigenbasis quadratic-stability certificate P (multipliers 1) over the
     uniform box ``s``: the largest over its pieces, at both ends of each."""
     blocks = _StabilityBlocks(problem, model, 1.0)
-    return max(blocks.residual(s, B, _Piece(lo, hi)) for B, (lo, hi) in zip(P.blocks, P.pieces))
+    return max(blocks.residual(s, pair, _Piece(lo, hi))
+               for pair, (lo, hi) in zip(P.end_blocks(), P.pieces))
 
 
 def _compiled(cls, n, model):
@@ -390,21 +433,34 @@ _THREAD = threading.local()
 
 
 class _StabilityPieceSdp:
-    """The SDP of one piece, in its modal coordinates (:func:`modal_scaling`): one block matrix
-    ``P'`` and multiplier with ``M0(mu) + s^2 N0(mu) <= -W`` at both ends of the piece
-    (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure` on the scaled ends; DPP)."""
+    """The SDP of one affine piece, in its modal coordinates (:func:`modal_scaling`): block
+    matrices ``P'_lo``, ``P'_hi`` and one multiplier with ``M0(mu) + s^2 N0(mu) <= -W`` at each
+    end with its own block (:func:`lmi_ptc.inequalities.quadratic_stability_sprocedure` on the
+    scaled ends; DPP), the change ``P'_hi - P'_lo`` zero on the range of the slope of M(mu)
+    (which keeps the LMI affine along the piece, :func:`is_affine_pair`).
+
+    The coordinates are rotated so that this range is the last axis (:func:`_range_last`):
+    the change is then a free block of the first ``size - 1`` coordinates, which keeps the SDP
+    free of equality constraints (with ``dP v = 0`` as an equality Clarabel fails on pieces near
+    mu = 1e-7, measured on the example's gains).
+    """
 
     kind = "stability"
+    inputs = 1      # the chain of integrators: the slope of M(mu) has rank one
 
     def __init__(self, n, model):
         size = (2 if model == "real" else 1) * n
         self.ends = (_ScaledEnd(size, False), _ScaledEnd(size, False))
         self.W = cp.Parameter((size + 1, size + 1), symmetric=True)
         self.P = cp.Variable((size, size), symmetric=True)
+        free = size - self.inputs
+        self.dP = cp.Variable((free, free), symmetric=True)
+        grow = np.eye(size, free)
+        self.P_hi = self.P + grow @ self.dP @ grow.T
         self.lam = cp.Variable(1)
         cons = []
-        for end in self.ends:
-            M0, N0 = ineq.quadratic_stability_sprocedure(self.P, end.nominal, end.E, None, None,
+        for end, P in zip(self.ends, (self.P, self.P_hi)):
+            M0, N0 = ineq.quadratic_stability_sprocedure(P, end.nominal, end.E, None, None,
                                                          self.lam, gram=end.gram)
             M = M0 + N0
             cons.append(0.5 * (M + M.T) + self.W << 0)
@@ -415,10 +471,25 @@ class _StabilityPieceSdp:
         """The piece of ``block`` (an EigenvalueBlock) with the channel weight r (the box); returns
         the scaling T (``P = T^-T P' T^-1``)."""
         T, rates = modal_scaling([block.at(_center(piece)).stability_system()[0]])
+        slope_range = block.stability_slope()[1]
+        if slope_range.shape[1] != self.inputs:
+            raise ValueError(f"the slope of M(mu) has {slope_range.shape[1]} inputs; the piece "
+                             f"SDP is built for {self.inputs}")
+        Q = _range_last(np.linalg.solve(T, slope_range))
+        T = T @ Q
         for end, mu in zip(self.ends, (piece.lo, piece.hi)):
             end.set(*block.at(mu).stability_system(), T, r)
-        self.W.value = _normalization(rates)
+        self.W.value = _normalization(rates, Q)
         return T
+
+    def pair(self, T, slope_range):
+        """The solution's ``(P_lo, P_hi)`` in the original coordinates, its change projected
+        exactly (:func:`affine_pair`); None without a solution."""
+        lo = symmetric_value(self.P)
+        if lo is None or self.P_hi.value is None:
+            return None
+        hi = np.array(self.P_hi.value, dtype=float)
+        return affine_pair(_unscaled(lo, T), _unscaled(0.5 * (hi + hi.T), T), slope_range)
 
 
 def _center(piece):
@@ -458,17 +529,19 @@ class SpectralStabilityLmi:
         return is_strict(self.blocks.residual(s, P, piece))
 
     def _solve(self, piece, s):
-        sdp = self.sdp
-        T = sdp.set(self.blocks.block, piece, s * self.blocks.dmax)
+        sdp, block = self.sdp, self.blocks.block
+        T = sdp.set(block, piece, s * self.blocks.dmax)
         what = f"{self.model} eigenbasis block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (scale {s:.6g})", time_limit=self.time_limit,
                          raise_on_failure=False)
-        if info.outcome != ACCEPTED or sdp.P.value is None:
+        if info.outcome != ACCEPTED:
             return None, info
-        P = _unit_multiplier(_unscaled(symmetric_value(sdp.P), T), sdp.lam.value)
-        if P is None or not positive_definite(P) or not self._holds(piece, P, s):
+        pair = sdp.pair(T, block.stability_slope()[1])
+        pair = None if pair is None else _unit_multiplier(pair, sdp.lam.value)
+        if (pair is None or not all(positive_definite(B) for B in pair)
+                or not self._holds(piece, pair, s)):
             return None, info
-        return P, info
+        return pair, info
 
     def step(self, s, time_limit=None):
         """The cover at scale s: ``(BisectionStep, SolveInfos, EigenbasisMatrix or None,
@@ -492,12 +565,13 @@ class SpectralStabilityLmi:
 
     def residual(self, s, P, lam):
         """The largest residual over the pieces, at both ends of each."""
-        return max(self.blocks.residual(s, B, piece) for B, piece in
-                   zip(P.blocks, self._pieces(P)))
+        return max(self.blocks.residual(s, pair, piece) for pair, piece in
+                   zip(P.end_blocks(), self._pieces(P)))
 
     def extend(self, P, lam):
-        """The largest scale at which every piece's block still holds."""
-        return min(self.blocks.extend(B, piece) for B, piece in zip(P.blocks, self._pieces(P)))
+        """The largest scale at which every piece's blocks still hold."""
+        return min(self.blocks.extend(pair, piece) for pair, piece in
+                   zip(P.end_blocks(), self._pieces(P)))
 
     def analytic_start(self):
         """No analytic certificate: the search starts from scale 0."""
@@ -564,13 +638,22 @@ class SpectralForm:
                                             self.D2 if D2 is None else D2)
 
     def _ends(self, P, lam):
-        for k, (lo, hi) in enumerate(P.pieces):
-            for mu in (lo, hi):
-                yield P.blocks[k], mu, float(lam[k])
+        """``(block, mu, multiplier)`` at both ends of every piece, each end with its own block
+        (the LMI is affine along a piece, constant or affine, docs/conventions.md §9)."""
+        for k, ((lo, hi), pair) in enumerate(zip(P.pieces, P.end_blocks())):
+            for B, mu in zip(pair, (lo, hi)):
+                yield B, mu, float(lam[k])
+
+    def affine(self, P):
+        """Whether every piece of P is exactly affine along its interval (:func:`is_affine_pair`):
+        else its ends say nothing of its inside, and it certifies nothing."""
+        return all(is_affine_pair(pair, self.system.slope) for pair in P.end_blocks())
 
     def residual(self, method, b, P, lam_hat, D2=None):
         """The largest residual over the pieces and their ends at b (multipliers ``lam_hat``, of
         the LMI not divided by b)."""
+        if not self.affine(P):
+            return float("inf")
         out = []
         for B, mu, lam in self._ends(P, lam_hat):
             U, K_decay, K_lam = self.block_terms(B, mu, lam, D2)
@@ -580,6 +663,8 @@ class SpectralForm:
     def threshold_b(self, method, P, lam, D2=None):
         """The least b for P (multipliers ``b lam``): the largest pencil threshold over the pieces
         and their ends; inf when one is not defined."""
+        if not self.affine(P):
+            return np.inf
         vals = []
         for B, mu, lam_k in self._ends(P, lam):
             U, K_decay, K_lam = self.block_terms(B, mu, lam_k, D2)

@@ -186,20 +186,33 @@ def real_number(value, name, *, allow_inf=False, error=ModelError):
     return x
 
 
+def _as_float(value):
+    """A real number (:func:`_is_real_number`) as a float, NaN for anything else; a Python
+    integer beyond the floats (``10**400``) becomes +-inf, so that it is refused as not finite
+    rather than failing inside numpy."""
+    if not _is_real_number(value):
+        return float("nan")
+    try:
+        return float(value)
+    except OverflowError:
+        return float("inf") if value > 0 else float("-inf")
+
+
 def positive_real(value, name, *, allow_inf=False):
     """A real number ``> 0`` as a float (finite unless ``allow_inf``)."""
-    if not _is_real_number(value) or np.isnan(value) or value <= 0 or (
-            np.isinf(value) and not allow_inf):
+    x = _as_float(value)
+    if np.isnan(x) or x <= 0 or (np.isinf(x) and not allow_inf):
         what = "a number > 0 (inf allowed)" if allow_inf else "a finite number > 0"
         raise ModelError(f"{name} must be {what}; got {value!r}")
-    return float(value)
+    return x
 
 
 def nonnegative_real(value, name):
     """A finite real number ``>= 0`` as a float."""
-    if not _is_real_number(value) or not np.isfinite(value) or value < 0:
+    x = _as_float(value)
+    if not np.isfinite(x) or x < 0:
         raise ModelError(f"{name} must be a finite number >= 0; got {value!r}")
-    return float(value)
+    return x
 
 
 def optional_time_limit(value, name="time_limit"):

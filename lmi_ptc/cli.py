@@ -45,6 +45,12 @@ lmi_ptc: one line saying so and status 1; with ``--debug`` (or the environment v
 ``table.json``) is strict JSON: a non-finite number is ``null`` with a sibling key
 ``<name>_reason`` saying ``"inf"``, ``"-inf"`` or ``"nan"``.
 
+The streams: a closed standard output is refused before any work (status 2: the results would
+be lost); a closed standard error is replaced by ``os.devnull`` (progress and messages are then
+lost, the exit status is not). A character a stream cannot encode (an ASCII locale and "§") is
+written as a backslash escape. A reader that goes away (``lmi-ptc paper | head -1``) ends the
+command silently with status 141 (128 + SIGPIPE, as a shell reports a tool killed by it).
+
 The library never prints; this module does.
 """
 
@@ -496,20 +502,48 @@ def build_parser():
 
 
 #: Exit status of bad input, of an interrupt (128 + SIGINT) and of a bug in lmi_ptc.
-EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_BUG = 2, 130, 1
+EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_BUG, EXIT_BROKEN_PIPE = 2, 130, 1, 141
 
 
 def _say(message):
     print("lmi-ptc: " + message.replace("\n", " "), file=sys.stderr)
 
 
+def _prepare_streams():
+    """Whether standard output is open; a closed standard error becomes ``os.devnull``, and both
+    write what they cannot encode as backslash escapes (module docstring)."""
+    if sys.stderr is None:
+        sys.stderr = open(os.devnull, "w")
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+    return sys.stdout is not None
+
+
+def _reader_gone():
+    """Standard output's reader went away: what is still buffered goes to ``os.devnull`` (not
+    to a second BrokenPipeError at exit)."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):   # no file descriptor (a test's capture)
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv=None):
     """Run the command line; returns the exit status (module docstring)."""
+    if not _prepare_streams():
+        _say("error: standard output is closed: the results would be lost; nothing was done")
+        return EXIT_BAD_INPUT
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("LMI_PTC_DEBUG", "") not in ("", "0")
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()     # a reader gone is found here, not at the interpreter's exit
+        return status
+    except BrokenPipeError:
+        return _reader_gone()
     # OSError: a file the checks could not foresee (a full disk, a removed folder)
     except (LmiPtcError, OSError) as exc:
         _say(f"error: {type(exc).__name__}: {exc}")

@@ -289,6 +289,9 @@ CLI_CASES = [
      "[design] objective must be 'allowable', 'trace' or 'feasibility'; got 'best'"),
     ("c1 out of range", "[design]\nc1 = 1.5\n", "c1 must be a number in (0, 1)"),
     ("kappa_a zero", "[design]\nkappa_a = 0\n", "[design] kappa_a must be"),
+    # an integer beyond the floats is refused as not finite (it failed inside numpy's isnan)
+    ("kappa_a beyond the floats", "[design]\nkappa_a = 1" + "0" * 400 + "\n",
+     "[design] kappa_a must be a finite number > 0"),
     ("robust method for the paper model", "[design]\nmethod = 'vertices'\n",
      "[design] method must be 'decomposed', 'full' or 'lyapunov' with model = 'paper'"),
     ("synthesis method for the real loop", "[design]\nmodel = 'real'\nmethod = 'full'\n",
@@ -322,6 +325,17 @@ def test_bad_config_one_line_nonzero(name, text, match, tmp_path, capsys):
 def test_missing_config_file(capsys):
     assert main(["design", "/nonexistent/config.toml"]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_an_integer_beyond_64_bits_is_a_float_where_it_fits(tmp_path):
+    """``kappa_a = 99999999999999999999999999`` (TOML reads it as a Python int) is the number
+    1e26, not an internal TypeError."""
+    from lmi_ptc._validation import nonnegative_real, positive_real
+    big = 99999999999999999999999999
+    assert positive_real(big, "kappa_a") == 1e26 and nonnegative_real(big, "x") == 1e26
+    path = tmp_path / "c.toml"
+    path.write_text(f"[design]\nkappa_a = {big}\n")
+    assert load_config(path)["design"]["kappa_a"] == big     # checked, not refused
 
 
 def test_valid_edge_cases_work():

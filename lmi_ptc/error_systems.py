@@ -316,6 +316,13 @@ def certificate_assumption(model):
             "(docs/findings.md), with " + LEADER_ASSUMPTION)
 
 
+def certified_model_phrase(model):
+    """What a certificate of ``model`` is a certificate of, for the ``certified:`` line of a
+    summary (a design of (33) says that it is not one of the loop that runs)."""
+    return ("for the real closed loop" if model == "real" else
+            "for the paper's error system (33), not the real loop")
+
+
 def leader_bias_bound(delta_theta, x01):
     """The bias of a follower when the leader's first state is not zero: followers with a constant
     sensitivity settle on ``x_{0,1} / theta_k``, so

@@ -56,24 +56,37 @@ def paper_initial_state():
 
 @dataclass(frozen=True, repr=False)
 class ReproductionRow(Result):
-    """One published number against its recomputation."""
+    """One published number against its recomputation.
+
+    ``reproduced``: the recomputed value rounds to the published digits. ``certified``: the
+    recomputed value is also a certificate, its inequality and (58) for its Pc, P0 holding
+    (the certificates of the design that recomputed it); a value can be reproduced and not be
+    a certificate (the published b, finding 1 of docs/findings.md).
+    """
 
     quantity: str
     published: float
     recomputed: float
     reproduced: bool
     note: str
+    certified: bool = False
 
-    _repr_fields = ("quantity", "published", "recomputed", "reproduced")
+    _repr_fields = ("quantity", "published", "recomputed", "reproduced", "certified")
 
 
 def format_reproduction(rows):
     """The reproduction table of :func:`reproduce_paper`'s rows as plain text, then each row's
     note: what ``lmi-ptc paper`` prints."""
-    table = format_table(["quantity", "published", "recomputed", "reproduced"],
+    table = format_table(["quantity", "published", "recomputed", "reproduced", "certificate"],
                          [[r.quantity, format_value(r.published), format_value(r.recomputed),
-                           format_value(r.reproduced)] for r in rows])
+                           format_value(r.reproduced), format_value(r.certified)] for r in rows])
     return "\n".join([table, ""] + [f"* {r.quantity}: {r.note}" for r in rows])
+
+
+def _certifies(design, name):
+    """Whether ``design``'s value ``name`` is a certificate: its inequality and (58) for its
+    Pc and P0 hold (none of them among ``design.failed``)."""
+    return not ({name, "lyapunov_Pc", "lyapunov_P0"} & set(design.failed))
 
 
 def _rounds_to(recomputed, published_text):
@@ -114,10 +127,12 @@ def reproduce_paper():
             name, float(pub[name]), value, _rounds_to(value, pub[name]),
             "Pc, P0 from Lyapunov equations with scaled-identity right sides (then He(P A) is "
             f"diagonal); the SDP design (objective 'allowable', margin 0.1) gives "
-            f"{getattr(sdp, name):.6f}"))
+            f"{getattr(sdp, name):.6f}" + _certified_text(sdp, name), _certifies(eq, name)))
 
     # 1/|Pc Ag|: the spectral norm with He(Pc Ac) = -2 I.
     Pc_2, _ = lyapunov_equation_pair(problem, 2.0, 1.0)
+    paper_pc = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc_2, P0=P0_eq,
+                                      strict=False)
     PcAg = Pc_2 @ problem.Ag
     inv_spec = 1.0 / np.linalg.norm(PcAg, 2)
     inv_fro = 1.0 / np.linalg.norm(PcAg)
@@ -128,7 +143,7 @@ def reproduce_paper():
         f"spectral norm with He(Pc Ac) = -2 I, which violates (58) for c1 = {c1}; the paper's "
         f"Frobenius norm gives {inv_fro:.4f} for that Pc, and {eq.delta_theta_bound:.4f} with "
         f"c1 He(Pc Ac) = -2 I as (58) asks (the SDP optimum of max 1/|Pc Ag|_F under (58) is "
-        f"{1.0 / sdp_opt:.4f})"))
+        f"{1.0 / sdp_opt:.4f})", _certifies(paper_pc, "allowable")))
 
     # allowable 0.1: the exact condition of (49-2) at delta_theta = 0.1 for every follower.
     exact_paper = 1.0 / np.linalg.norm(PcAg[:, ::problem.n] * 0.1, 2) * 0.1
@@ -140,7 +155,8 @@ def reproduce_paper():
         f"||Pc Ag kron(I_dtheta, I_n)||_2 <= 1 with the paper's Pc (He(Pc Ac) = -2 I); with a Pc "
         f"that meets (58) the bound is {eq_uniform.delta_theta_bound_spectral:.4f} < 0.1 "
         f"(Frobenius {eq_uniform.delta_theta_bound:.4f}), while the example's own profile "
-        f"(0.08, 0.09, 0.08, 0.09) is allowable up to a factor {eq.delta_theta_scale_exact:.3f}"))
+        f"(0.08, 0.09, 0.08, 0.09) is allowable up to a factor {eq.delta_theta_scale_exact:.3f}",
+        _certifies(paper_pc, "allowable")))
 
     # c: no variant reproduces 565.79.
     zero = paper_problem(delta_theta=0.0)
@@ -156,7 +172,8 @@ def reproduce_paper():
     rows.append(ReproductionRow(
         "c", float(pub["c"]), eq.c, _rounds_to(eq.c, pub["c"]),
         f"not reproduced by any interpretation tried: {listing} "
-        f"(all {min(variants.values()):.0f} to {max(variants.values()):.0f})"))
+        f"(all {min(variants.values()):.0f} to {max(variants.values()):.0f})",
+        _certifies(eq, "c")))
 
     # b: (b) with the D terms, from its eps block.
     args = dict(Pc=Pc_eq, P0=P0_eq, HcA=he(Pc_eq @ problem.Ac), H0A=he(P0_eq @ problem.A0))
@@ -169,8 +186,13 @@ def reproduce_paper():
         f"with (58) met with equality the eta block of -Q_b1 is singular ({n_inf} infinite "
         f"eigenvalues), so no finite b satisfies (47) and this value is not a certificate; the (B) "
         f"formula the text cites gives {b_B:.4f}; the certified design (margin 0.1) has "
-        f"b = {sdp.b:.2f}"))
+        f"b = {sdp.b:.2f}", _certifies(eq, "b")))
     return rows
+
+
+def _certified_text(design, name):
+    """``" (certified)"`` when ``design``'s value ``name`` is a certificate, else ``""``."""
+    return " (certified)" if _certifies(design, name) else ""
 
 
 @dataclass(frozen=True, repr=False)

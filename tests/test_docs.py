@@ -75,11 +75,12 @@ def test_reproduction_doc_is_current():
     text = (ROOT / "docs" / "reproduction.md").read_text()
     for r in reproduce_paper():
         quantity = re.escape(r.quantity.replace("|", "\\|"))
-        row = re.search(rf"^\| {quantity} \| {r.published:g} \| ([^|]+) \| (yes|no) \| \(33\) \|$",
-                        text, re.M)
+        row = re.search(rf"^\| {quantity} \| {r.published:g} \| ([^|]+) \| (yes|no) \| "
+                        r"(yes|no) \| \(33\) \|$", text, re.M)
         assert row, f"docs/reproduction.md misses {r.quantity}; run docs/make_reproduction.py"
         assert float(row.group(1)) == pytest.approx(r.recomputed, rel=1e-4)
         assert (row.group(2) == "yes") == r.reproduced
+        assert (row.group(3) == "yes") == r.certified
 
 
 @pytest.mark.slow

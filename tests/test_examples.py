@@ -44,3 +44,27 @@ def test_c_not_reproduced_and_explained(rows):
 
 def test_b_note_says_not_a_certificate(rows):
     assert "not a certificate" in rows["b"].note
+
+
+def test_no_recomputed_value_is_a_certificate_as_the_paper_computes_it(rows):
+    """The paper's Pc meets (58) with equality (c1 He(Pc Ac) = -2 I, checked here by
+    eigenvalues), so no value recomputed from it is a certificate, reproduced or not; the
+    table prints both columns."""
+    from lmi_ptc.examples import format_reproduction
+    from lmi_ptc.model import he
+    from lmi_ptc.synthesis import lyapunov_equation_pair
+    pb = paper_problem()
+    Pc, _ = lyapunov_equation_pair(pb, 2.0 / PAPER["c1"], 1.0)
+    top = np.linalg.eigvalsh(PAPER["c1"] * he(Pc @ pb.Ac) + 2.0 * np.eye(pb.nN))[-1]
+    assert abs(top) < 1e-9                                 # equality: (58) is not strict
+    assert rows["b"].reproduced and not rows["b"].certified
+    assert not any(r.certified for r in rows.values())
+    table = format_reproduction(list(rows.values()))
+    assert "certificate" in table.splitlines()[0]
+
+
+def test_a_design_summary_names_the_model_its_certificate_is_of():
+    from lmi_ptc import design_output_feedback
+    text = design_output_feedback(paper_problem(), c1=0.9, kappa_a=0.001).summary()
+    assert "certified: yes (for the paper's error system (33), not the real loop)" in text
+    assert "allowable by the exact condition" in text

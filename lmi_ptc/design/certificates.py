@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._results import Result, format_table, format_value
-from ..error_systems import certificate_assumption
+from ..error_systems import certificate_assumption, certified_model_phrase
 from ..exceptions import NotCertifiedError, PencilError
 from ..tolerances import CERTIFICATE_RTOL
 
@@ -256,5 +256,9 @@ class DesignResult(Result):
         return certificate_assumption(getattr(self, "model", "paper"))
 
     def certified_line(self):
-        return "certified: " + ("yes" if self.certified
-                                else "NO — " + "; ".join(self.notes.values()))
+        """``certified: yes`` or ``NO`` with the reasons, and of which model when the design
+        has one (:func:`lmi_ptc.error_systems.certified_model_phrase`)."""
+        model = getattr(self, "model", None)
+        of = "" if model is None else f" ({certified_model_phrase(model)})"
+        return "certified: " + ("yes" + of if self.certified
+                                else "NO" + of + " — " + "; ".join(self.notes.values()))

@@ -124,7 +124,10 @@ class OutputFeedbackDesign(DesignResult):
                 ["exact: ||Pc Ag kron(I_dtheta, I_n)||_2 <= 1",
                  f"profile x {format_value(self.delta_theta_scale_exact)}",
                  format_value(self.allowable)]]
-        lines.append(f"allowable sensitivity, max delta_theta = {dmax:g} (allowable):")
+        lines.append(f"allowable sensitivity, max delta_theta = {dmax:g}: "
+                     + ("allowable" if self.allowable else "NOT allowable")
+                     + " by the exact condition (the two norm bounds are sufficient only: a NO "
+                     "there is not a failure)")
         lines.append(format_table(["bound", "value", "met"], rows))
         if self.synthesis is not None:
             lines.append(self.synthesis.summary())

@@ -326,7 +326,8 @@ def targets(rows):
                   *certified_in(1000, ("ring", "path", "geometric"), 10)),
              line("certified box (> 0), 10^4 followers <= 60 s",
                   *certified_in(10_000, ("ring", "path", "geometric", "star"), 60)),
-             line("path of 10^5: certified box > 0 within 300 s and 8 GB",
+             line("path of 10^5: certified box > 0 within 300 s and 8 GB (far below its lowest "
+                  "block's limit: docs/conventions.md §9)",
                   f"{p5.get('certified', float('nan')):.3g} in "
                   f"{p5.get('certified_s', float('nan')):.0f} s, "
                   f"{p5.get('peak_mb', float('nan')):.0f} MB",

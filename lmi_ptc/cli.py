@@ -21,7 +21,9 @@
     journaled to ``--out``/journal.jsonl as they finish; Ctrl-C stops at once, keeps them and
     names the ``--resume`` command (exit status 130); ``--resume`` computes only the missing
     rows. An ``--out`` holding another study's results (or this study's journal) is refused
-    unless ``--resume`` or ``--overwrite`` is given. ``--json`` prints the table (``table.json``)
+    unless ``--resume`` or ``--overwrite`` is given; ``--overwrite`` removes only the journal and
+    the files of the folder's ``manifest.json`` (what a sweep wrote), after every other check,
+    and a file no sweep wrote is never written over. ``--json`` prints the table (``table.json``)
     on stdout; ``--executor process|serial|dask://HOST:PORT`` (or ``[sweep] executor``) chooses
     where the rows run.
 ``lmi-ptc --version``
@@ -55,6 +57,7 @@ The library never prints; this module does.
 """
 
 import argparse
+import json
 import os
 import shlex
 import sys
@@ -284,9 +287,13 @@ def _cmd_sweep(args):
     out = output_folder(args.out, "--out")
     journal = out / SWEEP_JOURNAL
     robust_method = opts.get("robust_method")
-    kept = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures,
-                                                     robust_method=robust_method), args)
+    kept, stale = _prepare_sweep_out(out, study_fingerprint(problem, grid, measures,
+                                                            robust_method=robust_method), args,
+                                     [name for name, _, _ in _sweep_outputs(config, grid,
+                                                                            measures)])
     executor = _open_executor(kind, address, where[0])
+    for path in stale:       # --overwrite: only now that everything has been checked
+        path.unlink()
     try:
         table = sweep(problem, grid, measures, executor=executor,
                       progress=_progress(not args.quiet, "sweep"),
@@ -351,27 +358,69 @@ def _open_executor(kind, address, source):
 
 #: The sweep command's journal in ``--out`` (lmi_ptc.studies.read_journal reads it).
 SWEEP_JOURNAL = "journal.jsonl"
-#: The result files of the sweep command besides the journal (PNGs: ``{y}_vs_{x}.png``).
-SWEEP_RESULTS = ("table.csv", "table.json", "*_vs_*.png")
+#: The list of the files a sweep command wrote into ``--out`` (all that ``--overwrite`` removes,
+#: with the journal).
+SWEEP_MANIFEST = "manifest.json"
 
 
-def _prepare_sweep_out(out, fingerprint, args):
-    """Refuse an ``--out`` holding another study's results (or this study's, unless resuming);
-    ``--overwrite`` removes them. Returns the number of rows the journal already holds."""
+def _sweep_outputs(config, grid, measures):
+    """``[(name, y, x)]`` of the files the sweep command writes besides the journal and the
+    manifest (y, x of a figure, None for the tables)."""
+    plots, axes = config.get("plots", {}), list(grid)
+    x = plots.get("x", axes[0])
+    out = [("table.csv", None, None), ("table.json", None, None)]
+    out += [(f"{y}_vs_{x}.png", y, x) for y in ([plots["y"]] if "y" in plots else list(measures))]
+    if plots.get("allowable_vs_n") and "N" in grid:
+        out.append(("allowable_vs_N.png", "allowable", "N"))
+    return out
+
+
+def _manifest_files(out):
+    """The names the manifest of ``--out`` lists ([] without one; a manifest that is not one is
+    a JournalError, not something to trust with deletions)."""
+    from .exceptions import JournalError
+    path = out / SWEEP_MANIFEST
+    if not path.exists():
+        return []
+    try:
+        files = json.loads(path.read_text()).get("lmi_ptc_sweep_outputs")
+    except (ValueError, AttributeError, RecursionError):
+        files = None
+    if not (isinstance(files, list) and all(isinstance(f, str) and "/" not in f and f not in
+                                            ("", ".", "..") for f in files)):
+        raise JournalError(f"{path} is not a manifest of lmi-ptc sweep; remove it, or choose "
+                           "another --out")
+    return files
+
+
+def _prepare_sweep_out(out, fingerprint, args, planned):
+    """Check ``--out`` before any work: refuse one holding another study's results (or this
+    study's, unless resuming), or a file this sweep would write over that no sweep of lmi_ptc
+    wrote (not in its manifest). Returns ``(rows the journal holds, files to remove)``: with
+    ``--overwrite``, the journal and the files of the manifest, removed by the caller only once
+    every other check (the executor's) has passed."""
     from .exceptions import JournalError
     from .studies.journal import finished_rows, read_journal
     journal = out / SWEEP_JOURNAL
-    results = sorted(p.name for pattern in SWEEP_RESULTS for p in out.glob(pattern))
+    ours = set(_manifest_files(out))
+    present = sorted(n for n in ours | set(planned) if (out / n).exists())
+    strangers = [n for n in present if n not in ours and not journal.exists()]
+    if strangers:
+        raise JournalError(f"--out {out} holds {', '.join(strangers)}, which no sweep of lmi_ptc "
+                           f"wrote there (not in its {SWEEP_MANIFEST}) and this sweep would write "
+                           "over; move them, or choose another --out")
     if args.overwrite:
-        for name in results + ([SWEEP_JOURNAL] if journal.exists() else []):
-            (out / name).unlink()
-        return 0
+        held = [n for n in sorted(ours) + [SWEEP_MANIFEST] if (out / n).exists()]
+        if journal.exists():
+            read_journal(journal)      # a file of that name that is not a journal: refused
+            held.append(SWEEP_JOURNAL)
+        return 0, [out / n for n in held]
     if not journal.exists():
-        if results:
-            raise JournalError(f"--out {out} holds results of another sweep ({', '.join(results)}"
+        if present:
+            raise JournalError(f"--out {out} holds results of another sweep ({', '.join(present)}"
                                ") and no journal; pass --overwrite to replace them, or another "
                                "--out")
-        return 0
+        return 0, []
     held = read_journal(journal)
     if held["header"].get("fingerprint") != fingerprint:
         raise JournalError(f"--out {out} holds another study's results (its journal's "
@@ -382,31 +431,30 @@ def _prepare_sweep_out(out, fingerprint, args):
         raise JournalError(f"--out {out} holds this study's journal ({done} of "
                            f"{held['header']['n_rows']} rows); pass --resume to finish it, or "
                            "--overwrite to start again")
-    return done
+    return done, []
 
 
 def _write_sweep_outputs(table, out, config, grid, measures):
-    """Write table.csv, table.json and the figures; returns their paths and table.json's text
-    (what ``--json`` prints)."""
+    """Write table.csv, table.json and the figures, each listed in the manifest before it is
+    written (a file cut short by a crash is still ours to overwrite); returns their paths and
+    table.json's text (what ``--json`` prints)."""
     from .studies import plot_allowable_vs_n, plot_sweep
-    table.to_csv(out / "table.csv")
-    # the table (SweepTable.to_dict) and what produced it
-    table_json = _json_text(table.to_dict())
-    (out / "table.json").write_text(table_json)
-    written = [out / "table.csv", out / "table.json"]
-    plots = config.get("plots", {})
-    axes = list(grid)
-    x = plots.get("x", axes[0])
-    for y in ([plots["y"]] if "y" in plots else list(measures)):
-        fig = plot_sweep(table, x, y, hue=plots.get("hue") or None)
-        path = out / f"{y}_vs_{x}.png"
-        fig.savefig(path, dpi=120)
-        written.append(path)
-    if plots.get("allowable_vs_n") and "N" in grid:
-        path = out / "allowable_vs_N.png"
-        plot_allowable_vs_n(table).savefig(path, dpi=120)
-        written.append(path)
-    return written, table_json
+    outputs = _sweep_outputs(config, grid, measures)
+    names = sorted(set(_manifest_files(out)) | {name for name, _, _ in outputs})
+    (out / SWEEP_MANIFEST).write_text(_json_text({"lmi_ptc_sweep_outputs": names}))
+    table_json = _json_text(table.to_dict())   # the table (SweepTable.to_dict) and its origin
+    hue = config.get("plots", {}).get("hue") or None
+    for name, y, x in outputs:
+        path = out / name
+        if name == "table.csv":
+            table.to_csv(path)
+        elif name == "table.json":
+            path.write_text(table_json)
+        elif name == "allowable_vs_N.png":
+            plot_allowable_vs_n(table).savefig(path, dpi=120)
+        else:
+            plot_sweep(table, x, y, hue=hue).savefig(path, dpi=120)
+    return [out / name for name, _, _ in outputs], table_json
 
 
 #: The top-level help's examples (``lmi-ptc --help``).
@@ -496,7 +544,8 @@ def build_parser():
     again.add_argument("--resume", action="store_true",
                        help="finish the study whose journal is in --out (only its missing rows)")
     again.add_argument("--overwrite", action="store_true",
-                       help="discard the results (journal, tables, figures) already in --out")
+                       help="discard the results a sweep wrote in --out (its journal and the "
+                            "files its manifest.json lists), once every other check has passed")
     p.set_defaults(func=_cmd_sweep)
     return parser
 

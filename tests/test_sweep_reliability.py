@@ -181,7 +181,8 @@ def test_two_studies_into_one_out(tmp_path, capsys):
     # asked to overwrite: the first study's results are gone, its figure included
     assert main(["sweep", str(second), "--out", str(out), "--quiet", "--overwrite"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["c_vs_margin.png", "journal.jsonl",
-                                                      "table.csv", "table.json"]
+                                                      "manifest.json", "table.csv",
+                                                      "table.json"]
     capsys.readouterr()
     assert main(["sweep", str(second), "--out", str(out), "--quiet"]) == 2  # this study's journal
     assert "--resume" in capsys.readouterr().err
@@ -190,6 +191,47 @@ def test_two_studies_into_one_out(tmp_path, capsys):
     (out / "journal.jsonl").unlink()  # results without a journal: not resumable, not replaced
     assert main(["sweep", str(second), "--out", str(out), "--quiet", "--resume"]) == 2
     assert "no journal" in capsys.readouterr().err
+
+
+def _sweep_cli(config, out, *extra):
+    return subprocess.run([sys.executable, "-m", "lmi_ptc.cli", "sweep", str(config), "--out",
+                           str(out), "--quiet", *extra], env=_env(), capture_output=True,
+                          text=True)
+
+
+def test_overwrite_checks_everything_first_and_removes_only_what_a_sweep_wrote(tmp_path):
+    """--overwrite with an unreachable Dask scheduler leaves the old study whole; once it runs
+    it removes the old study's files (its manifest's) and keeps a user's cats_vs_dogs.png."""
+    first, second = tmp_path / "first.toml", tmp_path / "second.toml"
+    first.write_text('[grid]\nc1 = [0.6, 0.9]\n[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
+    second.write_text('[grid]\nmargin = [0.1, 0.5]\n[sweep]\nmeasures = ["c"]\n'
+                      'executor = "serial"\n')
+    out = tmp_path / "out"
+    assert _sweep_cli(first, out).returncode == 0
+    (out / "cats_vs_dogs.png").write_bytes(b"a user's figure")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    refused = _sweep_cli(second, out, "--overwrite", "--executor", "dask://127.0.0.1:1")
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert _sweep_cli(second, out, "--overwrite").returncode == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "c_vs_margin.png", "cats_vs_dogs.png", "journal.jsonl", "manifest.json", "table.csv",
+        "table.json"]
+    assert (out / "cats_vs_dogs.png").read_bytes() == b"a user's figure"
+
+
+def test_a_file_no_sweep_wrote_is_never_written_over(tmp_path):
+    """A user's table.csv in --out (no manifest lists it, no journal): refused with or without
+    --overwrite, the file untouched."""
+    study = tmp_path / "s.toml"
+    study.write_text('[grid]\nc1 = [0.6, 0.9]\n[sweep]\nmeasures = ["c"]\nexecutor = "serial"\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "table.csv").write_text("my own table\n")
+    for extra in ((), ("--overwrite",)):
+        r = _sweep_cli(study, out, *extra)
+        assert r.returncode == 2 and "no sweep of lmi_ptc wrote" in r.stderr
+        assert (out / "table.csv").read_text() == "my own table\n"
 
 
 def test_script_without_main_guard_gets_one_clear_error(tmp_path):
@@ -323,3 +365,78 @@ def test_journal_is_strict_json_and_keeps_non_finite_values(paper, tmp_path, mon
     rows = read_journal(journal)["rows"]
     got = [rows[i]["odd"] for i in range(3)]
     assert got[0] == float("inf") and got[1] != got[1] and got[2] == -float("inf")
+
+
+# -- a journal resumed only as this study's, by one writer at a time -----------------------------
+
+def _journaled(paper, tmp_path, monkeypatch, n=3):
+    """A finished serial sweep of n rows over c1 with a cheap measure, and its journal."""
+    monkeypatch.setitem(MEASURES, "c1_back", lambda ctx: ctx["options"]["c1"])
+    grid, journal = {"c1": [0.5, 0.6, 0.7, 0.8][:n]}, tmp_path / "j.jsonl"
+    sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal)
+    return grid, journal
+
+
+def _resume(paper, grid, journal):
+    return sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal,
+                 resume=True)
+
+
+def test_a_second_writer_of_a_journal_is_refused_until_the_first_closes(paper, tmp_path,
+                                                                       monkeypatch):
+    from lmi_ptc.studies.journal import open_journal
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    configs = [{"c1": c1} for c1 in grid["c1"]]
+    fp = study_fingerprint(paper, grid, ("c1_back",))
+    first, done = open_journal(journal, True, fp, ("c1",), ("c1_back",), configs)
+    assert sorted(done) == [0, 1, 2]
+    try:
+        with pytest.raises(JournalError, match="being written by another sweep"):
+            _resume(paper, grid, journal)
+    finally:
+        first.close()
+    assert [r["c1_back"] for r in _resume(paper, grid, journal)] == [0.5, 0.6, 0.7]
+
+
+def test_a_resumed_journal_is_appended_to(paper, tmp_path, monkeypatch):
+    grid, journal = _journaled(paper, tmp_path, monkeypatch, n=2)
+    before = journal.read_bytes()
+    lines = before.decode().splitlines()
+    journal.write_text("\n".join(lines[:2]) + "\n")           # the header and row 0 only
+    kept = journal.read_bytes()
+    _resume(paper, grid, journal)
+    after = journal.read_bytes()
+    assert after.startswith(kept) and len(after.decode().splitlines()) == 3
+
+
+@pytest.mark.parametrize("edit,match", [
+    (lambda h, rows: (dict(h, n_rows=100), rows), "says it has 100 rows; this study has 3"),
+    (lambda h, rows: (h, [dict(rows[0], row=dict(rows[0]["row"], c1=0.123))] + rows[1:]),
+     r"row 0 has c1 = 0.123, but configuration 0 of this study has 0.5"),
+    (lambda h, rows: (h, [dict(rows[1], index=0)] + rows[1:]),
+     r"row 0 has c1 = 0.6, but configuration 0 of this study has 0.5"),
+], ids=["header n_rows edited", "an axis value edited", "index and values disagree"])
+def test_a_journal_edited_against_its_grid_is_refused(paper, tmp_path, monkeypatch, edit, match):
+    import json
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    header, *rows = [json.loads(line) for line in journal.read_text().splitlines()]
+    header, rows = edit(header, rows)
+    journal.write_text("".join(json.dumps(x) + "\n" for x in [header] + rows))
+    with pytest.raises(JournalError, match=match):
+        _resume(paper, grid, journal)
+
+
+@pytest.mark.parametrize("line,match", [
+    ('{"index": 1, "lost": false}', '"row" must be a JSON object; got NoneType'),
+    ('{"index": 1, "row": "garbage", "lost": false}', '"row" must be a JSON object; got str'),
+    ('{"index": 1, "row": {}, "lost": "yes"}', '"lost" must be true or false'),
+    ('{"index": true, "row": {}}', "not a row of this journal"),
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+], ids=["no row", "row not an object", "lost not a bool", "index a bool", "nested 1e5 deep"])
+def test_a_journal_line_of_the_wrong_shape_is_a_journal_error(paper, tmp_path, monkeypatch, line,
+                                                             match):
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    with journal.open("a") as fh:
+        fh.write(line + "\n")
+    with pytest.raises(JournalError, match=match):
+        read_journal(journal)

@@ -3,14 +3,24 @@
 A journal is a JSON-lines file (strict JSON, :func:`lmi_ptc.to_json`): a header holding the
 study's fingerprint (a hash of the base problem, the configurations, the measures and the toolbox
 version) and the number of rows, then one line per finished row (``{"index", "row", "lost"}``).
-A sweep resumes only a journal of its own fingerprint; a last line cut short by a kill is ignored
-and dropped on resume.
+A sweep resumes only a journal of its own fingerprint and number of rows, every journaled row's
+axis values equal to its configuration's; a last line cut short by a kill is ignored and dropped
+on resume. One sweep writes a journal at a time: the writer holds an exclusive lock
+(``fcntl.flock``, where the platform has it) from before it reads the journal until it closes
+it, and a second writer is refused with a :class:`~lmi_ptc.exceptions.JournalError`; lines are
+appended (``O_APPEND``). A row's measure values are taken as journaled: only a recomputation
+could check them, and the fingerprint and the axes already tie the row to its configuration.
 """
 
 from pathlib import Path
 import hashlib
 import json
 import os
+
+try:
+    import fcntl
+except ImportError:   # pragma: no cover - no advisory locks on this platform
+    fcntl = None
 
 from .._provenance import provenance
 from .._results import from_plain_json, to_json, to_plain
@@ -68,12 +78,9 @@ def read_journal(path):
         raise JournalError(f"{path} is not a sweep journal (format {JOURNAL_FORMAT})")
     rows, lost = {}, set()
     for number, line in enumerate(complete[1:], start=2):
-        entry = _journal_line(line, path, number)
-        index = entry.get("index") if isinstance(entry, dict) else None
-        if not isinstance(index, int) or not 0 <= index < header["n_rows"]:
-            raise JournalError(f"{path}, line {number}: not a row of this journal")
-        rows[index] = entry["row"]
-        if entry.get("lost"):
+        index, row, is_lost = _row_entry(_journal_line(line, path, number), header, path, number)
+        rows[index] = row
+        if is_lost:
             lost.add(index)
         else:
             lost.discard(index)
@@ -84,22 +91,73 @@ def read_journal(path):
 def _journal_line(line, path, number):
     try:
         return from_plain_json(json.loads(line))
-    except ValueError as exc:
-        raise JournalError(f"{path}, line {number}: not valid JSON ({exc})") from None
+    except (ValueError, RecursionError) as exc:   # RecursionError: nested beyond the parser
+        what = "nested too deeply" if isinstance(exc, RecursionError) else exc
+        raise JournalError(f"{path}, line {number}: not valid JSON ({what})") from None
+
+
+def _row_entry(entry, header, path, number):
+    """``(index, row, lost)`` of a row line, checked: an integer index within the header's
+    rows, a row that is a JSON object, ``lost`` a boolean."""
+    if not isinstance(entry, dict):
+        raise JournalError(f"{path}, line {number}: not a row of this journal (not an object)")
+    index, row, is_lost = entry.get("index"), entry.get("row"), entry.get("lost", False)
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < header["n_rows"]:
+        raise JournalError(f"{path}, line {number}: not a row of this journal (index {index!r}, "
+                           f"{header['n_rows']} rows)")
+    if not isinstance(row, dict):
+        raise JournalError(f"{path}, line {number}: its \"row\" must be a JSON object; got "
+                           f"{type(row).__name__}")
+    if not isinstance(is_lost, bool):
+        raise JournalError(f"{path}, line {number}: its \"lost\" must be true or false; got "
+                           f"{is_lost!r}")
+    return index, row, is_lost
+
+
+def _locked(path, mode):
+    """``path`` opened in ``mode`` with an exclusive lock held (JournalError if another writer
+    holds it; no lock where the platform has no ``fcntl``)."""
+    fh = open(path, mode)
+    if fcntl is not None:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise JournalError(f"journal {path} is being written by another sweep (it holds the "
+                               "journal's lock); wait for it to end, or use another journal "
+                               "path") from None
+    return fh
 
 
 class Journal:
-    """Appends finished rows to a journal file, each batch flushed and fsynced."""
+    """Appends finished rows to a journal file, each batch flushed and fsynced, holding the
+    journal's lock (module docstring) from its opening to :meth:`close`.
 
-    def __init__(self, path, header, keep_bytes=None):
-        self.path = path
-        if keep_bytes is None:
-            self._fh = open(path, "w")
-            self._write([header])
-        else:
-            self._fh = open(path, "r+")
-            self._fh.truncate(keep_bytes)  # drop a line cut short before appending
-            self._fh.seek(keep_bytes)
+    ``Journal.create(path, header)`` writes a new journal (refused if the path exists);
+    ``Journal.locked(path)`` takes the lock of an existing one, to read it before
+    :meth:`keep` truncates a line cut short and appends."""
+
+    def __init__(self, path, fh):
+        self.path, self._fh = path, fh
+
+    @classmethod
+    def create(cls, path, header):
+        try:
+            journal = cls(path, _locked(path, "x"))
+        except FileExistsError:
+            raise JournalError(f"journal {path} was created by another sweep meanwhile; pass "
+                               "resume=True to finish it, or another journal path") from None
+        journal._write([header])
+        return journal
+
+    @classmethod
+    def locked(cls, path):
+        return cls(path, _locked(path, "a"))
+
+    def keep(self, valid_bytes):
+        """Drop what follows the complete lines (a line cut short) before appending."""
+        self._fh.flush()
+        os.ftruncate(self._fh.fileno(), valid_bytes)
 
     def append(self, items, lost):
         self._write([{"index": i, "row": row, "lost": lost} for i, row in items])
@@ -114,28 +172,52 @@ class Journal:
         self._fh.close()
 
 
-def open_journal(path, resume, fingerprint, keys, measures, n_rows):
-    """The journal of a sweep and the rows it already holds (index -> row, lost rows left out)."""
+def open_journal(path, resume, fingerprint, keys, measures, configs):
+    """The journal of a sweep over ``configs`` and the rows it already holds (index -> row,
+    lost rows left out), the journal locked for this sweep (module docstring)."""
     if path is None:
         if resume:
             raise JournalError("resume=True needs journal=PATH, the journal to resume")
         return None, {}
     path = Path(path)
     header = {"lmi_ptc_sweep_journal": JOURNAL_FORMAT, "fingerprint": fingerprint,
-              "n_rows": n_rows, "axes": list(keys), "measures": list(measures),
+              "n_rows": len(configs), "axes": list(keys), "measures": list(measures),
               "provenance": provenance()}
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        return Journal(path, header), {}
+        return Journal.create(path, header), {}
     if not resume:
         raise JournalError(f"journal {path} exists; pass resume=True to finish it, or another "
                            "journal path")
-    old = read_journal(path)
-    if old["header"].get("fingerprint") != fingerprint:
+    journal = Journal.locked(path)
+    try:
+        old = read_journal(path)
+        _check_resumed(path, old, fingerprint, configs)
+        journal.keep(old["valid_bytes"])
+    except BaseException:
+        journal.close()
+        raise
+    return journal, finished_rows(old)
+
+
+def _check_resumed(path, old, fingerprint, configs):
+    """A journal to resume must be this study's: its fingerprint, its number of rows and, row
+    by row, the axis values of the configuration at the row's index."""
+    header = old["header"]
+    if header.get("fingerprint") != fingerprint:
         raise JournalError(f"journal {path} belongs to another study (fingerprint "
-                           f"{str(old['header'].get('fingerprint'))[:12]}, this study "
+                           f"{str(header.get('fingerprint'))[:12]}, this study "
                            f"{fingerprint[:12]}); use another journal path")
-    return Journal(path, header, keep_bytes=old["valid_bytes"]), finished_rows(old)
+    if header["n_rows"] != len(configs):
+        raise JournalError(f"journal {path} says it has {header['n_rows']} rows; this study has "
+                           f"{len(configs)}: its header was edited")
+    for index, row in old["rows"].items():
+        for key, value in configs[index].items():
+            if key not in row or row[key] != to_plain(value):
+                raise JournalError(f"journal {path}: row {index} has {key} = "
+                                   f"{row.get(key)!r}, but configuration {index} of this study "
+                                   f"has {to_plain(value)!r}; the journal was edited or is not "
+                                   "this study's")
 
 
 def finished_rows(held):

@@ -266,7 +266,7 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     progress = progress_option(progress)  # checked before the journal is created
     measures, keys, configs = _check_sweep(base_problem, grid, measures, robust_method)
     store, done = open_journal(journal, resume, fingerprint(base_problem, configs, measures),
-                                keys, measures, len(configs))
+                                keys, measures, configs)
     report = reporter(progress, len(configs), "sweep")
     collect = Collector(len(configs), done, store, report)
     todo = collect.missing(range(len(configs)))

@@ -15,7 +15,7 @@ import numpy as np
 
 from ._validation import dense_memory
 from .model import he
-from .tolerances import EIGENBASIS_DENSE_APPLY_MAX, SYMMETRY_RTOL
+from .tolerances import EIGENBASIS_DENSE_APPLY_MAX, EXACT_SPECTRUM_MAX_N, SYMMETRY_RTOL
 
 __all__ = ["assemble_from_eigenbasis", "he_blocks", "Eigenbasis", "EigenbasisMatrix"]
 
@@ -218,17 +218,25 @@ class EigenbasisMatrix:
             self._eigenvalue_piece = k
         return self._eigenvalue_piece
 
+    def _spectrum_of_blocks(self):
+        """The eigenvalues of the blocks that decide P's: every eigenvalue's own block when the
+        pieces are affine and Lbar's eigenvalues are at hand (``N <= EXACT_SPECTRUM_MAX_N``), else
+        the pieces' blocks at their ends."""
+        if self.affine and self.N <= EXACT_SPECTRUM_MAX_N:
+            return np.linalg.eigvalsh(self.eigenvalue_blocks())
+        return np.linalg.eigvalsh(self.end_blocks())
+
     def lambda_min(self):
-        """The smallest eigenvalue of P: the least over the pieces' blocks at their ends (exact
-        when every piece is constant and holds an eigenvalue, as the searches' pieces do in the
-        per-eigenvalue mode; a lower bound otherwise: lambda_min is concave along an affine
-        piece)."""
-        return float(np.linalg.eigvalsh(self.end_blocks())[..., 0].min())
+        """The smallest eigenvalue of P: exact when every piece holds an eigenvalue (as the
+        searches' pieces do in the per-eigenvalue mode) and either is constant or the eigenvalues
+        of Lbar are at hand; otherwise the least over the pieces' blocks at their ends, a lower
+        bound (lambda_min is concave along an affine piece)."""
+        return float(self._spectrum_of_blocks()[..., 0].min())
 
     def lambda_max(self):
-        """The largest eigenvalue of P (the greatest over the blocks at their ends; an upper
-        bound as for :meth:`lambda_min`, lambda_max being convex along a piece)."""
-        return float(np.linalg.eigvalsh(self.end_blocks())[..., -1].max())
+        """The largest eigenvalue of P (exact or an upper bound as for :meth:`lambda_min`,
+        lambda_max being convex along a piece)."""
+        return float(self._spectrum_of_blocks()[..., -1].max())
 
     def weights(self, parts):
         """``P xi`` split like ``xi``: for rows ``parts`` (q arrays of shape (M, nN), agent-major),

@@ -375,6 +375,27 @@ def test_interval_cover_design_rechecked_on_its_assembled_P():
 
 
 @pytest.mark.slow
+def test_interval_cover_design_holds_inside_its_affine_pieces():
+    """The least-b design of a path of 60 over an enclosure of its spectrum: its pieces are
+    affine, and at 9 points of every piece the block interpolated here between the piece's two
+    ends satisfies the decay LMI (9.2), rebuilt here from the block's matrices with the
+    multiplier b (the design's, after the rescaling of docs/conventions.md §9)."""
+    pb = _problem(Network.path(60), delta_theta=0.02)
+    d = design_real_loop(pb, kappa_a=0.001, spectrum="interval")
+    assert d.certified and d.P.affine
+    b, Dc = d.b, pb.Dc
+    D2 = sla.block_diag(Dc, Dc)
+    for (B_lo, B_hi), (lo, hi) in zip(d.P.end_blocks(), d.P.pieces):
+        for t in np.linspace(0.0, 1.0, 9):
+            mu, B = lo + t * (hi - lo), (1 - t) * B_lo + t * B_hi
+            block = EigenvalueBlock(pb, "real", 1.0, mu)
+            M, e, f = block.nominal, block.E, block.Fb
+            top = b * he(B @ M) + he(B @ D2) + 0.001 * B + b * 0.02 ** 2 * (f.T @ f)
+            L = np.block([[top, b * (B @ e)], [b * (e.T @ B), -b * np.eye(1)]])
+            assert np.linalg.eigvalsh(L)[-1] < 0
+
+
+@pytest.mark.slow
 def test_ten_thousand_followers_from_their_sparse_laplacian():
     """A path of 10^4 followers, every one pinned, is stated from its sparse Laplacian and
     certified through an enclosure of its spectrum (in [1, 5]) with no dense N x N matrix: the

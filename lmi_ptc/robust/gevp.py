@@ -267,10 +267,11 @@ def _design_kappa(form, method, P, ledger):
     if method == "eigenbasis":   # block by block, each standing for its eigenvalues
         blocks, counts = P.blocks, form.piece_counts(P)
         if P.affine:
-            # both ends of every piece: Young's bound is an LMI in the block (a Schur
-            # complement), so holding at the ends of an affine piece it holds along it
+            # both ends of every piece, each standing for the piece's eigenvalues: Young's bound
+            # is an LMI in the block (a Schur complement), so holding at the ends of an affine
+            # piece it holds along it
             blocks = P.end_blocks().reshape(-1, *P.blocks.shape[1:])
-            counts = None if counts is None else np.repeat(counts, 2) / 2.0
+            counts = None if counts is None else np.repeat(counts, 2)
         kb, weight = _young_kappa(rho, lambda w: ineq.phi_young(blocks, form.system, rho, w,
                                                                 counts), ledger)
     else:

@@ -59,7 +59,7 @@ from ..solver import ACCEPTED, FAILED, INFEASIBLE, SolveInfo, solve_sdp, worst_s
 from ..tolerances import (ASSEMBLED_RECHECK_MAX_SIZE, COVER_MIN_WIDTH_RTOL,
                           EIGENVALUE_MERGE_RTOL, EIGENVALUE_PAD_FACTOR, EXACT_SPECTRUM_MAX_N,
                           MODAL_COND_MAX, VERTEX_N_LIMIT)
-from .common import SPECTRUM_MODES, check_spectrum, is_strict, positive_definite, symmetric_value
+from .common import SPECTRUM_MODES, check_spectrum, is_strict, positive_definite
 from .forms import BisectionStep, RobustDecayForm
 from .memory import check_piece_memory
 
@@ -409,6 +409,29 @@ def is_affine_pair(pair, slope):
     return not np.any((pair[1] - pair[0]) @ slope)
 
 
+def _input_last(T, slope_range, inputs, size=None):
+    """The rotation Q of a piece's modal coordinates ``x = T x'`` (then ``x = T Q x''``) that
+    puts the slope's input ``T^-1 slope_range`` on the last of the first ``size`` coordinates
+    (all of them by default; (33)'s Pc block otherwise), identity on the rest."""
+    if slope_range.shape[1] != inputs:
+        raise ValueError(f"the slope of M(mu) has {slope_range.shape[1]} inputs; the piece SDP "
+                         f"is built for {inputs}")
+    v = np.linalg.solve(T, slope_range)
+    size = len(v) if size is None else size
+    return sla.block_diag(_range_last(v[:size]), np.eye(len(v) - size))
+
+
+def _pair_value(P_lo, P_hi, T, slope_range):
+    """A piece SDP's solution ``(P_lo, P_hi)`` (CVXPY expressions in the coordinates
+    ``x = T x'``) in the original coordinates, its change projected exactly
+    (:func:`affine_pair`); None without a solution."""
+    if P_lo.value is None or P_hi.value is None:
+        return None
+    lo, hi = (0.5 * (X + X.T) for X in (np.asarray(P_lo.value, dtype=float),
+                                         np.asarray(P_hi.value, dtype=float)))
+    return affine_pair(_unscaled(lo, T), _unscaled(hi, T), slope_range)
+
+
 def stability_residual(problem, model, s, P):
     """The residual of an eigenbasis quadratic-stability certificate P (multipliers 1) over the
     uniform box ``s``: the largest over its pieces, at both ends of each."""
@@ -471,25 +494,12 @@ class _StabilityPieceSdp:
         """The piece of ``block`` (an EigenvalueBlock) with the channel weight r (the box); returns
         the scaling T (``P = T^-T P' T^-1``)."""
         T, rates = modal_scaling([block.at(_center(piece)).stability_system()[0]])
-        slope_range = block.stability_slope()[1]
-        if slope_range.shape[1] != self.inputs:
-            raise ValueError(f"the slope of M(mu) has {slope_range.shape[1]} inputs; the piece "
-                             f"SDP is built for {self.inputs}")
-        Q = _range_last(np.linalg.solve(T, slope_range))
+        Q = _input_last(T, block.stability_slope()[1], self.inputs)
         T = T @ Q
         for end, mu in zip(self.ends, (piece.lo, piece.hi)):
             end.set(*block.at(mu).stability_system(), T, r)
         self.W.value = _normalization(rates, Q)
         return T
-
-    def pair(self, T, slope_range):
-        """The solution's ``(P_lo, P_hi)`` in the original coordinates, its change projected
-        exactly (:func:`affine_pair`); None without a solution."""
-        lo = symmetric_value(self.P)
-        if lo is None or self.P_hi.value is None:
-            return None
-        hi = np.array(self.P_hi.value, dtype=float)
-        return affine_pair(_unscaled(lo, T), _unscaled(0.5 * (hi + hi.T), T), slope_range)
 
 
 def _center(piece):
@@ -536,7 +546,7 @@ class SpectralStabilityLmi:
                          raise_on_failure=False)
         if info.outcome != ACCEPTED:
             return None, info
-        pair = sdp.pair(T, block.stability_slope()[1])
+        pair = _pair_value(sdp.P, sdp.P_hi, T, block.stability_slope()[1])
         pair = None if pair is None else _unit_multiplier(pair, sdp.lam.value)
         if (pair is None or not all(positive_definite(B) for B in pair)
                 or not self._holds(piece, pair, s)):
@@ -679,14 +689,18 @@ class SpectralForm:
 
 
 class _DecayPieceSdp:
-    """The GEVP step of one piece at fixed b, divided by b (beta = 1/b), in its modal coordinates:
-    at both ends ``U + beta K_decay + K_lam <= -W`` and ``U + K_lam <= 0``
-    (:func:`lmi_ptc.inequalities.robust_decay_sprocedure` on the scaled ends, ``beta D2`` and
-    ``beta kappa_a`` as parameters: DPP), with ``P' >= W`` (the real loop) or
-    ``P' = blockdiag(Pc', P0t')`` with both ``>= W`` ((33), as (35); the scaling is block
-    diagonal, so it keeps that form)."""
+    """The GEVP step of one affine piece at fixed b, divided by b (beta = 1/b), in its modal
+    coordinates: at each end, with its own block, ``U + beta K_decay + K_lam <= -W`` and
+    ``U + K_lam <= 0`` (:func:`lmi_ptc.inequalities.robust_decay_sprocedure` on the scaled ends,
+    ``beta D2`` and ``beta kappa_a`` as parameters: DPP), and ``P' >= W`` at both ends (the real
+    loop) or ``P' = blockdiag(Pc', P0t')`` with both ``>= W`` ((33), as (35); the scaling is
+    block diagonal, so it keeps that form). The change between the ends is zero on the slope's
+    input, as for :class:`_StabilityPieceSdp` ((9.3) of docs/conventions.md §9): the input is
+    rotated to the last coordinate of the block that holds it (the whole block for the real
+    loop, Pc's for (33); P0t's change is free, the slope not acting on eps)."""
 
     kind = "decay"
+    inputs = 1
 
     def __init__(self, n, model):
         s = 2 * n
@@ -696,17 +710,26 @@ class _DecayPieceSdp:
         if model == "paper":
             self.Pc = cp.Variable((n, n), symmetric=True)
             self.P0t = cp.Variable((n, n), symmetric=True)
+            grow = np.eye(n, n - self.inputs)
+            dPc = cp.Variable((n - self.inputs,) * 2, symmetric=True)
+            dP0t = cp.Variable((n, n), symmetric=True)
             Z = np.zeros((n, n))
             P = cp.bmat([[self.Pc, Z], [Z, self.P0t]])
-            cons = [self.Pc >> self.W[:n, :n], self.P0t >> self.W[n:s, n:s]]
+            self.P_hi = cp.bmat([[self.Pc + grow @ dPc @ grow.T, Z], [Z, self.P0t + dP0t]])
+            cons = [self.Pc >> self.W[:n, :n], self.P0t >> self.W[n:s, n:s],
+                    self.P_hi[:n, :n] >> self.W[:n, :n], self.P_hi[n:, n:] >> self.W[n:s, n:s]]
         else:
             P = self.Pc = cp.Variable((s, s), symmetric=True)
             self.P0t = None
-            cons = [P >> self.W[:s, :s]]
+            grow = np.eye(s, s - self.inputs)
+            dP = cp.Variable((s - self.inputs,) * 2, symmetric=True)
+            self.P_hi = P + grow @ dP @ grow.T
+            cons = [P >> self.W[:s, :s], self.P_hi >> self.W[:s, :s]]
+        self.P = P
         self.lam = cp.Variable(1)
-        for end in self.ends:
-            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P, end, self.beta_kappa, self.lam,
-                                                             end.D2)
+        for end, P_end in zip(self.ends, (P, self.P_hi)):
+            U, K_decay, K_lam = ineq.robust_decay_sprocedure(P_end, end, self.beta_kappa,
+                                                             self.lam, end.D2)
             M1, M0 = U + K_decay + K_lam, U + K_lam
             cons += [0.5 * (M1 + M1.T) + self.W << 0, 0.5 * (M0 + M0.T) << 0]
         self.size = s + 1
@@ -718,17 +741,15 @@ class _DecayPieceSdp:
         M = block.at(_center(piece)).nominal
         # (33)'s P is block diagonal (as (35)): a block-diagonal scaling keeps it so
         T, rates = modal_scaling([M[:n, :n], M[n:, n:]] if form.model == "paper" else [M])
+        # the input lies in (33)'s etahat block: rotate that block only
+        Q = _input_last(T, block.slope_range, self.inputs, n if form.model == "paper" else None)
+        T = T @ Q
         for end, mu in zip(self.ends, (piece.lo, piece.hi)):
             end_block = block.at(mu)
             end.set(end_block.nominal, end_block.E, end_block.Fb, T, form.delta, form.D2 / b)
         self.beta_kappa.value = form.kappa_a / b
-        self.W.value = _normalization(rates)
+        self.W.value = _normalization(rates, Q)
         return T
-
-    def value(self):
-        if self.P0t is None:
-            return symmetric_value(self.Pc)
-        return sla.block_diag(symmetric_value(self.Pc), symmetric_value(self.P0t))
 
 
 class SpectralGevpLmi:
@@ -746,12 +767,16 @@ class SpectralGevpLmi:
         self.time_limit = None
         self.cover = SpectralCover(form.sset, self._solve, self._holds)
 
-    def _piece_residual(self, piece, P, b):
+    def _piece_residual(self, piece, pair, b):
+        """The largest residual at the piece's two ends, each with its own block of ``pair``;
+        inf when the pair is not exactly affine along the piece."""
+        if not is_affine_pair(pair, self.form.system.slope):
+            return float("inf")
         return max(inequality_residual(b * U, K_decay + K_lam) for U, K_decay, K_lam in
-                   (self.form.block_terms(P, mu, b) for mu in (piece.lo, piece.hi)))
+                   (self.form.block_terms(B, mu, b) for B, mu in zip(pair, (piece.lo, piece.hi))))
 
-    def _holds(self, piece, P, b):
-        return is_strict(self._piece_residual(piece, P, b))
+    def _holds(self, piece, pair, b):
+        return is_strict(self._piece_residual(piece, pair, b))
 
     def _solve(self, piece, b):
         sdp = self.sdp
@@ -759,13 +784,15 @@ class SpectralGevpLmi:
         what = f"{self.form.model} eigenbasis decay block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (b = {b:.6g})", time_limit=self.time_limit,
                          raise_on_failure=False)
-        if info.outcome != ACCEPTED or sdp.Pc.value is None:
+        if info.outcome != ACCEPTED:
             return None, info
         # the LMI not divided by b has the multiplier b lam: rescaled so that it is b
-        P = _unit_multiplier(_unscaled(sdp.value(), T), sdp.lam.value)
-        if P is None or not positive_definite(P) or not self._holds(piece, P, b):
+        pair = _pair_value(sdp.P, sdp.P_hi, T, self.form.system.slope_range)
+        pair = None if pair is None else _unit_multiplier(pair, sdp.lam.value)
+        if (pair is None or not all(positive_definite(B) for B in pair)
+                or not self._holds(piece, pair, b)):
             return None, info
-        return P, info
+        return pair, info
 
     def step(self, b, time_limit=None):
         """The cover at b: ``(BisectionStep, SolveInfos, EigenbasisMatrix or None, b lam or

@@ -35,6 +35,12 @@ def _nearest_existing(path):
     return Path(".")
 
 
+def _check_named(path, option):
+    """An empty name is refused: ``Path("")`` is the current folder, which nobody meant."""
+    if str(path) == "":
+        _refuse(option, path, "is empty; name a file or folder")
+
+
 def output_folder(path, option="--out"):
     """Create the folder ``path`` (and its parents) and check that files can be written in it.
 
@@ -53,11 +59,14 @@ def output_folder(path, option="--out"):
     ConfigError
         ``path`` is a file, lies under a file, cannot be created, or is not writable.
     """
+    _check_named(path, option)
     folder = Path(path)
     existing = _nearest_existing(folder)
     if not existing.is_dir():
-        _refuse(option, path, "is a file, not a folder" if existing == folder else
-                f"lies under {str(existing)!r}, which is a file, not a folder")
+        what = (f"a symbolic link to {os.readlink(existing)!r}, which does not exist"
+                if existing.is_symlink() else "a file")
+        _refuse(option, path, f"is {what}, not a folder" if existing == folder else
+                f"lies under {str(existing)!r}, which is {what}, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
@@ -88,6 +97,7 @@ def output_file(path, option, *, figure=False):
     ConfigError
         An unknown figure format, ``path`` a folder, or a file that cannot be written there.
     """
+    _check_named(path, option)
     target = Path(path)
     if figure:
         formats = figure_formats()

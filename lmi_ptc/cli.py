@@ -586,6 +586,9 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "matrices", False) and not getattr(args, "json", False):
+        _say("error: --matrices needs --json: the matrices are written into the JSON output")
+        return EXIT_BAD_INPUT
     debug = args.debug or os.environ.get("LMI_PTC_DEBUG", "") not in ("", "0")
     try:
         status = args.func(args)

@@ -333,6 +333,12 @@ def _check_study(data, source):
         if unknown:
             raise ConfigError(f"{source}: [sweep] measures {unknown} are not measures; "
                               f"known measures are {list(MEASURES)}")
+        if not measures:
+            raise ConfigError(f"{source}: [sweep] measures is empty; name at least one of "
+                              f"{list(MEASURES)}")
+        twice = sorted({m for m in measures if measures.count(m) > 1})
+        if twice:
+            raise ConfigError(f"{source}: [sweep] measures lists {twice} more than once")
     if not plots:
         return
     axes = list(data.get("grid", {}))

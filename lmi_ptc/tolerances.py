@@ -52,7 +52,7 @@ __all__ = [
     "SIMULATION_PROGRESS_STEPS", "PROGRESS_LINE_SECONDS",
     # studies and reproduction
     "EMPIRICAL_CONTRACTION", "REPRODUCTION_HALF_UNITS", "REPORT_ROUNDING_FLOOR",
-    "SWEEP_WORKER_RETRIES", "ORPHAN_POLL_SECONDS",
+    "SWEEP_WORKER_RETRIES", "SWEEP_MAX_ROWS", "ORPHAN_POLL_SECONDS",
     # provenance
     "GIT_TIMEOUT_SECONDS", "DASK_CONNECT_SECONDS",
 ]
@@ -466,6 +466,11 @@ REPORT_ROUNDING_FLOOR = 1e-9
 #: the workers die before starting any row count against the same budget, then the sweep stops
 #: with an ExecutorError (most often a script without the ``__main__`` guard).
 SWEEP_WORKER_RETRIES = 2
+
+#: Most configurations of one sweep (counted from the grid's axes before any is built): a million
+#: rows hold about 0.3 GB of configurations and take days at the measures' seconds per row, and
+#: a larger grid is refused before it fills the memory (split it, or sweep its parts).
+SWEEP_MAX_ROWS = 1_000_000
 
 #: A local-pool worker checks every this many seconds that the process that started it is alive,
 #: and exits when it is gone (a parent killed by SIGKILL leaves no worker computing).

@@ -308,6 +308,9 @@ CLI_CASES = [
      "[grid] robust_method must be 'auto', 'vertices', 's-procedure' or 'eigenbasis'"),
     ("grid axis empty", "[grid]\nc1 = []\n", "[grid] c1 has no values"),
     ("grid axis unknown", "[grid]\ncolour = [1]\n", "unknown key 'colour' in [grid]"),
+    ("measures empty", "[grid]\nc1 = [0.5]\n[sweep]\nmeasures = []\n", "[sweep] measures is empty"),
+    ("measures twice", "[grid]\nc1 = [0.5]\n[sweep]\nmeasures = ['c', 'c']\n",
+     "[sweep] measures lists ['c'] more than once"),
     ("executor unknown", "[sweep]\nexecutor = 'threads'\n",
      '[sweep] executor must be "process", "serial" or "dask://HOST:PORT"'),
 ]
@@ -336,6 +339,36 @@ def test_an_integer_beyond_64_bits_is_a_float_where_it_fits(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(f"[design]\nkappa_a = {big}\n")
     assert load_config(path)["design"]["kappa_a"] == big     # checked, not refused
+
+
+def test_sweep_refuses_no_measures_a_measure_twice_and_a_grid_beyond_its_budget(paper):
+    """Before any configuration is built: ``measures=()`` (it computed nothing), ``("c", "c")``
+    (computed twice), and a grid of 10^8 configurations (it ended in a MemoryError)."""
+    from lmi_ptc.studies import sweep
+    with pytest.raises(ModelError, match="measures is empty"):
+        sweep(paper, {"c1": [0.5]}, (), executor="serial", progress=False)
+    with pytest.raises(ModelError, match=r"lists \['c'\] more than once"):
+        sweep(paper, {"c1": [0.5]}, ("c", "c"), executor="serial", progress=False)
+    huge = {"c1": np.linspace(0.1, 0.9, 10_000), "margin": np.linspace(0.1, 1.0, 10_000)}
+    with pytest.raises(ModelError, match=r"grid has 100,000,000 configurations \(10000 x 10000\)"):
+        sweep(paper, huge, ("c",), executor="serial", progress=False)
+
+
+def test_output_paths_empty_or_dangling_and_matrices_without_json(tmp_path, capsys):
+    """``--out ""`` wrote into the current folder; a dangling symlink was called "a file";
+    ``--matrices`` without ``--json`` was ignored silently."""
+    from lmi_ptc import ConfigError
+    with pytest.raises(ConfigError, match="--out '': is empty"):
+        output_folder("", "--out")
+    with pytest.raises(ConfigError, match="--figure '': is empty"):
+        output_file("", "--figure", figure=True)
+    link = tmp_path / "gone"
+    link.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(ConfigError, match="symbolic link to .*nowhere.*which does not exist"):
+        output_folder(link, "--out")
+    config = Path(__file__).resolve().parents[1] / "examples" / "paper_design.toml"
+    assert main(["design", str(config), "--matrices"]) == 2
+    assert "--matrices needs --json" in capsys.readouterr().err
 
 
 def test_valid_edge_cases_work():

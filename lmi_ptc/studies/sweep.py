@@ -31,6 +31,7 @@ import csv
 import io
 import itertools
 import json
+import math
 import os
 
 import numpy as np
@@ -39,6 +40,7 @@ from .._progress import reporter
 from .._results import Result, format_table, format_value, to_json
 from .._validation import check_problem, one_of, progress_option
 from ..exceptions import ModelError, SweepInterrupted
+from ..tolerances import SWEEP_MAX_ROWS
 from .executors import Collector, run_local_pool, run_on_executor, run_serial
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
 from .measures import MEASURES, ROBUST_METHODS
@@ -146,18 +148,41 @@ def _configurations(grid):
         keys = list(grid)
         values = [list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v]
                   for v in grid.values()]
+        _check_grid_size(math.prod(len(v) for v in values),
+                         " x ".join(str(len(v)) for v in values))
         return keys, [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+    if hasattr(grid, "__len__"):
+        _check_grid_size(len(grid), "a list")
     configs = [dict(c) for c in grid]
     keys = list(dict.fromkeys(k for c in configs for k in c))
     return keys, configs
 
 
-def _check_sweep(base_problem, grid, measures, robust_method=None):
-    check_problem(base_problem, "base_problem")
+def _check_grid_size(count, shape):
+    """Refuse a grid of more than ``SWEEP_MAX_ROWS`` configurations before building them."""
+    if count > SWEEP_MAX_ROWS:
+        raise ModelError(f"grid has {count:,} configurations ({shape}); a sweep holds at most "
+                         f"SWEEP_MAX_ROWS = {SWEEP_MAX_ROWS:,}: split it into smaller sweeps")
+
+
+def _check_measures(measures):
+    """The measures as a tuple: at least one, each known, none twice."""
     measures = tuple(measures)
+    if not measures:
+        raise ModelError("measures is empty: name at least one of "
+                         f"{list(MEASURES)}")
     unknown = [m for m in measures if m not in MEASURES]
     if unknown:
         raise ModelError(f"unknown measures {unknown}; known measures are {list(MEASURES)}")
+    twice = sorted({m for m in measures if measures.count(m) > 1})
+    if twice:
+        raise ModelError(f"measures lists {twice} more than once; each is computed once a row")
+    return measures
+
+
+def _check_sweep(base_problem, grid, measures, robust_method=None):
+    check_problem(base_problem, "base_problem")
+    measures = _check_measures(measures)
     keys, configs = _configurations(grid)
     bad = set(keys) - set(AXES)
     if bad:

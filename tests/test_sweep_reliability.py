@@ -398,6 +398,15 @@ def test_a_second_writer_of_a_journal_is_refused_until_the_first_closes(paper, t
     assert [r["c1_back"] for r in _resume(paper, grid, journal)] == [0.5, 0.6, 0.7]
 
 
+def test_resume_of_a_journal_that_does_not_exist_is_refused(paper, tmp_path, monkeypatch):
+    """A mistyped journal path with resume=True started the study afresh, silently."""
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    typo = journal.with_name("j.jsonI")
+    with pytest.raises(JournalError, match="resume=True, but journal .* does not exist"):
+        _resume(paper, grid, typo)
+    assert not typo.exists()
+
+
 def test_a_resumed_journal_is_appended_to(paper, tmp_path, monkeypatch):
     grid, journal = _journaled(paper, tmp_path, monkeypatch, n=2)
     before = journal.read_bytes()

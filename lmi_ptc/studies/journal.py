@@ -184,6 +184,9 @@ def open_journal(path, resume, fingerprint, keys, measures, configs):
               "n_rows": len(configs), "axes": list(keys), "measures": list(measures),
               "provenance": provenance()}
     if not path.exists():
+        if resume:   # a mistyped path would otherwise start the study afresh, silently
+            raise JournalError(f"resume=True, but journal {path} does not exist; check the "
+                               "path, or pass resume=False to start the study")
         path.parent.mkdir(parents=True, exist_ok=True)
         return Journal.create(path, header), {}
     if not resume:

@@ -259,7 +259,8 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
         it finishes. It must not exist, unless ``resume``.
     resume : bool
         Finish the sweep of ``journal``: only its missing (or lost) rows are computed. The journal
-        must be of this study (:func:`study_fingerprint`).
+        must exist and be of this study (:func:`study_fingerprint`), its rows those of this
+        study's configurations; ``resume=Path(journal).exists()`` starts or finishes it.
     robust_method : {"auto", "vertices", "s-procedure"}, optional
         The form of the direct robust LMI (measures ``direct_lmi``, ``direct_lmi_real``) for the
         configurations that do not set the ``robust_method`` axis; it then becomes an axis of

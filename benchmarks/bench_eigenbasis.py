@@ -170,14 +170,16 @@ def run_simulation(rows, timeout):
               f"{r.get('simulation_s')} s {r.get('error', '')}", flush=True)
 
 
-def refresh_certified_box(row, timeout):
-    """A journaled agreement row with its eigenbasis box recomputed by today's code, the full
-    S-procedure's columns and both least b (at the journaled half box, ``eig_box``) kept: the
-    eigenbasis method's scale search changed (affine pieces), its GEVP and the full forms did
-    not."""
-    eig = run_in_fresh_process(agreement_row, row["graph"], row["N"], row["seed"], "eigenbasis",
-                               timeout=timeout)
-    for k in ("certified", "certified_s", "sdps", "error"):
+def refresh_eigenbasis_columns(row, timeout):
+    """A journaled agreement row with its eigenbasis columns recomputed by today's code (the
+    certified box, and the least b at the journaled half box ``eig_box``), the full
+    S-procedure's kept: the eigenbasis method changed (affine pieces), the full forms did not."""
+    graph, N, seed = row["graph"], row["N"], row["seed"]
+    eig = run_in_fresh_process(agreement_row, graph, N, seed, "eigenbasis", timeout=timeout)
+    if row.get("eig_box"):
+        eig.update(run_in_fresh_process(least_b_row, graph, N, seed, "eigenbasis",
+                                        row["eig_box"], timeout=timeout))
+    for k in ("certified", "certified_s", "sdps", "b", "b_certified", "b_s", "error"):
         row.pop(f"eig_{k}", None)
         if k in eig:
             row[f"eig_{k}"] = eig[k]
@@ -191,10 +193,11 @@ def run_agreement(rows, timeout, refresh=False):
         key = {"part": "agreement", "graph": graph, "N": N, "seed": seed}
         old = find_row(rows, key)
         if old and refresh:
-            refresh_certified_box(old, timeout)
+            refresh_eigenbasis_columns(old, timeout)
             write_rows(JOURNAL, rows)
             print(f"  {key}: refreshed {old.get('eig_certified')} / "
-                  f"{old.get('full_certified')}", flush=True)
+                  f"{old.get('full_certified')}, b {old.get('eig_b')} / {old.get('full_b')}",
+                  flush=True)
         if old:
             continue
         r = dict(key)
@@ -219,7 +222,8 @@ def run_scale(rows, timeout):
     cases = [(g, N, "certified") for N in SCALE_NS for g in ("path", "ring", "star", "geometric")]
     cases += [("path", 100_000, "certified"), ("ring", 1000, "theorem3"),
               ("ring", 1000, "theorem4"), ("geometric", 1000, "theorem3"),
-              ("geometric", 1000, "theorem4")]
+              ("geometric", 1000, "theorem4"), ("ring", 10_000, "theorem3"),
+              ("path", 10_000, "theorem3")]
     for graph, N, what in cases:
         key = {"part": "scale", "graph": graph, "N": N, "what": what}
         if find_row(rows, key):
@@ -351,12 +355,12 @@ def targets(rows):
 
 def refreshed_note(rows):
     """What ``--refresh-eigenbasis`` recomputed, if it ran."""
-    dates = sorted({r["eig_refreshed"] for r in rows if r.get("eig_refreshed")})
+    dates = sorted({r["eig_refreshed"][:10] for r in rows if r.get("eig_refreshed")})
     if not dates:
         return ""
-    return (f" The agreement rows' eigenbasis boxes were recomputed on {', '.join(dates)} (affine "
-            "pieces, docs/conventions.md §9); their full S-procedure columns and both least b "
-            "are from the first run, at its half box.")
+    return (f" The agreement rows' eigenbasis columns were recomputed on {', '.join(dates)} "
+            "(affine pieces, docs/conventions.md §9), the least b at the half box of the first "
+            "run; the full S-procedure's columns are from the first run.")
 
 
 def main(argv=None):
@@ -366,8 +370,8 @@ def main(argv=None):
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--refresh-eigenbasis", action="store_true",
                         help="with --resume: recompute the eigenbasis columns of the journaled "
-                             "rows (the agreement part's certified box; every scale and "
-                             "simulation row), keeping the full S-procedure's")
+                             "rows (the agreement part's certified box and least b; every scale "
+                             "and simulation row), keeping the full S-procedure's")
     args = parser.parse_args(argv)
     rows = read_rows(JOURNAL, args.resume)
     if args.refresh_eigenbasis:

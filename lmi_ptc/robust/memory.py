@@ -80,8 +80,10 @@ def check_gevp_memory(model, method, nN, m):
 def check_piece_memory(kind, n, model):
     """Refuse the SDP of one piece of the eigenbasis method (:mod:`lmi_ptc.robust.spectral`)
     beyond the memory budget: ``kind = "stability"`` (two (q n + 1)-sized LMIs, q = 2 for the
-    real loop, 1 for (33)'s etahat block) or ``"decay"`` (``P >= W`` and four (2n + 1)-sized
-    LMIs). Only a very large agent order n reaches it; nothing smaller would fit.
+    real loop, 1 for (33)'s etahat block) or ``"decay"`` (``P >= W`` at both ends and four
+    (2n + 1)-sized LMIs); an affine piece's block at its lower end and its change (one
+    coordinate fewer; (33)'s P0t change whole). Only a very large agent order n reaches it;
+    nothing smaller would fit.
 
     Raises
     ------
@@ -89,11 +91,13 @@ def check_piece_memory(kind, n, model):
     """
     if kind == "stability":
         size = (2 if model == "real" else 1) * n
-        cones, n_var = ((size + 1, 2),), svec_size(size) + 1
+        cones, n_var = ((size + 1, 2),), svec_size(size) + svec_size(size - 1) + 1
+    elif model == "paper":
+        cones = ((n, 4), (2 * n + 1, 4))
+        n_var = 3 * svec_size(n) + svec_size(n - 1) + 1
     else:
-        cones = ((n, 2),) if model == "paper" else ((2 * n, 1),)
-        cones += ((2 * n + 1, 4),)
-        n_var = (2 * svec_size(n) if model == "paper" else svec_size(2 * n)) + 1
+        cones = ((2 * n, 2), (2 * n + 1, 4))
+        n_var = svec_size(2 * n) + svec_size(2 * n - 1) + 1
     check_sdp_memory(f"an eigenbasis piece's {kind} LMI (n = {n}, model {model})", cones, n_var,
                      "the eigenbasis blocks are the smallest form of the robust LMI: lower n or "
                      "raise lmi_ptc.tolerances.DENSE_MEMORY_MAX_BYTES")

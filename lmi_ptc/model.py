@@ -25,8 +25,8 @@ from ._validation import (check_symmetric, dense_memory, finite_array, follower_
                           real_number, sensitivity_errors)
 from .exceptions import GraphError, ModelError, NotHurwitzError
 from .tolerances import (BANDED_EIGEN_MAX_BANDWIDTH, DENSE_MEMORY_MAX_BYTES, HURWITZ_ATOL,
-                         NETWORK_DICT_DENSE_MAX, SMALL_NETWORK_MAX, SPARSE_NETWORK_MAX_FOLLOWERS,
-                         SYMMETRY_RTOL)
+                         MAGNITUDE_MAX, NETWORK_DICT_DENSE_MAX, SMALL_NETWORK_MAX,
+                         SPARSE_NETWORK_MAX_FOLLOWERS, SYMMETRY_RTOL)
 
 __all__ = [
     "he",
@@ -773,6 +773,9 @@ class ConsensusProblem:
             k, j = np.argwhere(rho < 0)[0]
             raise ModelError(f"rho (growth rates) must be >= 0; rho[{k}, {j}] = {rho[k, j]:g}")
         T = positive_real(self.T, "T (prescribed time)")
+        if not 1.0 / MAGNITUDE_MAX <= T <= MAGNITUDE_MAX:   # b >= T enters every certificate
+            raise ModelError(f"T (prescribed time) must lie in [1/MAGNITUDE_MAX, MAGNITUDE_MAX] = "
+                             f"[{1.0 / MAGNITUDE_MAX:g}, {MAGNITUDE_MAX:g}]; got {T:g}")
         for arr in (dth, rho):
             arr.setflags(write=False)
         object.__setattr__(self, "n", n)

@@ -86,8 +86,10 @@ SDP_FACTOR_BYTES = 12.0
 SDP_BASE_BYTES = 64 * 2 ** 20
 
 #: Largest magnitude of an entry of Lbar (graph weights) and of a given Lyapunov matrix (whose
-#: largest entry must also be at least the inverse): products of a few such factors stay far
-#: inside the range of doubles (1e+-308), outside which eigenvalue routines fail or divide by 0.
+#: largest entry must also be at least the inverse), and the range [1/MAGNITUDE_MAX,
+#: MAGNITUDE_MAX] of the prescribed time T (b >= T scales every certificate): products of a few
+#: such factors stay far inside the range of doubles (1e+-308), outside which eigenvalue
+#: routines fail or divide by 0.
 MAGNITUDE_MAX = 1e100
 
 #: Largest number of integrator restarts (jumps of a piecewise-constant sensitivity) in one run.

@@ -106,6 +106,9 @@ CASES = [
     ("inf gain", lambda: _problem(K=[np.inf, 1]), ModelError, "finite"),
     ("K wrong length", lambda: _problem(K=[1, 2, 3]), ModelError, "row of length n = 2"),
     ("delta_theta = 1", lambda: _problem(delta_theta=1.0), SensitivityError, r"\[0, 1\)"),
+    # T = 1e300 was "certified" with b = 1e300, every product near the end of the doubles
+    ("T of 1e300", lambda: _problem(T=1e300), ModelError, r"T \(prescribed time\) must lie in"),
+    ("T of 1e-300", lambda: _problem(T=1e-300), ModelError, r"T \(prescribed time\) must lie in"),
     ("delta_theta negative", lambda: _problem(delta_theta=-0.1), SensitivityError, "delta_theta"),
     ("delta_theta wrong shape", lambda: _problem(delta_theta=[0.1, 0.1]), ModelError, "one value per follower"),
     ("negative rho", lambda: _problem(rho=-1.0), ModelError, "rho"),

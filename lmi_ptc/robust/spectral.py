@@ -440,16 +440,25 @@ def stability_residual(problem, model, s, P):
                for pair, (lo, hi) in zip(P.end_blocks(), P.pieces))
 
 
-def _compiled(cls, n, model):
-    """The SDP ``cls(n, model)`` of this thread, built once: its data are all parameters, so it
-    depends on the agents' order and the model only, and CVXPY compiles it (DPP) on its first
-    solve only. Per thread, because a solve writes the parameters' values."""
+def _compiled(cls, n, model, affine=True):
+    """The SDP ``cls(n, model, affine)`` of this thread, built once: its data are all
+    parameters, so it depends on the agents' order, the model and the piece's kind only, and
+    CVXPY compiles it (DPP) on its first solve only. Per thread, because a solve writes the
+    parameters' values."""
     cache = _THREAD.__dict__.setdefault("sdps", {})
-    key = (cls.__name__, n, model)
+    key = (cls.__name__, n, model, affine)
     if key not in cache:
         check_piece_memory(cls.kind, n, model)
-        cache[key] = cls(n, model)
+        cache[key] = cls(n, model, affine)
     return cache[key]
+
+
+def _piece_sdp(cls, n, model, sset, piece):
+    """The SDP of a piece: constant for a piece of one atom of the eigenvalues (its padded
+    eigenvalue: an affine block gains nothing there and costs a second block of variables),
+    affine otherwise."""
+    one_atom = sset.mode == "eigenvalues" and piece.last - piece.first == 1
+    return _compiled(cls, n, model, affine=not one_atom)
 
 
 _THREAD = threading.local()
@@ -465,21 +474,23 @@ class _StabilityPieceSdp:
     The coordinates are rotated so that this range is the last axis (:func:`_range_last`):
     the change is then a free block of the first ``size - 1`` coordinates, which keeps the SDP
     free of equality constraints (with ``dP v = 0`` as an equality Clarabel fails on pieces near
-    mu = 1e-7, measured on the example's gains).
+    mu = 1e-7, measured on the example's gains). ``affine=False``: one block for the piece (its
+    two ends equal; :func:`_piece_sdp`).
     """
 
     kind = "stability"
     inputs = 1      # the chain of integrators: the slope of M(mu) has rank one
 
-    def __init__(self, n, model):
+    def __init__(self, n, model, affine=True):
         size = (2 if model == "real" else 1) * n
         self.ends = (_ScaledEnd(size, False), _ScaledEnd(size, False))
         self.W = cp.Parameter((size + 1, size + 1), symmetric=True)
         self.P = cp.Variable((size, size), symmetric=True)
-        free = size - self.inputs
-        self.dP = cp.Variable((free, free), symmetric=True)
-        grow = np.eye(size, free)
-        self.P_hi = self.P + grow @ self.dP @ grow.T
+        self.P_hi = self.P
+        if affine:
+            free = size - self.inputs
+            grow = np.eye(size, free)
+            self.P_hi = self.P + grow @ cp.Variable((free, free), symmetric=True) @ grow.T
         self.lam = cp.Variable(1)
         cons = []
         for end, P in zip(self.ends, (self.P, self.P_hi)):
@@ -530,8 +541,7 @@ class SpectralStabilityLmi:
     def __init__(self, problem, dmax, model, sset, time_limit=None):
         self.problem, self.model, self.sset = problem, model, sset
         self.blocks = _StabilityBlocks(problem, model, dmax)
-        self.sdp = _compiled(_StabilityPieceSdp, problem.n, model)
-        self.size = self.sdp.size
+        self.size = _compiled(_StabilityPieceSdp, problem.n, model).size
         self.time_limit = time_limit
         self.cover = SpectralCover(sset, self._solve, self._holds)
 
@@ -539,7 +549,8 @@ class SpectralStabilityLmi:
         return is_strict(self.blocks.residual(s, P, piece))
 
     def _solve(self, piece, s):
-        sdp, block = self.sdp, self.blocks.block
+        sdp = _piece_sdp(_StabilityPieceSdp, self.problem.n, self.model, self.sset, piece)
+        block = self.blocks.block
         T = sdp.set(block, piece, s * self.blocks.dmax)
         what = f"{self.model} eigenbasis block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (scale {s:.6g})", time_limit=self.time_limit,
@@ -697,12 +708,13 @@ class _DecayPieceSdp:
     block diagonal, so it keeps that form). The change between the ends is zero on the slope's
     input, as for :class:`_StabilityPieceSdp` ((9.3) of docs/conventions.md §9): the input is
     rotated to the last coordinate of the block that holds it (the whole block for the real
-    loop, Pc's for (33); P0t's change is free, the slope not acting on eps)."""
+    loop, Pc's for (33); P0t's change is free, the slope not acting on eps). ``affine=False``:
+    one block for the piece."""
 
     kind = "decay"
     inputs = 1
 
-    def __init__(self, n, model):
+    def __init__(self, n, model, affine=True):
         s = 2 * n
         self.ends = (_ScaledEnd(s, True), _ScaledEnd(s, True))
         self.beta_kappa = cp.Parameter(nonneg=True)
@@ -710,21 +722,25 @@ class _DecayPieceSdp:
         if model == "paper":
             self.Pc = cp.Variable((n, n), symmetric=True)
             self.P0t = cp.Variable((n, n), symmetric=True)
-            grow = np.eye(n, n - self.inputs)
-            dPc = cp.Variable((n - self.inputs,) * 2, symmetric=True)
-            dP0t = cp.Variable((n, n), symmetric=True)
             Z = np.zeros((n, n))
-            P = cp.bmat([[self.Pc, Z], [Z, self.P0t]])
-            self.P_hi = cp.bmat([[self.Pc + grow @ dPc @ grow.T, Z], [Z, self.P0t + dP0t]])
-            cons = [self.Pc >> self.W[:n, :n], self.P0t >> self.W[n:s, n:s],
-                    self.P_hi[:n, :n] >> self.W[:n, :n], self.P_hi[n:, n:] >> self.W[n:s, n:s]]
+            P = self.P_hi = cp.bmat([[self.Pc, Z], [Z, self.P0t]])
+            cons = [self.Pc >> self.W[:n, :n], self.P0t >> self.W[n:s, n:s]]
+            if affine:
+                grow = np.eye(n, n - self.inputs)
+                dPc = cp.Variable((n - self.inputs,) * 2, symmetric=True)
+                self.P_hi = cp.bmat([[self.Pc + grow @ dPc @ grow.T, Z],
+                                     [Z, self.P0t + cp.Variable((n, n), symmetric=True)]])
+                cons += [self.P_hi[:n, :n] >> self.W[:n, :n],
+                         self.P_hi[n:, n:] >> self.W[n:s, n:s]]
         else:
-            P = self.Pc = cp.Variable((s, s), symmetric=True)
+            P = self.P_hi = self.Pc = cp.Variable((s, s), symmetric=True)
             self.P0t = None
-            grow = np.eye(s, s - self.inputs)
-            dP = cp.Variable((s - self.inputs,) * 2, symmetric=True)
-            self.P_hi = P + grow @ dP @ grow.T
-            cons = [P >> self.W[:s, :s], self.P_hi >> self.W[:s, :s]]
+            cons = [P >> self.W[:s, :s]]
+            if affine:
+                grow = np.eye(s, s - self.inputs)
+                dP = cp.Variable((s - self.inputs,) * 2, symmetric=True)
+                self.P_hi = P + grow @ dP @ grow.T
+                cons.append(self.P_hi >> self.W[:s, :s])
         self.P = P
         self.lam = cp.Variable(1)
         for end, P_end in zip(self.ends, (P, self.P_hi)):
@@ -762,8 +778,7 @@ class SpectralGevpLmi:
 
     def __init__(self, form):
         self.form = form
-        self.sdp = _compiled(_DecayPieceSdp, form.problem.n, form.model)
-        self.size = self.sdp.size
+        self.size = _compiled(_DecayPieceSdp, form.problem.n, form.model).size
         self.time_limit = None
         self.cover = SpectralCover(form.sset, self._solve, self._holds)
 
@@ -779,7 +794,8 @@ class SpectralGevpLmi:
         return is_strict(self._piece_residual(piece, pair, b))
 
     def _solve(self, piece, b):
-        sdp = self.sdp
+        form = self.form
+        sdp = _piece_sdp(_DecayPieceSdp, form.problem.n, form.model, form.sset, piece)
         T = sdp.set(self.form, piece, b)
         what = f"{self.form.model} eigenbasis decay block on [{piece.lo:.6g}, {piece.hi:.6g}]"
         info = solve_sdp(sdp.prob, f"{what} (b = {b:.6g})", time_limit=self.time_limit,

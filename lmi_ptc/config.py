@@ -302,6 +302,12 @@ def _check(data, source):
             values = value if section == "grid" and isinstance(value, list) else [value]
             if section == "grid" and not values:
                 raise ConfigError(f"{source}: [grid] {key} has no values")
+            if section == "grid" and spec[key].types == _LIST and not all(
+                    isinstance(v, list) for v in values):
+                # a list-valued axis: [8, 9] is two values 8 and 9, not one gain row
+                raise ConfigError(f"{source}: [grid] {key} takes a list of its values, each a "
+                                  f"list: {key} = [{value!r}] for the one value {value!r}, "
+                                  f"{key} = [[8, 9], [10, 11]] for two; got {value!r}")
             for item in values:
                 _check_value(item, spec[key], f"[{section}] {key}", source)
     _check_design(data.get("design", {}), source)

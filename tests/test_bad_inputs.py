@@ -306,6 +306,9 @@ CLI_CASES = [
     ("grid topology unknown", "[grid]\ntopology = ['ring', 'circle']\n",
      "[grid] topology must be 'path', 'ring', 'star', 'complete' or 'random'; got 'circle'"),
     ("grid N not an integer", "[grid]\nN = [4, 2.5]\n", "[grid] N must be of type int"),
+    # settled: an axis of list values takes a list of lists; [8, 9] was "got int 8"
+    ("grid K one row", "[grid]\nK = [8, 9]\n",
+     "[grid] K takes a list of its values, each a list: K = [[8, 9]] for the one value [8, 9]"),
     ("grid c1 out of range", "[grid]\nc1 = [0.5, 1.0]\n", "c1 must be a number in (0, 1)"),
     ("grid robust_method unknown", "[grid]\nrobust_method = 'exact'\n",
      "[grid] robust_method must be 'auto', 'vertices', 's-procedure' or 'eigenbasis'"),

@@ -199,6 +199,7 @@ def _sweep_cli(config, out, *extra):
                           text=True)
 
 
+@pytest.mark.slow
 def test_overwrite_checks_everything_first_and_removes_only_what_a_sweep_wrote(tmp_path):
     """--overwrite with an unreachable Dask scheduler leaves the old study whole; once it runs
     it removes the old study's files (its manifest's) and keeps a user's cats_vs_dogs.png."""
@@ -220,6 +221,7 @@ def test_overwrite_checks_everything_first_and_removes_only_what_a_sweep_wrote(t
     assert (out / "cats_vs_dogs.png").read_bytes() == b"a user's figure"
 
 
+@pytest.mark.slow
 def test_a_file_no_sweep_wrote_is_never_written_over(tmp_path):
     """A user's table.csv in --out (no manifest lists it, no journal): refused with or without
     --overwrite, the file untouched."""

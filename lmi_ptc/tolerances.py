@@ -42,12 +42,13 @@ __all__ = [
     "CODESIGN_DECADES", "CODESIGN_SAMPLES", "CODESIGN_MAX_EVALUATIONS", "CODESIGN_RTOL",
     "CODESIGN_XATOL", "CODESIGN_KEY_DECIMALS",
     # simulation
-    "LYAPUNOV_RTOL", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
+    "LYAPUNOV_RTOL", "LYAPUNOV_SCALE_FLOOR", "DEFAULT_T_MARGIN", "DIVERGENCE_LIMIT", "SENSITIVITY_ATOL", "CONSENSUS_RTOL",
     "LEADER_REST_RTOL",
     "GAIN_OVERFLOW_CAP", "THETA_PROBE_POINTS", "INITIAL_LAYER_START", "INITIAL_LAYER_WIDTHS",
     "DENSE_LAPLACIAN_MAX", "FINITE_DIFFERENCE_STEP",
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
+    "EXACT_DENSE_MAX", "EXACT_SPLIT_RTOL", "EXACT_EIGVEC_COND_MAX",
     # progress reports
     "SIMULATION_PROGRESS_STEPS", "PROGRESS_LINE_SECONDS",
     # studies and reproduction
@@ -372,6 +373,10 @@ CODESIGN_KEY_DECIMALS = 9
 #: the true trajectory), so integration error does not enter; ``scale`` absorbs
 #: the rounding of the right-hand side, which is ~1e-16 relative to it.
 LYAPUNOV_RTOL = 1e-6
+#: ... and a sample whose ``scale`` is below this is not checked: its products are subnormal
+#: (fewer than 53 bits), as where an exact propagation (``method="expm"``) takes the state to
+#: 1e-170 just before T and V underflows to 0.
+LYAPUNOV_SCALE_FLOOR = np.finfo(float).tiny / np.finfo(float).eps
 
 #: Default stop of the runs with the unbounded gain of (alpha-t): ``T - t`` is
 #: at least ``DEFAULT_T_MARGIN * T`` (``tau <= ln(1e6) = 13.8``). By then
@@ -434,6 +439,17 @@ CVODE_STALL_CALLS = 20
 #: ... and a CVODE step shorter than this times ``|t|`` counts as stalled too (CVODE
 #: cuts a step by at most 10x per retry, so this is reached before t + h == t).
 CVODE_STEP_RESOLUTION = 128 * np.finfo(float).eps
+
+#: ``simulate(method="expm")``, the exact propagation of the linear loop under piecewise-constant
+#: theta: a dense matrix exponential of the whole loop per sample interval up to this many
+#: states; above it the Laplacian-eigenbasis split (uniform theta, leader at the origin).
+EXACT_DENSE_MAX = 128
+#: The split is taken only if the loop's generator equals ``kron(I, D) + kron(Lbar, C)`` on the
+#: followers to this relative accuracy (the check runs on the generator the integrators use).
+EXACT_SPLIT_RTOL = 1e-12
+#: An eigenbasis block is propagated through its eigenvectors when their condition number is
+#: at most this; a block above it (near-defective) takes a matrix exponential per interval.
+EXACT_EIGVEC_COND_MAX = 1e6
 
 # -- progress reports -------------------------------------------------------------------------
 

@@ -31,7 +31,9 @@ Integration is stiff (the observer and consensus rates are ``~ r``, up to
 systems and banded (agents in reverse Cuthill-McKee order, each agent's
 ``x_k, xhat_k`` together) for large ones whose graph allows a narrow band;
 otherwise scipy's BDF with the analytic sparse (CSC) Jacobian. Radau, BDF and
-SUNDIALS CVODE (the optional package scikit-sundae) can be chosen explicitly.
+SUNDIALS CVODE (the optional package scikit-sundae) can be chosen explicitly, and so can
+``method="expm"``: the linear loop (no F) under a piecewise-constant theta propagated exactly
+by matrix exponentials (``exact``).
 Every step is checked for divergence on the step-by-step path; a failed LSODA
 or CVODE segment is repeated step by step so that the failure is located.
 
@@ -43,6 +45,7 @@ Modules
 ``sensitivity``  the sensor-sensitivity models of Assumption 2
 ``closed_loop``  internal: gain schedule, state layouts, right-hand side and Jacobian, V
 ``integrators``  internal: the table of integrators, one entry per method
+``exact``        internal: the exact propagation of the linear loop (``method="expm"``)
 ``result``       :class:`SimulationResult` and :class:`LyapunovCheck`
 ``plot``         the figure of a run (fig-state-4)
 ``benchmark``    the inputs and timing rows of the benchmark tables

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ..exceptions import ModelError
 from ..tolerances import DENSE_LAPLACIAN_MAX
 
 __all__ = ["GainSchedule", "StateLayout", "ClosedLoop", "lyapunov_rates"]
@@ -378,6 +379,16 @@ class ClosedLoop:
         started = time.perf_counter()
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
+        X, Xh = self.split(z)
+        th = None
+        if self.observer:
+            th = self.theta_batch(np.array([t]), (r ** self.pw)[None], X[None], Xh[None])[0]
+        values = self._jacobian_values(t, r, X, th) * sigma
+        self.model_time += time.perf_counter() - started
+        return values
+
+    def _jacobian_values(self, t, r, X, th):
+        """``d(dz/dt)/dz`` at gain r and sensitivities th (agents 0..N), in CSC order."""
         lam = r ** self.pw
         v = np.empty(self._nvals)
         sl = self._slices
@@ -385,7 +396,6 @@ class ClosedLoop:
             v[sl["shift_x"]] = 1.0
             if self.observer:
                 v[sl["shift_xh"]] = 1.0
-        X, Xh = self.split(z)
         if "dF" in sl:
             Jf = self.plant.nonlinearity_jacobian(t, X)
             v[sl["dF"]] = Jf[:, self._fpat[:, 0], self._fpat[:, 1]].ravel()
@@ -393,13 +403,42 @@ class ClosedLoop:
         v[sl["u_x"]] = uv
         if self.observer:
             v[sl["u_xh"]] = uv
-            th = self.theta_batch(np.array([t]), lam[None], X[None], Xh[None])[0]
             ellG = (r ** self.pw_obs) * self.G
             v[sl["obs_x"]] = (th[:, None] * ellG[None, :]).ravel()
             v[sl["obs_xh"]] = np.tile(-ellG, self.na)
-        values = np.bincount(self._inv, weights=v, minlength=self._nuniq) * sigma
-        self.model_time += time.perf_counter() - started
-        return values
+        return np.bincount(self._inv, weights=v, minlength=self._nuniq)
+
+    def state_powers(self):
+        """The power of r in each state's scaling ``zeta = r^p z`` (``Lambda_r`` of (29) on every
+        agent's x and xhat), (size,)."""
+        return np.tile(self.pw, (2 if self.observer else 1) * self.na)
+
+    def generator(self, theta, growing):
+        """The loop's matrix in the scaled states ``zeta = r^p z`` (:meth:`state_powers`) and tau.
+
+        Without F and with theta frozen the loop is linear, and in ``zeta`` and tau (the integral
+        of alpha) it is time-invariant: ``d zeta/d tau = (b J_1 + D) zeta``, ``J_1`` the Jacobian
+        ``d(dz/dt)/dz`` at ``r = 1`` (every entry of the Jacobian at gain r is ``r^k`` times its
+        value at 1, and ``Lambda_r`` carries the ``r^k`` away) and ``D = diag(p)`` while the gain
+        grows (``d log r / d tau = 1``), 0 where it is saturated (Theorem 4 after t_f).
+
+        Parameters
+        ----------
+        theta : (N + 1,) ndarray
+            Sensitivities of agents 0..N (unused for state feedback).
+        growing : bool
+
+        Returns
+        -------
+        scipy.sparse.csc_matrix
+        """
+        if self.plant.F is not None:
+            raise ModelError("the loop is linear only without the plant's F")
+        th = np.asarray(theta, dtype=float) if self.observer else None
+        values = self._jacobian_values(0.0, 1.0, None, th) * self.gain.b
+        J = sp.csc_matrix((values, self.jac_indices, self.jac_indptr),
+                          shape=(self.size, self.size))
+        return (J + sp.diags(self.state_powers())).tocsc() if growing else J
 
     def jac_dense(self, s, z):
         out = np.zeros((self.size, self.size))

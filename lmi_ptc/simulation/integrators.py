@@ -16,6 +16,9 @@ segment with them.
   LSODA (banded) or BDF.
 * ``"BDF"``, ``"Radau"``: scipy's solvers step by step with the sparse Jacobian,
   checked for divergence after every step.
+* ``"expm"``: no integrator: the linear loop (no F) under piecewise-constant theta propagated
+  exactly by matrix exponentials (:mod:`~lmi_ptc.simulation.exact`), dense or split in the
+  Laplacian eigenbasis.
 """
 
 import contextlib
@@ -342,6 +345,10 @@ class Integrator:
         Put before the Jacobian form in ``info["method"]``.
     require : callable or None
         Raises ModelError when the method's package is missing.
+    check : callable or None
+        ``check(loop)`` raises ModelError when the method cannot run that closed loop.
+    form_of : callable or None
+        ``form_of(loop)``: the method's own form for a loop (instead of the Jacobian forms).
     """
 
     segment: Optional[Callable]
@@ -352,6 +359,24 @@ class Integrator:
     label_prefix: str = ""
     band_max_size: Callable = _unlimited
     require: Optional[Callable] = None
+    check: Optional[Callable] = None
+    form_of: Optional[Callable] = None
+
+
+# the exact propagation imports this module's Segment: it is imported when first used
+def _exact_segment(*args):
+    from .exact import exact_segment
+    return exact_segment(*args)
+
+
+def _check_exact(loop):
+    from .exact import check_exact
+    check_exact(loop)
+
+
+def _exact_form(loop):
+    from .exact import exact_form
+    return exact_form(loop)
 
 
 #: The methods, by name (the order is that of the error message for an unknown method).
@@ -364,6 +389,10 @@ INTEGRATORS = {
                         {"dense": "BDF", "banded": "LSODA", "sparse": "BDF"},
                         label_prefix="SUNDIALS via scikit-sundae; ",
                         band_max_size=_cvode_band_max_size, require=import_cvode),
+    "expm": Integrator(_exact_segment, "dense", "eigenbasis", False,
+                       {"dense": "BDF", "eigenbasis": "BDF"},
+                       label_prefix="exact, piecewise-constant theta; ", check=_check_exact,
+                       form_of=_exact_form),
 }
 
 #: What ``simulate(method=...)`` accepts.
@@ -390,6 +419,11 @@ def choose_integrator(loop, method):
     """
     if method != "auto" and INTEGRATORS[method].require is not None:
         INTEGRATORS[method].require()
+    if method != "auto" and INTEGRATORS[method].check is not None:
+        INTEGRATORS[method].check(loop)
+    if method != "auto" and INTEGRATORS[method].form_of is not None:
+        entry = INTEGRATORS[method]
+        return _plan(loop, method, entry, entry.form_of(loop), None, None)
     large = loop.size > DENSE_JACOBIAN_MAX
     perm = band = None
     if large and (method == "auto" or INTEGRATORS[method].bands):
@@ -418,7 +452,8 @@ def _plan(loop, method, entry, form, perm, band):
         return Plan(loop, method, form, fallback, label, loop.rhs_permuted, loop.jac_banded,
                     perm=perm, band=band, options=options)
     jac = loop.jac_dense if fallback == "LSODA" else loop.jac
-    label = f"{method} ({entry.label_prefix}{form} Jacobian)"
+    what = "matrix exponentials" if entry.form_of is not None else "Jacobian"
+    label = f"{method} ({entry.label_prefix}{form} {what})"
     return Plan(loop, method, form, fallback, label, loop.rhs, jac)
 
 

@@ -544,7 +544,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         arrays would exceed ``DENSE_MEMORY_MAX_BYTES`` is refused with the estimate.
     t_eval : array_like, optional
         Explicit sample times in [0, t_stop] instead of the default grid.
-    method : {"auto", "LSODA", "BDF", "Radau", "CVODE"}
+    method : {"auto", "LSODA", "BDF", "Radau", "CVODE", "expm"}
         Stiff integrator (:data:`lmi_ptc.simulation.integrators.INTEGRATORS`). "auto":
         LSODA (ODEPACK, via :func:`scipy.integrate.odeint`) with the analytic Jacobian,
         dense up to 64 states, banded above when the reverse Cuthill-McKee band is at
@@ -555,7 +555,14 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         optional package scikit-sundae (``pip install 'lmi_ptc[sundials]'``) and is 1.2
         to 1.9 times as fast as LSODA for a thousand followers (``docs/benchmarks.md``);
         a segment it does not finish is repeated step by step with scipy's LSODA
-        (banded) or BDF. ``info["method"]`` says what was used.
+        (banded) or BDF. "expm": no integrator: the linear loop (a plant without F) under a
+        piecewise-constant theta (:class:`ConstantSensitivity`,
+        :class:`PiecewiseConstantSensitivity`) propagated exactly from sample to sample by
+        matrix exponentials in the scaled states and tau (``docs/conventions.md`` §8); above
+        ``EXACT_DENSE_MAX`` states it needs one theta for every follower and the leader's state
+        at the origin, and splits the loop in the Laplacian eigenbasis (``docs/benchmarks.md``);
+        ``rtol``, ``atol``, ``max_step`` and ``max_steps`` do not apply to it.
+        ``info["method"]`` says what was used.
     rtol : float
         Relative tolerance (on the original states x, xhat).
     atol : float or (n,) array_like

@@ -63,6 +63,9 @@ class SensitivityModel:
 
     #: True when theta depends on the state (the adversarial model).
     state_dependent = False
+    #: True when theta is constant between :meth:`breakpoints` (``simulate(method="expm")``
+    #: propagates such a loop exactly).
+    piecewise_constant = False
 
     def values(self, t, N):
         """``theta(t)``, shape (N + 1,)."""
@@ -95,6 +98,8 @@ class ConstantSensitivity(SensitivityModel):
         A scalar or an (N,) vector applies to the followers (the leader gets 1);
         an (N + 1,) vector lists every agent, leader first.
     """
+
+    piecewise_constant = True
 
     def __init__(self, theta=1.0):
         self._theta = finite_array(theta, "theta")
@@ -187,6 +192,7 @@ class PiecewiseConstantSensitivity(SensitivityModel):
 
     #: Pieces drawn per generator (one generator per block of pieces).
     _BLOCK = 1024
+    piecewise_constant = True
 
     def __init__(self, delta_theta, period=0.1, seed=0):
         self._dth = sensitivity_errors(delta_theta)

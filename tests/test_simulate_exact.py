@@ -1,0 +1,218 @@
+"""simulate(method="expm"): the linear loop propagated exactly under piecewise-constant theta,
+checked against the integrators (LSODA at tight tolerances), never against itself.
+
+Every design is the paper example's (n N = 8) or a ring of 12; every run is short.
+"""
+
+import numpy as np
+import pytest
+
+from lmi_ptc import (ConsensusProblem, Network, design_output_feedback, design_practical,
+                     design_state_feedback)
+from lmi_ptc.examples import paper_initial_state, paper_problem
+from lmi_ptc.exceptions import ModelError
+from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
+                                PiecewiseConstantSensitivity, SimulationWarning,
+                                SinusoidalSensitivity, simulate)
+import lmi_ptc.simulation.exact as exact
+
+X0 = np.asarray(paper_initial_state(), dtype=float)
+#: Common samples: the initial layer (log-spaced) and the approach to T = 2.
+T_EVAL = np.concatenate([np.geomspace(1e-5, 0.05, 30), np.linspace(0.1, 1.99, 25)])
+#: The integrators' reference.
+REFERENCE = dict(method="LSODA", rtol=1e-10, atol=1e-13)
+#: Theorem 2's runs keep theta (restarts at its jumps); it does not enter (u_k_1).
+pytestmark = pytest.mark.filterwarnings("ignore:theta does not enter:UserWarning")
+
+
+@pytest.fixture(scope="module")
+def linear_problem():
+    return paper_problem().replace(rho=0.0)
+
+
+@pytest.fixture(scope="module")
+def designs(linear_problem):
+    return {"Theorem 2": design_state_feedback(linear_problem, kappa_0=1.0),
+            "Theorem 3": design_output_feedback(linear_problem, c1=0.9, kappa_a=0.001),
+            # t_f early, so that samples after it (the saturated gain) are resolved
+            "Theorem 4": design_practical(linear_problem, c1=0.9, kappa_a=0.001, t_f=0.05,
+                                          delta=1.95, x0=X0, strict=False)}
+
+
+def _run(design, theta, x0=X0, **kwargs):
+    plant = IntegratorChain(design.problem.n, design.problem.N)
+    return simulate(design, plant, x0=x0, theta=theta, t_end=5.0, t_eval=T_EVAL, **kwargs)
+
+
+def _resolved_until(reference, factor=1e4):
+    """The last sample at which the reference's largest state is ``factor`` times its atol:
+    beyond it LSODA's V is integration noise (the piecewise-constant Theorem 3 run: V ~ 1e-13
+    at t = 1.99, where the exact propagation gives 1e-204, fails the decrease check there)."""
+    states = np.abs(_states(reference)).max(axis=(1, 2))
+    return float(reference.t[np.flatnonzero(states > factor * REFERENCE["atol"])[-1]])
+
+
+def _states(run):
+    return run.x if run.xhat is None else np.concatenate([run.x, run.xhat], axis=2)
+
+
+def _relative_error(run, reference):
+    """The largest state error over the samples relative to the reference's largest state, and
+    the largest at one sample relative to the reference's largest state there, over the samples
+    where its atol is below 1e-7 of the state."""
+    err = np.abs(_states(run) - _states(reference)).max(axis=(1, 2))
+    scale = np.abs(_states(reference)).max(axis=(1, 2))
+    until = reference.t <= _resolved_until(reference, 1e7)
+    return float(err.max() / scale.max()), float((err[until] / scale[until]).max())
+
+
+def _agrees(run, reference, overall=1e-8, per_sample=1e-6):
+    worst, worst_sample = _relative_error(run, reference)
+    return worst < overall and worst_sample < per_sample
+
+
+THETAS = {"constant, per follower": ConstantSensitivity([1.05, 0.97, 1.02, 0.95]),
+          "piecewise constant": PiecewiseConstantSensitivity(0.05, period=0.3, seed=3)}
+
+
+@pytest.mark.parametrize("theorem", ["Theorem 2", "Theorem 3", "Theorem 4"])
+@pytest.mark.parametrize("theta", list(THETAS))
+def test_exact_propagation_matches_lsoda(designs, theorem, theta):
+    """States at common times within 1e-8 of the largest state (LSODA at rtol 1e-10), and the
+    same verdicts: stop, consensus, the Lyapunov check where LSODA resolves the state; on the
+    whole run the decrease of the certified designs holds."""
+    design = designs[theorem]
+    ref = _run(design, THETAS[theta], **REFERENCE)
+    run = _run(design, THETAS[theta], method="expm")
+    assert run.info["method"].startswith("expm (exact")
+    assert np.array_equal(run.t, ref.t)
+    assert _agrees(run, ref)
+    assert (run.stop_reason, run.consensus) == (ref.stop_reason, ref.consensus)
+    t_max = _resolved_until(ref)
+    assert t_max > 0.5
+    assert run.check_lyapunov_decrease(t_max=t_max).ok == \
+        ref.check_lyapunov_decrease(t_max=t_max).ok
+    assert design.certified and run.check_lyapunov_decrease().ok
+
+
+@pytest.mark.parametrize("theorem", ["Theorem 2", "Theorem 3", "Theorem 4"])
+def test_eigenbasis_split_matches_dense_and_lsoda(designs, theorem, monkeypatch):
+    """With the dense limit lowered, the example takes the Laplacian-eigenbasis split: it agrees
+    with the dense exponential of the whole loop and with LSODA (one theta for every follower,
+    the leader at rest at the origin, its observer not)."""
+    design = designs[theorem]
+    theta = ConstantSensitivity(1.04)
+    dense = _run(design, theta, method="expm")
+    ref = _run(design, theta, **REFERENCE)
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    split = _run(design, theta, method="expm")
+    assert "dense" in dense.info["method"] and "eigenbasis" in split.info["method"]
+    assert _agrees(split, dense, 1e-11, 1e-9)
+    assert _agrees(split, ref)
+
+
+def test_the_leader_observer_error_reaches_the_followers(designs, monkeypatch):
+    """A leader at the origin with its observer elsewhere: the split propagates the leader's
+    observer by itself and adds it back (compared with LSODA)."""
+    design = designs["Theorem 3"]
+    xhat0 = np.zeros_like(X0)
+    xhat0[0] = [0.3, -0.2]
+    plant = IntegratorChain(2, 4)
+    ref = simulate(design, plant, x0=X0, xhat0=xhat0, theta=0.98, t_end=5.0, t_eval=T_EVAL,
+                   **REFERENCE)
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    run = simulate(design, plant, x0=X0, xhat0=xhat0, theta=0.98, t_end=5.0, t_eval=T_EVAL,
+                   method="expm")
+    assert _agrees(run, ref)
+
+
+def test_eigenbasis_split_on_a_ring_with_pinning(monkeypatch):
+    """A ring of 12 (repeated eigenvalues of Lbar) with two pinned followers, split against
+    LSODA."""
+    net = Network.ring(12, pinned=(0, 6))
+    pb = ConsensusProblem(2, net, [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0).replace(rho=0.0)
+    design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
+    x0 = np.zeros((13, 2))
+    x0[1:] = np.random.default_rng(1).uniform(-1, 1, size=(12, 2))
+    plant = IntegratorChain(2, 12)
+    kwargs = dict(x0=x0, theta=1.0 + 0.5 * pb.delta_theta[0], t_end=5.0, t_eval=T_EVAL)
+    ref = simulate(design, plant, **kwargs, **REFERENCE)
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)    # 52 states: split, not dense
+    run = simulate(design, plant, **kwargs, method="expm")
+    assert "eigenbasis" in run.info["method"]
+    assert _agrees(run, ref)
+
+
+def test_split_residual_is_checked(designs, monkeypatch):
+    """The split is refused when the generator is not kron(I, D) + kron(Lbar, C) (here: the check
+    sees a generator perturbed on one follower)."""
+    design = designs["Theorem 3"]
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    from lmi_ptc.simulation.closed_loop import ClosedLoop
+    real = ClosedLoop.generator
+
+    def perturbed(self, theta, growing):
+        Z = real(self, theta, growing).tolil()
+        Z[self.n * 2, self.n * 2] += 1.0     # follower 2's first state
+        return Z.tocsc()
+
+    monkeypatch.setattr(ClosedLoop, "generator", perturbed)
+    with pytest.raises(ModelError, match="does not split"):
+        _run(design, ConstantSensitivity(1.02), method="expm")
+
+
+@pytest.mark.parametrize("theta, why", [
+    (AdversarialSensitivity(), "adversarial"),
+    (SinusoidalSensitivity([0.0, 0.02, -0.02, 0.02, -0.02]), "not piecewise constant"),
+    (lambda t: np.ones(5), "not piecewise constant"),
+])
+def test_refused_where_theta_is_not_piecewise_constant(designs, theta, why):
+    with pytest.raises(ModelError, match=why):
+        _run(designs["Theorem 3"], theta, method="expm")
+
+
+def test_refused_with_a_nonlinear_plant(designs):
+    plant = IntegratorChain(2, 4, F=lambda t, X: 0.1 * np.sin(X))
+    with pytest.raises(ModelError, match="nonlinearity F"):
+        simulate(designs["Theorem 3"], plant, x0=X0, t_end=1.0, method="expm")
+
+
+def test_split_refuses_differing_thetas_and_a_moving_leader(designs, monkeypatch):
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    with pytest.raises(ModelError, match="one constant theta for every follower"):
+        _run(designs["Theorem 3"], THETAS["constant, per follower"], method="expm")
+    x0 = X0.copy()
+    x0[0] = [0.5, 0.0]
+    with pytest.raises(ModelError, match="leader's state x_0 at the origin"):
+        _run(designs["Theorem 3"], 1.02, x0=x0, method="expm")
+
+
+def test_dense_propagation_takes_a_moving_leader(designs):
+    """The dense exponential has no structure to keep: a leader away from the origin (with
+    theta != 1, its bias) agrees with LSODA."""
+    x0 = X0.copy()
+    x0[0] = [0.5, -0.1]
+    design, plant = designs["Theorem 3"], IntegratorChain(2, 4)
+    kwargs = dict(x0=x0, theta=1.02, t_end=1.5, t_eval=T_EVAL[T_EVAL <= 1.5])  # forcing ~ r^n
+    with pytest.warns(SimulationWarning, match="bias"):
+        ref = simulate(design, plant, **kwargs, **REFERENCE)
+    with pytest.warns(SimulationWarning, match="bias"):
+        run = simulate(design, plant, **kwargs, method="expm")
+    assert _agrees(run, ref)
+
+
+def test_a_sample_whose_v_underflows_is_not_a_violation():
+    """The exact propagation takes a ring of 8 (theta = 0.9) to states of 1e-171 just before T,
+    where V underflows to 0 and dV/dtau is a subnormal: the decrease check failed there (0.286
+    at t = 1.998) before such samples were left out (LYAPUNOV_SCALE_FLOOR)."""
+    from lmi_ptc.tolerances import LYAPUNOV_SCALE_FLOOR
+    pb = ConsensusProblem(2, Network.ring(8, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 0.1,
+                          [1.8, 0.19], 2.0)
+    design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
+    x0 = np.zeros((9, 2))
+    x0[1:] = np.random.default_rng(8).uniform(-1.0, 1.0, size=(8, 2))
+    run = simulate(design, IntegratorChain(2, 8), x0=x0, theta=0.9, t_end=2.0, method="expm")
+    scale = run.dV_scale + np.abs(run.V_bound_rate * run.V)
+    assert np.any((scale > 0) & (scale < LYAPUNOV_SCALE_FLOOR))     # subnormal samples exist
+    check = run.check_lyapunov_decrease()
+    assert check.ok and check.n_checked == int(np.sum(scale > LYAPUNOV_SCALE_FLOOR))

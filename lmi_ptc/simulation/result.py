@@ -7,7 +7,7 @@ import numpy as np
 from .._results import Result, format_table, format_value
 from .._validation import nonnegative_real, one_of, readonly
 from ..exceptions import ModelError
-from ..tolerances import LYAPUNOV_RTOL
+from ..tolerances import LYAPUNOV_RTOL, LYAPUNOV_SCALE_FLOOR
 from .plot import plot_result
 
 __all__ = ["LyapunovCheck", "SimulationResult"]
@@ -182,7 +182,9 @@ class SimulationResult(Result):
         rtol : float
             A sample fails when ``dV/dtau - bound > rtol * scale``
             (default :data:`~lmi_ptc.tolerances.LYAPUNOV_RTOL`; ``scale`` is ``dV_scale``
-            plus ``|bound|``).
+            plus ``|bound|``; a sample whose scale is below
+            :data:`~lmi_ptc.tolerances.LYAPUNOV_SCALE_FLOOR`, computed from subnormal products,
+            is not checked).
         t_min, t_max : float, optional
             Restrict the check to samples in ``[t_min, t_max]``.
 
@@ -201,7 +203,7 @@ class SimulationResult(Result):
             sel &= self.t >= t_min
         if t_max is not None:
             sel &= self.t <= t_max
-        sel &= np.isfinite(excess) & (scale > 0)
+        sel &= np.isfinite(excess) & (scale > LYAPUNOV_SCALE_FLOOR)
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(sel, excess / np.where(scale > 0, scale, 1.0), -np.inf)
         fail = sel & (rel > rtol)

@@ -405,3 +405,35 @@ def test_numpy_scalars_and_lists_are_accepted():
                    t_end=np.float32(0.05), n_points=np.int64(20), max_step=np.float32(0.5),
                    enforce_bounds=np.bool_(True))
     assert res.success
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
+                                      x0=np.zeros((4, 2))), r"x0 must have shape \(5, 2\)"),
+    (lambda: lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
+                                      x0=paper_initial_state(), xhat0=np.zeros(3)), "xhat0"),
+    (lambda: lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
+                                      x0=paper_initial_state(), V0=1.0), "not both"),
+    (lambda: lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
+                                      xhat0=np.zeros((5, 2))), "x0 is missing"),
+    (lambda: lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
+                                      V0=-1.0), "V0"),
+    (lambda: lmi_ptc.design_real_loop(PB, t_f=1.98, delta=0.02, x0=np.full((5, 2), np.nan)),
+     "x0"),
+    (lambda: lmi_ptc.design_real_loop(PB, x0=paper_initial_state()), "practical design"),
+], ids=["x0 shape", "xhat0 shape", "x0 and V0", "xhat0 alone", "V0 < 0", "x0 NaN (real loop)",
+        "x0 without t_f (real loop)"])
+def test_initial_value_inputs_refused_before_any_sdp(call, match, monkeypatch):
+    """V(0)'s inputs are checked before the SDPs (they were checked after 3.5 s of them)."""
+    import lmi_ptc.solver
+
+    def no_sdp(*args, **kwargs):
+        raise AssertionError("an SDP was solved before the inputs were checked")
+
+    monkeypatch.setattr(lmi_ptc.solver, "solve_sdp", no_sdp)
+    for module in ("lmi_ptc.synthesis", "lmi_ptc.robust.spectral", "lmi_ptc.robust.forms"):
+        mod = __import__(module, fromlist=["x"])
+        if hasattr(mod, "solve_sdp"):
+            monkeypatch.setattr(mod, "solve_sdp", no_sdp)
+    with pytest.raises(ModelError, match=match):
+        call()

@@ -18,7 +18,7 @@ from .constants import theorem3_constants
 from .real_loop import real_loop_check
 
 __all__ = ["OutputFeedbackDesign", "design_output_feedback", "initial_lyapunov_value",
-           "initial_error_state"]
+           "initial_error_state", "initial_states", "check_initial_value_inputs"]
 
 #: The certificates of a Theorem 3 design, in the order of its report.
 THEOREM3_CERTIFICATES = ("lyapunov_Pc", "lyapunov_P0", "delta_Ac", "delta_A0", "c", "b",
@@ -252,6 +252,14 @@ def initial_lyapunov_value(design, x0, xhat0=None):
 def initial_error_state(problem, b, x0, xhat0=None):
     """``(etahat(0), eps(0))`` of (29) at ``r(0) = b / T``, from checked initial states (leader
     first; the observers start at zero when ``xhat0`` is None)."""
+    x0, xhat0 = initial_states(problem, x0, xhat0)
+    lam = (b / problem.T) ** np.arange(problem.n, 0, -1, dtype=float)
+    etahat = ((xhat0[1:] - xhat0[0]) * lam).ravel()
+    return etahat, ((x0[1:] - x0[0]) * lam).ravel() - etahat
+
+
+def initial_states(problem, x0, xhat0=None):
+    """``x0`` and ``xhat0`` (zero when None) checked: finite, shape (N + 1, n), leader first."""
     N, n = problem.N, problem.n
     x0 = finite_array(x0, "x0")
     if x0.shape != (N + 1, n):
@@ -259,6 +267,16 @@ def initial_error_state(problem, b, x0, xhat0=None):
     xhat0 = np.zeros_like(x0) if xhat0 is None else finite_array(xhat0, "xhat0")
     if xhat0.shape != (N + 1, n):
         raise ModelError(f"xhat0 must have shape ({N + 1}, {n}) (leader first); got {xhat0.shape}")
-    lam = (b / problem.T) ** np.arange(n, 0, -1, dtype=float)
-    etahat = ((xhat0[1:] - xhat0[0]) * lam).ravel()
-    return etahat, ((x0[1:] - x0[0]) * lam).ravel() - etahat
+    return x0, xhat0
+
+
+def check_initial_value_inputs(problem, x0, xhat0, V0):
+    """The practical designs' V(0) inputs checked before any SDP: ``x0`` (with ``xhat0``) or
+    ``V0`` (> 0), not both, and no ``xhat0`` without ``x0``. Returns ``V0`` (checked or None)."""
+    if x0 is not None and V0 is not None:
+        raise ModelError("give the initial states x0 (and xhat0) or V0 = V(0), not both")
+    if xhat0 is not None and x0 is None:
+        raise ModelError("xhat0 is used with x0 (V(0) from the initial states); x0 is missing")
+    if x0 is not None:
+        initial_states(problem, x0, xhat0)
+    return None if V0 is None else positive_real(V0, "V0")

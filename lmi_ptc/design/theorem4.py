@@ -5,13 +5,14 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .._results import format_value
-from .._validation import check_problem, flag, positive_real, prescribed_time_split
+from .._validation import check_problem, flag, prescribed_time_split
 from .. import inequalities as ineq
 from ..eigenbasis import Eigenbasis
 from ..model import he
 from ..tolerances import DEFAULT_MARGIN
 from .certificates import Ledger, certify_on_returned, finish
-from .theorem3 import OutputFeedbackDesign, design_output_feedback, initial_lyapunov_value
+from .theorem3 import (OutputFeedbackDesign, check_initial_value_inputs, design_output_feedback,
+                       initial_lyapunov_value)
 
 __all__ = ["PracticalDesign", "design_practical"]
 
@@ -114,6 +115,7 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
     check_problem(problem)
     t_f, delta = prescribed_time_split(problem, t_f, delta)
     strict = flag(strict, "strict")
+    V0 = check_initial_value_inputs(problem, x0, xhat0, V0)   # before the SDPs
     base = design_output_feedback(problem, c1=c1, kappa_a=kappa_a, Pc=Pc, P0=P0,
                                   synthesis=synthesis, margin=margin, objective=objective,
                                   method=method, strict=False, time_limit=time_limit)
@@ -125,10 +127,8 @@ def design_practical(problem, *, c1, kappa_a, t_f, delta, x0=None, xhat0=None, V
                             f"{kappa_a_min:.6g}; choose kappa_a > {kappa_a_min:.6g}")
     inherited = {f.name: getattr(base, f.name) for f in fields(OutputFeedbackDesign)}
     inherited.update(b=b, **ledger.fields())
-    if V0 is None and x0 is not None:
+    if x0 is not None:
         V0 = initial_lyapunov_value(OutputFeedbackDesign(**inherited), x0, xhat0)
-    elif V0 is not None:
-        V0 = positive_real(V0, "V0")
     radius = None
     if V0 is not None and np.isfinite(b) and gamma > 0:
         lmin = (basis.lambda_min(base.c) if basis is not None else

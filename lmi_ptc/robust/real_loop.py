@@ -24,10 +24,10 @@ from dataclasses import dataclass, fields
 
 
 from .._results import format_value
-from .._validation import check_problem, flag, positive_real, prescribed_time_split
+from .._validation import check_problem, flag, prescribed_time_split
 from .. import inequalities as ineq
 from ..design.certificates import Ledger, finish
-from ..design.theorem3 import initial_error_state
+from ..design.theorem3 import check_initial_value_inputs, initial_error_state
 from ..exceptions import ModelError
 from ..tolerances import B_MAX, B_RTOL
 from .common import DEFAULT_KAPPA_A
@@ -101,10 +101,8 @@ def _practical(base, t_f, delta, x0, xhat0, V0, strict):
     kp, gamma, kappa_a_min = ineq.kp_residual(base.kappa_a, base.kappa_b, base.problem.T)
     ledger.record("Kp", kp, f"kappa_a = {base.kappa_a:g} but kappa_b (t_f + delta) = "
                             f"{kappa_a_min:.6g}; choose kappa_a > {kappa_a_min:.6g}")
-    if V0 is None and x0 is not None:
+    if x0 is not None:
         V0 = base.lyapunov.value(initial_error_state(base.problem, b, x0, xhat0))
-    elif V0 is not None:
-        V0 = positive_real(V0, "V0")
     radius = None
     if V0 is not None and gamma > 0:
         radius = ineq.omega_radius(delta, base.problem.T, gamma, b, V0,
@@ -184,6 +182,10 @@ def design_real_loop(problem, *, kappa_a=DEFAULT_KAPPA_A, delta_theta=None, meth
         raise ModelError("give both t_f and delta (the saturated gain of (alpha0-t)), or neither")
     if t_f is not None:
         t_f, delta = prescribed_time_split(problem, t_f, delta)
+        V0 = check_initial_value_inputs(problem, x0, xhat0, V0)   # before the SDPs
+    elif x0 is not None or xhat0 is not None or V0 is not None:
+        raise ModelError("x0, xhat0 and V0 give V(0) of a practical design: pass t_f and delta "
+                         "too, or leave them out")
     base = min_b_gevp(problem, delta_theta=delta_theta, kappa_a=kappa_a, method=method,
                       b_rtol=b_rtol, b_max=b_max, strict=strict and t_f is None,
                       time_limit=time_limit, model="real", progress=progress, spectrum=spectrum)

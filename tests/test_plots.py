@@ -269,3 +269,22 @@ def test_one_group_takes_one_colour_per_measure(growth):
     ax = plot_allowable_vs_n(ring).axes[0]
     colours = [to_hex(ln.get_color()) for ln in ax.lines]
     assert len(ax.lines) > 1 and len(set(colours)) == len(colours)
+
+
+def test_run_figure_names_the_model_of_v_and_the_sensitivity():
+    """A real-loop design's V is xi' P xi, not (35): the figure's V axis and title say which V
+    and which theta (the adversary here); the paper's design keeps V (35)."""
+    from lmi_ptc import design_real_loop
+    from lmi_ptc.simulation import AdversarialSensitivity
+    pb = paper_problem()
+    plant, x0 = IntegratorChain(2, 4), paper_initial_state()
+    real = design_real_loop(pb, kappa_a=0.001, delta_theta=0.09)
+    paper = design_output_feedback(pb, c1=0.9, kappa_a=0.001)
+    runs = {name: simulate(d, plant, x0=x0, theta=AdversarialSensitivity(), t_end=0.5,
+                           n_points=60) for name, d in (("real", real), ("paper", paper))}
+    labels = {name: run.plot().axes[-2].get_ylabel() for name, run in runs.items()}
+    titles = {name: run.plot().get_suptitle() for name, run in runs.items()}
+    assert "xi' P" in labels["real"] and "(35)" not in labels["real"]
+    assert "(35)" in labels["paper"]
+    assert "real loop's certificate" in titles["real"] and "adversarial" in titles["real"]
+    assert "(35), of (33)" in titles["paper"]

@@ -118,11 +118,25 @@ def _panels(ax, rows, size):
     raise ModelError(f"ax must be a matplotlib Axes, Figure or SubFigure; got {type(ax).__name__}")
 
 
+#: What each model's V is (the figure's V axis and title).
+_V_OF_MODEL = {"real": (r"$V = \xi' P \xi$ (real loop)", "the real loop's certificate"),
+               "paper": ("V (35)", "the paper's (35), of (33)")}
+#: The sensitivity's description in a title is cut to this many characters.
+_TITLE_THETA_CHARS = 60
+
+
 def _title(result, N, shown):
     stop = _STOPS.get(result.stop_reason, result.stop_reason)
     showing = "" if shown == N else f"; showing {shown} of {N} followers"
-    return (f"{_TITLES[result.protocol]}: states, observer errors, inputs and tracking errors\n"
-            f"{stop} at t = {result.t_stop:.4g} s; leader and {N} followers{showing}")
+    lines = [f"{_TITLES[result.protocol]}: states, observer errors, inputs and tracking errors",
+             f"{stop} at t = {result.t_stop:.4g} s; leader and {N} followers{showing}"]
+    if result.xhat is not None:
+        theta = str(result.info.get("sensitivity", ""))
+        if len(theta) > _TITLE_THETA_CHARS:
+            theta = theta[:_TITLE_THETA_CHARS - 3] + "..."
+        model = _V_OF_MODEL.get(result.model, ("", "a user's V"))[1]
+        lines.append(f"theta: {theta}; V: {model}")
+    return "\n".join(lines)
 
 
 def _flag_lyapunov(result, legend):
@@ -198,12 +212,14 @@ def _input_row(result, axes, agents, colors):
 
 
 def _lyapunov_row(result, axes):
-    """V (35) or V_c (12) (left) and the tracking error (right), log scale."""
+    """V (35), the real loop's ``xi' P xi`` or V_c (12) (left) and the tracking error (right),
+    log scale."""
     t = result.t
     pos = result.V > 0
     axes[0].semilogy(t[pos], result.V[pos], color="k", lw=1.0)
-    axes[0].set_ylabel("Lyapunov function V (35)" if result.xhat is not None
-                       else "Lyapunov function $V_c$ (12)")
+    label = (_V_OF_MODEL.get(result.model, ("V",))[0] if result.xhat is not None
+             else "$V_c$ (12)")
+    axes[0].set_ylabel(f"Lyapunov function {label}")
     pos = result.tracking_error > 0
     axes[1].semilogy(t[pos], result.tracking_error[pos], color="k", lw=1.0)
     axes[1].set_ylabel(r"tracking error $\max_k |x_k - x_0|$")

@@ -241,7 +241,8 @@ def _cmd_simulate(args):
         check = result.check_lyapunov_decrease()
         _print_json({"design_certified": design.certified, "design_failed": list(design.failed),
                      "stop_reason": result.stop_reason, "t_stop": result.t_stop,
-                     "metrics": result.metrics,
+                     "consensus": result.consensus, "method": result.info["method"],
+                     "sensitivity": result.info["sensitivity"], "metrics": result.metrics,
                      "lyapunov_check": {"ok": check.ok, "n_failed": check.n_failed,
                                         "n_checked": check.n_checked,
                                         "worst_violation": check.worst_violation}})

@@ -164,6 +164,10 @@ _DESIGN = {
     "strict": Key((bool,), "true", "refuse a design whose certificate fails (false: report it)"),
 }
 
+#: ``lmi_ptc.simulation.integrators.METHODS``, written out so that reading a configuration does
+#: not import the integrators (tests/test_config_cli.py checks that the two agree).
+SIMULATION_METHODS = ("auto", "Radau", "BDF", "LSODA", "CVODE", "expm")
+
 _SIMULATION = {
     "t_end": Key(_NUM, "T (2 T for Theorem 4)", "end of the simulation, > 0",
                  check=positive_real),
@@ -177,6 +181,9 @@ _SIMULATION = {
     "plant": Key(_STR, '"robot" for the paper size (N = 4, n = 2), "linear" otherwise',
                  "the agents: the paper's manipulators or the integrator chains",
                  choices=("robot", "linear")),
+    "method": Key(_STR, '"auto"', 'lmi_ptc.simulate\'s integrator; "expm": the linear plant '
+                  'under sensitivity = "constant" or "random", propagated exactly',
+                  choices=SIMULATION_METHODS),
 }
 
 #: [grid]: the sweep axes (lmi_ptc.studies.AXES); each takes one value or a list of them.
@@ -585,7 +592,7 @@ def simulation_from_config(config, design, *, progress=None):
                           f"adversarial; got {kind!r}")
     t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
     return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end,
-                    progress=progress)
+                    method=sim.get("method", "auto"), progress=progress)
 
 
 def _plant_and_x0(sim, pb):

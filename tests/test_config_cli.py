@@ -321,3 +321,23 @@ def test_sweep_robust_method_reaches_the_rows(tmp_path, capsys):
     rows = json.loads(printed)["rows"]
     assert [r["robust_method"] for r in rows] == ["s-procedure"]
     assert printed == (tmp_path / "out" / "table.json").read_text() + "\n"   # one document
+
+
+def test_simulation_methods_of_the_config_are_simulates():
+    from lmi_ptc.config import SIMULATION_METHODS
+    from lmi_ptc.simulation.integrators import METHODS
+    assert set(SIMULATION_METHODS) == set(METHODS)
+
+
+@pytest.mark.parametrize("kind", ["constant", "random"])
+def test_simulate_command_takes_the_exact_propagation(tmp_path, capsys, kind, strict_json):
+    """[simulation] method = "expm" reaches simulate (its info names it); the paper's sinusoid
+    is refused with simulate's one-line reason."""
+    cfg = _write(tmp_path, LINEAR + f'sensitivity = "{kind}"\nmethod = "expm"\n')
+    assert main(["simulate", str(cfg), "--json"]) == 0
+    data = strict_json(capsys.readouterr().out)
+    assert data["method"].startswith("expm (exact")
+    assert data["stop_reason"] == "prescribed_time" and data["consensus"]
+    cfg = _write(tmp_path, LINEAR + 'sensitivity = "paper"\nmethod = "expm"\n')
+    assert main(["simulate", str(cfg)]) != 0
+    assert "not piecewise constant" in capsys.readouterr().err

@@ -376,6 +376,13 @@ def _sweep_outputs(config, grid, measures):
     return out
 
 
+def _plot_style(plots):
+    """The keywords of plot_sweep / plot_allowable_vs_n from [plots]: ``hue = ""`` is no
+    grouping (None), no hue key every other varying axis ("auto")."""
+    return dict(hue=plots.get("hue", "auto") or None, aggregate=plots.get("aggregate"),
+                spread=plots.get("spread"), over=plots.get("over"))
+
+
 def _manifest_files(out):
     """The names the manifest of ``--out`` lists ([] without one; a manifest that is not one is
     a JournalError, not something to trust with deletions)."""
@@ -444,7 +451,7 @@ def _write_sweep_outputs(table, out, config, grid, measures):
     names = sorted(set(_manifest_files(out)) | {name for name, _, _ in outputs})
     (out / SWEEP_MANIFEST).write_text(_json_text({"lmi_ptc_sweep_outputs": names}))
     table_json = _json_text(table.to_dict())   # the table (SweepTable.to_dict) and its origin
-    hue = config.get("plots", {}).get("hue") or None
+    style = _plot_style(config.get("plots", {}))
     for name, y, x in outputs:
         path = out / name
         if name == "table.csv":
@@ -452,9 +459,9 @@ def _write_sweep_outputs(table, out, config, grid, measures):
         elif name == "table.json":
             path.write_text(table_json)
         elif name == "allowable_vs_N.png":
-            plot_allowable_vs_n(table).savefig(path, dpi=120)
+            plot_allowable_vs_n(table, **style).savefig(path, dpi=120)
         else:
-            plot_sweep(table, x, y, hue=hue).savefig(path, dpi=120)
+            plot_sweep(table, x, y, **style).savefig(path, dpi=120)
     return [out / name for name, _, _ in outputs], table_json
 
 

@@ -168,6 +168,11 @@ _DESIGN = {
 #: not import the integrators (tests/test_config_cli.py checks that the two agree).
 SIMULATION_METHODS = ("auto", "Radau", "BDF", "LSODA", "CVODE", "expm")
 
+#: ``lmi_ptc.studies.plots.AGGREGATES`` and ``SPREADS``, written out so that reading a
+#: configuration does not import matplotlib (tests/test_config_cli.py checks that they agree).
+PLOT_AGGREGATES = ("mean", "median")
+PLOT_SPREADS = ("std", "minmax", "ci95")
+
 _SIMULATION = {
     "t_end": Key(_NUM, "T (2 T for Theorem 4)", "end of the simulation, > 0",
                  check=positive_real),
@@ -229,7 +234,13 @@ _SWEEP = {
 _PLOTS = {
     "x": Key(_STR, "the first [grid] axis", 'a [grid] axis, a measure or "time"'),
     "y": Key(_STR, "one figure per measure", 'a measure of the study or "time"'),
-    "hue": Key(_STR, '""', 'a [grid] axis, or "" for none'),
+    "hue": Key(_STR, "every other [grid] axis that varies",
+               'a [grid] axis, or "" for none (one line per measure over all the rows)'),
+    "aggregate": Key(_STR, "none", "each line's rows at one x as one point, their mean or median "
+                     "(over the seeds of random graphs by default)", choices=PLOT_AGGREGATES),
+    "spread": Key(_STR, "none", "error bars of the aggregated points: standard deviation, range "
+                  "or 95 % confidence interval of the mean", choices=PLOT_SPREADS),
+    "over": Key(_STR, '"seed" when it is an axis', "the [grid] axis aggregated over"),
     "allowable_vs_n": Key((bool,), "false", "the allowable-delta_theta-versus-N figure (needs "
                           "an N axis in [grid])"),
 }
@@ -355,11 +366,15 @@ def _check_study(data, source):
     if not plots:
         return
     axes = list(data.get("grid", {}))
-    allowed = {"x": axes + measures + ["time"], "y": measures + ["time"], "hue": axes + [""]}
+    allowed = {"x": axes + measures + ["time"], "y": measures + ["time"], "hue": axes + [""],
+               "over": axes}
     for key, choices in allowed.items():
         if key in plots and plots[key] not in choices:
             raise ConfigError(f"{source}: [plots] {key} = {plots[key]!r} is not a column of this "
                               f"study; choose one of {choices}")
+    if "spread" in plots and "aggregate" not in plots:
+        raise ConfigError(f"{source}: [plots] spread = {plots['spread']!r} needs aggregate "
+                          f"(one of {list(PLOT_AGGREGATES)})")
     if plots.get("allowable_vs_n") and "N" not in axes:
         raise ConfigError(f"{source}: [plots] allowable_vs_n = true needs an N axis in [grid]; "
                           f"the axes are {axes}")

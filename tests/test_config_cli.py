@@ -197,6 +197,9 @@ def test_unreadable_config_permission(tmp_path, monkeypatch, capsys):
     ("y not a measure", "", 'y = "c1"', "[plots] y = 'c1' is not a column"),
     ("hue not an axis", "", 'hue = "b"', "[plots] hue = 'b' is not a column"),
     ("allowable_vs_n without N", "", "allowable_vs_n = true", "needs an N axis in [grid]"),
+    ("spread without aggregate", "", 'spread = "std"', "[plots] spread = 'std' needs aggregate"),
+    ("unknown aggregate", "", 'aggregate = "avg"', "aggregate"),
+    ("over not an axis", "", 'over = "b"', "[plots] over = 'b' is not a column"),
 ])
 def test_study_values_refused_before_work(label, sweep_opts, plots, fragment, tmp_path, capsys,
                                           nothing_runs):
@@ -341,3 +344,18 @@ def test_simulate_command_takes_the_exact_propagation(tmp_path, capsys, kind, st
     cfg = _write(tmp_path, LINEAR + 'sensitivity = "paper"\nmethod = "expm"\n')
     assert main(["simulate", str(cfg)]) != 0
     assert "not piecewise constant" in capsys.readouterr().err
+
+
+def test_plot_choices_of_the_config_are_the_figures():
+    from lmi_ptc.config import PLOT_AGGREGATES, PLOT_SPREADS
+    from lmi_ptc.studies.plots import AGGREGATES, SPREADS
+    assert set(PLOT_AGGREGATES) == set(AGGREGATES) and set(PLOT_SPREADS) == set(SPREADS)
+
+
+def test_plots_hue_empty_is_no_grouping_and_its_absence_every_axis():
+    """[plots] hue = "" was documented as none but drew one line per axis value as before."""
+    from lmi_ptc.cli import _plot_style
+    assert _plot_style({"hue": ""})["hue"] is None
+    assert _plot_style({})["hue"] == "auto"
+    assert _plot_style({"hue": "c1", "aggregate": "median", "spread": "ci95"}) == \
+        {"hue": "c1", "aggregate": "median", "spread": "ci95", "over": None}

@@ -288,3 +288,100 @@ def test_run_figure_names_the_model_of_v_and_the_sensitivity():
     assert "(35)" in labels["paper"]
     assert "real loop's certificate" in titles["real"] and "adversarial" in titles["real"]
     assert "(35), of (33)" in titles["paper"]
+
+
+# -- aggregated study figures ---------------------------------------------------------------
+
+@pytest.fixture
+def seeded():
+    """Five random graphs (seeds) per N, two measures: the new user's study, made up."""
+    rng = np.random.default_rng(5)
+    rows = [{"N": N, "seed": seed, "topology": "random",
+             "allowable_exact": float(rng.uniform(0.1, 0.3) / N),
+             "direct_lmi_real": float(rng.uniform(0.4, 0.6) / N)}
+            for N in (4, 6, 8, 10) for seed in range(5)]
+    return _table(rows, ("N", "seed", "topology"), ("allowable_exact", "direct_lmi_real"))
+
+
+def _by_n(table, measure):
+    out = {}
+    for r in table:
+        out.setdefault(r["N"], []).append(r[measure])
+    return {N: np.array(v) for N, v in sorted(out.items())}
+
+
+@pytest.mark.parametrize("spread", ["std", "minmax", "ci95"])
+def test_aggregate_over_the_seeds_with_error_bars(seeded, spread):
+    """One point per N: the mean of the five graphs, bars of their spread (computed here from
+    the rows), one line per measure, not one per seed."""
+    from scipy import stats
+    ax = plot_sweep(seeded, "N", ["allowable_exact", "direct_lmi_real"], aggregate="mean",
+                    spread=spread).axes[0]
+    assert len(ax.containers) == 2                     # two measures, the seeds aggregated
+    for container, measure in zip(ax.containers, ["allowable_exact", "direct_lmi_real"]):
+        line, (bars,) = container.lines[0], container.lines[2]
+        values = _by_n(seeded, measure)
+        mean = np.array([v.mean() for v in values.values()])
+        assert np.allclose(line.get_xdata(), list(values)) and np.allclose(line.get_ydata(), mean)
+        segments = np.array([seg[:, 1] for seg in bars.get_segments()])   # (lower, upper) per N
+        if spread == "minmax":
+            expected = np.array([[v.min(), v.max()] for v in values.values()])
+        else:
+            half = np.array([v.std(ddof=1) for v in values.values()])
+            if spread == "ci95":
+                half *= stats.t.ppf(0.975, 4) / np.sqrt(5)
+            expected = np.stack([mean - half, mean + half], axis=1)
+        assert np.allclose(np.sort(segments, axis=1), expected)
+    assert any("each point the mean of 5 rows over seed" in t for t in _texts(ax.figure))
+
+
+def test_median_and_no_bars(seeded):
+    ax = plot_sweep(seeded, "N", "allowable_exact", aggregate="median").axes[0]
+    (line,) = ax.lines
+    assert np.allclose(line.get_ydata(), [np.median(v) for v in _by_n(seeded,
+                                                                      "allowable_exact").values()])
+
+
+@pytest.mark.parametrize("hue", [None, ""])
+def test_no_grouping_draws_one_series_per_measure(seeded, hue):
+    """hue None or "": one series per measure over every row; rows that share an N are markers,
+    not a line joining unrelated graphs, and a note says so."""
+    ax = plot_sweep(seeded, "N", "allowable_exact", hue=hue).axes[0]
+    (line,) = ax.lines
+    assert len(line.get_xdata()) == 20 and line.get_linestyle() == "None"
+    assert any("points, not lines" in t for t in _texts(ax.figure))
+    auto = plot_sweep(seeded, "N", "allowable_exact").axes[0]   # "auto": a line per seed
+    assert len(auto.lines) == 5
+
+
+def test_a_capped_measure_has_no_offset_axis():
+    """Values 1 - 1e-9 .. 1 are drawn on a plain axis ("1"), not "1e-9 + 9.9999999e-1"."""
+    rows = [{"N": N, "constant_theta_limit": 1.0 - 1e-9 * (N % 2)} for N in range(2, 7)]
+    fig = plot_sweep(_table(rows, ("N",), ("constant_theta_limit",)), "N",
+                     "constant_theta_limit")
+    FigureCanvasAgg(fig).draw()
+    assert fig.axes[0].yaxis.get_offset_text().get_text() == ""
+
+
+def test_allowable_vs_n_draws_the_real_loop_and_titles_name_the_models(seeded):
+    fig = plot_allowable_vs_n(seeded, aggregate="mean", spread="std")
+    ax = fig.axes[0]
+    labels = [c.get_label() for c in ax.containers]
+    assert any(MEASURE_INFO["direct_lmi_real"][0] in lab for lab in labels)
+    assert ax.get_title() == "of (33): allowable_exact; of the real loop: direct_lmi_real"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(aggregate="avg"), "aggregate must be one of mean, median"),
+    (dict(spread="std"), "needs aggregate"),
+    (dict(aggregate="mean", spread="sem"), "spread must be one of"),
+    (dict(aggregate="mean", over="graph"), "over: 'graph' is no axis"),
+])
+def test_bad_aggregation_arguments(seeded, kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        plot_sweep(seeded, "N", "allowable_exact", **kwargs)
+
+
+def test_every_measure_names_its_model():
+    from lmi_ptc.studies import MEASURE_MODEL, MEASURES
+    assert set(MEASURE_MODEL) == set(MEASURES)

@@ -14,7 +14,7 @@ The conservatism table of one problem is :func:`lmi_ptc.robust.conservatism_tabl
 """
 
 from .empirical import EmpiricalLimit, empirical_delta_theta_limit
-from .measures import MEASURE_INFO, MEASURES, ROBUST_METHODS
+from .measures import MEASURE_INFO, MEASURE_MODEL, MEASURES, ROBUST_METHODS
 from .plots import plot_allowable_vs_n, plot_sweep
 from .sweep import (AXES, SweepTable, build_problem, read_journal, run_configuration,
                     study_fingerprint, sweep)
@@ -22,6 +22,7 @@ from .sweep import (AXES, SweepTable, build_problem, read_journal, run_configura
 __all__ = [
     "MEASURES",
     "MEASURE_INFO",
+    "MEASURE_MODEL",
     "ROBUST_METHODS",
     "AXES",
     "SweepTable",

@@ -280,3 +280,18 @@ MEASURE_INFO = {
     "solver_time": ("solver time", "s", "Clarabel's time for the Theorem 3 synthesis"),
     "design_time": ("design time", "s", "wall time of the Theorem 3 design"),
 }
+
+#: name -> the model a measure is of (figure titles name it): a certificate or limit of the
+#: paper's error system (33), of the real loop (docs/conventions.md §8), a simulation of the
+#: real loop, or no model (times).
+MEASURE_MODEL = {
+    **{m: "of (33)" for m in ("c", "b", "kappa_b", "delta_Ac", "delta_A0", "certified",
+                              "allowable_frobenius", "allowable_spectral", "allowable_exact",
+                              "direct_lmi", "constant_theta_limit")},
+    **{m: "of the real loop" for m in ("direct_lmi_real", "constant_theta_limit_real", "b_real",
+                                       "real_loop_residual")},
+    "empirical_limit": "simulated (real loop, (33)'s design)",
+    "empirical_limit_real": "simulated (real loop, its design)",
+    "error_tf": "simulated (real loop, (33)'s design)",
+    "solver_time": "time", "design_time": "time",
+}

@@ -87,6 +87,12 @@ TARGETS = [
      _T_SIM),
     ("run", "lmi_ptc.simulation.run", ["_result"], _T_SIM),
     ("metrics", "lmi_ptc.simulation.metrics", ["consensus", "decay_bound"], _T_SIM),
+    ("exact", "lmi_ptc.simulation.exact",
+     ["check_exact", "exact_segment", "_dense", "_runs", "_Eigenbasis._coupling",
+      "_Eigenbasis.blocks", "_Eigenbasis.run", "_BlockPropagator.__init__",
+      "_BlockPropagator.modes"], _FIRST + ["tests/test_simulate_exact.py"]),
+    ("real_loop_practical", "lmi_ptc.robust.real_loop", ["_after_tf", "_practical"],
+     _FIRST + ["tests/test_real_loop.py"]),
 ]
 
 #: the slow tests that check nothing the mutated formulas reach beyond what others check

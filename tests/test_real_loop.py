@@ -200,6 +200,36 @@ def test_practical_real_loop_design():
     assert r.protocol == "practical" and r.consensus and r.check_lyapunov_decrease().ok
 
 
+@pytest.mark.slow
+def test_practical_real_loop_constants_pinned_and_kp_decided_with_t():
+    """Theorem 4 for the real loop, its numbers recomputed here: gamma = kappa_a - kappa_b T and
+    kappa_a_min = kappa_b T with T = t_f + delta (not t_f), b = max(b_before, b_star) with the
+    constant-gain stage holding at b_star on every vertex, V(0) = xi0' P xi0 from the initial
+    states and (omega) with lambda_min(P) by numpy. kappa_a = 66 lies between kappa_b t_f and
+    kappa_b T, so (Kp) checked with t_f would pass where it fails."""
+    t_f, delta = 1.98, 0.02
+    for kappa_a in (66.0, 100.0):
+        d = design_real_loop(PB, kappa_a=kappa_a, t_f=t_f, delta=delta, x0=X0, strict=False)
+        T = t_f + delta
+        assert d.kappa_a_min == pytest.approx(d.kappa_b * T, rel=1e-12)
+        assert d.gamma == pytest.approx(kappa_a - d.kappa_b * T, rel=1e-12)
+        assert ("Kp" in d.failed) == (kappa_a <= d.kappa_b * T)
+        assert d.b == max(d.b_before, d.b_star) and d.b_star >= T
+        assert np.all(_vertex_residuals(d, d.P, d.b_star, kappa_a, constant_gain=True)
+                      <= CERTIFICATE_RTOL)
+        lam = (d.b / T) ** np.arange(PB.n, 0, -1, dtype=float)
+        etahat = np.zeros(PB.nN)      # the observers start at zero
+        xi0 = np.concatenate([etahat, ((X0[1:] - X0[0]) * lam).ravel() - etahat])
+        assert d.V0 == pytest.approx(xi0 @ d.P @ xi0, rel=1e-10)
+        if kappa_a == 66.0:
+            assert d.kappa_b * t_f < kappa_a < d.kappa_b * T and "Kp" in d.failed
+        else:
+            lmin = np.linalg.eigvalsh(d.P)[0]
+            radius = 2 * delta * np.sqrt(d.V0) * (delta / T) ** (d.gamma / 2) / (
+                d.b * np.sqrt(lmin))
+            assert d.certified and d.omega_radius == pytest.approx(radius, rel=1e-9)
+
+
 def test_leader_bias_bound_and_its_warning():
     assert leader_bias_bound(0.05, 1.0) == pytest.approx(0.05 / 0.95)
     np.testing.assert_allclose(leader_bias_bound([0.0, 0.5], -2.0), [0.0, 2.0])

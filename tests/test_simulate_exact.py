@@ -15,10 +15,12 @@ from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, Int
                                 PiecewiseConstantSensitivity, SimulationWarning,
                                 SinusoidalSensitivity, simulate)
 import lmi_ptc.simulation.exact as exact
+import lmi_ptc.tolerances
 
 X0 = np.asarray(paper_initial_state(), dtype=float)
-#: Common samples: the initial layer (log-spaced) and the approach to T = 2.
-T_EVAL = np.concatenate([np.geomspace(1e-5, 0.05, 30), np.linspace(0.1, 1.99, 25)])
+#: Common samples: the initial layer (log-spaced), two just after Theorem 4's t_f = 0.05, and
+#: the approach to T = 2.
+T_EVAL = np.concatenate([np.geomspace(1e-5, 0.05, 30), [0.06, 0.08], np.linspace(0.1, 1.99, 25)])
 #: The integrators' reference.
 REFERENCE = dict(method="LSODA", rtol=1e-10, atol=1e-13)
 #: Theorem 2's runs keep theta (restarts at its jumps); it does not enter (u_k_1).
@@ -111,10 +113,12 @@ def test_eigenbasis_split_matches_dense_and_lsoda(designs, theorem, monkeypatch)
     assert _agrees(split, ref)
 
 
-def test_the_leader_observer_error_reaches_the_followers(designs, monkeypatch):
+@pytest.mark.parametrize("theorem", ["Theorem 3", "Theorem 4"])
+def test_the_leader_observer_error_reaches_the_followers(designs, theorem, monkeypatch):
     """A leader at the origin with its observer elsewhere: the split propagates the leader's
-    observer by itself and adds it back (compared with LSODA)."""
-    design = designs["Theorem 3"]
+    observer by itself, across the change of gain at t_f too, and adds it back (compared with
+    LSODA)."""
+    design = designs[theorem]
     xhat0 = np.zeros_like(X0)
     xhat0[0] = [0.3, -0.2]
     plant = IntegratorChain(2, 4)
@@ -127,9 +131,9 @@ def test_the_leader_observer_error_reaches_the_followers(designs, monkeypatch):
 
 
 def test_eigenbasis_split_on_a_ring_with_pinning(monkeypatch):
-    """A ring of 12 (repeated eigenvalues of Lbar) with two pinned followers, split against
-    LSODA."""
-    net = Network.ring(12, pinned=(0, 6))
+    """A weighted ring of 12 (repeated eigenvalues of Lbar) with two pinned followers, split
+    against LSODA."""
+    net = Network.ring(12, pinned=(0, 6), weight=2.5, pin_weight=0.7)   # no factor of 1
     pb = ConsensusProblem(2, net, [8.0, 9.0], [2.0, 2.0], 1e-3, [1.8, 0.19], 2.0).replace(rho=0.0)
     design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
     x0 = np.zeros((13, 2))
@@ -137,15 +141,17 @@ def test_eigenbasis_split_on_a_ring_with_pinning(monkeypatch):
     plant = IntegratorChain(2, 12)
     kwargs = dict(x0=x0, theta=1.0 + 0.5 * pb.delta_theta[0], t_end=5.0, t_eval=T_EVAL)
     ref = simulate(design, plant, **kwargs, **REFERENCE)
+    dense = simulate(design, plant, **kwargs, method="expm")
     monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)    # 52 states: split, not dense
     run = simulate(design, plant, **kwargs, method="expm")
-    assert "eigenbasis" in run.info["method"]
-    assert _agrees(run, ref)
+    assert "eigenbasis" in run.info["method"] and "dense" in dense.info["method"]
+    assert _agrees(run, dense, 1e-11, 1e-9)
+    assert _agrees(run, ref, 1e-8, 1e-5)   # LSODA's own error at its small states: 3e-6
 
 
 def test_split_residual_is_checked(designs, monkeypatch):
-    """The split is refused when the generator is not kron(I, D) + kron(Lbar, C) (here: the check
-    sees a generator perturbed on one follower)."""
+    """The split is refused when the generator is not kron(I, A_theta) + kron(Lbar, C) (here: the
+    check sees a generator perturbed on one follower by 1e-9 of its largest entry)."""
     design = designs["Theorem 3"]
     monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
     from lmi_ptc.simulation.closed_loop import ClosedLoop
@@ -153,7 +159,7 @@ def test_split_residual_is_checked(designs, monkeypatch):
 
     def perturbed(self, theta, growing):
         Z = real(self, theta, growing).tolil()
-        Z[self.n * 2, self.n * 2] += 1.0     # follower 2's first state
+        Z[self.n * 2, self.n * 2] += 1e-9 * abs(Z).max()     # follower 2's first state
         return Z.tocsc()
 
     monkeypatch.setattr(ClosedLoop, "generator", perturbed)
@@ -216,3 +222,44 @@ def test_a_sample_whose_v_underflows_is_not_a_violation():
     assert np.any((scale > 0) & (scale < LYAPUNOV_SCALE_FLOOR))     # subnormal samples exist
     check = run.check_lyapunov_decrease()
     assert check.ok and check.n_checked == int(np.sum(scale > LYAPUNOV_SCALE_FLOOR))
+
+
+def test_eigenbasis_split_of_a_single_follower(monkeypatch):
+    """One follower: Lbar = (p) has no edge, the coupling block is not needed (a connected
+    follower graph of two or more has an edge)."""
+    pb = ConsensusProblem(2, Network(np.zeros((1, 1)), [1.5]), [8.0, 9.0], [2.0, 2.0], 0.05,
+                          [0.0, 0.0], 2.0)
+    design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
+    x0 = np.array([[0.0, 0.0], [1.0, -0.5]])
+    plant = IntegratorChain(2, 1)
+    kwargs = dict(x0=x0, theta=1.03, t_end=5.0, t_eval=T_EVAL)
+    ref = simulate(design, plant, **kwargs, **REFERENCE)
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 2)
+    run = simulate(design, plant, **kwargs, method="expm")
+    assert "eigenbasis" in run.info["method"] and _agrees(run, ref)
+
+
+@pytest.mark.slow
+def test_divergence_stops_at_the_last_finite_sample():
+    """An uncertified loop (theta = 10, far outside any box) diverges: the exact propagation stops
+    at its last sample within DIVERGENCE_LIMIT, LSODA within the next sample interval or so, and
+    the states agree until then."""
+    pb = paper_problem(delta_theta=0.6).replace(rho=0.0)
+    design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
+    plant = IntegratorChain(2, 4)
+    kwargs = dict(x0=X0, theta=10.0, t_end=2.0, n_points=201, enforce_bounds=False)
+    with pytest.warns(SimulationWarning):
+        ref = simulate(design, plant, **kwargs, **REFERENCE)     # about 10 s
+    with pytest.warns(SimulationWarning):
+        run = simulate(design, plant, **kwargs, method="expm")
+    assert run.stop_reason == ref.stop_reason == "diverged" and not run.success
+    samples = ref.t[:-1]                      # LSODA's last point is where it stopped
+    spacing = run.t[-1] - run.t[-2]
+    assert run.t_stop <= ref.t_stop <= run.t_stop + 2 * spacing
+    mine, theirs = run.x[np.isin(run.t, samples)], ref.x[:-1][np.isin(samples, run.t)]
+    scale = np.abs(theirs).max(axis=(1, 2))
+    early = scale < 1e20    # beyond, LSODA's relative error grows with the state (1e-4 at 1e60)
+    assert early.sum() > 100
+    err = np.abs(mine - theirs).max(axis=(1, 2))
+    assert np.all(err[early] <= 1e-6 * scale[early])
+    assert np.abs(run.x[-1]).max() <= lmi_ptc.tolerances.DIVERGENCE_LIMIT

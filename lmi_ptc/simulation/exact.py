@@ -130,19 +130,14 @@ class _Eigenbasis:
         return np.concatenate([p * na * n + a * n + np.arange(n) for p in range(self.parts)])
 
     def _coupling(self, block):
-        """C, the block of ``kron(Lbar, C)``: from an edge, else from two followers of different
-        pinning (0 if every follower's block is the same)."""
+        """C, the block of ``kron(Lbar, C)``, from an edge; 0 for a single follower (a connected
+        follower graph of two or more has an edge)."""
         lbar = self.lbar
         off = np.argwhere((lbar != 0) & ~np.eye(lbar.shape[0], dtype=bool))
-        if off.size:
-            k, j = off[0]
-            return block(k + 1, j + 1) / lbar[k, j]
-        diag = lbar.diagonal()
-        other = np.flatnonzero(diag != diag[0])
-        if not other.size:
+        if not off.size:
             return np.zeros((self.m, self.m))
-        k = int(other[0])
-        return (block(k + 1, k + 1) - block(1, 1)) / (diag[k] - diag[0])
+        k, j = off[0]
+        return block(k + 1, j + 1) / lbar[k, j]
 
     def blocks(self, Z):
         """The blocks ``A_theta + mu_i C`` (N, m, m) of the followers' errors, the leader's (m, m),

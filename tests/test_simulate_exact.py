@@ -263,3 +263,25 @@ def test_divergence_stops_at_the_last_finite_sample():
     err = np.abs(mine - theirs).max(axis=(1, 2))
     assert np.all(err[early] <= 1e-6 * scale[early])
     assert np.abs(run.x[-1]).max() <= lmi_ptc.tolerances.DIVERGENCE_LIMIT
+
+
+@pytest.mark.parametrize("cond_max", [0.0, 30.0])
+def test_blocks_with_ill_conditioned_eigenvectors_take_a_matrix_exponential(cond_max, designs,
+                                                                             monkeypatch):
+    """Every block (cond_max 0) or some (30: the example's blocks have condition numbers 19 to 41)
+    sides) propagated by scipy's expm instead of their eigenvectors: the same states."""
+    design = designs["Theorem 4"]
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    split = _run(design, 1.04, method="expm")
+    monkeypatch.setattr(exact, "EXACT_EIGVEC_COND_MAX", cond_max)
+    seen = []
+    real_init = exact._BlockPropagator.__init__
+
+    def counting(self, blocks, leader):
+        real_init(self, blocks, leader)
+        seen.append(int(self.good.sum()))
+
+    monkeypatch.setattr(exact._BlockPropagator, "__init__", counting)
+    fallback = _run(design, 1.04, method="expm")
+    assert _agrees(fallback, split, 1e-11, 1e-9)
+    assert all(0 <= s < 4 for s in seen) and (cond_max > 0) == any(s > 0 for s in seen)

@@ -383,6 +383,11 @@ def _plot_style(plots):
                 spread=plots.get("spread"), over=plots.get("over"))
 
 
+def _allowable_bounds(plots):
+    """``bounds=`` of plot_allowable_vs_n from ``[plots] bounds`` (its default when absent)."""
+    return {} if "bounds" not in plots else {"bounds": tuple(plots["bounds"])}
+
+
 def _manifest_files(out):
     """The names the manifest of ``--out`` lists ([] without one; a manifest that is not one is
     a JournalError, not something to trust with deletions)."""
@@ -459,7 +464,8 @@ def _write_sweep_outputs(table, out, config, grid, measures):
         elif name == "table.json":
             path.write_text(table_json)
         elif name == "allowable_vs_N.png":
-            plot_allowable_vs_n(table, **style).savefig(path, dpi=120)
+            plot_allowable_vs_n(table, **style, **_allowable_bounds(config.get("plots", {}))
+                                ).savefig(path, dpi=120)
         else:
             plot_sweep(table, x, y, **style).savefig(path, dpi=120)
     return [out / name for name, _, _ in outputs], table_json

@@ -243,6 +243,8 @@ _PLOTS = {
     "over": Key(_STR, '"seed" when it is an axis', "the [grid] axis aggregated over"),
     "allowable_vs_n": Key((bool,), "false", "the allowable-delta_theta-versus-N figure (needs "
                           "an N axis in [grid])"),
+    "bounds": Key(_LIST, "the allowable bounds among the measures, the real loop's included",
+                  "the measures the allowable-versus-N figure draws"),
 }
 
 _CODESIGN = {
@@ -372,6 +374,10 @@ def _check_study(data, source):
         if key in plots and plots[key] not in choices:
             raise ConfigError(f"{source}: [plots] {key} = {plots[key]!r} is not a column of this "
                               f"study; choose one of {choices}")
+    unknown = [b for b in plots.get("bounds", []) if b not in measures]
+    if unknown:
+        raise ConfigError(f"{source}: [plots] bounds {unknown} are not measures of this study; "
+                          f"choose among {measures}")
     if "spread" in plots and "aggregate" not in plots:
         raise ConfigError(f"{source}: [plots] spread = {plots['spread']!r} needs aggregate "
                           f"(one of {list(PLOT_AGGREGATES)})")

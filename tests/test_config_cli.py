@@ -200,6 +200,7 @@ def test_unreadable_config_permission(tmp_path, monkeypatch, capsys):
     ("spread without aggregate", "", 'spread = "std"', "[plots] spread = 'std' needs aggregate"),
     ("unknown aggregate", "", 'aggregate = "avg"', "aggregate"),
     ("over not an axis", "", 'over = "b"', "[plots] over = 'b' is not a column"),
+    ("bounds not measures", "", 'bounds = ["direct_lmi_real"]', "[plots] bounds ['direct_lmi_real']"),
 ])
 def test_study_values_refused_before_work(label, sweep_opts, plots, fragment, tmp_path, capsys,
                                           nothing_runs):
@@ -359,3 +360,14 @@ def test_plots_hue_empty_is_no_grouping_and_its_absence_every_axis():
     assert _plot_style({})["hue"] == "auto"
     assert _plot_style({"hue": "c1", "aggregate": "median", "spread": "ci95"}) == \
         {"hue": "c1", "aggregate": "median", "spread": "ci95", "over": None}
+
+
+def test_plots_bounds_choose_the_allowable_figure_lines():
+    from lmi_ptc.cli import _allowable_bounds
+    from lmi_ptc.studies import SweepTable, plot_allowable_vs_n
+    assert _allowable_bounds({}) == {}
+    kw = _allowable_bounds({"bounds": ["allowable_exact"]})
+    rows = tuple({"N": N, "allowable_exact": 1 / N, "direct_lmi_real": 2 / N} for N in (2, 4))
+    table = SweepTable(rows=rows, axes=("N",), measures=("allowable_exact", "direct_lmi_real"))
+    assert len(plot_allowable_vs_n(table, **kw).axes[0].lines) == 1
+    assert len(plot_allowable_vs_n(table).axes[0].lines) == 2    # the real loop's by default

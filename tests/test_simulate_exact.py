@@ -263,6 +263,8 @@ def test_divergence_stops_at_the_last_finite_sample():
     err = np.abs(mine - theirs).max(axis=(1, 2))
     assert np.all(err[early] <= 1e-6 * scale[early])
     assert np.abs(run.x[-1]).max() <= lmi_ptc.tolerances.DIVERGENCE_LIMIT
+    # one "step" per sample interval propagated, no LU decomposition
+    assert run.info["n_steps"] == run.t.size - 1 and run.info["nlu"] == 0
 
 
 @pytest.mark.parametrize("cond_max", [0.0, 30.0])
@@ -285,3 +287,22 @@ def test_blocks_with_ill_conditioned_eigenvectors_take_a_matrix_exponential(cond
     fallback = _run(design, 1.04, method="expm")
     assert _agrees(fallback, split, 1e-11, 1e-9)
     assert all(0 <= s < 4 for s in seen) and (cond_max > 0) == any(s > 0 for s in seen)
+
+
+@pytest.mark.slow
+def test_a_ring_of_200_takes_the_split_without_help():
+    """800 states: the eigenbasis split by itself (no lowered limit), its generator's residual
+    relative to |Z| ~ 1.6e8 (absolute 1.5e-8, so an absolute test would refuse it), against
+    LSODA at rtol 1e-10 (at its default tolerances LSODA's own error is 5e-4 at small states)."""
+    from lmi_ptc import design_practical
+    pb = ConsensusProblem(2, Network.ring(200, pinned=(0,)), [8.0, 9.0], [2.0, 2.0], 1e-3,
+                          [1.8, 0.19], 2.0)
+    design = design_practical(pb, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02, strict=False)
+    x0 = np.zeros((201, 2))
+    x0[1:] = np.random.default_rng(0).uniform(-1.0, 1.0, size=(200, 2))
+    kwargs = dict(x0=x0, theta=1.0005, t_end=5.0, lyapunov=False,
+                  t_eval=np.concatenate([np.geomspace(1e-7, 0.01, 15), np.linspace(0.1, 5, 8)]))
+    run = simulate(design, IntegratorChain(2, 200), **kwargs, method="expm")
+    ref = simulate(design, IntegratorChain(2, 200), **kwargs, **REFERENCE)
+    assert "eigenbasis" in run.info["method"] and run.info["nfev"] == 0
+    assert _agrees(run, ref, 1e-10, 1e-5)     # measured 8.9e-12 and 3.1e-7

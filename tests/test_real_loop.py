@@ -205,10 +205,11 @@ def test_practical_real_loop_constants_pinned_and_kp_decided_with_t():
     """Theorem 4 for the real loop, its numbers recomputed here: gamma = kappa_a - kappa_b T and
     kappa_a_min = kappa_b T with T = t_f + delta (not t_f), b = max(b_before, b_star) with the
     constant-gain stage holding at b_star on every vertex, V(0) = xi0' P xi0 from the initial
-    states and (omega) with lambda_min(P) by numpy. kappa_a = 66 lies between kappa_b t_f and
-    kappa_b T, so (Kp) checked with t_f would pass where it fails."""
+    states and (omega) with lambda_min(P) by numpy, for gamma in (0, 1) too (kappa_a = 68).
+    kappa_a = 66 lies between kappa_b t_f and kappa_b T, so (Kp) checked with t_f would pass
+    where it fails. Without initial states there is no V(0) and no radius."""
     t_f, delta = 1.98, 0.02
-    for kappa_a in (66.0, 100.0):
+    for kappa_a in (66.0, 68.0, 100.0):
         d = design_real_loop(PB, kappa_a=kappa_a, t_f=t_f, delta=delta, x0=X0, strict=False)
         T = t_f + delta
         assert d.kappa_a_min == pytest.approx(d.kappa_b * T, rel=1e-12)
@@ -228,6 +229,9 @@ def test_practical_real_loop_constants_pinned_and_kp_decided_with_t():
             radius = 2 * delta * np.sqrt(d.V0) * (delta / T) ** (d.gamma / 2) / (
                 d.b * np.sqrt(lmin))
             assert d.certified and d.omega_radius == pytest.approx(radius, rel=1e-9)
+            assert kappa_a == 100.0 or 0 < d.gamma < 1     # a small gamma has its radius too
+    no_state = design_real_loop(PB, kappa_a=100.0, t_f=t_f, delta=delta)   # V(0) not given
+    assert no_state.certified and no_state.V0 is None and no_state.omega_radius is None
 
 
 def test_leader_bias_bound_and_its_warning():

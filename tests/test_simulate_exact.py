@@ -306,3 +306,20 @@ def test_a_ring_of_200_takes_the_split_without_help():
     ref = simulate(design, IntegratorChain(2, 200), **kwargs, **REFERENCE)
     assert "eigenbasis" in run.info["method"] and run.info["nfev"] == 0
     assert _agrees(run, ref, 1e-10, 1e-5)     # measured 8.9e-12 and 3.1e-7
+
+
+def test_eigenbasis_split_when_the_first_followers_are_not_neighbours(monkeypatch):
+    """A path relabelled so that followers 1 and 2 are not adjacent: the coupling block is read
+    from an edge, not from a zero entry of Lbar."""
+    net = Network.path(5, pinned=(0,)).permuted([0, 2, 4, 1, 3])
+    assert net.lbar[0, 1] == 0
+    pb = ConsensusProblem(2, net, [8.0, 9.0], [2.0, 2.0], 0.05, [0.0, 0.0], 2.0)
+    design = design_output_feedback(pb, c1=0.9, kappa_a=0.001, strict=False)
+    x0 = np.zeros((6, 2))
+    x0[1:] = np.random.default_rng(2).uniform(-1.0, 1.0, size=(5, 2))
+    kwargs = dict(x0=x0, theta=0.97, t_end=5.0, t_eval=T_EVAL)
+    plant = IntegratorChain(2, 5)
+    dense = simulate(design, plant, **kwargs, method="expm")
+    monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
+    split = simulate(design, plant, **kwargs, method="expm")
+    assert "eigenbasis" in split.info["method"] and _agrees(split, dense, 1e-11, 1e-9)

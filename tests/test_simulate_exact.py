@@ -88,6 +88,8 @@ def test_exact_propagation_matches_lsoda(designs, theorem, theta):
     run = _run(design, THETAS[theta], method="expm")
     assert run.info["method"].startswith("expm (exact")
     assert np.array_equal(run.t, ref.t)
+    # a step per sample interval, no right-hand side, no LU decomposition
+    assert (run.info["n_steps"], run.info["nfev"], run.info["nlu"]) == (run.t.size - 1, 0, 0)
     assert _agrees(run, ref)
     assert (run.stop_reason, run.consensus) == (ref.stop_reason, ref.consensus)
     t_max = _resolved_until(ref)

@@ -451,3 +451,24 @@ def test_a_journal_line_of_the_wrong_shape_is_a_journal_error(paper, tmp_path, m
         fh.write(line + "\n")
     with pytest.raises(JournalError, match=match):
         read_journal(journal)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "folder"])
+def test_a_journal_that_is_no_regular_file_is_refused_at_once(paper, tmp_path, monkeypatch, kind):
+    """A FIFO as the journal waited for a writer forever; /dev/zero read without end."""
+    monkeypatch.setitem(MEASURES, "c1_back", lambda ctx: ctx["options"]["c1"])
+    if kind == "fifo":
+        path = tmp_path / "j.fifo"
+        os.mkfifo(path)
+    elif kind == "device":
+        path = Path("/dev/zero")
+    else:
+        path = tmp_path / "a_folder"
+        path.mkdir()
+    what = {"fifo": "a FIFO", "device": "a device", "folder": "a folder"}[kind]
+    for resume in (False, True):     # (old code: False refused as "exists", True hung)
+        with pytest.raises(JournalError, match=f"is {what}"):
+            sweep(paper, {"c1": [0.5]}, ("c1_back",), executor="serial", progress=False,
+                  journal=path, resume=resume)
+    with pytest.raises(JournalError, match=f"is {what}"):
+        read_journal(path)

@@ -16,6 +16,7 @@ from pathlib import Path
 import hashlib
 import json
 import os
+import stat
 
 try:
     import fcntl
@@ -68,6 +69,7 @@ def read_journal(path):
     JournalError
         The file is not a sweep journal, or a line other than the last is not valid.
     """
+    _regular_file(path)
     data = Path(path).read_bytes()
     lines = data.split(b"\n")
     complete = lines[:-1]  # what follows the last newline is a line cut short, or nothing
@@ -86,6 +88,16 @@ def read_journal(path):
             lost.discard(index)
     return {"header": header, "rows": rows, "lost": lost,
             "valid_bytes": len(data) - len(lines[-1])}
+
+
+def _regular_file(path):
+    """Refuse a journal that is not a regular file: reading a FIFO waits for a writer forever,
+    and /dev/zero never ends."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        what = ("a folder" if path.is_dir() else "a FIFO" if stat.S_ISFIFO(path.stat().st_mode)
+                else "a device or special file")
+        raise JournalError(f"journal {path} is {what}, not a regular file; give a file path")
 
 
 def _journal_line(line, path, number):
@@ -180,6 +192,7 @@ def open_journal(path, resume, fingerprint, keys, measures, configs):
             raise JournalError("resume=True needs journal=PATH, the journal to resume")
         return None, {}
     path = Path(path)
+    _regular_file(path)
     header = {"lmi_ptc_sweep_journal": JOURNAL_FORMAT, "fingerprint": fingerprint,
               "n_rows": len(configs), "axes": list(keys), "measures": list(measures),
               "provenance": provenance()}

@@ -4,7 +4,8 @@
 bar when tqdm is installed, else silent: tqdm is an optional extra, ``lmi_ptc[progress]``) or a
 callable ``progress(done, total, message)``, called after each step with the steps done so far
 (``done <= total``, never decreasing), the call's step budget and what the step found, and
-once more with ``done == total`` when the call finishes (a search may stop before its budget).
+once more with ``done == total`` when the call finishes (a search may stop before its budget:
+the last message then begins "after k of at most total steps").
 """
 
 from ._validation import progress_option
@@ -68,10 +69,14 @@ class Reporter:
         self._report(self.done, message)
 
     def finish(self, message=""):
-        """The call's work is done: the last report, with ``done == total``."""
-        if self.bar is not None:
-            # an early stop: the bar shows the steps taken, as complete (no steps: "0it")
-            self.bar.total = self.bar.n = self.done
+        """The call's work is done: the last report, with ``done == total``. A search that stops
+        before its budget says so (``"after 10 of at most 60 steps: ..."``): its bar, complete
+        at the steps taken, went from 10/60 to 10/10 without a word."""
+        if self.done < self.total:
+            message = f"after {self.done} of at most {self.total} steps" + (
+                f": {message}" if message else "")
+            if self.bar is not None:   # the bar shows the steps taken, as complete
+                self.bar.total = self.bar.n = self.done
         self.done = self.total
         self._report(self.total, message)
 

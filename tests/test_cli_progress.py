@@ -44,7 +44,9 @@ def test_config_functions_pass_progress_on(small_real_loop):
     config = load_config(small_real_loop)
     design_calls, run_calls = Calls(), Calls()
     design = design_from_config(config, progress=design_calls)
-    assert design.certified and design_calls[-1][2] == f"least b {design.b:.6g}"
+    assert design.certified and design_calls[-1][2] == (
+        f"after {design_calls[-2][0]} of at most {design_calls[-1][1]} steps: "
+        f"least b {design.b:.6g}")
     assert len(design_calls) == len(design.log) + 1    # a report per step of the search on b
     run = simulation_from_config(config, design, progress=run_calls)
     assert run_calls[-1] == (SIMULATION_PROGRESS_STEPS, SIMULATION_PROGRESS_STEPS,

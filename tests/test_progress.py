@@ -48,7 +48,9 @@ def test_min_b_gevp_reports_every_sdp(paper):
     calls = Calls()
     res = min_b_gevp(paper, method="s-procedure", b_rtol=0.1, progress=calls)
     check_reports(calls, len(res.solves))
-    assert calls[-1][2] == f"least b {res.b:.6g}"
+    # the bisection stops before its budget, and says after how many steps
+    assert calls[-1][2] == (f"after {calls[-2][0]} of at most {calls[-1][1]} steps: "
+                            f"least b {res.b:.6g}")
     plain = min_b_gevp(paper, method="s-procedure", b_rtol=0.1)
     assert res.b == plain.b and np.array_equal(res.P, plain.P)
 
@@ -170,6 +172,7 @@ def test_simulate_stopped_early_still_reports_the_end(paper_design):
     run = run_paper(paper_design, method="BDF", max_steps=30, progress=calls)
     assert run.stop_reason == "max_steps"
     assert calls[-1] == (SIMULATION_PROGRESS_STEPS, SIMULATION_PROGRESS_STEPS,
+                         f"after {calls[-2][0]} of at most {SIMULATION_PROGRESS_STEPS} steps: "
                          f"integrated to t = {run.t_stop:.6g} (max_steps)")
     assert calls[-2][0] < SIMULATION_PROGRESS_STEPS // 2
 
@@ -247,3 +250,37 @@ def test_compare_pencil_lmi_reports_each_inequality(paper_design):
     rows = compare_pencil_lmi(paper_design, progress=calls)
     check_reports(calls, len(rows))
     assert [c[2] for c in calls[:-1]] == [r.constant for r in rows]
+
+
+def test_an_early_finish_says_after_how_many_steps():
+    """A search that stopped at 10 of its 60-step budget went from 10/60 to 10/10 without a
+    word; now its last report says so. A call that used its budget says nothing more."""
+    from lmi_ptc._progress import Reporter
+
+    class Bar:
+        total, n, postfix = 60, 0, ""
+
+        def update(self, k):
+            self.n += k
+
+        def set_postfix_str(self, text, refresh=False):
+            self.postfix = text
+
+        def refresh(self):
+            pass
+
+        def close(self):
+            pass
+
+    calls, bar = Calls(), Bar()
+    early = Reporter(60, callback=calls, bar=bar)
+    for _ in range(10):
+        early.step("probe")
+    early.finish("least b 3.8")
+    assert calls[-1] == (60, 60, "after 10 of at most 60 steps: least b 3.8")
+    assert (bar.total, bar.n) == (10, 10) and bar.postfix.startswith("after 10 of at most 60")
+    full = Reporter(3, callback=Calls())
+    for _ in range(3):
+        full.step()
+    full.finish("done")
+    assert full.callback[-1] == (3, 3, "done")

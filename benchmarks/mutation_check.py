@@ -104,6 +104,29 @@ TIMEOUT = 120.0   # seconds per mutant (the slowest selection runs about 40 s un
 #: why a surviving mutant is harmless: (module, function, site) -> reason (the sites are those of
 #: the code when it was last run; a survivor without a reason is listed as unexplained)
 HARMLESS = {
+    ("lmi_ptc.simulation.exact", "check_exact", 2):
+        "equivalent: SensitivityModel defines state_dependent, so getattr's default is unused",
+    ("lmi_ptc.simulation.exact", "check_exact", 5):
+        "equivalent: SensitivityModel defines piecewise_constant, so getattr's default is unused",
+    ("lmi_ptc.simulation.exact", "exact_segment", 29):
+        "equivalent: a state exactly at DIVERGENCE_LIMIT (1e100) has measure zero",
+    ("lmi_ptc.simulation.exact", "exact_segment", 32):
+        "equivalent: initial only matters for a row without states; 1 is far below the limit",
+    ("lmi_ptc.simulation.exact", "_Eigenbasis._coupling", 2):
+        "equivalent: Lbar is square, shape[1] == shape[0]",
+    ("lmi_ptc.simulation.exact", "_Eigenbasis._coupling", 4):
+        "equivalent: every edge gives the same C (block / Lbar entry), up to rounding",
+    ("lmi_ptc.simulation.exact", "_Eigenbasis.blocks", 14):
+        "equivalent: max |Z| >= b |K| is far above 1000 TINY",
+    ("lmi_ptc.simulation.exact", "_Eigenbasis.run", 20):
+        "equivalent: numpy's reshape takes any negative size (-2 as -1) as the unknown one",
+    ("lmi_ptc.simulation.exact", "_Eigenbasis.run", 26):
+        "equivalent: numpy's reshape takes any negative size (-2 as -1) as the unknown one",
+    ("lmi_ptc.simulation.exact", "_BlockPropagator.__init__", 0):
+        "equivalent: a condition number exactly at EXACT_EIGVEC_COND_MAX has measure zero, and "
+        "both paths are exact",
+    ("lmi_ptc.robust.real_loop", "_practical", 3):
+        "equivalent: gamma exactly 0 has measure zero",
     ("lmi_ptc.eigen", "lambda_max", 1):
         "equivalent: the matrix is square, shape[1] == shape[0]",
     ("lmi_ptc.eigen", "_equilibrate", 6):

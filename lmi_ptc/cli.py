@@ -280,6 +280,9 @@ def _cmd_sweep(args):
     grid = config.get("grid", {})
     if not grid:
         raise ConfigError(f"{args.config}: a study needs a [grid] section with at least one axis")
+    if "network" in grid:   # the user's graph files, read relative to the study's file
+        from .studies.networks import network_axis
+        grid = dict(grid, network=network_axis(grid["network"], os.path.dirname(args.config)))
     opts = config.get("sweep", {})
     where = ("--executor", args.executor) if args.executor else (
         "[sweep] executor", opts.get("executor", "process"))

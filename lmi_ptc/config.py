@@ -200,6 +200,9 @@ _GRID = {
     "pinned": Key((int, list), "[0]", "the pinned follower(s), indices from 0"),
     "edge_probability": Key(_NUM, "0.2", 'extra-edge probability of topology = "random"',
                             check=probability),
+    "network": Key(_STR, "none", "the user's graphs: files (.json, .csv, .edges) or a folder of "
+                   "them, relative to this file (lmi_ptc.studies.networks); not with N, "
+                   "topology, seed, pinned or edge_probability"),
     "K": Key(_LIST, "the base's", "feedback gain"),
     "G": Key(_LIST, "the base's", "observer gain"),
     "rho": Key(_LIST + _NUM, "the base's", "growth rates"),

@@ -3,6 +3,7 @@
 =============  =======================================================================
 ``sweep``      grids of configurations on any executor, the table of rows (the driver)
 ``rows``       one configuration's problem and measures
+``networks``   the ``network`` axis: a study over the user's graphs (objects or files)
 ``journal``    finished rows on disk as they finish; resuming
 ``executors``  serial, any executor, local pools that survive a dead worker (internal)
 ``measures``   the named measures a sweep evaluates

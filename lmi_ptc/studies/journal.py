@@ -26,6 +26,7 @@ except ImportError:   # pragma: no cover - no advisory locks on this platform
 from .._provenance import provenance
 from .._results import from_plain_json, to_json, to_plain
 from ..exceptions import JournalError
+from .rows import row_value
 
 __all__ = ["JOURNAL_FORMAT", "fingerprint", "read_journal", "finished_rows", "Journal",
            "open_journal"]
@@ -229,11 +230,11 @@ def _check_resumed(path, old, fingerprint, configs):
                            f"{len(configs)}: its header was edited")
     for index, row in old["rows"].items():
         for key, value in configs[index].items():
-            if key not in row or row[key] != to_plain(value):
+            if key not in row or row[key] != row_value(key, value):
                 raise JournalError(f"journal {path}: row {index} has {key} = "
                                    f"{row.get(key)!r}, but configuration {index} of this study "
-                                   f"has {to_plain(value)!r}; the journal was edited or is not "
-                                   "this study's")
+                                   f"has {row_value(key, value)!r}; the journal was edited or is "
+                                   "not this study's")
 
 
 def finished_rows(held):

@@ -17,15 +17,17 @@ from .._validation import (dense_memory, follower_indices, nonnegative_real, pos
 from ..exceptions import ModelError
 from ..model import Network
 from .measures import DEFAULT_DESIGN, MEASURES
+from .networks import network_name, network_of
 
 __all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "TOPOLOGIES",
-           "build_problem", "run_configuration", "run_row"]
+           "build_problem", "run_configuration", "run_row", "row_value"]
 
 
 #: Axes that rebuild the network: ``N`` (followers), ``topology`` (path, ring,
 #: star, complete or random), ``seed`` (random graphs), ``pinned`` (follower
-#: indices), ``edge_probability`` (random graphs).
-NETWORK_AXES = ("N", "topology", "seed", "pinned", "edge_probability")
+#: indices), ``edge_probability`` (random graphs), or ``network``, the user's own graphs
+#: (:mod:`lmi_ptc.studies.networks`; alone: with it the others are refused).
+NETWORK_AXES = ("N", "topology", "seed", "pinned", "edge_probability", "network")
 
 #: Problem fields: ``K``, ``G``, ``rho``, ``T``, ``delta_theta``, ``delta_theta_scale`` (scales
 #: the profile).
@@ -95,6 +97,12 @@ def build_problem(base, config):
 def _rebuilt_network(base, config):
     """The network of a configuration with a network axis, and the per-follower fields that the
     new followers take from the base (:func:`build_problem`)."""
+    if "network" in config:
+        others = [k for k in NETWORK_AXES if k in config and k != "network"]
+        if others:
+            raise ModelError(f"the network axis gives the graph; it cannot be combined with "
+                             f"{others}")
+        return _followers_from_base(base, network_of(config["network"]))
     N = positive_int(config.get("N", base.N), "N")
     topology = config.get("topology", "path")
     pinned = follower_indices(config.get("pinned", (0,)), "pinned", N)
@@ -111,9 +119,19 @@ def _rebuilt_network(base, config):
     else:
         raise ModelError("topology must be path, ring, star, complete or random; "
                          f"got {topology!r}")
-    # the followers of a new network are not the base's: per-follower values as the docstring says
+    return _followers_from_base(base, net)
+
+
+def _followers_from_base(base, net):
+    # the followers of a new network are not the base's: per-follower values as build_problem says
     return {"network": net, "delta_theta": float(base.delta_theta.max()),
             "rho": base.rho.max(axis=0)}
+
+
+def row_value(axis, value):
+    """A configuration's value as its row (and the journal's check of a resumed row) hold it: a
+    network by its name, every other axis as plain data."""
+    return network_name(value) if axis == "network" else to_plain(value)
 
 
 def run_configuration(base, config, measures):
@@ -136,7 +154,9 @@ def run_configuration(base, config, measures):
         None when the problem could not be built), ``time`` (seconds) and ``error`` (None, or
         ``"ErrorType: message"``).
     """
-    row = {k: to_plain(v) for k, v in config.items()}
+    row = {k: row_value(k, v) for k, v in config.items()}
+    if "network" in config and "N" not in row:   # the user's graph's size, for plots over N
+        row["N"] = network_of(config["network"]).N
     t0 = time.perf_counter()
     # No cache to clear: every Clarabel solve starts a new solver (lmi_ptc.solver), so a row
     # does not depend on what ran before it in this process, on any executor.

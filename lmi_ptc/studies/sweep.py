@@ -44,6 +44,7 @@ from ..tolerances import SWEEP_MAX_ROWS
 from .executors import Collector, run_local_pool, run_on_executor, run_serial
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
 from .measures import MEASURES, ROBUST_METHODS
+from .networks import network_axis, network_value
 from .rows import (AXES, DESIGN_AXES, MEASURE_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem,
                    run_configuration)
 
@@ -158,6 +159,14 @@ def _configurations(grid):
     return keys, configs
 
 
+def _named_networks(grid):
+    """The grid with its ``network`` axis as plain, named values (:mod:`.networks`)."""
+    if isinstance(grid, dict):
+        return dict(grid, network=network_axis(grid["network"])) if "network" in grid else grid
+    return [dict(c, network=network_value(c["network"])) if "network" in c else c
+            for c in grid]
+
+
 def _check_grid_size(count, shape):
     """Refuse a grid of more than ``SWEEP_MAX_ROWS`` configurations before building them."""
     if count > SWEEP_MAX_ROWS:
@@ -183,10 +192,14 @@ def _check_measures(measures):
 def _check_sweep(base_problem, grid, measures, robust_method=None):
     check_problem(base_problem, "base_problem")
     measures = _check_measures(measures)
-    keys, configs = _configurations(grid)
+    keys, configs = _configurations(_named_networks(grid))
     bad = set(keys) - set(AXES)
     if bad:
         raise ModelError(f"unknown sweep axes {sorted(bad)}; known axes are {list(AXES)}")
+    others = [k for k in NETWORK_AXES if k in keys and k != "network"]
+    if "network" in keys and others:
+        raise ModelError(f"the network axis gives the graphs; it cannot be combined with the "
+                         f"axes {others}, which build a graph")
     if robust_method is not None:
         one_of(robust_method, "robust_method", ROBUST_METHODS)
         configs = [dict(c, robust_method=c.get("robust_method", robust_method)) for c in configs]

@@ -109,6 +109,11 @@ def test_bad_graph_files_name_the_file(tmp_path):
     empty.mkdir()
     with pytest.raises(ModelError, match="holds no network file"):
         sweep(PB, {"network": str(empty)}, ("c",), executor="serial", progress=False)
+    graphs = _write_graphs(tmp_path / "graphs")
+    with pytest.raises(ModelError, match="one graph; .* holds 3"):
+        sweep(PB, [{"network": str(graphs)}], ("c",), executor="serial", progress=False)
+    table = sweep(PB, [{"network": NETS["ring5"]}], ("c",), executor="serial", progress=False)
+    assert list(table)[0]["network"].startswith("network ") and list(table)[0]["N"] == 5
     good = tmp_path / "ring.json"
     good.write_text(json.dumps(Network.ring(3).to_dict()))
     with pytest.raises(ModelError, match="repeat"):

@@ -77,7 +77,11 @@ def network_axis(values, base_dir=None):
 def network_value(value):
     """One configuration's ``network`` (a list grid's) as a plain value; unnamed, it is named by
     eight hex digits of its graph (``network 1a2b3c4d``)."""
-    (plain,) = network_axis([value])
+    plain = network_axis([value])
+    if len(plain) != 1:
+        raise ModelError(f"a configuration's network is one graph; {value!r} holds "
+                         f"{len(plain)} (a folder is for the network axis of a grid dict)")
+    plain = plain[0]
     if not (isinstance(value, (str, Path)) or isinstance(value, dict) and "name" in value):
         plain["name"] = f"network {short_hash(plain['network'])}"
     return plain

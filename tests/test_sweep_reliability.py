@@ -472,3 +472,28 @@ def test_a_journal_that_is_no_regular_file_is_refused_at_once(paper, tmp_path, m
                   journal=path, resume=resume)
     with pytest.raises(JournalError, match=f"is {what}"):
         read_journal(path)
+
+
+def test_a_full_disk_names_the_journal_and_the_study_resumes(paper, tmp_path, monkeypatch):
+    """A write that fails (no space left) said only '[Errno 28] No space left on device'."""
+    import errno
+    import lmi_ptc.studies.journal as journal_module
+    monkeypatch.setitem(MEASURES, "c1_back", lambda ctx: ctx["options"]["c1"])
+    real_fsync, calls = os.fsync, []
+
+    def full_after_two(fd):
+        calls.append(fd)
+        if len(calls) > 2:     # the header and the first row fit
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+
+    grid, journal = {"c1": [0.5, 0.6, 0.7]}, tmp_path / "j.jsonl"
+    monkeypatch.setattr(journal_module.os, "fsync", full_after_two)
+    with pytest.raises(JournalError, match=r"could not write the journal .*j\.jsonl: No space "
+                                           r"left on device; the rows it holds are kept"):
+        sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal)
+    monkeypatch.setattr(journal_module.os, "fsync", real_fsync)
+    assert 0 in read_journal(journal)["rows"]
+    table = sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal,
+                  resume=True)
+    assert [r["c1_back"] for r in table] == [0.5, 0.6, 0.7]

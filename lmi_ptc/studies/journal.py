@@ -177,9 +177,15 @@ class Journal:
 
     def _write(self, entries):
         # strict JSON (a non-finite number is null with a reason), read back by read_journal
-        self._fh.write("".join(to_json(e, indent=None) + "\n" for e in entries))
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            self._fh.write("".join(to_json(e, indent=None) + "\n" for e in entries))
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:   # a full disk: say which file, and that its rows are kept
+            raise JournalError(f"could not write the journal {self.path}: "
+                               f"{exc.strerror or exc}; the rows it holds are kept: free the "
+                               "space and resume (resume=True, or lmi-ptc sweep --resume)"
+                               ) from exc
 
     def close(self):
         self._fh.close()

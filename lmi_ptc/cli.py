@@ -462,15 +462,20 @@ def _write_sweep_outputs(table, out, config, grid, measures):
     style = _plot_style(config.get("plots", {}))
     for name, y, x in outputs:
         path = out / name
-        if name == "table.csv":
-            table.to_csv(path)
-        elif name == "table.json":
-            path.write_text(table_json)
-        elif name == "allowable_vs_N.png":
-            plot_allowable_vs_n(table, **style, **_allowable_bounds(config.get("plots", {}))
-                                ).savefig(path, dpi=120)
-        else:
-            plot_sweep(table, x, y, **style).savefig(path, dpi=120)
+        try:
+            if name == "table.csv":
+                table.to_csv(path)
+            elif name == "table.json":
+                path.write_text(table_json)
+            elif name == "allowable_vs_N.png":
+                plot_allowable_vs_n(table, **style, **_allowable_bounds(config.get("plots", {}))
+                                    ).savefig(path, dpi=120)
+            else:
+                plot_sweep(table, x, y, **style).savefig(path, dpi=120)
+        except OSError as exc:   # a full disk: name the file; the rows are in the journal
+            raise OSError(exc.errno, f"{exc.strerror or exc} while writing {path}; every row is "
+                          f"in {out / SWEEP_JOURNAL}: free the space and rerun with --resume to "
+                          "write the outputs") from exc
     return [out / name for name, _, _ in outputs], table_json
 
 

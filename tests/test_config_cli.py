@@ -371,3 +371,19 @@ def test_plots_bounds_choose_the_allowable_figure_lines():
     table = SweepTable(rows=rows, axes=("N",), measures=("allowable_exact", "direct_lmi_real"))
     assert len(plot_allowable_vs_n(table, **kw).axes[0].lines) == 1
     assert len(plot_allowable_vs_n(table).axes[0].lines) == 2    # the real loop's by default
+
+
+def test_a_full_disk_while_writing_the_outputs_names_the_file(tmp_path, capsys, monkeypatch):
+    """'error: OSError: [Errno 28] No space left on device' named no file and not the journal."""
+    import errno
+    from lmi_ptc.studies import SweepTable
+
+    def full(self, path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(SweepTable, "to_csv", full)
+    cfg = _write(tmp_path, STUDY.format(problem="", sweep='measures = ["c"]', plots=""))
+    out = tmp_path / "out"
+    assert main(["sweep", str(cfg), "--out", str(out), "--quiet"]) == 2
+    _one_line_error(capsys, "No space left on device while writing")
+    assert (out / "journal.jsonl").exists()

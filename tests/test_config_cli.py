@@ -387,3 +387,6 @@ def test_a_full_disk_while_writing_the_outputs_names_the_file(tmp_path, capsys, 
     assert main(["sweep", str(cfg), "--out", str(out), "--quiet"]) == 2
     _one_line_error(capsys, "No space left on device while writing")
     assert (out / "journal.jsonl").exists()
+    monkeypatch.undo()          # space freed: --resume writes the outputs from the journal
+    assert main(["sweep", str(cfg), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert (out / "table.csv").exists() and "(1 from the journal)" in capsys.readouterr().out

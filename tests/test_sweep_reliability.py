@@ -497,3 +497,28 @@ def test_a_full_disk_names_the_journal_and_the_study_resumes(paper, tmp_path, mo
     table = sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal,
                   resume=True)
     assert [r["c1_back"] for r in table] == [0.5, 0.6, 0.7]
+
+
+@pytest.mark.slow
+@linux_only
+def test_sigterm_stops_like_ctrl_c_and_leaves_no_temporary_folder(study, tmp_path, monkeypatch):
+    """SIGTERM ended the process at once: a /tmp/lmi_ptc-sweep-* folder and a 'leaked
+    semaphore' warning were left behind, and no resume hint was given."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))     # the sweep's temporary folders go here
+    out = tmp_path / "out"
+    proc = _start_sweep(study, out)
+    _wait_for_rows(proc, out, 3)
+    workers = _workers(proc.pid)
+    assert list(tmp.glob("lmi_ptc-sweep-*"))          # the local pool's folder exists
+    os.kill(proc.pid, signal.SIGTERM)                   # the parent only, as a scheduler does
+    _, err = proc.communicate(timeout=30)
+    kept = _journal_lines(out)
+    assert proc.returncode == 130 and f"--out {out} --resume" in err, (len(kept), err)
+    assert "Traceback" not in err and "leaked" not in err
+    assert workers and not _wait_gone(workers, 5)
+    assert not list(tmp.glob("lmi_ptc-sweep-*"))
+    resumed = _start_sweep(study, out, "--resume")
+    text, err = resumed.communicate(timeout=60)
+    assert resumed.returncode == 0 and f"({len(kept) - 1} from the journal)" in text, err

@@ -26,6 +26,7 @@ What a sweep guarantees (``lmi-ptc sweep`` builds on it, docs/tutorial.md §9):
   the script).
 """
 
+import contextlib
 from dataclasses import dataclass
 import csv
 import io
@@ -33,6 +34,8 @@ import itertools
 import json
 import math
 import os
+import signal
+import threading
 
 import numpy as np
 
@@ -311,16 +314,8 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
     todo = collect.missing(range(len(configs)))
     workers = max_workers or os.cpu_count() or 1
     try:
-        if not todo:
-            pass
-        elif executor == "serial":
-            run_serial(base_problem, configs, measures, todo, collect)
-        elif executor is None:
-            run_local_pool(base_problem, configs, measures, todo, workers, collect)
-        else:
-            if hasattr(executor, "get_executor"):  # dask.distributed.Client
-                executor = executor.get_executor()
-            run_on_executor(executor, base_problem, configs, measures, todo, collect)
+        with _sigterm_interrupts():
+            _run_rows(base_problem, configs, measures, todo, collect, executor, workers)
         errors = sum(1 for row in collect.rows if row is not None and row.get("error"))
         report.finish(f"{len(configs)} rows, {errors} with errors")
     except KeyboardInterrupt:
@@ -334,3 +329,37 @@ def sweep(base_problem, grid, measures=("c", "b", "allowable_frobenius", "allowa
         if store is not None:
             store.close()
     return SweepTable(rows=tuple(collect.rows), axes=tuple(keys), measures=measures)
+
+
+def _run_rows(base_problem, configs, measures, todo, collect, executor, workers):
+    """The rows ``todo`` on the executor of :func:`sweep`."""
+    if not todo:
+        return
+    if executor == "serial":
+        run_serial(base_problem, configs, measures, todo, collect)
+    elif executor is None:
+        run_local_pool(base_problem, configs, measures, todo, workers, collect)
+    else:
+        if hasattr(executor, "get_executor"):  # dask.distributed.Client
+            executor = executor.get_executor()
+        run_on_executor(executor, base_problem, configs, measures, todo, collect)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM (a scheduler's or `kill`'s stop) stops a sweep as Ctrl-C does: the journal is
+    closed, the local pool's workers and temporary folder go, and the caller hears how to resume.
+    Its default action ended the process at once, leaving a /tmp/lmi_ptc-sweep-* folder and a
+    leaked semaphore. Main thread only (where signals are handled)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt("SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -353,11 +353,44 @@ def _open_executor(kind, address, source):
     except ImportError:
         raise ConfigError(f"{source} {address}: a Dask executor needs dask.distributed, which is "
                           "not installed (pip install 'lmi_ptc[dask]')") from None
+    _answers_as_dask(address, source, DASK_CONNECT_SECONDS)
     try:
-        return Client(address, timeout=DASK_CONNECT_SECONDS)
-    except OSError as exc:
+        client = Client(address, timeout=DASK_CONNECT_SECONDS)
+    except (OSError, ValueError, TypeError) as exc:   # tls:// without certificates: ValueError
         raise ExecutorError(f"{source}: cannot connect to the Dask scheduler at {address} "
-                            f"within {DASK_CONNECT_SECONDS:g} s ({exc})") from None
+                            f"within {DASK_CONNECT_SECONDS:g} s ({type(exc).__name__}: {exc})"
+                            ) from None
+    try:   # a scheduler without workers would hold every row forever, silently
+        client.wait_for_workers(1, timeout=DASK_CONNECT_SECONDS)
+    except Exception:  # noqa: BLE001 (dask raises TimeoutError or its own)
+        client.close()
+        raise ExecutorError(f"{source}: the Dask scheduler at {address} has no worker "
+                            f"(none joined within {DASK_CONNECT_SECONDS:g} s); start "
+                            "dask workers for it") from None
+    return client
+
+
+def _answers_as_dask(address, source, seconds):
+    """Refuse an address that accepts TCP but does not answer Dask's handshake within
+    ``seconds`` (dask's own connect timeout stops before the handshake, which then waits
+    forever: over 100 s measured)."""
+    import asyncio
+    from distributed.comm import connect
+    from .exceptions import ExecutorError
+
+    async def handshake():
+        # one second beyond dask's connect timeout: a refused address fails there, first
+        comm = await asyncio.wait_for(connect(address, timeout=seconds), seconds + 1.0)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except (asyncio.TimeoutError, TimeoutError):
+        raise ExecutorError(f"{source}: {address} accepts connections but does not answer as a "
+                            f"Dask scheduler within {seconds:g} s") from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise ExecutorError(f"{source}: cannot connect to the Dask scheduler at {address} "
+                            f"within {seconds:g} s ({type(exc).__name__}: {exc})") from None
 
 
 #: The sweep command's journal in ``--out`` (lmi_ptc.studies.read_journal reads it).

@@ -522,3 +522,38 @@ def test_sigterm_stops_like_ctrl_c_and_leaves_no_temporary_folder(study, tmp_pat
     resumed = _start_sweep(study, out, "--resume")
     text, err = resumed.communicate(timeout=60)
     assert resumed.returncode == 0 and f"({len(kept) - 1} from the journal)" in text, err
+
+
+def test_a_lost_row_is_rerun_on_resume_and_its_later_line_clears_it(paper, tmp_path,
+                                                                    monkeypatch):
+    """A row the executor gave up on is journaled as lost, not done; resuming reruns exactly it,
+    and its new line clears "lost" (a later good line for an index replaces the lost one)."""
+    from lmi_ptc.studies.executors import Collector
+    calls = []
+
+    def c1_back(ctx):
+        calls.append(ctx["options"]["c1"])
+        return ctx["options"]["c1"]
+
+    monkeypatch.setitem(MEASURES, "c1_back", c1_back)
+    real_add = Collector.add
+
+    def give_up_on_row_1(self, items, lost=False):   # as the local pool does after its retries
+        if items[0][0] == 1:
+            row = dict(items[0][1], error="BrokenProcessPool: given up", c1_back=None)
+            return real_add(self, [(1, row)], lost=True)
+        return real_add(self, items, lost)
+
+    grid, journal = {"c1": [0.5, 0.6, 0.7]}, tmp_path / "j.jsonl"
+    monkeypatch.setattr(Collector, "add", give_up_on_row_1)
+    first = sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal)
+    assert list(first)[1]["error"].startswith("BrokenProcessPool")
+    held = read_journal(journal)
+    assert held["lost"] == {1} and sorted(held["rows"]) == [0, 1, 2]
+    monkeypatch.setattr(Collector, "add", real_add)
+    calls.clear()
+    again = sweep(paper, grid, ("c1_back",), executor="serial", progress=False, journal=journal,
+                  resume=True)
+    assert calls == [0.6]                                   # only the lost row ran again
+    assert [r["c1_back"] for r in again] == [0.5, 0.6, 0.7] and not any(r["error"] for r in again)
+    assert read_journal(journal)["lost"] == set()

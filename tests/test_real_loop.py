@@ -288,3 +288,24 @@ def test_real_loop_design_without_nonlinearity_has_kappa_b_zero():
     r = simulate(d, IntegratorChain(PB.n, PB.N), x0=X0, theta=AdversarialSensitivity(),
                  t_end=PB.T, n_points=301)
     assert r.consensus and r.check_lyapunov_decrease().ok
+
+
+@pytest.mark.slow
+def test_practical_run_metrics_recomputed_from_the_arrays():
+    """The post-run metrics of a practical real-loop run, recomputed from the run's own arrays:
+    the tracking and observer errors at the sample t = t_f, the (omega) radius with this run's
+    V(0) (numpy's lambda_min of P) and whether the error at t_f is within it."""
+    d = design_real_loop(PB, kappa_a=68.0, t_f=1.98, delta=0.02, x0=X0, strict=False)
+    run = simulate(d, IntegratorChain(2, 4), x0=X0, theta=1.02, t_end=3.0, method="expm")
+    m = run.metrics
+    (j,) = np.flatnonzero(run.t == d.t_f)                    # t_f is a sample of every run
+    tracking = np.linalg.norm(run.x[j, 1:] - run.x[j, :1], axis=1).max()
+    observer = np.linalg.norm(run.x[j] - run.xhat[j], axis=1).max()
+    assert m["tracking_error_at_tf"] == pytest.approx(tracking, rel=1e-12)
+    assert m["observer_error_at_tf"] == pytest.approx(observer, rel=1e-12)
+    lmin = np.linalg.eigvalsh(d.P)[0]
+    radius = 2 * d.delta * np.sqrt(run.V[0]) * (d.delta / PB.T) ** (d.gamma / 2) / (
+        d.b * np.sqrt(lmin))
+    assert 0 < d.gamma < 1 and m["omega_radius_run"] == pytest.approx(radius, rel=1e-9)
+    assert m["omega_radius"] == d.omega_radius and m["within_omega"] == (tracking <= radius)
+    assert m["V0"] == run.V[0] and m["t_f"] == d.t_f

@@ -146,8 +146,8 @@ def _pool_round(base_problem, configs, measures, todo, workers, collect, retries
             broken = _collect_pool(futures, configs, measures, collect, retries)
         finally:
             exit_codes = _stop_pool(pool, broken)
-        started = {int(name): int(Path(started_dir, name).read_text() or 0)
-                   for name in os.listdir(started_dir)}
+        started = {int(name): int(Path(started_dir, name).read_text())
+                   for name in os.listdir(started_dir) if name.isdigit()}   # not a .part
     remaining = []
     for i in collect.missing(todo):
         if i in started and exit_codes.get(started[i], None) != -signal.SIGTERM:

@@ -185,8 +185,11 @@ def run_row(base, config, measures, started=None):
     # One row per task (the local pool and run_on_executor): each row reaches the journal as it
     # finishes, and an interrupt or a dead worker costs the running rows only.
     if started is not None:  # tells the local pool which rows run on which worker if it breaks
-        with open(started, "w") as fh:
+        # written whole, then renamed: a worker stopped between the open and the write left an
+        # empty marker, read as pid 0, and its row counted a retry it had not caused
+        with open(started + ".part", "w") as fh:
             fh.write(str(os.getpid()))
+        os.replace(started + ".part", started)
     row = run_configuration(base, config, measures)
     if started is not None:
         # finished: a result lost with a dying worker's pipe reruns without counting a retry

@@ -108,10 +108,6 @@ HARMLESS = {
         "equivalent: SensitivityModel defines state_dependent, so getattr's default is unused",
     ("lmi_ptc.simulation.exact", "check_exact", 5):
         "equivalent: SensitivityModel defines piecewise_constant, so getattr's default is unused",
-    ("lmi_ptc.simulation.exact", "exact_segment", 29):
-        "equivalent: a state exactly at DIVERGENCE_LIMIT (1e100) has measure zero",
-    ("lmi_ptc.simulation.exact", "exact_segment", 32):
-        "equivalent: initial only matters for a row without states; 1 is far below the limit",
     ("lmi_ptc.simulation.exact", "_Eigenbasis._coupling", 2):
         "equivalent: Lbar is square, shape[1] == shape[0]",
     ("lmi_ptc.simulation.exact", "_Eigenbasis._coupling", 4):

@@ -28,9 +28,8 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from ..exceptions import ModelError
-from ..tolerances import (DIVERGENCE_LIMIT, EXACT_DENSE_MAX, EXACT_EIGVEC_COND_MAX,
-                          EXACT_SPLIT_RTOL, TINY)
-from .integrators import Segment
+from ..tolerances import EXACT_DENSE_MAX, EXACT_EIGVEC_COND_MAX, EXACT_SPLIT_RTOL, TINY
+from .integrators import Segment, diverged_rows
 from .sensitivity import ConstantSensitivity
 
 __all__ = ["check_exact", "exact_segment", "exact_form"]
@@ -90,7 +89,7 @@ def exact_segment(plan, s0, s1, y0, samples, control, max_steps):
     else:
         zeta = _Eigenbasis(loop, theta).run(zeta0, tau, growing)
     y = zeta / r[1:, None] ** powers
-    bad = ~np.all(np.isfinite(y), axis=1) | (np.abs(y).max(axis=1, initial=0.0) > DIVERGENCE_LIMIT)
+    bad = diverged_rows(y)
     if bad.any():
         j = int(np.argmax(bad))
         return Segment(samples[:j], y[:j], "diverged", float(pts[j]), "", j, 0), ""

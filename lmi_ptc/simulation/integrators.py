@@ -36,7 +36,7 @@ from ..tolerances import (BAND_MAX, CVODE_BAND_MAX_SIZE, CVODE_STALL_CALLS, CVOD
                           TINY)
 
 __all__ = ["Segment", "StepControl", "Plan", "Integrator", "INTEGRATORS", "METHODS",
-           "choose_integrator", "integrate_segment", "import_cvode"]
+           "choose_integrator", "integrate_segment", "import_cvode", "diverged_rows"]
 
 #: scipy's step-by-step solvers, by name (the fallbacks of the compiled paths).
 _STEPPERS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
@@ -137,8 +137,15 @@ class _RunGuard:
         return f
 
 
+def diverged_rows(y):
+    """Which rows (samples) of ``y`` are not finite or exceed DIVERGENCE_LIMIT in magnitude."""
+    y = np.atleast_2d(y)
+    return ~np.all(np.isfinite(y), axis=1) | (np.abs(y).max(axis=1, initial=0.0)
+                                              > DIVERGENCE_LIMIT)
+
+
 def _diverged(y):
-    return not np.all(np.isfinite(y)) or np.max(np.abs(y)) > DIVERGENCE_LIMIT
+    return bool(diverged_rows(y).any())
 
 
 # -- the compiled paths: (plan, s0, s1, y0, samples, control, budget) -> (Segment or None, note)

@@ -96,6 +96,15 @@ def test_bad_network_axes_are_refused_before_any_row(grid, error, match, tmp_pat
         sweep(PB, grid, ("c",), executor="serial", progress=False)
 
 
+def test_build_problem_refuses_a_graph_beside_an_axis_that_builds_one():
+    from lmi_ptc.studies import build_problem
+    from lmi_ptc.studies.networks import network_axis
+    (value,) = network_axis([Network.ring(4)])
+    assert build_problem(PB, {"network": value}).network == Network.ring(4)
+    with pytest.raises(ModelError, match="cannot be combined with the axes \\['topology'\\]"):
+        build_problem(PB, {"network": value, "topology": "ring"})
+
+
 def test_bad_graph_files_name_the_file(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("0,1\n1,0,1\n")

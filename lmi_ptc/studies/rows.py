@@ -20,7 +20,7 @@ from .measures import DEFAULT_DESIGN, MEASURES
 from .networks import network_name, network_of
 
 __all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "TOPOLOGIES",
-           "build_problem", "run_configuration", "run_row", "row_value"]
+           "build_problem", "run_configuration", "run_row", "row_value", "check_network_axes"]
 
 
 #: Axes that rebuild the network: ``N`` (followers), ``topology`` (path, ring,
@@ -98,10 +98,7 @@ def _rebuilt_network(base, config):
     """The network of a configuration with a network axis, and the per-follower fields that the
     new followers take from the base (:func:`build_problem`)."""
     if "network" in config:
-        others = [k for k in NETWORK_AXES if k in config and k != "network"]
-        if others:
-            raise ModelError(f"the network axis gives the graph; it cannot be combined with "
-                             f"{others}")
+        check_network_axes(config)
         return _followers_from_base(base, network_of(config["network"]))
     N = positive_int(config.get("N", base.N), "N")
     topology = config.get("topology", "path")
@@ -120,6 +117,14 @@ def _rebuilt_network(base, config):
         raise ModelError("topology must be path, ring, star, complete or random; "
                          f"got {topology!r}")
     return _followers_from_base(base, net)
+
+
+def check_network_axes(axes):
+    """Refuse the ``network`` axis beside an axis that builds a graph (N, topology, ...)."""
+    others = [k for k in NETWORK_AXES if k in axes and k != "network"]
+    if "network" in axes and others:
+        raise ModelError(f"the network axis gives the graphs; it cannot be combined with the "
+                         f"axes {others}, which build a graph")
 
 
 def _followers_from_base(base, net):

@@ -49,7 +49,7 @@ from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
 from .measures import MEASURES, ROBUST_METHODS
 from .networks import network_axis, network_value
 from .rows import (AXES, DESIGN_AXES, MEASURE_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem,
-                   run_configuration)
+                   check_network_axes, run_configuration)
 
 __all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "SweepTable",
            "sweep",
@@ -199,10 +199,7 @@ def _check_sweep(base_problem, grid, measures, robust_method=None):
     bad = set(keys) - set(AXES)
     if bad:
         raise ModelError(f"unknown sweep axes {sorted(bad)}; known axes are {list(AXES)}")
-    others = [k for k in NETWORK_AXES if k in keys and k != "network"]
-    if "network" in keys and others:
-        raise ModelError(f"the network axis gives the graphs; it cannot be combined with the "
-                         f"axes {others}, which build a graph")
+    check_network_axes(keys)   # before any row, not one error row per configuration
     if robust_method is not None:
         one_of(robust_method, "robust_method", ROBUST_METHODS)
         configs = [dict(c, robust_method=c.get("robust_method", robust_method)) for c in configs]

@@ -30,7 +30,7 @@ from ..exceptions import ExecutorError
 from ..tolerances import ORPHAN_POLL_SECONDS, SWEEP_WORKER_RETRIES
 from .rows import run_configuration, run_row
 
-__all__ = ["Collector", "run_serial", "run_on_executor", "run_local_pool"]
+__all__ = ["Collector", "run_serial", "run_on_executor", "run_local_pool", "signal_handled"]
 
 
 class Collector:
@@ -213,17 +213,23 @@ def _single_thread_blas():
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored while workers are spawned: they inherit it, so a Ctrl-C (sent to the whole
-    process group) reaches this process only, which stops them (main thread only)."""
+def signal_handled(signum, handler):
+    """``handler`` for ``signum`` within the block, the previous one after it (main thread only,
+    where Python handles signals; elsewhere nothing changes)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.signal(signum, handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signum, previous)
+
+
+def _sigint_ignored():
+    """SIGINT ignored while workers are spawned: they inherit it, so a Ctrl-C (sent to the whole
+    process group) reaches this process only, which stops them."""
+    return signal_handled(signal.SIGINT, signal.SIG_IGN)
 
 
 def _worker_init(parent_pid):

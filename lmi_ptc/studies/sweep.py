@@ -26,7 +26,6 @@ What a sweep guarantees (``lmi-ptc sweep`` builds on it, docs/tutorial.md §9):
   the script).
 """
 
-import contextlib
 from dataclasses import dataclass
 import csv
 import io
@@ -35,7 +34,6 @@ import json
 import math
 import os
 import signal
-import threading
 
 import numpy as np
 
@@ -44,7 +42,7 @@ from .._results import Result, format_table, format_value, to_json
 from .._validation import check_problem, one_of, progress_option
 from ..exceptions import ModelError, SweepInterrupted
 from ..tolerances import SWEEP_MAX_ROWS
-from .executors import Collector, run_local_pool, run_on_executor, run_serial
+from .executors import Collector, run_local_pool, run_on_executor, run_serial, signal_handled
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
 from .measures import MEASURES, ROBUST_METHODS
 from .networks import network_axis, network_value
@@ -342,21 +340,11 @@ def _run_rows(base_problem, configs, measures, todo, collect, executor, workers)
         run_on_executor(executor, base_problem, configs, measures, todo, collect)
 
 
-@contextlib.contextmanager
 def _sigterm_interrupts():
     """SIGTERM (a scheduler's or `kill`'s stop) stops a sweep as Ctrl-C does: the journal is
     closed, the local pool's workers and temporary folder go, and the caller hears how to resume.
     Its default action ended the process at once, leaving a /tmp/lmi_ptc-sweep-* folder and a
-    leaked semaphore. Main thread only (where signals are handled)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
+    leaked semaphore."""
     def interrupt(signum, frame):
         raise KeyboardInterrupt("SIGTERM")
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    return signal_handled(signal.SIGTERM, interrupt)

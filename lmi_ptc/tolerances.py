@@ -48,7 +48,8 @@ __all__ = [
     "DENSE_LAPLACIAN_MAX", "FINITE_DIFFERENCE_STEP",
     "DENSE_JACOBIAN_MAX", "BAND_MAX", "CVODE_BAND_MAX_SIZE", "STALL_CALLS", "CVODE_STALL_CALLS",
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
-    "EXACT_DENSE_MAX", "EXACT_SPLIT_RTOL", "EXACT_EIGVEC_COND_MAX",
+    "EXACT_DENSE_MAX", "EXACT_SPLIT_RTOL", "EXACT_EIGVEC_COND_MAX", "EXACT_TAYLOR_TOL",
+    "GENERATOR_CACHE_MAX", "COMPILED_RHS_MAX",
     # progress reports
     "SIMULATION_PROGRESS_STEPS", "PROGRESS_LINE_SECONDS",
     # studies and reproduction
@@ -450,6 +451,15 @@ EXACT_SPLIT_RTOL = 1e-12
 #: An eigenbasis block is propagated through its eigenvectors when their condition number is
 #: at most this; a block above it (near-defective) takes a matrix exponential per interval.
 EXACT_EIGVEC_COND_MAX = 1e6
+#: The sparse exact propagation's Taylor series stops adding terms when two consecutive terms
+#: are below this relative to the sum (the unit roundoff, for which its degrees are tabled).
+EXACT_TAYLOR_TOL = 2.0 ** -53
+#: Generators (one per theta and phase) a closed loop keeps for the exact propagation; the
+#: cache starts afresh when full.
+GENERATOR_CACHE_MAX = 1024
+#: With numba (the extra lmi_ptc[fast]) the right-hand side of a linear loop of at most this many
+#: states with a dense Laplacian is compiled (lmi_ptc.simulation.compiled).
+COMPILED_RHS_MAX = 256
 
 # -- progress reports -------------------------------------------------------------------------
 

@@ -185,10 +185,14 @@ def test_refused_with_a_nonlinear_plant(designs):
         simulate(designs["Theorem 3"], plant, x0=X0, t_end=1.0, method="expm")
 
 
-def test_split_refuses_differing_thetas_and_a_moving_leader(designs, monkeypatch):
+def test_differing_thetas_go_sparse_and_the_split_refuses_a_moving_leader(designs, monkeypatch):
+    """Above the dense limit a theta per follower takes the sparse form (against LSODA); the
+    split refuses a leader away from the origin."""
+    ref = _run(designs["Theorem 3"], THETAS["constant, per follower"], **REFERENCE)
     monkeypatch.setattr(exact, "EXACT_DENSE_MAX", 4)
-    with pytest.raises(ModelError, match="one constant theta for every follower"):
-        _run(designs["Theorem 3"], THETAS["constant, per follower"], method="expm")
+    run = _run(designs["Theorem 3"], THETAS["constant, per follower"], method="expm")
+    assert "sparse" in run.info["method"]
+    assert _agrees(run, ref)
     x0 = X0.copy()
     x0[0] = [0.5, 0.0]
     with pytest.raises(ModelError, match="leader's state x_0 at the origin"):

@@ -33,7 +33,9 @@ systems and banded (agents in reverse Cuthill-McKee order, each agent's
 otherwise scipy's BDF with the analytic sparse (CSC) Jacobian. Radau, BDF and
 SUNDIALS CVODE (the optional package scikit-sundae) can be chosen explicitly, and so can
 ``method="expm"``: the linear loop (no F) under a piecewise-constant theta propagated exactly
-by matrix exponentials (``exact``).
+by matrix exponentials (``exact``). With numba installed (``pip install "lmi_ptc[fast]"``) the
+right-hand side of a small linear loop is compiled (``compiled``): the adversarial runs, whose
+right-hand side LSODA evaluates some 10^5 times, take a fifth of the time.
 Every step is checked for divergence on the step-by-step path; a failed LSODA
 or CVODE segment is repeated step by step so that the failure is located.
 
@@ -46,6 +48,7 @@ Modules
 ``closed_loop``  internal: gain schedule, state layouts, right-hand side and Jacobian, V
 ``integrators``  internal: the table of integrators, one entry per method
 ``exact``        internal: the exact propagation of the linear loop (``method="expm"``)
+``compiled``     internal: the right-hand side compiled by numba (the extra ``lmi_ptc[fast]``)
 ``result``       :class:`SimulationResult` and :class:`LyapunovCheck`
 ``plot``         the figure of a run (fig-state-4)
 ``benchmark``    the inputs and timing rows of the benchmark tables
@@ -73,6 +76,7 @@ _WHERE = {
     "simulate": ".run",
     "AdversarialSensitivity": ".sensitivity", "ConstantSensitivity": ".sensitivity",
     "PiecewiseConstantSensitivity": ".sensitivity", "SensitivityModel": ".sensitivity",
+    "SampledAdversarialSensitivity": ".sensitivity",
     "SinusoidalSensitivity": ".sensitivity", "paper_sensitivity": ".sensitivity",
 }
 
@@ -89,6 +93,7 @@ __all__ = [
     "SinusoidalSensitivity",
     "PiecewiseConstantSensitivity",
     "AdversarialSensitivity",
+    "SampledAdversarialSensitivity",
     "paper_sensitivity",
     "LyapunovCheck",
     "SimulationResult",

@@ -18,7 +18,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..exceptions import ModelError
-from ..tolerances import DENSE_LAPLACIAN_MAX
+from ..tolerances import DENSE_LAPLACIAN_MAX, GENERATOR_CACHE_MAX
+from .compiled import CompiledRHS
 
 __all__ = ["GainSchedule", "StateLayout", "ClosedLoop", "lyapunov_rates"]
 
@@ -63,6 +64,16 @@ class GainSchedule:
             alpha = 1.0 / (self.T - t)
             return t, alpha, alpha, 1.0
         return t, 1.0 / self.delta, 0.0, 1.0
+
+    def t_of_tau(self, tau):
+        """The inverse of :meth:`tau_of`: ``t = T (1 - e^-tau)`` before t_f, then
+        ``t_f + delta (tau - tau(t_f))``."""
+        tau = np.asarray(tau, dtype=float)
+        before = -self.T * np.expm1(-tau)
+        if not self.practical:
+            return before
+        tau_f = float(self.tau_of(self.t_f))
+        return np.where(tau < tau_f, before, self.t_f + self.delta * (tau - tau_f))
 
     def tau_of(self, t):
         """``integral_0^t alpha_0``: tau of (time-transformation) before t_f,
@@ -165,6 +176,10 @@ class ClosedLoop:
         self.adversarial = bool(getattr(model, "state_dependent", False)) and self.observer
         if self.adversarial:
             self.lyapunov = design.lyapunov   # the adversary plays against the design's own V
+        # the sampled adversary: theta chosen at each restart (hold) and kept until the next
+        self.sampled = self.adversarial and getattr(model, "piecewise_constant", False)
+        self._held_t, self._held = [], []
+        self._generators = {}
         self.size = (2 if self.observer else 1) * self.na * n
         self.nfev = 0
         self.njev = 0
@@ -172,6 +187,7 @@ class ClosedLoop:
         self.watch = None
         self.band = None
         self._build_template()
+        self._compiled = CompiledRHS.for_loop(self)
 
     # -- pieces ---------------------------------------------------------
     def split(self, z):
@@ -192,6 +208,34 @@ class ClosedLoop:
         """theta (M, N + 1) at times t (M,), states (M, N + 1, n)."""
         if not self.adversarial:
             return self.model.values_batch(t, self.N)
+        if self.sampled:
+            return self.held_theta(t)
+        return self._adversary(lam, X, Xh)
+
+    def hold(self, s, z):
+        """The sampled adversary's theta from s on: chosen at the state z (agent-major) and
+        recorded (a segment repeated from s replaces what was recorded from s on)."""
+        t, alpha = self.gain.at(s)[:2]
+        X, Xh = self.split(z)
+        lam = (self.gain.b * alpha) ** self.pw
+        theta = self._adversary(lam[None], X[None], Xh[None])[0]
+        keep = int(np.searchsorted(self._held_t, t, side="left"))
+        self._held_t, self._held = self._held_t[:keep] + [t], self._held[:keep] + [theta]
+        return theta
+
+    def held_theta(self, t):
+        """The sampled adversary's theta (M, N + 1) at times t: that of the last hold at or
+        before each (the first hold's before it)."""
+        i = np.searchsorted(self._held_t, np.asarray(t, dtype=float), side="right") - 1
+        return np.asarray(self._held)[np.maximum(i, 0)]
+
+    def theta_at(self, t):
+        """theta (N + 1,) at time t, for a theta that does not depend on the state between
+        restarts (the sampled adversary's as held)."""
+        return self.held_theta([t])[0] if self.sampled else self.model.values(t, self.N)
+
+    def _adversary(self, lam, X, Xh):
+        """The adversary's theta (M, N + 1): the maximizer of dV/dtau at each state."""
         M = X.shape[0]
         etahat = (Xh[:, 1:] - Xh[:, :1]) * lam[:, None, :]
         eps = (X[:, 1:] - X[:, :1]) * lam[:, None, :] - etahat
@@ -254,6 +298,10 @@ class ClosedLoop:
         started = time.perf_counter()
         t, alpha, _, sigma = self.gain.at(s)
         r = self.gain.b * alpha
+        if self._compiled is not None and layout == "agents":
+            self._compiled(t, r, sigma, z, out)
+            self.model_time += time.perf_counter() - started
+            return out
         lay = self._layout(layout)
         X, Xh = lay.views(z)
         O, Oh = lay.views(out)
@@ -276,11 +324,11 @@ class ClosedLoop:
 
     def _observer_into(self, t, r, lay, X, Xh, Oh, u):
         """The observers' (observer) dxhat/dt written into ``Oh`` (layout ``lay``)."""
-        if self.adversarial:
+        if self.adversarial and not self.sampled:
             th = self.theta_batch(np.array([t]), (r ** self.pw)[None], lay.to_agents(X)[None],
                                   lay.to_agents(Xh)[None])[0]
         else:
-            th = self.model.values(t, self.N)
+            th = self.theta_at(t)
         th = lay.from_agents(th)
         # (observer): r^{n+1} Lambda_r^{-1} G' (theta_k x_{k,1} - xhat_{k,1})
         innovation = th * X[:, 0] - Xh[:, 0]
@@ -381,7 +429,9 @@ class ClosedLoop:
         r = self.gain.b * alpha
         X, Xh = self.split(z)
         th = None
-        if self.observer:
+        if self.observer and self._compiled is not None and self._compiled.adversarial:
+            th = self._compiled.adversary_theta(r, z)
+        elif self.observer:
             th = self.theta_batch(np.array([t]), (r ** self.pw)[None], X[None], Xh[None])[0]
         values = self._jacobian_values(t, r, X, th) * sigma
         self.model_time += time.perf_counter() - started
@@ -413,7 +463,7 @@ class ClosedLoop:
         agent's x and xhat), (size,)."""
         return np.tile(self.pw, (2 if self.observer else 1) * self.na)
 
-    def generator(self, theta, growing):
+    def generator(self, theta, growing, dense=False):
         """The loop's matrix in the scaled states ``zeta = r^p z`` (:meth:`state_powers`) and tau.
 
         Without F and with theta frozen the loop is linear, and in ``zeta`` and tau (the integral
@@ -427,18 +477,28 @@ class ClosedLoop:
         theta : (N + 1,) ndarray
             Sensitivities of agents 0..N (unused for state feedback).
         growing : bool
+        dense : bool
+            A dense ndarray instead.
 
         Returns
         -------
-        scipy.sparse.csc_matrix
+        scipy.sparse.csc_matrix or ndarray
+            Kept for the next call with the same arguments (the sampled adversary returns to a
+            few sign patterns); not to be modified.
         """
         if self.plant.F is not None:
             raise ModelError("the loop is linear only without the plant's F")
         th = np.asarray(theta, dtype=float) if self.observer else None
-        values = self._jacobian_values(0.0, 1.0, None, th) * self.gain.b
-        J = sp.csc_matrix((values, self.jac_indices, self.jac_indptr),
-                          shape=(self.size, self.size))
-        return (J + sp.diags(self.state_powers())).tocsc() if growing else J
+        key = (None if th is None else th.tobytes(), bool(growing), bool(dense))
+        if key not in self._generators:
+            if len(self._generators) >= GENERATOR_CACHE_MAX:
+                self._generators.clear()
+            values = self._jacobian_values(0.0, 1.0, None, th) * self.gain.b
+            J = sp.csc_matrix((values, self.jac_indices, self.jac_indptr),
+                              shape=(self.size, self.size))
+            Z = (J + sp.diags(self.state_powers())).tocsc() if growing else J
+            self._generators[key] = Z.toarray() if dense else Z
+        return self._generators[key]
 
     def jac_dense(self, s, z):
         out = np.zeros((self.size, self.size))

@@ -11,6 +11,10 @@ integrators use). Between two samples the state is then ``expm(Z h) zeta``, exac
 
 * ``"dense"``: up to :data:`~lmi_ptc.tolerances.EXACT_DENSE_MAX` states, ``scipy.linalg.expm``
   of the whole loop per sample interval (any theta, any initial state);
+* ``"sparse"``: above it, with thetas that differ between followers (a random piecewise-constant
+  theta, a corner of the box, the sampled adversary), the action ``expm(Z h) zeta`` of the
+  sparse generator's exponential per interval (a truncated Taylor series with scaling, Al-Mohy
+  and Higham 2011, to :data:`~lmi_ptc.tolerances.EXACT_TAYLOR_TOL`);
 * ``"eigenbasis"``: above it, with one theta for every follower and the leader at the origin,
   the followers' errors ``zeta_k - zeta_0`` obey ``kron(I, A_theta) + kron(Lbar, C)`` (checked
   on Z to :data:`~lmi_ptc.tolerances.EXACT_SPLIT_RTOL`), which the eigenvectors of Lbar split
@@ -28,7 +32,8 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from ..exceptions import ModelError
-from ..tolerances import EXACT_DENSE_MAX, EXACT_EIGVEC_COND_MAX, EXACT_SPLIT_RTOL, TINY
+from ..tolerances import (EXACT_DENSE_MAX, EXACT_EIGVEC_COND_MAX, EXACT_SPLIT_RTOL,
+                          EXACT_TAYLOR_TOL, TINY)
 from .integrators import Segment, diverged_rows
 from .sensitivity import ConstantSensitivity
 
@@ -46,8 +51,11 @@ def _uniform_followers(loop):
 
 
 def exact_form(loop):
-    """``"dense"`` or ``"eigenbasis"``: how :func:`exact_segment` propagates this loop."""
-    return "dense" if loop.size <= EXACT_DENSE_MAX else "eigenbasis"
+    """``"dense"``, ``"eigenbasis"`` or ``"sparse"``: how :func:`exact_segment` propagates this
+    loop."""
+    if loop.size <= EXACT_DENSE_MAX:
+        return "dense"
+    return "eigenbasis" if _uniform_followers(loop) else "sparse"
 
 
 def check_exact(loop):
@@ -55,15 +63,10 @@ def check_exact(loop):
     why = None
     if loop.plant.F is not None:
         why = "the plant has a nonlinearity F (the loop is linear only without it)"
-    elif loop.observer and getattr(loop.model, "state_dependent", False):
-        why = "the adversarial theta depends on the state"
     elif loop.observer and not getattr(loop.model, "piecewise_constant", False):
-        why = (f"theta ({loop.model.describe()}) is not piecewise constant "
-               "(ConstantSensitivity and PiecewiseConstantSensitivity are)")
-    elif exact_form(loop) == "eigenbasis" and not _uniform_followers(loop):
-        why = (f"above {EXACT_DENSE_MAX} states (this loop has {loop.size}) it needs one "
-               "constant theta for every follower, so that the Laplacian eigenbasis splits the "
-               "loop (lmi_ptc.tolerances.EXACT_DENSE_MAX)")
+        why = (f"theta ({loop.model.describe()}) is not piecewise constant (ConstantSensitivity, "
+               "PiecewiseConstantSensitivity and SampledAdversarialSensitivity are; the "
+               "continuous adversary changes with the state)")
     if why is not None:
         raise ModelError(f"method='expm' propagates the linear loop exactly, but {why}; "
                          "use method='auto'")
@@ -81,13 +84,14 @@ def exact_segment(plan, s0, s1, y0, samples, control, max_steps):
     r = gain.b * np.array([gain.at(s)[1] for s in pts])
     mids = 0.5 * (pts[:-1] + pts[1:])
     growing = np.array([gain.at(s)[2] > 0 for s in mids])
-    theta = loop.model.values(gain.t_of(0.5 * (s0 + s1)), loop.N) if loop.observer else None
+    theta = loop.theta_at(gain.t_of(0.5 * (s0 + s1))) if loop.observer else None
     powers = loop.state_powers()
     zeta0 = y0 * r[0] ** powers
-    if exact_form(loop) == "dense":
-        zeta = _dense(loop, theta, zeta0, np.diff(tau), growing)
-    else:
+    form = exact_form(loop)
+    if form == "eigenbasis":
         zeta = _Eigenbasis(loop, theta).run(zeta0, tau, growing)
+    else:
+        zeta = _PROPAGATE[form](loop, theta, zeta0, np.diff(tau), growing)
     y = zeta / r[1:, None] ** powers
     bad = diverged_rows(y)
     if bad.any():
@@ -98,12 +102,75 @@ def exact_segment(plan, s0, s1, y0, samples, control, max_steps):
 
 def _dense(loop, theta, zeta, steps, growing):
     """``expm(Z h) zeta`` interval by interval, the whole loop dense."""
-    Z = {g: loop.generator(theta, g).toarray() for g in set(growing.tolist())}
+    Z = {g: loop.generator(theta, g, dense=True) for g in set(growing.tolist())}
+    return _intervals(lambda g, h, z: la.expm(Z[g] * h) @ z, zeta, steps, growing)
+
+
+def _sparse(loop, theta, zeta, steps, growing):
+    """``expm(Z h) zeta`` interval by interval, Z sparse: the action of the exponential, never
+    the exponential (:class:`_TaylorAction`)."""
+    Z = {g: _TaylorAction(loop.generator(theta, g)) for g in set(growing.tolist())}
+    return _intervals(lambda g, h, z: Z[g](z, h), zeta, steps, growing)
+
+
+#: ``theta_m`` of the truncated Taylor series for a backward error of at most 2^-53: degree m
+#: -> the largest ``||t A||_1 / s`` for it (Higham, *Functions of Matrices*, 2008, Table A.3,
+#: and Al-Mohy and Higham 2011, Table 3.1; the values scipy's ``expm_multiply`` uses).
+_TAYLOR_THETA = {1: 2.29e-16, 2: 2.58e-8, 3: 1.39e-5, 4: 3.40e-4, 5: 2.40e-3, 6: 9.07e-3,
+                 7: 2.38e-2, 8: 5.00e-2, 9: 8.96e-2, 10: 1.44e-1, 11: 2.14e-1, 12: 3.00e-1,
+                 13: 4.00e-1, 14: 5.14e-1, 15: 6.41e-1, 16: 7.81e-1, 17: 9.31e-1, 18: 1.09,
+                 19: 1.26, 20: 1.44, 21: 1.62, 22: 1.82, 23: 2.01, 24: 2.22, 25: 2.43, 26: 2.64,
+                 27: 2.86, 28: 3.08, 29: 3.31, 30: 3.54, 35: 4.7, 40: 6.0, 45: 7.2, 50: 8.5,
+                 55: 9.9}
+_DEGREES = np.array(list(_TAYLOR_THETA), dtype=float)
+_THETAS = np.array(list(_TAYLOR_THETA.values()))
+
+
+class _TaylorAction:
+    """``expm(t A) v`` by the truncated Taylor series with scaling (Al-Mohy and Higham 2011,
+    Algorithm 3.2), A shifted by ``mu = trace(A) / size``; the degree m and the number of steps
+    s minimize ``m s`` subject to ``||t (A - mu I)||_1 / s <= theta_m``. Exact 1-norms only:
+    ``scipy.sparse.linalg.expm_multiply`` estimates norms of powers of A per call, which costs
+    more than the product itself on the sampled adversary's thousands of short intervals."""
+
+    def __init__(self, A):
+        size = A.shape[0]
+        self.mu = float(A.diagonal().sum()) / size
+        self.A = (A - self.mu * sp.identity(size, format="csc")).tocsr()
+        self.norm1 = float(abs(self.A).sum(axis=0).max()) if self.A.nnz else 0.0
+
+    def __call__(self, v, t):
+        scaled = self.norm1 * t
+        if scaled == 0.0:
+            return v * np.exp(self.mu * t)
+        steps = np.maximum(np.ceil(scaled / _THETAS), 1.0)
+        best = int(np.argmin(_DEGREES * steps))
+        m, s = int(_DEGREES[best]), int(steps[best])
+        eta = np.exp(self.mu * t / s)
+        F = v
+        for _ in range(s):
+            B, c1 = F, np.abs(F).max()
+            for j in range(m):
+                B = (self.A @ B) * (t / (s * (j + 1)))
+                c2 = np.abs(B).max()
+                F = F + B
+                if c1 + c2 <= EXACT_TAYLOR_TOL * np.abs(F).max():
+                    break
+                c1 = c2
+            F = eta * F
+        return F
+
+
+def _intervals(step, zeta, steps, growing):
+    """The states after each interval, ``step(growing, h, zeta)`` from one to the next."""
     out = np.empty((steps.size, zeta.size))
     for j, (h, g) in enumerate(zip(steps, growing)):
-        zeta = la.expm(Z[g] * h) @ zeta
+        zeta = step(bool(g), h, zeta)
         out[j] = zeta
     return out
+
+
+_PROPAGATE = {"dense": _dense, "sparse": _sparse}
 
 
 class _Eigenbasis:

@@ -397,7 +397,7 @@ INTEGRATORS = {
                         label_prefix="SUNDIALS via scikit-sundae; ",
                         band_max_size=_cvode_band_max_size, require=import_cvode),
     "expm": Integrator(_exact_segment, "dense", "eigenbasis", False,
-                       {"dense": "BDF", "eigenbasis": "BDF"},
+                       {"dense": "BDF", "eigenbasis": "BDF", "sparse": "BDF"},
                        label_prefix="exact, piecewise-constant theta; ", check=_check_exact,
                        form_of=_exact_form),
 }

@@ -280,7 +280,7 @@ def _samples(inputs, gain, model, t_stop, t_eval):
     across t_f (a restart there would begin again with tiny steps at the largest gain b/delta);
     t_f is a sample. Jumps of theta restart it.
     """
-    restarts = sorted(set(float(v) for v in model.breakpoints(0.0, t_stop)))
+    restarts = sorted(set(float(v) for v in model.restarts(gain, t_stop)))
     at_tf = inputs.kind == "practical" and 0 < gain.t_f < t_stop
     extra = list(restarts) + ([gain.t_f] if at_tf else [])
     if t_eval is None:
@@ -331,6 +331,8 @@ def _integrate(plan, inputs, gain, s_samples, s_bounds, stop):
             continue
         seg = s_samples[(s_samples > s0) & (s_samples <= s1)]
         seg = np.unique(np.concatenate([seg, [s1]]))
+        if plan.loop.sampled:
+            plan.loop.hold(s0, z)
         y0 = z if plan.perm is None else z[plan.perm]
         budget = inputs.max_steps - (n_steps or 0)
         segment, note = integrate_segment(plan, s0, s1, y0, seg, control, budget)

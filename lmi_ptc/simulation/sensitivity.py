@@ -20,10 +20,15 @@ __all__ = [
     "SinusoidalSensitivity",
     "PiecewiseConstantSensitivity",
     "AdversarialSensitivity",
+    "SampledAdversarialSensitivity",
     "paper_sensitivity",
     "as_sensitivity_model",
     "PAPER_SENSITIVITY_FREQUENCY",
 ]
+
+#: Default hold of :class:`SampledAdversarialSensitivity`, in tau: 1382 holds over a run of
+#: (alpha-t) to its default stop (tau = ln 1e6).
+ADVERSARY_HOLD = 0.01
 
 #: ``omega`` of the example's ``theta_k(t) = 1 + kappa_k |sin(omega t)|``, rad/s (Section
 #: "Simulations").
@@ -84,6 +89,12 @@ class SensitivityModel:
     def breakpoints(self, t0, t1):
         """Times in (t0, t1) where theta jumps (default none)."""
         return np.empty(0)
+
+    def restarts(self, gain, t_stop):
+        """The times in (0, t_stop) at which a run restarts (:meth:`breakpoints`; ``gain``, the
+        run's :class:`~lmi_ptc.simulation.closed_loop.GainSchedule`, is for models whose
+        switches are set in tau)."""
+        return self.breakpoints(0.0, t_stop)
 
     def describe(self):
         return type(self).__name__
@@ -292,6 +303,54 @@ class AdversarialSensitivity(SensitivityModel):
     def describe(self):
         smoothing = f", smoothing {self.smoothing:g}" if self.smoothing else ""
         return "adversarial (maximizes dV/dtau)" + smoothing
+
+
+class SampledAdversarialSensitivity(AdversarialSensitivity):
+    """The adversary sampled and held: theta chosen as by :class:`AdversarialSensitivity` at
+    ``tau = 0, h, 2 h, ...`` and held until the next.
+
+    At each hold time the maximizer ``theta_k = 1 + dtheta_k sign(g_k)`` of ``dV/dtau`` at the
+    state of that instant is taken, and kept constant until the next hold time: an admissible,
+    piecewise-constant theta of Assumption 2, so every certificate of the box must hold along
+    the run. It is the continuous adversary's sample-and-hold version (it tends to it as h -> 0
+    without the chattering that makes the continuous one slow to integrate), and the loop
+    between hold times is linear without F, so ``simulate(method="expm")`` propagates it exactly.
+
+    Parameters
+    ----------
+    delta_theta : float or (N,) array_like, optional
+        Followers' half-widths; default the design's ``problem.delta_theta``.
+    hold : float
+        The hold ``h`` in tau (of (time-transformation), or the integral of alpha_0 for
+        (alpha0-t)); default ``ADVERSARY_HOLD``.
+
+    Notes
+    -----
+    It is weaker than the continuous adversary, and is not a worst case: on the example's
+    Theorem 3 design it lets the loop converge at boxes where the continuous one does not
+    (``docs/findings.md``, "The sampled adversary").
+    """
+
+    piecewise_constant = True
+
+    def __init__(self, delta_theta=None, hold=ADVERSARY_HOLD):
+        super().__init__(delta_theta)
+        self.hold = positive_real(hold, "hold")
+
+    def restarts(self, gain, t_stop):
+        """The hold times in (0, t_stop), uniform in tau; at most ``MAX_RESTARTS``."""
+        h = self.hold
+        tau_stop = float(gain.tau_of(t_stop))
+        if tau_stop / h > MAX_RESTARTS:
+            raise SensitivityError(
+                f"hold = {h:.3g} makes ~{tau_stop / h:.3g} holds over tau in [0, {tau_stop:.4g}], "
+                f"each an integrator restart; at most {MAX_RESTARTS} "
+                "(lmi_ptc.tolerances.MAX_RESTARTS): choose a longer hold")
+        t = gain.t_of_tau(h * np.arange(1, int(np.ceil(tau_stop / h)) + 1))
+        return t[(t > 0) & (t < t_stop)]
+
+    def describe(self):
+        return f"adversarial (maximizes dV/dtau), sampled and held over tau steps of {self.hold:g}"
 
 
 class _CallableSensitivity(SensitivityModel):

@@ -180,14 +180,18 @@ _SIMULATION = {
               "rows of n"),
     "xhat0": Key(_LIST, "zero", "initial observer states, leader first: (N + 1) rows of n"),
     "sensitivity": Key(_STR, '"paper"', "the sensor sensitivity theta(t)",
-                       choices=("paper", "constant", "random", "adversarial")),
+                       choices=("paper", "constant", "random", "adversarial",
+                                "sampled_adversarial")),
     "seed": Key((int,), "0", 'seed of sensitivity = "random", >= 0', check=_nonnegative_int),
+    "hold": Key(_NUM, "0.01", 'sensitivity = "sampled_adversarial": the hold in tau, > 0 '
+                "(lmi_ptc.simulation.SampledAdversarialSensitivity)", check=positive_real),
     "amplitudes": Key(_LIST, "the paper's", 'sensitivity = "paper": amplitudes, leader first'),
     "plant": Key(_STR, '"robot" for the paper size (N = 4, n = 2), "linear" otherwise',
                  "the agents: the paper's manipulators or the integrator chains",
                  choices=("robot", "linear")),
     "method": Key(_STR, '"auto"', 'lmi_ptc.simulate\'s integrator; "expm": the linear plant '
-                  'under sensitivity = "constant" or "random", propagated exactly',
+                  'under sensitivity = "constant", "random" or "sampled_adversarial", '
+                  'propagated exactly',
                   choices=SIMULATION_METHODS),
 }
 
@@ -594,7 +598,9 @@ def simulation_from_config(config, design, *, progress=None):
     """
     from .examples import PAPER
     from .simulation import (AdversarialSensitivity, ConstantSensitivity,
-                             PiecewiseConstantSensitivity, SinusoidalSensitivity, simulate)
+                             PiecewiseConstantSensitivity, SampledAdversarialSensitivity,
+                             SinusoidalSensitivity, simulate)
+    from .simulation.sensitivity import ADVERSARY_HOLD
     pb = design.problem
     sim = dict(config.get("simulation", {}))
     is_paper_size = pb.N == 4 and pb.n == 2
@@ -611,9 +617,11 @@ def simulation_from_config(config, design, *, progress=None):
         theta = PiecewiseConstantSensitivity(pb.delta_theta, seed=sim.get("seed", 0))
     elif kind == "adversarial":
         theta = AdversarialSensitivity()
+    elif kind == "sampled_adversarial":
+        theta = SampledAdversarialSensitivity(hold=sim.get("hold", ADVERSARY_HOLD))
     else:
-        raise ConfigError("[simulation] sensitivity must be paper, constant, random or "
-                          f"adversarial; got {kind!r}")
+        raise ConfigError("[simulation] sensitivity must be paper, constant, random, "
+                          f"adversarial or sampled_adversarial; got {kind!r}")
     t_end = sim.get("t_end", pb.T if not hasattr(design, "t_f") else 2 * pb.T)
     return simulate(design, plant, x0=x0, xhat0=sim.get("xhat0"), theta=theta, t_end=t_end,
                     method=sim.get("method", "auto"), progress=progress)

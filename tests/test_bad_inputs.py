@@ -301,7 +301,8 @@ CLI_CASES = [
      "method must be 'auto', 'vertices', 's-procedure' or 'eigenbasis' with model = 'real'"),
     ("T zero", "[problem]\nT = 0\n", "[problem] T must be"),
     ("sensitivity unknown", "[simulation]\nsensitivity = 'sine'\n",
-     "[simulation] sensitivity must be 'paper', 'constant', 'random' or 'adversarial'"),
+     "[simulation] sensitivity must be 'paper', 'constant', 'random', 'adversarial' or "
+     "'sampled_adversarial'"),
     ("seed negative", "[simulation]\nseed = -1\n", "[simulation] seed must be an integer >= 0"),
     ("grid topology unknown", "[grid]\ntopology = ['ring', 'circle']\n",
      "[grid] topology must be 'path', 'ring', 'star', 'complete' or 'random'; got 'circle'"),

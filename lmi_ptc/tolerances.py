@@ -30,6 +30,7 @@ __all__ = [
     # robust LMIs and their searches
     "LMI_AGREEMENT_RTOL", "BALANCE_RATIO", "VERTEX_N_LIMIT", "SCALE_RTOL", "B_RTOL", "B_MAX",
     "B_GROWTH", "MAX_B_STEPS", "REAL_B_FLOOR", "HURWITZ_GRID", "HURWITZ_RTOL",
+    "HURWITZ_END_THETA",
     "HURWITZ_BRACKET_RTOL",
     "GAMMA_B_SLACK", "GAMMA_DECADES", "DESIGN_ATTEMPTS", "EXTEND_BACKOFFS", "GAIN_FACTOR",
     "GAIN_MIN_RTOL",
@@ -278,6 +279,10 @@ REAL_B_FLOOR = 1.0
 #: that bisection, and the (looser) width used for the upper end of the certified-scale search.
 HURWITZ_GRID = 64
 HURWITZ_RTOL = 1e-10            #: Default relative width of the constant-theta bisection.
+#: A constant-theta limit whose first lost vertex has a sensitivity below this is the end of the
+#: allowed range, not a limit (capped): as theta_k -> 0 the loop's abscissa tends to 0 and
+#: crosses -HURWITZ_ATOL there (at theta_k ~ 3e-9 on the example's real loop).
+HURWITZ_END_THETA = 1e-6
 HURWITZ_BRACKET_RTOL = 1e-6     #: The same, for the upper end of the certified-scale search.
 
 #: Schur design: the smallest ``P0t = gamma P0`` whose b is within ``GAMMA_B_SLACK`` (relative)

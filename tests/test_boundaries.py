@@ -790,3 +790,23 @@ def test_consensus_tolerance_at_its_boundary(errors, reached):
     got, tol = consensus(_Tracking(*errors))
     assert got == reached
     assert tol == CONSENSUS_RTOL * (errors[0] if errors[0] > 0 else 1.0)
+
+
+@pytest.mark.parametrize("s_star, capped", [(1.0 - 1e-9, True), (1.0 - 0.5e-3, False),
+                                            (1.5, True)])
+def test_constant_theta_limit_is_capped_only_at_the_end_of_the_range(monkeypatch, s_star,
+                                                                     capped):
+    """A first loss within rtol (1e-6 here) of delta_theta = 1, where theta_k -> 0, or none: the
+    limit is the end of the range (capped); a loss before it is a limit."""
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.robust import constant_theta_limit
+    from lmi_ptc.robust import hurwitz
+    from lmi_ptc.tolerances import HURWITZ_ATOL
+
+    def worst(Ac, E, s):
+        return (1.0 if 0.5 * s >= s_star else -2 * HURWITZ_ATOL), 0   # s: the scale of d
+    monkeypatch.setattr(hurwitz, "_worst_abscissa", worst)
+    pb = paper_problem().replace(delta_theta=0.5)      # uniform: 1 / max d = 2, s_star / 2
+    result = constant_theta_limit(pb, rtol=1e-6, model="real")
+    assert result.capped is capped
+    assert result.max_delta_theta == pytest.approx(min(s_star, 1.0), rel=2e-6)

@@ -20,7 +20,8 @@ from .._results import Result
 from .._validation import check_problem, positive_int, relative_tolerance
 from ..error_systems import error_system, sign_vertices, vertex_deviations
 from ..exceptions import ModelError
-from ..tolerances import HURWITZ_ATOL, HURWITZ_GRID, HURWITZ_RTOL, VERTEX_N_LIMIT
+from ..tolerances import (HURWITZ_ATOL, HURWITZ_END_THETA, HURWITZ_GRID, HURWITZ_RTOL,
+                          VERTEX_N_LIMIT)
 from .common import check_model, resolve_profile
 
 __all__ = ["ConstantThetaLimit", "constant_theta_limit", "hurwitz_limit"]
@@ -46,8 +47,11 @@ class ConstantThetaLimit(Result):
     critical_theta : (N,) ndarray or None
         The vertex ``theta`` that loses stability first (at ``scale_upper``).
     capped : bool
-        True when every vertex stays Hurwitz up to ``delta_theta = 1``
-        (``scale = 1 / max d``, the end of the allowed range).
+        True when no vertex loses stability before the end of the allowed range: every vertex
+        stays Hurwitz up to ``delta_theta = 1`` (``scale = 1 / max d``), or the first lost
+        vertex has a ``theta_k`` below ``HURWITZ_END_THETA`` (as ``theta_k -> 0``, outside
+        Assumption 2's ``theta_k > 0``, the abscissa tends to 0 and crosses ``-HURWITZ_ATOL``
+        just below the end).
     n_vertices : int
         Vertices tested.
     exhaustive : bool
@@ -210,5 +214,6 @@ def constant_theta_limit(problem, *, profile=None, rtol=HURWITZ_RTOL, n_samples=
     dmax = float(d.max())
     return ConstantThetaLimit(profile=d, profile_note=note, scale=lo, scale_upper=hi,
                               max_delta_theta=lo * dmax, max_delta_theta_upper=hi * dmax,
-                              critical_theta=crit, capped=not np.isfinite(hi),
+                              critical_theta=crit,
+                              capped=bool(crit is None or crit.min() < HURWITZ_END_THETA),
                               n_vertices=int(signs.shape[0]), exhaustive=exhaustive, model=model)

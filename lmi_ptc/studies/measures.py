@@ -20,8 +20,8 @@ from ..design.certificates import holds
 from ..tolerances import REAL_B_FLOOR
 from .empirical import default_x0, empirical_delta_theta_limit
 
-__all__ = ["MEASURES", "MEASURE_INFO", "DEFAULT_DESIGN", "ROBUST_METHODS", "robust_method_for",
-           "clear_problem_cache"]
+__all__ = ["MEASURES", "MEASURE_INFO", "CAPPED", "DEFAULT_DESIGN", "ROBUST_METHODS",
+           "robust_method_for", "clear_problem_cache"]
 
 #: The options of a row that no axis sets: the Theorem 3 design's and the direct LMI's form.
 DEFAULT_DESIGN = {"c1": 0.9, "kappa_a": 0.001, "margin": 0.1, "objective": "allowable",
@@ -114,35 +114,37 @@ def _cached(key, compute):
 
 
 def _direct_lmi(ctx, model):
+    """The CertifiedSensitivity of the direct LMI (its max_delta_theta is the measure)."""
     from ..robust import certified_delta_theta
     pb = ctx["problem"]
     method = robust_method_for(ctx["options"]["robust_method"])
     # design=False: the certified scale does not depend on the design built at it (nor on T)
-    return _cached(("direct_lmi", model, method, _robust_key(pb)), lambda: float(
-        certified_delta_theta(pb, method=method, model=model, design=False).max_delta_theta))
+    return _cached(("direct_lmi", model, method, _robust_key(pb)),
+                   lambda: certified_delta_theta(pb, method=method, model=model, design=False))
 
 
 def _constant_theta(ctx, model):
+    """The ConstantThetaLimit (its max_delta_theta is the measure)."""
     from ..robust import constant_theta_limit
     pb = ctx["problem"]
-    return _cached(("constant_theta_limit", model, _robust_key(pb)), lambda: float(
-        constant_theta_limit(pb, model=model).max_delta_theta))
+    return _cached(("constant_theta_limit", model, _robust_key(pb)),
+                   lambda: constant_theta_limit(pb, model=model))
 
 
 def _m_direct_lmi(ctx):
-    return _direct_lmi(ctx, "paper")
+    return float(_direct_lmi(ctx, "paper").max_delta_theta)
 
 
 def _m_constant_theta(ctx):
-    return _constant_theta(ctx, "paper")
+    return float(_constant_theta(ctx, "paper").max_delta_theta)
 
 
 def _m_direct_lmi_real(ctx):
-    return _direct_lmi(ctx, "real")
+    return float(_direct_lmi(ctx, "real").max_delta_theta)
 
 
 def _m_constant_theta_real(ctx):
-    return _constant_theta(ctx, "real")
+    return float(_constant_theta(ctx, "real").max_delta_theta)
 
 
 def _real_design(ctx):
@@ -180,16 +182,26 @@ def _m_real_loop_residual(ctx):
     return float(_design(ctx).real_loop_check().residual)
 
 
-def _m_empirical(ctx):
-    return float(empirical_delta_theta_limit(_design(ctx)).upper)
+def _empirical(ctx):
+    if "empirical" not in ctx:
+        ctx["empirical"] = empirical_delta_theta_limit(_design(ctx))
+    return ctx["empirical"]
 
 
-def _m_empirical_real(ctx):
+def _empirical_real(ctx):
     """The real-loop design's empirical limit: its runs (linear chains, the design's b and P, T)
     read neither rho nor Theorem 3's options."""
     pb = ctx["problem"]
     key = ("empirical_limit_real", pb.T, ctx["options"]["kappa_a"], _robust_key(pb))
-    return _cached(key, lambda: float(empirical_delta_theta_limit(_real_design(ctx)).upper))
+    return _cached(key, lambda: empirical_delta_theta_limit(_real_design(ctx)))
+
+
+def _m_empirical(ctx):
+    return float(_empirical(ctx).upper)
+
+
+def _m_empirical_real(ctx):
+    return float(_empirical_real(ctx).upper)
 
 
 def _m_error_tf(ctx):
@@ -239,6 +251,21 @@ MEASURES = {
 }
 
 
+
+
+#: name -> function(context) -> bool for the measures whose value can be the end of their search
+#: range rather than a limit: the row's column ``<name>_capped`` (figures mark those points).
+#: The direct LMIs and the constant-theta limits are capped when every trial up to
+#: ``delta_theta -> 1`` (the end of the allowed range) passed; the empirical limits (inf) when
+#: the first trial, at ``upper_start``, converged.
+CAPPED = {
+    "direct_lmi": lambda ctx: bool(_direct_lmi(ctx, "paper").capped),
+    "direct_lmi_real": lambda ctx: bool(_direct_lmi(ctx, "real").capped),
+    "constant_theta_limit": lambda ctx: bool(_constant_theta(ctx, "paper").capped),
+    "constant_theta_limit_real": lambda ctx: bool(_constant_theta(ctx, "real").capped),
+    "empirical_limit": lambda ctx: not np.isfinite(_empirical(ctx).upper),
+    "empirical_limit_real": lambda ctx: not np.isfinite(_empirical_real(ctx).upper),
+}
 
 
 #: name -> (label, unit, description) of every measure: readable names for plots and docs. The

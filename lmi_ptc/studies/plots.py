@@ -39,6 +39,8 @@ AXIS_LABELS = {"N": "N (followers)", "T": "prescribed time T [s]",
 _LEGEND_INSIDE_MAX = 4
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 _STYLES = ("-", "--", "-.", ":")
+#: The mark of a capped value (a row's ``<measure>_capped``): it is at least this, an up arrow.
+CAPPED_MARKER = "$\\uparrow$"
 
 
 def measure_label(name):
@@ -212,7 +214,7 @@ def _draw(table, ax, x, measures, hue, logs, summary):
     logy = _auto_log(logs[1], [r.get(m) for m in measures for r in rows])
     logx = _auto_log(logs[0], [r.get(x) for r in rows])
     omitted = {m: {} for m in measures}
-    counts, scattered = [], False
+    counts, scattered, capped = [], False, False
     # one colour per group; a single group takes one colour per measure instead
     by_measure = len(groups) == 1
     colors = distinct_colors(len(measures) if by_measure else len(groups))
@@ -232,6 +234,7 @@ def _draw(table, ax, x, measures, hue, logs, summary):
                             **style)
             else:
                 ax.plot(xs, ys, **style)
+            capped |= _mark_capped(ax, members, x, m, (logx, logy), style["color"], capped)
     _scales(ax, rows, x, logx, logy)
     ax.set_xlabel(AXIS_LABELS.get(x, x))
     ax.set_title(_models_title(measures), fontsize="small")
@@ -246,6 +249,9 @@ def _draw(table, ax, x, measures, hue, logs, summary):
     if scattered:
         notes.append("several rows at one x: points, not lines (aggregate= joins their mean "
                      "or median)")
+    if capped:
+        notes.append("up arrow: a row's value is capped, the end of its search range "
+                     "(delta_theta -> 1), not a limit (column <measure>_capped)")
     if notes:
         ax.annotate("\n".join(notes), xy=(0.0, 0.0), xycoords=("axes fraction", ax.xaxis.label),
                     xytext=(0, -4), textcoords="offset points", va="top", ha="left",
@@ -330,6 +336,18 @@ def _reason(row, name, value, on_log):
     if on_log and float(value) <= 0:
         return "<= 0 on a log axis"
     return None
+
+
+def _mark_capped(ax, rows, x, m, logs, color, labelled):
+    """Mark the rows whose ``m`` is capped (column ``<m>_capped``) by :data:`CAPPED_MARKER`, one
+    point per row; True when there was one. The first mark of a figure is in the legend."""
+    capped = [r for r in rows if r.get(f"{m}_capped")]
+    pts = _points(capped, x, m, *logs, {})
+    if not pts:
+        return False
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], ls="none", marker=CAPPED_MARKER, ms=11,
+            mfc="none", mec=color, mew=1.2, label=None if labelled else "capped")
+    return True
 
 
 def _points(rows, x, m, logx, logy, omitted):

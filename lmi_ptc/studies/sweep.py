@@ -44,7 +44,7 @@ from ..exceptions import ModelError, SweepInterrupted
 from ..tolerances import SWEEP_MAX_ROWS
 from .executors import Collector, run_local_pool, run_on_executor, run_serial, signal_handled
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
-from .measures import MEASURES, ROBUST_METHODS
+from .measures import CAPPED, MEASURES, ROBUST_METHODS
 from .networks import network_axis, network_value
 from .rows import (AXES, DESIGN_AXES, MEASURE_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem,
                    check_network_axes, run_configuration)
@@ -91,9 +91,15 @@ class SweepTable(Result):
     def _configuration(self, row):
         return ", ".join(f"{k}={format_value(row.get(k))}" for k in self.axes if k in row)
 
+    def _measure_columns(self):
+        """The measures, each followed by its ``<name>_capped`` column where it has one
+        (:data:`lmi_ptc.studies.measures.CAPPED`)."""
+        return [c for m in self.measures for c in ([m, f"{m}_capped"] if m in CAPPED else [m])]
+
     def to_text(self):
-        """The rows as a plain-text table (axes, measures, failed, error)."""
-        header = list(self.axes) + list(self.measures) + ["failed", "error"]
+        """The rows as a plain-text table (axes, measures and their capped columns, failed,
+        error)."""
+        header = list(self.axes) + self._measure_columns() + ["failed", "error"]
         return format_table(header, [[format_value(r.get(k)) for k in header] for r in self.rows])
 
     def __iter__(self):
@@ -104,8 +110,8 @@ class SweepTable(Result):
 
     @property
     def columns(self):
-        return list(self.axes) + list(self.measures) + ["failed", "delta_theta_used", "time",
-                                                         "error", "retries"]
+        return list(self.axes) + self._measure_columns() + ["failed", "delta_theta_used", "time",
+                                                            "error", "retries"]
 
     def column(self, name):
         return [r.get(name) for r in self.rows]

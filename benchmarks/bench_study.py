@@ -8,8 +8,8 @@ real-loop design) are timed on a sample and extrapolated, unless ``--all`` runs 
 study too (hours).
 
 Usage: python benchmarks/bench_study.py [--all] [--workers 2] [--skip MEASURE ...]
-Saves benchmarks/results/study.{json,md} (with --skip: study_without_<names>.{json,md}, no
-empirical sample).
+Saves benchmarks/results/study.{json,md} (with --all: study_all.{json,md}; with --skip:
+study_without_<names>.{json,md}, no empirical sample).
 """
 
 import argparse
@@ -128,7 +128,9 @@ def main(argv=None):
                                     for r in errors[:10]]
     text = "\n".join(lines)
     print(text)
-    save("study" + ("_without_" + "_".join(args.skip) if args.skip else ""), text, meta, rows)
+    # --all is saved apart: bench_eigenbasis.py reads study.json for the certified measures' time
+    name = "study_all" if args.all else "study"
+    save(name + ("_without_" + "_".join(args.skip) if args.skip else ""), text, meta, rows)
     return 0
 
 

@@ -82,3 +82,16 @@ def test_an_adversarial_run_is_the_same_on_both_paths(designs, theta, monkeypatc
     assert (fast.stop_reason, fast.consensus) == (slow.stop_reason, slow.consensus)
     assert np.array_equal(fast.t, slow.t)
     assert np.abs(fast.x - slow.x).max() <= 1e-6 * np.abs(slow.x).max()
+
+
+def test_a_kernel_that_does_not_compile_falls_back_to_numpy(designs, monkeypatch):
+    """numba present but failing: a SimulationWarning, the numpy path, and no further tries."""
+    from lmi_ptc.exceptions import SimulationWarning
+
+    def broken(*args):
+        raise TypeError("no implementation")
+    monkeypatch.setattr(compiled, "_kernel", lambda name: broken)
+    monkeypatch.setattr(compiled, "ENABLED", True)
+    with pytest.warns(SimulationWarning, match="numpy path runs instead"):
+        loop = _loop(designs["output_feedback"], "output_feedback", ConstantSensitivity(1.0))
+    assert loop._compiled is None and compiled.ENABLED is False

@@ -3,7 +3,7 @@ names may change; tests and benchmarks may use it).
 
 The optional extra ``lmi_ptc[fast]`` installs numba. With it, :class:`ClosedLoop` evaluates
 ``dz/ds`` of a loop without the plant's F, in the agent-major layout, with a dense Laplacian
-(at most :data:`~lmi_ptc.tolerances.COMPILED_RHS_MAX` states), by :func:`rhs_kernel` instead
+(at most :data:`~lmi_ptc.tolerances.COMPILED_RHS_MAX` states), by ``_rhs_kernel`` instead
 of numpy: the same arithmetic as :meth:`ClosedLoop.rhs_into` (protocols (u_k_1)/(32), the
 observers (observer), the continuous adversary's ``theta_k = 1 + dtheta_k sign(g_k)`` of
 :class:`~lmi_ptc.simulation.AdversarialSensitivity` against the design's V), in one call of a
@@ -13,9 +13,11 @@ Without numba nothing changes (the numpy path runs; tests compare the two).
 """
 
 from importlib.util import find_spec
+import warnings
 
 import numpy as np
 
+from ..exceptions import SimulationWarning
 from ..tolerances import COMPILED_RHS_MAX
 
 __all__ = ["ENABLED", "available", "CompiledRHS"]
@@ -124,10 +126,22 @@ class CompiledRHS:
     def for_loop(loop):
         """A CompiledRHS for ``loop``, or None (numba absent or :data:`ENABLED` False, the plant's
         F, a sparse Laplacian, more than COMPILED_RHS_MAX states)."""
+        global ENABLED
         if (not ENABLED or loop.plant.F is not None or loop.size > COMPILED_RHS_MAX
                 or not isinstance(loop._lfull, np.ndarray)):
             return None
-        return CompiledRHS(loop)
+        try:
+            compiled = CompiledRHS(loop)
+            compiled.rhs_kernel(np.zeros(loop.size), np.empty(loop.size), 1.0, 1.0,
+                                *compiled.args, compiled.theta, compiled.adversarial,
+                                compiled.W, compiled.dev, compiled.smoothing)
+        except Exception as exc:   # numba present but unable to compile: the numpy path
+            ENABLED = False
+            warnings.warn(f"numba could not compile the closed loop's right-hand side "
+                          f"({type(exc).__name__}: {exc}); the numpy path runs instead",
+                          SimulationWarning, stacklevel=2)
+            return None
+        return compiled
 
     def adversary_theta(self, r, z):
         """The continuous adversary's theta (na,) at gain r and agent-major state z."""

@@ -14,8 +14,11 @@ Parts (``--part``, default all):
   enclosure of the spectrum beyond), and ``design_real_loop`` (Theorems 3 and 4) for 1000
   followers: time and peak memory, each row in a fresh process.
 * ``simulation``: the real-loop design of a ring (its box half the certified one) simulated on
-  the linear chains at the box's two corners (1000 followers) and under the adversary against its
-  own V (100 followers): consensus before T and ``check_lyapunov_decrease()``.
+  the linear chains at the box's two uniform corners and at a random corner (1000 followers),
+  under the continuous adversary against its own V (100 followers; smoothed by
+  ``smoothing=0.1``, within 10 % of the worst case, 1000 followers) and under the sampled one
+  (``SampledAdversarialSensitivity``, held over tau steps of 0.01: 100 and 1000 followers):
+  consensus before T and ``check_lyapunov_decrease()``.
 
 Usage: python benchmarks/bench_eigenbasis.py [--part agreement|scale|simulation]
 [--row-timeout 900]
@@ -138,7 +141,7 @@ def simulation_row(N, which):
     from lmi_ptc import design_real_loop
     from lmi_ptc.robust import certified_delta_theta
     from lmi_ptc.simulation import (AdversarialSensitivity, ConstantSensitivity, IntegratorChain,
-                                    simulate)
+                                    SampledAdversarialSensitivity, simulate)
     pb = problem("ring", N)
     box = 0.5 * certified_delta_theta(pb, profile="uniform", model="real",
                                       design=False).max_delta_theta
@@ -146,20 +149,29 @@ def simulation_row(N, which):
     d = design_real_loop(pb.replace(delta_theta=box), kappa_a=KAPPA_A)
     t1 = time.perf_counter()
     dev = np.concatenate([[0.0], d.delta_theta])
+    signs = np.concatenate([[0.0], np.random.default_rng(0).choice([-1.0, 1.0], size=N)])
     theta = {"corner+": ConstantSensitivity(1 + dev), "corner-": ConstantSensitivity(1 - dev),
-             "adversarial": AdversarialSensitivity()}[which]
+             "random corner": ConstantSensitivity(1 + signs * dev),
+             "adversarial": AdversarialSensitivity(),
+             "adversarial, smoothed 0.1": AdversarialSensitivity(smoothing=0.1),
+             "sampled adversary": SampledAdversarialSensitivity()}[which]
     x0 = np.vstack([np.zeros((1, 2)), np.c_[np.sin(np.arange(N)), np.cos(np.arange(N))]])
     r = simulate(d, IntegratorChain(2, N), x0=x0, theta=theta, t_end=pb.T, n_points=201)
     check = r.check_lyapunov_decrease()
     return {"box": box, "b": d.b, "design_certified": d.certified, "design_s": t1 - t0,
-            "simulation_s": time.perf_counter() - t1, "success": r.success,
+            "simulation_s": time.perf_counter() - t1, "method": r.info["method"].split(" (")[0],
+            "restarts": r.info["n_restarts"], "success": r.success,
             "consensus": r.consensus, "lyapunov_ok": check.ok, "stop": r.stop_reason,
             "error_final": r.metrics.get("tracking_error_final"), "peak_mb": peak_mb()}
 
 
 def run_simulation(rows, timeout):
-    for N, which in ((1000, "corner+"), (1000, "corner-"), (100, "adversarial"),
-                     (1000, "adversarial")):
+    # the continuous adversary of 1000 followers does not finish (it chatters: item 6 of the
+    # eigenbasis issue); smoothed (tanh, within 10 % of the worst case) it does, and the
+    # sampled one restarts LSODA at each of its 1381 holds
+    for N, which in ((1000, "corner+"), (1000, "corner-"), (1000, "random corner"),
+                     (100, "adversarial"), (100, "sampled adversary"),
+                     (1000, "sampled adversary"), (1000, "adversarial, smoothed 0.1")):
         key = {"part": "simulation", "graph": "ring", "N": N, "what": which}
         if find_row(rows, key):
             continue
@@ -294,7 +306,8 @@ SCALE_COLUMNS = [
 SIMULATION_COLUMNS = [
     ("graph", "l", _key("graph")), ("N", "r", _key("N")), ("theta", "l", _key("what")),
     ("box", "r", _num("box")), ("b", "r", _num("b")), ("design (s)", "r", _num("design_s", ".1f")),
-    ("simulation (s)", "r", _num("simulation_s", ".1f")), ("consensus", "l", _key("consensus")),
+    ("simulation (s)", "r", _num("simulation_s", ".1f")), ("method", "l", _key("method")),
+    ("restarts", "r", _key("restarts")), ("consensus", "l", _key("consensus")),
     ("Lyapunov check", "l", _key("lyapunov_ok")),
     ("final error", "r", _num("error_final", ".2e")), ("peak MB", "r", _num("peak_mb", ".0f")),
     ("error", "l", _error)]

@@ -312,8 +312,8 @@ class SampledAdversarialSensitivity(AdversarialSensitivity):
     At each hold time the maximizer ``theta_k = 1 + dtheta_k sign(g_k)`` of ``dV/dtau`` at the
     state of that instant is taken, and kept constant until the next hold time: an admissible,
     piecewise-constant theta of Assumption 2, so every certificate of the box must hold along
-    the run. It is the continuous adversary's sample-and-hold version (it tends to it as h -> 0
-    without the chattering that makes the continuous one slow to integrate), and the loop
+    the run. It is the continuous adversary's sample-and-hold version (closer to it as h
+    shrinks, without the chattering that makes the continuous one slow to integrate), and the loop
     between hold times is linear without F, so ``simulate(method="expm")`` propagates it exactly.
 
     Parameters
@@ -328,7 +328,7 @@ class SampledAdversarialSensitivity(AdversarialSensitivity):
     -----
     It is weaker than the continuous adversary, and is not a worst case: on the example's
     Theorem 3 design it lets the loop converge at boxes where the continuous one does not
-    (``docs/findings.md``, "The sampled adversary").
+    (``docs/findings.md`` 14).
     """
 
     piecewise_constant = True

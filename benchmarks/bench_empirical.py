@@ -1,0 +1,170 @@
+"""The empirical sensitivity limits (bisections of adversarial runs) with the right-hand side
+compiled by numba against the numpy path.
+
+Issue "Validation by simulation at study scale", item 1 and its target: Theorem 3's empirical
+limit within 3 s per row at N = 8, the real-loop design's within 1 s, with the same verdict at
+every bisection step as today's integrator on a reference set of 20 rows. The reference set:
+rings and stars of N = 4..8 followers (follower 1 pinned, the study's base problem: the
+example's K, G, rho, T = 2, a uniform box at its largest delta_theta), each with the Theorem 3
+design and the real-loop design of bench_study.py's study (c1 = 0.9, margin 0.1). Each row runs
+``empirical_delta_theta_limit`` in a fresh process per path: compiled (its compilation, cached
+on disk by numba, is not timed: a warm-up run precedes) and numpy
+(``lmi_ptc.simulation.compiled.ENABLED = False``).
+
+Usage: python benchmarks/bench_empirical.py [--resume] [--row-timeout 1800]
+Prints the table, saves benchmarks/results/empirical.{json,md} and its section of
+docs/benchmarks.md; rows are journaled to benchmarks/results/empirical_rows.jsonl.
+"""
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+from lmi_ptc._results import format_table
+
+from _results import (RESULTS, find_row, read_rows, replace_docs_section, run_in_fresh_process,
+                      run_meta, save, write_rows)
+
+SCRIPT = Path(__file__).name
+SECTION = "empirical limits"
+JOURNAL = RESULTS / "empirical_rows.jsonl"
+ROWS = [(graph, N, design) for graph in ("ring", "star") for N in (4, 5, 6, 7, 8)
+        for design in ("Theorem 3", "real loop")]
+TARGETS_S = {"Theorem 3": 3.0, "real loop": 1.0}
+
+
+def _design(graph, N, which):
+    from lmi_ptc.design import design_output_feedback
+    from lmi_ptc.examples import paper_problem
+    from lmi_ptc.robust import design_real_loop
+    from lmi_ptc.studies.measures import DEFAULT_DESIGN
+    from lmi_ptc.studies.rows import build_problem
+    pb = build_problem(paper_problem(), {"topology": graph, "N": N})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if which == "Theorem 3":
+            return design_output_feedback(pb, objective=DEFAULT_DESIGN["objective"],
+                                          strict=False, c1=0.9, kappa_a=DEFAULT_DESIGN["kappa_a"],
+                                          margin=0.1)
+        return design_real_loop(pb, kappa_a=DEFAULT_DESIGN["kappa_a"], strict=False)
+
+
+def row(graph, N, which, path):
+    """One design's empirical limit on one path ("compiled" or "numpy"), in a fresh process."""
+    from lmi_ptc.simulation import compiled
+    from lmi_ptc.studies import empirical_delta_theta_limit
+    design = _design(graph, N, which)
+    if path == "compiled":
+        if not compiled.available():
+            return {"b": float(design.b), "error": "numba is not installed"}
+        empirical_delta_theta_limit(design, max_runs=1)       # compiles (or loads the cache)
+    else:
+        compiled.ENABLED = False
+    t0 = time.perf_counter()
+    limit = empirical_delta_theta_limit(design)
+    return {"b": float(design.b), "time_s": time.perf_counter() - t0, "upper": limit.upper,
+            "runs": len(limit.log), "verdicts": [r["converged"] for r in limit.log]}
+
+
+def _merged(rows):
+    """One dict per (graph, N, design): the compiled and numpy rows side by side."""
+    out = {}
+    for r in rows:
+        key = (r["graph"], r["N"], r["design"])
+        m = out.setdefault(key, {"graph": key[0], "N": key[1], "design": key[2]})
+        m["b"] = r.get("b", m.get("b"))
+        for k in ("time_s", "upper", "runs", "verdicts", "error"):
+            if k in r:
+                m[f"{r['path']}_{k}"] = r[k]
+    for m in out.values():
+        if "compiled_verdicts" in m and "numpy_verdicts" in m:
+            m["same_verdicts"] = m["compiled_verdicts"] == m["numpy_verdicts"]
+    return list(out.values())
+
+
+def _table(rows):
+    cols = ["graph", "N", "design", "b", "runs", "numpy (s)", "compiled (s)", "speed-up",
+            "same verdicts", "upper (numpy)", "upper (compiled)", "error"]
+    body = []
+    for r in _merged(rows):
+        fast, slow = r.get("compiled_time_s"), r.get("numpy_time_s")
+        errors = "; ".join(f"{p}: {r[p + '_error']}" for p in ("compiled", "numpy")
+                           if r.get(p + "_error"))
+        body.append([r["graph"], r["N"], r["design"], f"{r.get('b', float('nan')):.4g}",
+                     r.get("numpy_runs", r.get("compiled_runs", "")),
+                     f"{slow:.1f}" if slow else "", f"{fast:.1f}" if fast else "",
+                     f"{slow / fast:.1f}" if fast and slow else "", r.get("same_verdicts", ""),
+                     f"{r['numpy_upper']:.4g}" if "numpy_upper" in r else "",
+                     f"{r['compiled_upper']:.4g}" if "compiled_upper" in r else "", errors])
+    return format_table(cols, body, markdown=True)
+
+
+def _targets(rows):
+    merged = _merged(rows)
+    lines = []
+    for which, target in TARGETS_S.items():
+        at8 = [r for r in merged if r["design"] == which and r["N"] == 8
+               and "compiled_time_s" in r]
+        worst = max((r["compiled_time_s"] for r in at8), default=float("nan"))
+        lines.append(f"- {which}, N = 8: compiled {worst:.1f} s per row at worst (target "
+                     f"{target:g} s): {'met' if worst <= target else 'not met'}")
+    done = [r for r in merged if "same_verdicts" in r]
+    same = sum(bool(r["same_verdicts"]) for r in done)
+    lines.append(f"- the same verdict at every bisection step: {same} of {len(done)} rows "
+                 f"compared (of {len(ROWS)} in the reference set)")
+    return "\n".join(lines)
+
+
+def _legacy(rows):
+    """Rows journaled by the first version of this script (both paths in one row) split into
+    one row per path."""
+    out = []
+    for r in rows:
+        if "path" in r:
+            out.append(r)
+            continue
+        key = {k: r[k] for k in ("graph", "N", "design")}
+        for path in ("compiled", "numpy"):
+            if f"{path}_s" in r:
+                out.append(dict(key, path=path, b=r.get("b"), time_s=r[f"{path}_s"],
+                                upper=r[f"{path}_upper"], runs=r.get("runs"),
+                                verdicts=r[f"{path}_verdicts"]))
+        if "error" in r:
+            out.append(dict(key, path="numpy", error=r["error"]))
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--row-timeout", type=float, default=1800.0)
+    args = parser.parse_args(argv)
+    rows = _legacy(read_rows(JOURNAL, args.resume))
+    for graph, N, which in ROWS:
+        for path in ("compiled", "numpy"):
+            key = {"graph": graph, "N": N, "design": which, "path": path}
+            if find_row(rows, key):
+                continue
+            r = dict(key, **run_in_fresh_process(row, graph, N, which, path,
+                                                 timeout=args.row_timeout))
+            rows.append(r)
+            write_rows(JOURNAL, rows)
+            print(f"  {key}: {r.get('time_s')} s, upper {r.get('upper')} {r.get('error', '')}",
+                  flush=True)
+    meta = run_meta()
+    section = "\n".join([
+        "## Empirical limits: the compiled right-hand side", "",
+        f"{meta['date']}; {meta['machine']}. `python benchmarks/{SCRIPT}`: "
+        "`empirical_delta_theta_limit` (bisection of runs under the continuous adversary, LSODA) "
+        "with the right-hand side compiled by numba (the extra `lmi_ptc[fast]`) and with the "
+        "numpy path, on rings and stars of 4 to 8 followers.", "", "### Targets", "",
+        _targets(rows), "", _table(rows)])
+    print(section)
+    save("empirical", section, meta, rows)
+    replace_docs_section(SECTION, SCRIPT, section)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -267,7 +267,9 @@ def test_divergence_stops_at_the_last_finite_sample():
     early = scale < 1e20    # beyond, LSODA's relative error grows with the state (1e-4 at 1e60)
     assert early.sum() > 100
     err = np.abs(mine - theirs).max(axis=(1, 2))
-    assert np.all(err[early] <= 1e-6 * scale[early])
+    # LSODA's own error on this diverging loop: 7e-8 of the state with the numpy right-hand
+    # side, 2e-6 with the compiled one (the same function to 4e-16; the steps differ)
+    assert np.all(err[early] <= 1e-5 * scale[early])
     assert np.abs(run.x[-1]).max() <= lmi_ptc.tolerances.DIVERGENCE_LIMIT
     # one "step" per sample interval propagated, no LU decomposition
     assert run.info["n_steps"] == run.t.size - 1 and run.info["nlu"] == 0

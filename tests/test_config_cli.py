@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lmi_ptc import ConfigError
@@ -390,3 +391,23 @@ def test_a_full_disk_while_writing_the_outputs_names_the_file(tmp_path, capsys, 
     monkeypatch.undo()          # space freed: --resume writes the outputs from the journal
     assert main(["sweep", str(cfg), "--out", str(out), "--quiet", "--resume"]) == 0
     assert (out / "table.csv").exists() and "(1 from the journal)" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_the_random_graph_study_makes_the_aggregated_figure(tmp_path, capsys, strict_json):
+    """examples/study_random_graphs.toml: one sweep of 35 rows (five random graphs per N,
+    N = 4..10); its allowable-versus-N figure draws the mean over the seeds of the pencil bound,
+    (33)'s direct LMI and the real loop's, with bars of their range, ordered at every N as the
+    certificates are nested (real loop >= (33)'s direct LMI >= the paper's bound)."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(EXAMPLES / "study_random_graphs.toml"), "--out", str(out),
+                 "--quiet"]) == 0
+    rows = strict_json((out / "table.json").read_text())["rows"]
+    assert len(rows) == 35 and all(r["error"] is None for r in rows)
+    assert (out / "allowable_vs_N.png").stat().st_size > 10_000
+    for N in range(4, 11):
+        at_n = [r for r in rows if r["N"] == N]
+        assert len({r["seed"] for r in at_n}) == 5
+        means = [np.mean([r[m] for r in at_n])
+                 for m in ("allowable_frobenius", "direct_lmi", "direct_lmi_real")]
+        assert means[0] < means[1] < means[2]

@@ -116,31 +116,12 @@ def _targets(rows):
     return "\n".join(lines)
 
 
-def _legacy(rows):
-    """Rows journaled by the first version of this script (both paths in one row) split into
-    one row per path."""
-    out = []
-    for r in rows:
-        if "path" in r:
-            out.append(r)
-            continue
-        key = {k: r[k] for k in ("graph", "N", "design")}
-        for path in ("compiled", "numpy"):
-            if f"{path}_s" in r:
-                out.append(dict(key, path=path, b=r.get("b"), time_s=r[f"{path}_s"],
-                                upper=r[f"{path}_upper"], runs=r.get("runs"),
-                                verdicts=r[f"{path}_verdicts"]))
-        if "error" in r:
-            out.append(dict(key, path="numpy", error=r["error"]))
-    return out
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--row-timeout", type=float, default=1800.0)
     args = parser.parse_args(argv)
-    rows = _legacy(read_rows(JOURNAL, args.resume))
+    rows = read_rows(JOURNAL, args.resume)
     for graph, N, which in ROWS:
         for path in ("compiled", "numpy"):
             key = {"graph": graph, "N": N, "design": which, "path": path}

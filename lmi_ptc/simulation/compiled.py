@@ -132,9 +132,7 @@ class CompiledRHS:
             return None
         try:
             compiled = CompiledRHS(loop)
-            compiled.rhs_kernel(np.zeros(loop.size), np.empty(loop.size), 1.0, 1.0,
-                                *compiled.args, compiled.theta, compiled.adversarial,
-                                compiled.W, compiled.dev, compiled.smoothing)
+            compiled._evaluate(np.zeros(loop.size), np.empty(loop.size), 1.0, 1.0)   # compiles
         except Exception as exc:   # numba present but unable to compile: the numpy path
             ENABLED = False
             warnings.warn(f"numba could not compile the closed loop's right-hand side "
@@ -153,6 +151,10 @@ class CompiledRHS:
     def __call__(self, t, r, sigma, z, out):
         if self.loop.observer and not self.adversarial:
             self.theta[:] = self.loop.theta_at(t)
+        return self._evaluate(z, out, r, sigma)
+
+    def _evaluate(self, z, out, r, sigma):
+        """The kernel at the current theta (the adversary's, when adversarial, chosen in it)."""
         self.rhs_kernel(z, out, r, sigma, *self.args, self.theta, self.adversarial, self.W,
                         self.dev, self.smoothing)
         return out

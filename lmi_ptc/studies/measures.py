@@ -20,8 +20,8 @@ from ..design.certificates import holds
 from ..tolerances import REAL_B_FLOOR
 from .empirical import default_x0, empirical_delta_theta_limit
 
-__all__ = ["MEASURES", "MEASURE_INFO", "CAPPED", "DEFAULT_DESIGN", "ROBUST_METHODS",
-           "robust_method_for", "clear_problem_cache"]
+__all__ = ["MEASURES", "MEASURE_INFO", "CAPPED", "capped_column", "DEFAULT_DESIGN",
+           "ROBUST_METHODS", "robust_method_for", "clear_problem_cache"]
 
 #: The options of a row that no axis sets: the Theorem 3 design's and the direct LMI's form.
 DEFAULT_DESIGN = {"c1": 0.9, "kappa_a": 0.001, "margin": 0.1, "objective": "allowable",
@@ -253,11 +253,16 @@ MEASURES = {
 
 
 
+def capped_column(name):
+    """The table column that says whether measure ``name`` is capped (:data:`CAPPED`)."""
+    return f"{name}_capped"
+
+
 #: name -> function(context) -> bool for the measures whose value can be the end of their search
-#: range rather than a limit: the row's column ``<name>_capped`` (figures mark those points).
-#: The direct LMIs and the constant-theta limits are capped when every trial up to
-#: ``delta_theta -> 1`` (the end of the allowed range) passed; the empirical limits (inf) when
-#: the first trial, at ``upper_start``, converged.
+#: range rather than a limit: the row's column ``capped_column(name)`` (figures mark those
+#: points). The direct LMIs and the constant-theta limits are capped as their results say
+#: (``capped``: no failure before ``delta_theta -> 1``, the end of the allowed range); the
+#: empirical limits (inf) when the first trial, at ``upper_start``, converged.
 CAPPED = {
     "direct_lmi": lambda ctx: bool(_direct_lmi(ctx, "paper").capped),
     "direct_lmi_real": lambda ctx: bool(_direct_lmi(ctx, "real").capped),

@@ -19,7 +19,7 @@ from .._plotting import distinct_colors, set_log_axis
 from .._results import format_value
 from ..exceptions import ConfigError
 from ..tolerances import COINCIDE_RTOL, LOG_SPAN
-from .measures import MEASURE_INFO, MEASURE_MODEL
+from .measures import MEASURE_INFO, MEASURE_MODEL, capped_column
 
 __all__ = ["plot_sweep", "plot_allowable_vs_n", "AGGREGATES", "SPREADS"]
 
@@ -341,7 +341,7 @@ def _reason(row, name, value, on_log):
 def _mark_capped(ax, rows, x, m, logs, color, labelled):
     """Mark the rows whose ``m`` is capped (column ``<m>_capped``) by :data:`CAPPED_MARKER`, one
     point per row; True when there was one. The first mark of a figure is in the legend."""
-    capped = [r for r in rows if r.get(f"{m}_capped")]
+    capped = [r for r in rows if r.get(capped_column(m))]
     pts = _points(capped, x, m, *logs, {})
     if not pts:
         return False

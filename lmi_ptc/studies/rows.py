@@ -16,7 +16,7 @@ from .._validation import (dense_memory, follower_indices, nonnegative_real, pos
                            probability)
 from ..exceptions import ModelError
 from ..model import Network
-from .measures import CAPPED, DEFAULT_DESIGN, MEASURES
+from .measures import CAPPED, DEFAULT_DESIGN, MEASURES, capped_column
 from .networks import network_name, network_of
 
 __all__ = ["AXES", "NETWORK_AXES", "PROBLEM_AXES", "DESIGN_AXES", "MEASURE_AXES", "TOPOLOGIES",
@@ -174,13 +174,13 @@ def run_configuration(base, config, measures):
         for name in measures:
             row[name] = to_plain(MEASURES[name](ctx))
             if name in CAPPED:
-                row[f"{name}_capped"] = CAPPED[name](ctx)
+                row[capped_column(name)] = CAPPED[name](ctx)
         row["error"] = None
     except Exception as exc:  # a failed configuration is a row, not a crash
         for name in measures:
             row.setdefault(name, None)
             if name in CAPPED:
-                row.setdefault(f"{name}_capped", None)
+                row.setdefault(capped_column(name), None)
         row["error"] = f"{type(exc).__name__}: {exc}"
     design = ctx.get("design")
     row["failed"] = None if design is None else "; ".join(design.failed)

@@ -44,7 +44,7 @@ from ..exceptions import ModelError, SweepInterrupted
 from ..tolerances import SWEEP_MAX_ROWS
 from .executors import Collector, run_local_pool, run_on_executor, run_serial, signal_handled
 from .journal import JOURNAL_FORMAT, fingerprint, open_journal, read_journal
-from .measures import CAPPED, MEASURES, ROBUST_METHODS
+from .measures import CAPPED, MEASURES, ROBUST_METHODS, capped_column
 from .networks import network_axis, network_value
 from .rows import (AXES, DESIGN_AXES, MEASURE_AXES, NETWORK_AXES, PROBLEM_AXES, build_problem,
                    check_network_axes, run_configuration)
@@ -94,7 +94,8 @@ class SweepTable(Result):
     def _measure_columns(self):
         """The measures, each followed by its ``<name>_capped`` column where it has one
         (:data:`lmi_ptc.studies.measures.CAPPED`)."""
-        return [c for m in self.measures for c in ([m, f"{m}_capped"] if m in CAPPED else [m])]
+        return [c for m in self.measures
+                for c in ([m, capped_column(m)] if m in CAPPED else [m])]
 
     def to_text(self):
         """The rows as a plain-text table (axes, measures and their capped columns, failed,

@@ -31,7 +31,7 @@ documented as internal (``simulation.closed_loop``, ``simulation.integrators``,
 
 from ._lazy import lazy_names
 from .exceptions import (ConfigError, ExecutorError, GraphError, InfeasibleError, JournalError,
-                         LmiPtcError, MemoryBudgetError, ModelError, NotCertifiedError,
+                         LmiPtcError, LoadError, MemoryBudgetError, ModelError, NotCertifiedError,
                          NotHurwitzError, PencilError, SensitivityError, SimulationWarning,
                          SolverError, SweepInterrupted)
 
@@ -39,7 +39,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "provenance",
-    "Network", "ConsensusProblem", "to_json", "from_json",
+    "Network", "ConsensusProblem", "to_json", "from_json", "save", "load",
     "SynthesisResult", "synthesize_output_feedback", "synthesize_state_feedback",
     "OutputFeedbackDesign", "StateFeedbackDesign", "PracticalDesign",
     "design_output_feedback", "design_state_feedback", "design_practical",
@@ -50,14 +50,14 @@ __all__ = [
     "conservatism_table", "design_real_loop", "codesign",
     "LmiPtcError", "ModelError", "GraphError", "NotHurwitzError", "SensitivityError",
     "PencilError", "SolverError", "InfeasibleError", "NotCertifiedError", "ConfigError",
-    "JournalError", "ExecutorError", "SweepInterrupted", "MemoryBudgetError",
+    "JournalError", "LoadError", "ExecutorError", "SweepInterrupted", "MemoryBudgetError",
 ]
 
 #: Where each public name lives; it is imported on first use (PEP 562), so that
 #: ``import lmi_ptc`` and ``lmi-ptc --help`` load neither cvxpy nor scipy nor matplotlib.
 _LAZY = {
     "provenance": "._provenance",
-    "to_json": "._results", "from_json": "._results",
+    "to_json": "._results", "from_json": "._results", "save": "._results", "load": "._results",
     "Network": ".model", "ConsensusProblem": ".model",
     "SynthesisResult": ".synthesis", "synthesize_output_feedback": ".synthesis",
     "synthesize_state_feedback": ".synthesis",

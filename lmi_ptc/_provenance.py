@@ -9,6 +9,7 @@ traced to the code and the solver that computed it. It imports none of the packa
 from datetime import datetime, timezone
 from functools import lru_cache
 from importlib import metadata
+import json
 import os
 from pathlib import Path
 import platform
@@ -42,16 +43,31 @@ def _git(*args):
     return done.stdout.strip() if done.returncode == 0 else None
 
 
+#: Written by the build (setup.py) into an installed package: the commit it was built from.
+BUILD_COMMIT_FILE = _PACKAGE / "_build_commit.json"
+
+
+def _build_commit():
+    """``(commit, dirty, "build")`` recorded by the build, ``(None, None, None)`` without one."""
+    try:
+        record = json.loads(BUILD_COMMIT_FILE.read_text())
+        return record["git_commit"], record["git_dirty"], "build"
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, None, None
+
+
 @lru_cache(maxsize=1)
 def _git_state():
-    """``(commit, dirty)`` of the checkout holding this package, ``(None, None)`` when the
-    package is not in one (an installed wheel inside some other repository does not count)."""
+    """``(commit, dirty, source)`` of this package: from git when the package runs from its
+    checkout (``source = "checkout"``), else as the build recorded it (``"build"``: an install
+    by ``pip install .``), else ``(None, None, None)``. A wheel installed inside some other
+    repository does not take that repository's commit."""
     top = _git("rev-parse", "--show-toplevel")
     if not top or Path(top).resolve() != _PACKAGE.parent:
-        return None, None
+        return _build_commit()
     commit = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no")
-    return commit, (None if status is None else bool(status))
+    return commit, (None if status is None else bool(status)), "checkout"
 
 
 def provenance():
@@ -60,9 +76,11 @@ def provenance():
     Returns
     -------
     dict
-        ``lmi_ptc`` (the toolbox's version), ``git_commit`` and ``git_dirty`` (the commit of the
-        checkout the package runs from and whether tracked files differ from it; None when the
-        package is not in a git checkout or git is unavailable), ``python``, the version of each
+        ``lmi_ptc`` (the toolbox's version), ``git_commit`` and ``git_dirty`` (the commit the
+        package runs from and whether tracked files differed from it), ``git_source``
+        (``"checkout"``: asked of git, the package running from its checkout; ``"build"``:
+        recorded when the package was built by ``pip install .``; None, with the commit, when
+        neither is known), ``python``, the version of each
         of :data:`DEPENDENCIES` (None when not installed), ``machine`` (architecture, cores,
         platform) and ``date`` (UTC, ISO 8601).
 
@@ -73,8 +91,8 @@ def provenance():
     ['clarabel', 'cvxpy', 'date']
     """
     from . import __version__
-    commit, dirty = _git_state()
-    return {"lmi_ptc": __version__, "git_commit": commit, "git_dirty": dirty,
+    commit, dirty, source = _git_state()
+    return {"lmi_ptc": __version__, "git_commit": commit, "git_dirty": dirty, "git_source": source,
             "python": platform.python_version(),
             **{name: _version(name) for name in DEPENDENCIES},
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.platform()}",

@@ -37,7 +37,10 @@ in seconds (the example is small) and reports nothing.
 
 Every JSON output (``--json``, ``table.json``, the journal's header) carries ``"provenance"``,
 :func:`lmi_ptc.provenance`: the toolbox's version and git commit, its dependencies' versions,
-the machine and the date. Followers are numbered 1..N in everything printed, the leader 0.
+the machine and the date. The JSON of ``design --json``, ``codesign --json`` and ``table.json``
+is the result as :func:`lmi_ptc.to_json` saves it: :func:`lmi_ptc.load` (or
+:func:`lmi_ptc.from_json`) returns the design, the co-design or the sweep table itself. Followers
+are numbered 1..N in everything printed, the leader 0.
 
 Bad input (a configuration, an option, an output path that cannot be written) ends with exit
 status 2 and a one-line reason on stderr, and output paths are checked before any work starts;
@@ -85,19 +88,20 @@ def __dir__():
     return sorted(set(globals()) | {"format_table"})
 
 
-def _json_text(value):
-    """Strict JSON (non-finite numbers as null with a reason: lmi_ptc._results), with the
-    provenance of the result (:func:`lmi_ptc.provenance`) when ``value`` is a dict."""
+def _json_text(value, matrices=True):
+    """Strict JSON (non-finite numbers as null with a reason: lmi_ptc._results) with the
+    provenance of the result (:func:`lmi_ptc.provenance`): a result as :func:`lmi_ptc.to_json`
+    saves it (``lmi_ptc.load`` returns it), a dict with ``"provenance"`` added."""
     from ._provenance import provenance
     from ._results import to_json
     if isinstance(value, dict):
         value = {**value, "provenance": provenance()}
-    return to_json(value)
+    return to_json(value, matrices=matrices)
 
 
-def _print_json(value):
+def _print_json(value, matrices=True):
     """:func:`_json_text` on stdout."""
-    print(_json_text(value))
+    print(_json_text(value, matrices))
 
 
 class ProgressLines:
@@ -213,11 +217,11 @@ def _cmd_design(args):
         design = design_from_config(config, progress=_progress(args.progress, "design"))
     except NotCertifiedError as exc:
         if args.json:
-            _print_json({"certified": False, "error": str(exc),
-                         "design": exc.design.to_dict(matrices=False) if exc.design else None})
+            _print_json({"certified": False, "error": str(exc), "design": exc.design},
+                        matrices=False)
         raise
     if args.json:
-        _print_json(design.to_dict(matrices=args.matrices))
+        _print_json(design, matrices=args.matrices)
         return 0
     pb = design.problem
     print(f"{type(design).__name__} for {pb.N} followers, n = {pb.n}, T = {pb.T:g}")
@@ -263,7 +267,7 @@ def _cmd_codesign(args):
     if figure:
         result.plot().savefig(figure, dpi=110)
     if args.json:
-        _print_json(result.to_dict(matrices=args.matrices))
+        _print_json(result, matrices=args.matrices)
         return 0
     print(result.summary())
     if figure:
@@ -491,7 +495,7 @@ def _write_sweep_outputs(table, out, config, grid, measures):
     outputs = _sweep_outputs(config, grid, measures)
     names = sorted(set(_manifest_files(out)) | {name for name, _, _ in outputs})
     (out / SWEEP_MANIFEST).write_text(_json_text({"lmi_ptc_sweep_outputs": names}))
-    table_json = _json_text(table.to_dict())   # the table (SweepTable.to_dict) and its origin
+    table_json = _json_text(table)   # the table as lmi_ptc.load reads it, and its origin
     style = _plot_style(config.get("plots", {}))
     for name, y, x in outputs:
         path = out / name

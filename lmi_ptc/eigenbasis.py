@@ -302,6 +302,16 @@ class EigenbasisMatrix:
         out = out.reshape(self.shape)
         return 0.5 * (out + out.T)
 
+    @classmethod
+    def from_dict(cls, data, network):
+        """The matrix of a :meth:`to_dict` dict over ``network`` (which the dict does not hold:
+        a saved result holds it in its problem)."""
+        if network is None or data.get("N") != network.N:
+            raise ValueError(f"an eigenbasis matrix of N = {data.get('N')} followers needs its "
+                             f"network; got {network!r}")
+        return cls(network, data["n"], data["pieces"], data["blocks"],
+                   blocks_hi=data.get("blocks_hi"))
+
     def to_dict(self):
         out = {"N": self.N, "n": self.n, "pieces": self.pieces.tolist(),
                "blocks": self.blocks.tolist()}

@@ -19,6 +19,7 @@ __all__ = [
     "NotCertifiedError",
     "ConfigError",
     "JournalError",
+    "LoadError",
     "ExecutorError",
     "SweepInterrupted",
     "SimulationWarning",
@@ -120,6 +121,12 @@ class ConfigError(LmiPtcError, ValueError):
 class JournalError(LmiPtcError, ValueError):
     """A sweep journal cannot be used: it belongs to another study (another fingerprint), it is
     not a sweep journal, or it exists and neither resuming nor overwriting was asked for."""
+
+
+class LoadError(LmiPtcError, ValueError):
+    """A saved result cannot be loaded back (:func:`lmi_ptc.from_json`, :func:`lmi_ptc.load`):
+    its type is not one the toolbox saves, a field is missing or unknown, or a saved object does
+    not rebuild (the message names the type and the field)."""
 
 
 class ExecutorError(LmiPtcError, RuntimeError):

@@ -970,6 +970,22 @@ class ConsensusProblem:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
+    @classmethod
+    def from_dict(cls, data):
+        """The problem of a :meth:`to_dict` dict (validated as any problem).
+
+        Raises
+        ------
+        ModelError
+            Keys other than :meth:`to_dict`'s, or a value the problem refuses.
+        """
+        keys = sorted(data) if isinstance(data, dict) else None
+        expected = ["G", "K", "T", "delta_theta", "n", "network", "rho"]
+        if keys != expected:
+            raise ModelError(f"a problem dict has the keys {expected} (ConsensusProblem.to_dict); "
+                             f"got {keys if keys is not None else data!r}")
+        return cls(**{**data, "network": Network.from_dict(data["network"])})
+
     def to_dict(self):
         return {
             "n": self.n,

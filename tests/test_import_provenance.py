@@ -69,7 +69,7 @@ def test_provenance_names_versions_commit_machine_date():
                           text=True, check=False)
     if head.returncode == 0:
         assert record["git_commit"] == head.stdout.strip()
-        assert isinstance(record["git_dirty"], bool)
+        assert isinstance(record["git_dirty"], bool) and record["git_source"] == "checkout"
     json.loads(lmi_ptc.to_json(record))
 
 
@@ -83,6 +83,41 @@ def test_provenance_without_git_is_none_not_an_error(env):
                           env=environ, timeout=120, check=True)
     assert json.loads(done.stdout) == [None, None, lmi_ptc.__version__]
     assert done.stderr == ""
+
+
+def test_the_build_records_the_commit_for_an_installed_package(tmp_path):
+    """``pip install .`` runs setup.py's build_py, which writes the checkout's commit into the
+    built package (where provenance cannot ask git)."""
+    pytest.importorskip("setuptools")
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
+                          text=True, check=False)
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(tmp_path)],
+                   cwd=ROOT, capture_output=True, text=True, timeout=120, check=True)
+    record = json.loads((tmp_path / "lmi_ptc" / "_build_commit.json").read_text())
+    assert record["git_commit"] == head.stdout.strip() and isinstance(record["git_dirty"], bool)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('{"git_commit": "abc123", "git_dirty": false}', ("abc123", False, "build")),
+    ("not json", (None, None, None)),
+    (None, (None, None, None)),
+], ids=["recorded", "malformed", "absent"])
+def test_provenance_outside_a_checkout_reads_the_build_record(text, expected, tmp_path,
+                                                              monkeypatch):
+    from lmi_ptc import _provenance
+    record = tmp_path / "_build_commit.json"
+    if text is not None:
+        record.write_text(text)
+    monkeypatch.setattr(_provenance, "BUILD_COMMIT_FILE", record)
+    monkeypatch.setattr(_provenance, "_git", lambda *args: None)   # as outside a checkout
+    _provenance._git_state.cache_clear()
+    try:
+        got = provenance()
+    finally:
+        _provenance._git_state.cache_clear()
+    assert (got["git_commit"], got["git_dirty"], got["git_source"]) == expected
 
 
 def test_version_is_one_number_everywhere(capsys):
@@ -172,7 +207,8 @@ def test_sweep_toml_executor_is_checked_too(tmp_path, capsys):
     path = tmp_path / "study.toml"
     path.write_text(STUDY.replace('"process"', '"threads"'))
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
-    assert '[sweep] executor must be "process", "serial" or "dask://HOST:PORT"' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert '[sweep] executor must be "process", "serial" or "dask://HOST:PORT"' in err
 
 
 def test_sweep_dask_without_dask_is_one_line(study, tmp_path, capsys, monkeypatch):

@@ -122,7 +122,7 @@ def test_to_dict_round_trips_both_forms(strict_json):
     assert all(i < j for i, j, _ in d_large["edges"])
     for net, d in ((small, d_small), (large, d_large)):
         again = Network.from_dict(strict_json(to_json(d)))
-        assert again == net and Network.from_dict(from_json(to_json(net))) == net
+        assert again == net and from_json(to_json(net)) == net   # a saved network loads as one
 
 
 def test_from_dict_refuses_bad_edge_lists():

@@ -122,9 +122,10 @@ class SweepTable(Result):
                 "rows": [dict(r) for r in self.rows]}
 
     def to_json(self, path=None):
-        """The table as strict JSON (a non-finite value is null with a ``<name>_reason`` key:
-        :func:`lmi_ptc._results.to_json`), written to ``path`` when given; returns the text."""
-        text = to_json(self.to_dict())
+        """The table as :func:`lmi_ptc.to_json` saves it (strict JSON, with its provenance;
+        :func:`lmi_ptc.from_json` returns the table), written to ``path`` when given; returns the
+        text."""
+        text = to_json(self)
         if path is not None:
             with open(path, "w") as fh:
                 fh.write(text)

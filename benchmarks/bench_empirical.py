@@ -7,11 +7,17 @@ every bisection step as today's integrator on a reference set of 20 rows. The re
 rings and stars of N = 4..8 followers (follower 1 pinned, the study's base problem: the
 example's K, G, rho, T = 2, a uniform box at its largest delta_theta), each with the Theorem 3
 design and the real-loop design of bench_study.py's study (c1 = 0.9, margin 0.1). Each row runs
-``empirical_delta_theta_limit`` in a fresh process per path: compiled (its compilation, cached
-on disk by numba, is not timed: a warm-up run precedes) and numpy
-(``lmi_ptc.simulation.compiled.ENABLED = False``).
+``empirical_delta_theta_limit`` in a fresh process per path: compiled (``method="LSODA"``, with
+the right-hand side compiled by numba; its compilation, cached on disk by numba, is not timed:
+a warm-up run precedes, timed apart as ``warmup_s``), numpy
+(``lmi_ptc.simulation.compiled.ENABLED = False``) and dopri (``method="dopri"``: the explicit
+Dormand-Prince pair whose whole step loop is compiled with the right-hand side,
+lmi_ptc.simulation.dopri; warm-up as for compiled; the limit's default since it matched). The
+verdicts of each bisection step are compared with the numpy path's and, for dopri, with the
+compiled path's.
 
 Usage: python benchmarks/bench_empirical.py [--resume] [--row-timeout 1800]
+       [--paths compiled,numpy,dopri]
 Prints the table, saves benchmarks/results/empirical.{json,md} and its section of
 docs/benchmarks.md; rows are journaled to benchmarks/results/empirical_rows.jsonl.
 """
@@ -32,6 +38,7 @@ JOURNAL = RESULTS / "empirical_rows.jsonl"
 ROWS = [(graph, N, design) for graph in ("ring", "star") for N in (4, 5, 6, 7, 8)
         for design in ("Theorem 3", "real loop")]
 TARGETS_S = {"Theorem 3": 3.0, "real loop": 1.0}
+PATHS = ("compiled", "numpy", "dopri")
 
 
 def _design(graph, N, which):
@@ -51,20 +58,27 @@ def _design(graph, N, which):
 
 
 def row(graph, N, which, path):
-    """One design's empirical limit on one path ("compiled" or "numpy"), in a fresh process."""
+    """One design's empirical limit on one path ("compiled", "numpy" or "dopri"), in a fresh
+    process."""
     from lmi_ptc.simulation import compiled
     from lmi_ptc.studies import empirical_delta_theta_limit
     design = _design(graph, N, which)
-    if path == "compiled":
+    method = "dopri" if path == "dopri" else "LSODA"   # the limit's "auto" is dopri now
+    warmup = None
+    if path in ("compiled", "dopri"):
         if not compiled.available():
             return {"b": float(design.b), "error": "numba is not installed"}
-        empirical_delta_theta_limit(design, max_runs=1)       # compiles (or loads the cache)
+        t0 = time.perf_counter()
+        empirical_delta_theta_limit(design, max_runs=1, method=method)   # compiles or loads
+        warmup = time.perf_counter() - t0
     else:
         compiled.ENABLED = False
     t0 = time.perf_counter()
-    limit = empirical_delta_theta_limit(design)
-    return {"b": float(design.b), "time_s": time.perf_counter() - t0, "upper": limit.upper,
-            "runs": len(limit.log), "verdicts": [r["converged"] for r in limit.log]}
+    limit = empirical_delta_theta_limit(design, method=method)
+    return {"b": float(design.b), "time_s": time.perf_counter() - t0, "warmup_s": warmup,
+            "upper": limit.upper, "runs": len(limit.log),
+            "verdicts": [r["converged"] for r in limit.log],
+            "ratios": [r["error_ratio"] for r in limit.log]}
 
 
 def _merged(rows):
@@ -74,45 +88,59 @@ def _merged(rows):
         key = (r["graph"], r["N"], r["design"])
         m = out.setdefault(key, {"graph": key[0], "N": key[1], "design": key[2]})
         m["b"] = r.get("b", m.get("b"))
-        for k in ("time_s", "upper", "runs", "verdicts", "error"):
+        for k in ("time_s", "warmup_s", "upper", "runs", "verdicts", "error"):
             if k in r:
                 m[f"{r['path']}_{k}"] = r[k]
     for m in out.values():
         if "compiled_verdicts" in m and "numpy_verdicts" in m:
             m["same_verdicts"] = m["compiled_verdicts"] == m["numpy_verdicts"]
+        if "dopri_verdicts" in m and "compiled_verdicts" in m:
+            m["dopri_same_verdicts"] = m["dopri_verdicts"] == m["compiled_verdicts"]
     return list(out.values())
 
 
 def _table(rows):
     cols = ["graph", "N", "design", "b", "runs", "numpy (s)", "compiled (s)", "speed-up",
-            "same verdicts", "upper (numpy)", "upper (compiled)", "error"]
+            "same verdicts", "dopri (s)", "dopri warm-up (s)", "dopri same verdicts as compiled",
+            "upper (numpy)", "upper (compiled)", "upper (dopri)", "error"]
+
+    def seconds(value):
+        return f"{value:.2f}" if value else ""
+
     body = []
     for r in _merged(rows):
         fast, slow = r.get("compiled_time_s"), r.get("numpy_time_s")
-        errors = "; ".join(f"{p}: {r[p + '_error']}" for p in ("compiled", "numpy")
-                           if r.get(p + "_error"))
+        errors = "; ".join(f"{p}: {r[p + '_error']}" for p in PATHS if r.get(p + "_error"))
         body.append([r["graph"], r["N"], r["design"], f"{r.get('b', float('nan')):.4g}",
                      r.get("numpy_runs", r.get("compiled_runs", "")),
                      f"{slow:.1f}" if slow else "", f"{fast:.1f}" if fast else "",
                      f"{slow / fast:.1f}" if fast and slow else "", r.get("same_verdicts", ""),
-                     f"{r['numpy_upper']:.4g}" if "numpy_upper" in r else "",
-                     f"{r['compiled_upper']:.4g}" if "compiled_upper" in r else "", errors])
+                     seconds(r.get("dopri_time_s")), seconds(r.get("dopri_warmup_s")),
+                     r.get("dopri_same_verdicts", "")]
+                    + [f"{r[p + '_upper']:.4g}" if p + "_upper" in r else ""
+                       for p in ("numpy", "compiled", "dopri")]
+                    + [errors])
     return format_table(cols, body, markdown=True)
 
 
 def _targets(rows):
     merged = _merged(rows)
     lines = []
-    for which, target in TARGETS_S.items():
-        at8 = [r for r in merged if r["design"] == which and r["N"] == 8
-               and "compiled_time_s" in r]
-        worst = max((r["compiled_time_s"] for r in at8), default=float("nan"))
-        lines.append(f"- {which}, N = 8: compiled {worst:.1f} s per row at worst (target "
-                     f"{target:g} s): {'met' if worst <= target else 'not met'}")
-    done = [r for r in merged if "same_verdicts" in r]
-    same = sum(bool(r["same_verdicts"]) for r in done)
-    lines.append(f"- the same verdict at every bisection step: {same} of {len(done)} rows "
-                 f"compared (of {len(ROWS)} in the reference set)")
+    for path in ("compiled", "dopri"):
+        for which, target in TARGETS_S.items():
+            at8 = [r for r in merged if r["design"] == which and r["N"] == 8
+                   and f"{path}_time_s" in r]
+            if not at8:
+                continue
+            worst = max(r[f"{path}_time_s"] for r in at8)
+            lines.append(f"- {which}, N = 8: {path} {worst:.1f} s per row at worst (target "
+                         f"{target:g} s): {'met' if worst <= target else 'not met'}")
+    for key, what in (("same_verdicts", "compiled against numpy"),
+                      ("dopri_same_verdicts", "dopri against compiled")):
+        done = [r for r in merged if key in r]
+        same = sum(bool(r[key]) for r in done)
+        lines.append(f"- the same verdict at every bisection step, {what}: {same} of "
+                     f"{len(done)} rows compared (of {len(ROWS)} in the reference set)")
     return "\n".join(lines)
 
 
@@ -120,10 +148,16 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--row-timeout", type=float, default=1800.0)
+    parser.add_argument("--paths", default=",".join(PATHS),
+                        help="the paths to run, comma-separated (rows journaled are kept)")
     args = parser.parse_args(argv)
+    paths = [p for p in args.paths.split(",") if p]
+    unknown = sorted(set(paths) - set(PATHS))
+    if unknown:
+        parser.error(f"unknown paths {unknown}; choose from {PATHS}")
     rows = read_rows(JOURNAL, args.resume)
     for graph, N, which in ROWS:
-        for path in ("compiled", "numpy"):
+        for path in paths:
             key = {"graph": graph, "N": N, "design": which, "path": path}
             if find_row(rows, key):
                 continue
@@ -139,7 +173,14 @@ def main(argv=None):
         f"{meta['date']}; {meta['machine']}. `python benchmarks/{SCRIPT}`: "
         "`empirical_delta_theta_limit` (bisection of runs under the continuous adversary, LSODA) "
         "with the right-hand side compiled by numba (the extra `lmi_ptc[fast]`) and with the "
-        "numpy path, on rings and stars of 4 to 8 followers.", "", "### Targets", "",
+        "numpy path, on rings and stars of 4 to 8 followers; and `method=\"dopri\"`, the "
+        "explicit Dormand-Prince pair whose whole step loop runs compiled with the right-hand "
+        "side (`lmi_ptc.simulation.dopri`), its verdicts compared step by step with the "
+        "compiled LSODA path's. Times are wall seconds of the bisection after a warm-up run "
+        "(numba's compilation or the load of its disk cache: `dopri warm-up`); the machine is "
+        "shared, so they vary between runs. With the same verdicts on every row, dopri is the "
+        "empirical limit's default (`method=\"auto\"`) where it covers the loop (numba "
+        "installed, no plant F, at most COMPILED_RHS_MAX states).", "", "### Targets", "",
         _targets(rows), "", _table(rows)])
     print(section)
     save("empirical", section, meta, rows)

@@ -166,7 +166,7 @@ _DESIGN = {
 
 #: ``lmi_ptc.simulation.integrators.METHODS``, written out so that reading a configuration does
 #: not import the integrators (tests/test_config_cli.py checks that the two agree).
-SIMULATION_METHODS = ("auto", "Radau", "BDF", "LSODA", "CVODE", "expm")
+SIMULATION_METHODS = ("auto", "Radau", "BDF", "LSODA", "CVODE", "dopri", "expm")
 
 #: ``lmi_ptc.studies.plots.AGGREGATES`` and ``SPREADS``, written out so that reading a
 #: configuration does not import matplotlib (tests/test_config_cli.py checks that they agree).

@@ -51,6 +51,7 @@ __all__ = [
     "CVODE_STEP_RESOLUTION", "ODEPACK_SAME_T_ULPS",
     "EXACT_DENSE_MAX", "EXACT_SPLIT_RTOL", "EXACT_EIGVEC_COND_MAX", "EXACT_TAYLOR_TOL",
     "GENERATOR_CACHE_MAX", "COMPILED_RHS_MAX",
+    "DOPRI_SAFETY", "DOPRI_MIN_FACTOR", "DOPRI_MAX_FACTOR", "DOPRI_MIN_STEP_ULPS",
     # progress reports
     "SIMULATION_PROGRESS_STEPS", "PROGRESS_LINE_SECONDS",
     # studies and reproduction
@@ -465,6 +466,15 @@ GENERATOR_CACHE_MAX = 1024
 #: With numba (the extra lmi_ptc[fast]) the right-hand side of a linear loop of at most this many
 #: states with a dense Laplacian is compiled (lmi_ptc.simulation.compiled).
 COMPILED_RHS_MAX = 256
+#: ``simulate(method="dopri")`` (lmi_ptc.simulation.dopri), the explicit Runge-Kutta pair compiled
+#: by numba, controls its step as scipy's RK45/DOP853 do (Hairer): the next step is the optimal
+#: one times this safety factor ...
+DOPRI_SAFETY = 0.9
+DOPRI_MIN_FACTOR = 0.2      #: ... cut by at most this factor after a rejected step ...
+DOPRI_MAX_FACTOR = 10.0     #: ... and grown by at most this factor after an accepted one.
+#: A step shorter than this many units in the last place of s fails the segment (scipy's
+#: ``min_step``; the segment is then repeated step by step with scipy's LSODA).
+DOPRI_MIN_STEP_ULPS = 10
 
 # -- progress reports -------------------------------------------------------------------------
 

@@ -421,6 +421,7 @@ class _FakeRun:
     def __init__(self, ratio, stop_reason="prescribed_time", initial=0.5):
         self.metrics = {"tracking_error_initial": initial, "tracking_error_final": initial * ratio}
         self.stop_reason = stop_reason
+        self.info = {"method": "a fake run"}
 
 
 def test_empirical_limit_contraction_criterion(paper_design, monkeypatch):

@@ -49,6 +49,7 @@ Modules
 ``integrators``  internal: the table of integrators, one entry per method
 ``exact``        internal: the exact propagation of the linear loop (``method="expm"``)
 ``compiled``     internal: the right-hand side compiled by numba (the extra ``lmi_ptc[fast]``)
+``dopri``        internal: an explicit Dormand-Prince integrator compiled by numba (``"dopri"``)
 ``result``       :class:`SimulationResult` and :class:`LyapunovCheck`
 ``plot``         the figure of a run (fig-state-4)
 ``benchmark``    the inputs and timing rows of the benchmark tables

@@ -16,6 +16,10 @@ segment with them.
   LSODA (banded) or BDF.
 * ``"BDF"``, ``"Radau"``: scipy's solvers step by step with the sparse Jacobian,
   checked for divergence after every step.
+* ``"dopri"``: an explicit Dormand-Prince pair (:mod:`~lmi_ptc.simulation.dopri`) whose
+  whole step loop and right-hand side are compiled by numba, for the loops the compiled
+  right-hand side covers with a theta that is the continuous adversary's or constant between
+  restarts; fallback scipy's LSODA (dense Jacobian).
 * ``"expm"``: no integrator: the linear loop (no F) under piecewise-constant theta propagated
   exactly by matrix exponentials (:mod:`~lmi_ptc.simulation.exact`), dense or split in the
   Laplacian eigenbasis.
@@ -376,6 +380,24 @@ def _exact_segment(*args):
     return exact_segment(*args)
 
 
+# the explicit compiled path imports this module's Segment too
+def _dopri_segment(*args):
+    from .dopri import dopri_segment
+    return dopri_segment(*args)
+
+
+def _require_dopri():
+    from .dopri import DopriUnsupported, available
+    if not available():
+        raise DopriUnsupported("method='dopri' needs numba (pip install 'lmi_ptc[fast]') and "
+                               "lmi_ptc.simulation.compiled.ENABLED")
+
+
+def _check_dopri(loop):
+    from .dopri import check_dopri
+    check_dopri(loop)
+
+
 def _check_exact(loop):
     from .exact import check_exact
     check_exact(loop)
@@ -396,6 +418,9 @@ INTEGRATORS = {
                         {"dense": "BDF", "banded": "LSODA", "sparse": "BDF"},
                         label_prefix="SUNDIALS via scikit-sundae; ",
                         band_max_size=_cvode_band_max_size, require=import_cvode),
+    "dopri": Integrator(_dopri_segment, "dense", "dense", False, {"dense": "LSODA"},
+                        label_prefix="explicit Runge-Kutta compiled by numba; LSODA fallback, ",
+                        require=_require_dopri, check=_check_dopri),
     "expm": Integrator(_exact_segment, "dense", "eigenbasis", False,
                        {"dense": "BDF", "eigenbasis": "BDF", "sparse": "BDF"},
                        label_prefix="exact, piecewise-constant theta; ", check=_check_exact,

@@ -546,7 +546,7 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         arrays would exceed ``DENSE_MEMORY_MAX_BYTES`` is refused with the estimate.
     t_eval : array_like, optional
         Explicit sample times in [0, t_stop] instead of the default grid.
-    method : {"auto", "LSODA", "BDF", "Radau", "CVODE", "expm"}
+    method : {"auto", "LSODA", "BDF", "Radau", "CVODE", "dopri", "expm"}
         Stiff integrator (:data:`lmi_ptc.simulation.integrators.INTEGRATORS`). "auto":
         LSODA (ODEPACK, via :func:`scipy.integrate.odeint`) with the analytic Jacobian,
         dense up to 64 states, banded above when the reverse Cuthill-McKee band is at
@@ -557,7 +557,14 @@ def simulate(design, plant, *, x0, xhat0=None, theta=None, t_end, t_margin=None,
         optional package scikit-sundae (``pip install 'lmi_ptc[sundials]'``) and is 1.2
         to 1.9 times as fast as LSODA for a thousand followers (``docs/benchmarks.md``);
         a segment it does not finish is repeated step by step with scipy's LSODA
-        (banded) or BDF. "expm": no integrator: the linear loop (a plant without F) under a
+        (banded) or BDF. "dopri": an explicit Dormand-Prince pair (DOP853) whose step loop
+        runs compiled by numba with the right-hand side (:mod:`lmi_ptc.simulation.dopri`;
+        needs the extra ``lmi_ptc[fast]``), for a loop without F, with a dense Laplacian and at
+        most ``COMPILED_RHS_MAX`` states, under the continuous adversary or a theta constant
+        between restarts: several times as fast as LSODA on the chattering adversarial runs,
+        slower on smooth stiff ones (its steps are bounded by stability); a divergence stops
+        it, a segment it fails is repeated step by step with scipy's LSODA; ``max_steps`` is
+        per segment. "expm": no integrator: the linear loop (a plant without F) under a
         piecewise-constant theta (:class:`ConstantSensitivity`,
         :class:`PiecewiseConstantSensitivity`) propagated exactly from sample to sample by
         matrix exponentials in the scaled states and tau (``docs/conventions.md`` §8); above

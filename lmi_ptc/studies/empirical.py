@@ -8,7 +8,7 @@ import numpy as np
 
 from .._results import Result
 from .._progress import reporter
-from .._validation import (fraction, positive_int, progress_option, real_array,
+from .._validation import (fraction, one_of, positive_int, progress_option, real_array,
                            relative_tolerance)
 from ..exceptions import ModelError
 from ..tolerances import EMPIRICAL_CONTRACTION
@@ -66,9 +66,24 @@ def _bisect(converges, upper_start, rtol, max_runs, log):
     return lo, hi
 
 
+def _adversarial_run(design, plant, x0, theta, method):
+    """One run of the bisection to the prescribed time: "auto" is "dopri" where that covers the
+    loop (it refuses before integrating, in milliseconds), else simulate's "auto"."""
+    from ..simulation import simulate
+    from ..simulation.dopri import DopriUnsupported
+    options = dict(x0=x0, theta=theta, t_end=design.problem.T, enforce_bounds=False,
+                   lyapunov=False, n_points=201)
+    if method == "auto":
+        try:
+            return simulate(design, plant, method="dopri", **options)
+        except DopriUnsupported:
+            pass
+    return simulate(design, plant, method=method, **options)
+
+
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                                 contraction=EMPIRICAL_CONTRACTION, upper_start=0.95, rtol=0.02,
-                                max_runs=14, progress=None):
+                                max_runs=14, method="auto", progress=None):
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
@@ -93,6 +108,13 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     contraction, upper_start, rtol, max_runs
         Convergence criterion, the first upper trial (< 1), the relative bracket
         width at which to stop, and the largest number of runs.
+    method : str
+        The runs' integrator (``simulate(method=...)``). "auto" (default): ``"dopri"``, the
+        explicit Dormand-Prince pair compiled with the right-hand side by numba
+        (:mod:`lmi_ptc.simulation.dopri`), where it covers the loop (numba installed, no plant
+        F, at most COMPILED_RHS_MAX states), else simulate's "auto" (LSODA). On the 20 reference
+        rows of benchmarks/bench_empirical.py the two give the same verdict at every step; each
+        step of ``log`` names the integrator it ran with.
     progress : None, bool or callable
         Progress of the runs (the library never prints): None or False (default) silent; True
         a tqdm bar when tqdm is installed (silent without it); a callable
@@ -106,7 +128,8 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     """
     from ..design import OutputFeedbackDesign
     from ..robust import RobustDesign
-    from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
+    from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning
+    from ..simulation.integrators import METHODS
     if not isinstance(design, (OutputFeedbackDesign, RobustDesign)):
         raise ModelError("design must be an OutputFeedbackDesign (Theorem 3 or 4) or a real-loop "
                          f"design of lmi_ptc.robust; got {type(design).__name__}")
@@ -122,6 +145,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     contraction = fraction(contraction, "contraction")
     rtol = relative_tolerance(rtol, "rtol")
     max_runs = positive_int(max_runs, "max_runs")
+    method = one_of(method, "method", METHODS)
     progress = progress_option(progress)
     log = []
 
@@ -129,14 +153,15 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
         with warnings.catch_warnings():
             # the trial boxes exceed the design's delta_theta on purpose
             warnings.simplefilter("ignore", SimulationWarning)
-            res = simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=s * prof),
-                           t_end=pb.T, enforce_bounds=False, lyapunov=False, n_points=201)
+            res = _adversarial_run(design, plant, x0, AdversarialSensitivity(delta_theta=s * prof),
+                                   method)
         e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
         ok = (res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1)
               and e1 <= contraction * e0)
         log.append({"max_delta_theta": float(s), "converged": bool(ok),
                     "stop_reason": res.stop_reason,
-                    "error_ratio": float(e1 / e0) if e0 > 0 else float("nan")})
+                    "error_ratio": float(e1 / e0) if e0 > 0 else float("nan"),
+                    "method": res.info["method"]})
         report.step(f"max delta_theta {s:.6g}: " + ("converged" if ok else "did not converge"))
         return ok
 

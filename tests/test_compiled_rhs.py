@@ -90,7 +90,7 @@ def test_a_kernel_that_does_not_compile_falls_back_to_numpy(designs, monkeypatch
 
     def broken(*args):
         raise TypeError("no implementation")
-    monkeypatch.setattr(compiled, "_kernel", lambda name: broken)
+    monkeypatch.setattr(compiled, "compiled_kernel", lambda name: broken)
     monkeypatch.setattr(compiled, "ENABLED", True)
     with pytest.warns(SimulationWarning, match="numpy path runs instead"):
         loop = _loop(designs["output_feedback"], "output_feedback", ConstantSensitivity(1.0))

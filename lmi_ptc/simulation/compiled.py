@@ -34,13 +34,36 @@ def available():
     return find_spec("numba") is not None
 
 
-def _kernel(name):
+def theta_of_weights(z, n, na, G, dev, smoothing, w, theta):
+    """The adversary's theta into ``theta`` from ``w = V xi`` (both kernels' last phase: this
+    module's and :mod:`~lmi_ptc.simulation.dopri`'s): ``theta_k = 1 + dtheta_k sign(g_k)``, or
+    tanh of ``g_k`` over ``smoothing`` times its scale."""
+    N = na - 1
+    theta[0] = 1.0
+    for k in range(N):
+        g, scale = 0.0, 0.0
+        for j in range(n):
+            wh, we = w[k * n + j], w[N * n + k * n + j]
+            g += (wh - we) * G[j]
+            scale += (abs(wh) + abs(we)) * abs(G[j])
+        x1 = z[(k + 1) * n]
+        g *= x1
+        scale *= abs(x1)
+        if smoothing > 0:
+            theta[k + 1] = 1.0 + dev[k + 1] * (np.tanh(g / (smoothing * scale)) if scale > 0
+                                               else 0.0)
+        else:
+            theta[k + 1] = 1.0 + dev[k + 1] * np.sign(g)
+
+
+def compiled_kernel(name):
     """The numba-compiled kernel ``name`` (numba imported, 0.6 s, only when a loop needs it;
     compiled once and cached on disk). The module's functions are replaced by their compiled
     versions, so that the right-hand side calls the compiled adversary by its global name."""
-    global _adversary_into, _rhs_kernel
+    global theta_of_weights, _adversary_into, _rhs_kernel
     if not _KERNELS:
         import numba
+        theta_of_weights = _KERNELS["theta"] = numba.njit(cache=True)(theta_of_weights)
         _adversary_into = _KERNELS["adversary"] = numba.njit(cache=True)(_adversary_into)
         _rhs_kernel = _KERNELS["rhs"] = numba.njit(cache=True)(_rhs_kernel)
     return _KERNELS[name]
@@ -86,22 +109,7 @@ def _adversary_into(z, r, n, na, G, pw, W, dev, smoothing, theta):
             eh = (z[m + (k + 1) * n + j] - z[m + j]) * lam
             xi[k * n + j] = eh
             xi[N * n + k * n + j] = (z[(k + 1) * n + j] - z[j]) * lam - eh
-    w = W @ xi
-    theta[0] = 1.0
-    for k in range(N):
-        g, scale = 0.0, 0.0
-        for j in range(n):
-            wh, we = w[k * n + j], w[N * n + k * n + j]
-            g += (wh - we) * G[j]
-            scale += (abs(wh) + abs(we)) * abs(G[j])
-        x1 = z[(k + 1) * n]
-        g *= x1
-        scale *= abs(x1)
-        if smoothing > 0:
-            theta[k + 1] = 1.0 + dev[k + 1] * (np.tanh(g / (smoothing * scale)) if scale > 0
-                                               else 0.0)
-        else:
-            theta[k + 1] = 1.0 + dev[k + 1] * np.sign(g)
+    theta_of_weights(z, n, na, G, dev, smoothing, W @ xi, theta)
 
 
 class CompiledRHS:
@@ -120,7 +128,8 @@ class CompiledRHS:
         else:
             self.W, self.dev, self.smoothing = np.zeros((1, 1)), np.zeros(loop.na), 0.0
         self.theta = np.ones(loop.na)
-        self.rhs_kernel, self.adversary_kernel = _kernel("rhs"), _kernel("adversary")
+        self.rhs_kernel = compiled_kernel("rhs")
+        self.adversary_kernel = compiled_kernel("adversary")
 
     @staticmethod
     def for_loop(loop):

@@ -41,6 +41,7 @@ from ..exceptions import ModelError
 from ..tolerances import (DIVERGENCE_LIMIT, DOPRI_MAX_FACTOR, DOPRI_MIN_FACTOR,
                           DOPRI_MIN_STEP_ULPS, DOPRI_SAFETY)
 from . import compiled
+from .compiled import theta_of_weights
 
 __all__ = ["TABLEAU", "available", "check_dopri", "dopri_segment", "DopriUnsupported"]
 
@@ -154,21 +155,7 @@ def _adversary(z, n, na, G, rp, dev, smoothing, wb, bstart, boff, xi, w, theta):
             for j in range(size):
                 acc += wb[row + j] * xi[b0 + j]
             w[b0 + i] = acc
-    theta[0] = 1.0
-    for k in range(N):
-        g, scale = 0.0, 0.0
-        for j in range(n):
-            wh, we = w[k * n + j], w[N * n + k * n + j]
-            g += (wh - we) * G[j]
-            scale += (abs(wh) + abs(we)) * abs(G[j])
-        x1 = z[(k + 1) * n]
-        g *= x1
-        scale *= abs(x1)
-        if smoothing > 0:
-            theta[k + 1] = 1.0 + dev[k + 1] * (np.tanh(g / (smoothing * scale)) if scale > 0
-                                               else 0.0)
-        else:
-            theta[k + 1] = 1.0 + dev[k + 1] * np.sign(g)
+    theta_of_weights(z, n, na, G, dev, smoothing, w, theta)
 
 
 # -- the compiled integrator --------------------------------------------------------------------
@@ -372,11 +359,12 @@ def _jit():
     """The compiled kernel and integrator (numba imported when first needed, cached on disk).
     The module's functions are replaced by their compiled versions so that they call one
     another compiled, by their global names."""
-    global _rhs, _adversary, _combine, _stages, _error_norm, _dense, _interpolate, _attempt
-    global _write_samples, _diverged, _integrate
+    global theta_of_weights, _rhs, _adversary, _combine, _stages, _error_norm, _dense
+    global _interpolate, _attempt, _write_samples, _diverged, _integrate
     if not _JIT:
         import numba
         jit = numba.njit(cache=True)
+        theta_of_weights = compiled.compiled_kernel("theta")
         _adversary = jit(_adversary)
         _rhs = _JIT["rhs"] = jit(_rhs)
         _combine = jit(_combine)

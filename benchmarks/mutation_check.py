@@ -7,7 +7,10 @@ dropped, ``min`` <-> ``max`` (and numpy's ``maximum``/``minimum``, ``argmax``/``
 ``any``/``all``), ``and`` <-> ``or``, ``not`` dropped, a numeric constant changed (``n -> n + 1``
 for integers, ``0.0 -> 1.0`` and ``x -> 2 x`` for floats), ``True`` <-> ``False``, a tolerance of
 :mod:`lmi_ptc.tolerances` loosened 1000-fold at its point of use, and an element dropped from a
-tuple assigned to a name containing ``key`` (a cache key without the problem).
+tuple assigned to a name containing ``key`` (a cache key without the problem). A target may
+also name a module-level tuple of the fields a cache key is built from (``_ROBUST_FIELDS``):
+its mutants drop one element each, rebinding the module's name (the functions read it when
+called).
 
 The mutants are applied to the function's code object in place (``func.__code__``), in a
 process forked from one that has imported the package and the test dependencies once, so
@@ -52,6 +55,8 @@ _T_SYNTH = _FIRST + ["tests/test_synthesis.py", "tests/test_design.py"]
 _T_ROBUST = _FIRST + ["tests/test_model.py", "tests/test_lmi.py"]
 _T_STUDIES = _FIRST + ["tests/test_studies.py"]
 _T_SIM = _FIRST + ["tests/test_simulate.py", "tests/test_real_loop.py"]
+# the rechecks (issue #26): the pointed tests first, then the designs that run through them
+_T_RECHECK = _FIRST + ["tests/test_rechecks.py", "tests/test_real_loop.py", "tests/test_lmi.py"]
 
 #: (label, module, function qualnames, test files)
 TARGETS = [
@@ -93,6 +98,20 @@ TARGETS = [
       "_BlockPropagator.modes"], _FIRST + ["tests/test_simulate_exact.py"]),
     ("real_loop_practical", "lmi_ptc.robust.real_loop", ["_after_tf", "_practical"],
      _FIRST + ["tests/test_real_loop.py"]),
+    # issue #26: the rechecks that matter only when a solver's answer is bad, the real-loop
+    # check's outputs and the fields of the measures' cache key
+    ("recheck_real_loop", "lmi_ptc.design.real_loop", ["real_loop_check"], _T_RECHECK),
+    ("recheck_common", "lmi_ptc.robust.common",
+     ["is_strict", "positive_definite", "symmetric_value", "largest_eigenvalue_or_nan"],
+     _T_RECHECK),
+    ("recheck_forms", "lmi_ptc.robust.forms",
+     ["RobustDecayForm.recheck", "RobustDecayForm.residual", "RobustDecayForm.threshold_b",
+      "GevpLmi.__init__", "GevpLmi.step", "QuadraticStabilityLmi.residual",
+      "QuadraticStabilityLmi.step"],
+     _T_RECHECK),
+    ("recheck_design", "lmi_ptc.robust.sensitivity", ["_design_near_limit"], _T_RECHECK),
+    ("recheck_key", "lmi_ptc.studies.measures", ["_ROBUST_FIELDS", "_empirical_real"],
+     _FIRST + ["tests/test_rechecks.py", "tests/test_study_measures.py"]),
 ]
 
 #: the slow tests that check nothing the mutated formulas reach beyond what others check
@@ -261,6 +280,27 @@ HARMLESS = {
         "read",
     ("lmi_ptc.simulation.result", "SimulationResult.check_lyapunov_decrease", 23):
         "unreachable: every run's info records design_certified",
+    ("lmi_ptc.robust.common", "positive_definite", 7):
+        "equivalent: M + M' instead of its half doubles both sides of the comparison (exact in "
+        "binary), but for a matrix below the TINY floor",
+    ("lmi_ptc.robust.common", "positive_definite", 17):
+        "equivalent for every matrix above 1e-297 in norm: TINY only floors a zero matrix's "
+        "scale",
+    ("lmi_ptc.studies.measures", "_ROBUST_FIELDS", 0):
+        "equivalent: n is the length of K and G, which stay in the key",
+    ("lmi_ptc.studies.measures", "_empirical_real", 0):
+        "equivalent: without its tag the key (T, kappa_a, problem key) equals no other "
+        "measure's key (each other starts with its measure's name)",
+    ("lmi_ptc.robust.forms", "GevpLmi.__init__", 0):
+        "equivalent: CVXPY's PSD constraint Pc >> I holds for a symmetric Pc only (the "
+        "solution's Pc is symmetric to the last bit without symmetric=True)",
+    ("lmi_ptc.robust.forms", "GevpLmi.__init__", 22):
+        "not binding: the vertex form's positivity He(P M_v) <= 0 loosened to <= I; Clarabel's "
+        "P has He(P M_v) <= -20 I at every vertex of the example (the first LMI, <= -I with "
+        "P >= I, keeps it inactive), and the recheck at b does not read it",
+    ("lmi_ptc.robust.forms", "GevpLmi.__init__", 50):
+        "equivalent: Minimize(1) instead of Minimize(0), a constant objective: the same "
+        "feasibility problem",
 }
 
 # -- the mutation operators ----------------------------------------------------------------
@@ -340,6 +380,25 @@ def _skip(node):
     return isinstance(node, ast.JoinedStr)
 
 
+def _constant_node(tree, name):
+    """The module-level ``name = (...)`` tuple assignment, or None."""
+    for n in tree.body:
+        if (isinstance(n, ast.Assign) and isinstance(n.value, ast.Tuple)
+                and any(isinstance(t, ast.Name) and t.id == name for t in n.targets)):
+            return n
+    return None
+
+
+def _constant_sites(node):
+    """The mutants of a module-level tuple: each element dropped."""
+    sites = []
+    for i in range(len(node.value.elts)):
+        rep = copy.deepcopy(node.value)
+        del rep.elts[i]
+        sites.append((node, "value", None, node.value, rep))
+    return sites
+
+
 def _function_node(tree, qualname):
     parts = qualname.split(".")
     body = tree.body
@@ -404,8 +463,10 @@ def enumerate_mutants():
         path = ROOT / (modname.replace(".", "/") + ".py")
         tree = ast.parse(path.read_text(), str(path))
         for qn in qualnames:
-            fn = _function_node(tree, qn)
-            for k, (parent, fieldname, i, child, rep) in enumerate(_sites(fn, tolerances)):
+            const = _constant_node(tree, qn)
+            sites = (_constant_sites(const) if const is not None
+                     else _sites(_function_node(tree, qn), tolerances))
+            for k, (parent, fieldname, i, child, rep) in enumerate(sites):
                 mutants.append({"target": label, "module": modname, "function": qn,
                                 "site": k, "line": child.lineno,
                                 "original": ast.unparse(child).split("\n")[0][:90],
@@ -434,6 +495,12 @@ def _mutated_code(mutant):
 
 def _apply(mutant):
     module = importlib.import_module(mutant["module"])
+    path = ROOT / (mutant["module"].replace(".", "/") + ".py")
+    const = _constant_node(ast.parse(path.read_text(), str(path)), mutant["function"])
+    if const is not None:                 # a module-level tuple: rebind the name
+        rep = _constant_sites(const)[mutant["site"]][4]
+        setattr(module, mutant["function"], ast.literal_eval(rep))
+        return
     func = _resolve(module, mutant["function"])
     new = _mutated_code(mutant)
     if new.co_freevars != func.__code__.co_freevars:

@@ -148,17 +148,21 @@ def test_a_killed_worker_loses_no_row(study, tmp_path):
 
 @pytest.mark.slow
 @linux_only
-def test_workers_exit_when_the_parent_is_killed(study, tmp_path):
-    out = tmp_path / "out"
+def test_workers_exit_when_the_parent_is_killed(study, tmp_path, monkeypatch):
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))     # the sweep's temporary folders go here
     proc = _start_sweep(study, out)
     _wait_for_rows(proc, out, 2)
     workers = _workers(proc.pid)
+    assert list(tmp.glob("lmi_ptc-sweep-*"))   # the local pool's folder exists
     proc.kill()  # SIGKILL: no chance to stop its workers
     proc.communicate()
     left = _wait_gone(workers, 3)
     for pid in left:  # do not leave them computing if the test fails
         os.kill(pid, signal.SIGKILL)
     assert workers and not left
+    assert not list(tmp.glob("lmi_ptc-sweep-*"))   # the orphaned workers removed it
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ import inspect
 import math
 import multiprocessing as mp
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -136,7 +137,8 @@ def _pool_round(base_problem, configs, measures, todo, workers, collect, retries
     with tempfile.TemporaryDirectory(prefix="lmi_ptc-sweep-") as started_dir:
         pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)),
                                       mp_context=mp.get_context("spawn"),
-                                      initializer=_worker_init, initargs=(os.getpid(),))
+                                      initializer=_worker_init,
+                                      initargs=(os.getpid(), started_dir))
         broken = None  # unknown until every row is back (an interrupt leaves it so)
         try:
             # workers start at submit: one BLAS thread each, SIGINT ignored (inherited)
@@ -232,17 +234,20 @@ def _sigint_ignored():
     return signal_handled(signal.SIGINT, signal.SIG_IGN)
 
 
-def _worker_init(parent_pid):
+def _worker_init(parent_pid, started_dir):
     """Initializer of a local-pool worker: SIGINT is the parent's to handle, and the worker exits
     when its parent is gone (killed, say), instead of computing on as an orphan."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True,
+    threading.Thread(target=_exit_with_parent, args=(parent_pid, started_dir), daemon=True,
                      name="lmi_ptc-sweep-parent-watch").start()
 
 
-def _exit_with_parent(parent_pid):
+def _exit_with_parent(parent_pid, started_dir):
+    """Exit once the parent is gone, removing the pool's temporary folder, which a parent
+    killed by SIGKILL could not (every orphaned worker tries; the first one removes it)."""
     while os.getppid() == parent_pid:
         time.sleep(ORPHAN_POLL_SECONDS)
+    shutil.rmtree(started_dir, ignore_errors=True)
     os._exit(1)
 
 

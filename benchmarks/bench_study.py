@@ -29,6 +29,8 @@ EMPIRICAL = ("empirical_limit", "empirical_limit_real")
 SAMPLE = [{"topology": "ring", "N": 4, "T": 2.0, "c1": 0.9, "margin": 0.1},
           {"topology": "ring", "N": 8, "T": 2.0, "c1": 0.9, "margin": 0.1}]
 TARGET_S = 60
+#: the target with both empirical limits in the study (--all): 15 minutes (issue #25)
+TARGET_ALL_S = 900
 
 
 def _study(pb, measures, workers):
@@ -101,19 +103,24 @@ def main(argv=None):
     errors = [r for r in table if r["error"]]
     uncertified = [r for r in table if not r["error"] and r["failed"]]
     sample = [] if args.all or args.skip else _empirical_sample(pb)
+    target = TARGET_ALL_S if args.all else TARGET_S
     meta = run_meta(grid=GRID, measures=list(measures), workers=args.workers,
-                    load_average_at_start=load, target_s=TARGET_S)
+                    load_average_at_start=load, target_s=target)
     lines = [f"# A study of {len(table)} configurations ({meta['date']}, {meta['machine']})", "",
              f"Grid: {GRID}; {args.workers} workers; load average at start {load:.1f}.",
              f"Measures: {', '.join(measures)}.", "",
              "| configurations | journaled rows | time (s) | errors | not certified | target (s) |",
              "|---|---|---|---|---|---|",
              f"| {len(table)} | {journaled} | {elapsed:.1f} | {len(errors)} | {len(uncertified)} "
-             f"| {TARGET_S} |", "", "Mean row time by N (s): "
+             f"| {target} |", "", "Mean row time by N (s): "
              + ", ".join(f"N = {n}: {t:.2f}" for n, t in _by_n(table).items())]
     rows = [{"study": "200 configurations", "configurations": len(table),
              "journaled": journaled, "time_s": elapsed, "errors": len(errors),
-             "not_certified": len(uncertified), "target_s": TARGET_S}]
+             "not_certified": len(uncertified), "target_s": target}]
+    if args.all:
+        lines += ["", "Both empirical limits in every row, by `empirical_delta_theta_limit`'s "
+                  "default integrator (method=\"dopri\" where it covers the loop: "
+                  "benchmarks/bench_empirical.py)."]
     if sample:
         lines += ["", "Empirical limits, timed per row (serial, the designs built beforehand):", "",
                   "| N | measure | simulations | time (s) | value |", "|---|---|---|---|---|"]

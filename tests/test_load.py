@@ -236,3 +236,13 @@ def test_an_eigenbasis_matrix_without_its_problem_is_refused():
     saved = json.loads(to_json(design))
     with pytest.raises(LoadError, match="needs its network"):
         from_json(json.dumps(saved["P"]))
+
+
+def test_a_design_loaded_without_its_matrices_is_refused_before_a_run(paper, paper_design):
+    light = from_json(to_json(paper_design, matrices=False))
+    assert light.Pc is None and "loaded without its matrices" in light.summary()
+    plant = IntegratorChain(paper.n, paper.N)
+    for attempt in (lambda: simulate(light, plant, x0=paper_initial_state(), t_end=0.2),
+                    light.real_loop_check):
+        with pytest.raises(lmi_ptc.ModelError, match="saved without its matrices"):
+            attempt()

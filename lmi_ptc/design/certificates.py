@@ -18,7 +18,7 @@ import numpy as np
 
 from .._results import Result, format_table, format_value
 from ..error_systems import certificate_assumption, certified_model_phrase
-from ..exceptions import NotCertifiedError, PencilError
+from ..exceptions import ModelError, NotCertifiedError, PencilError
 from ..tolerances import CERTIFICATE_RTOL
 
 __all__ = ["CERTIFICATES", "EXACT_CERTIFICATES", "REMEDIES", "holds", "Ledger", "finish",
@@ -231,6 +231,17 @@ class DesignResult(Result):
     def T(self):
         """The prescribed time of the design's problem."""
         return self.problem.T
+
+    def require_matrices(self, *names):
+        """The design's matrices ``names``; a ModelError when one is None, as in a design loaded
+        from a file saved without its matrices (``lmi_ptc.save(..., matrices=False)``, or
+        ``lmi-ptc design --json`` without ``--matrices``)."""
+        missing = [name for name in names if getattr(self, name) is None]
+        if missing:
+            raise ModelError(f"the design has no {' and no '.join(missing)}: it was loaded from a "
+                             "file saved without its matrices (matrices=False, or lmi-ptc design "
+                             "--json without --matrices); save it with them to use them")
+        return tuple(getattr(self, name) for name in names)
 
     def __repr__(self):
         pb = self.problem

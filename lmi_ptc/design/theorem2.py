@@ -50,7 +50,7 @@ class StateFeedbackDesign(DesignResult):
     @cached_property
     def lyapunov(self):
         """``V_c = eta' Pc eta`` (12) as a :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
-        return QuadraticLyapunov(blocks=(self.Pc,))
+        return QuadraticLyapunov(blocks=self.require_matrices("Pc"))
 
     def summary(self):
         """The certificate table (what ``lmi-ptc design`` prints for Theorem 2)."""

@@ -108,7 +108,8 @@ class OutputFeedbackDesign(DesignResult):
     def lyapunov(self):
         """``V = etahat' Pc etahat + c eps' P0 eps`` (35) as a
         :class:`~lmi_ptc.lyapunov.QuadraticLyapunov`."""
-        return QuadraticLyapunov(blocks=(self.Pc, float(self.c) * self.P0))
+        Pc, P0 = self.require_matrices("Pc", "P0")
+        return QuadraticLyapunov(blocks=(Pc, float(self.c) * P0))
 
     def summary(self):
         """The certificate table, the allowable-sensitivity bounds and the synthesis account
@@ -141,6 +142,8 @@ class OutputFeedbackDesign(DesignResult):
     def _real_loop_line(self):
         if int((self.problem.delta_theta > 0).sum()) > SUMMARY_VERTEX_LIMIT:
             return "along the real loop: not checked here (call design.real_loop_check())"
+        if self.Pc is None or self.P0 is None:
+            return "along the real loop: not checked (the design was loaded without its matrices)"
         check = self.real_loop_check()
         return ("along the real loop this design's V " + ("also decreases" if check.holds else
                 "does NOT decrease as (dV-final) says") + f" (vertex residual {check.residual:.3g}"

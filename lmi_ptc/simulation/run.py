@@ -100,7 +100,9 @@ def _classify(design):
         return "practical"
     if isinstance(design, RobustDesign):
         if design.P is None:
-            raise ModelError("the robust design has no certified P (design.notes say why)")
+            raise ModelError("the robust design has no certified P (design.notes say why), or "
+                             "it was loaded from a file saved without its matrices "
+                             "(matrices=False)")
         return "output_feedback"
     if isinstance(design, OutputFeedbackDesign):
         return "output_feedback"
@@ -132,6 +134,7 @@ def _agent_states(value, name, N, n, what):
 def _check_design_and_plant(design, plant):
     """The protocol of the design, after checking the plant and the design's gain."""
     kind = _classify(design)
+    design.lyapunov   # a design loaded without its matrices is refused here, before the run
     if not isinstance(plant, IntegratorChain):
         raise ModelError(f"plant must be a lmi_ptc.simulation.IntegratorChain (e.g. "
                          f"robot_manipulators()); got {type(plant).__name__}")

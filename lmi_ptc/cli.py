@@ -341,6 +341,11 @@ def _parse_executor(source, spec):
         if not host or not port.isdigit():
             raise ConfigError(f"{source} {spec!r}: a Dask scheduler is dask://HOST:PORT "
                               "(e.g. dask://127.0.0.1:8786)")
+        if "/" in host:   # another scheme inside (dask://tls://...): the command speaks TCP only
+            raise ConfigError(f"{source} {spec!r}: HOST is a host name or address, not an "
+                              f"address with its own scheme ({host!r}); a scheduler over TLS "
+                              "takes a dask.distributed.Client configured for it, passed to "
+                              "lmi_ptc.studies.sweep(executor=...)")
         return "dask", f"tcp://{host}:{port}"
     raise ConfigError(f"{source} must be one of {', '.join(SWEEP_EXECUTORS)}; got {spec!r}")
 

@@ -193,6 +193,7 @@ def test_sweep_json_executor_flag_and_provenance(study, tmp_path, capsys, strict
     ("threads", "--executor must be one of process, serial, dask://HOST:PORT; got 'threads'"),
     ("dask://localhost", "a Dask scheduler is dask://HOST:PORT"),
     ("dask://:8786", "a Dask scheduler is dask://HOST:PORT"),
+    ("dask://tls://127.0.0.1:1", "HOST is a host name or address, not an address with its own"),
 ])
 def test_sweep_bad_executor_is_one_line_before_work(executor, fragment, study, tmp_path,
                                                    capsys):

@@ -55,6 +55,22 @@ _T_SYNTH = _FIRST + ["tests/test_synthesis.py", "tests/test_design.py"]
 _T_ROBUST = _FIRST + ["tests/test_model.py", "tests/test_lmi.py"]
 _T_STUDIES = _FIRST + ["tests/test_studies.py"]
 _T_SIM = _FIRST + ["tests/test_simulate.py", "tests/test_real_loop.py"]
+# the journal's tests (the sweep reliability tests that start no process pool come first)
+_T_JOURNAL = _FIRST + [f"tests/test_sweep_reliability.py::{name}" for name in (
+    "test_journal_that_is_not_one_is_refused", "test_a_journal_line_of_the_wrong_shape_is_a_"
+    "journal_error", "test_a_journal_error_names_the_line_it_is_on",
+    "test_a_row_line_without_lost_counts_as_done",
+    "test_a_journal_in_folders_that_do_not_exist_yet_creates_them",
+    "test_the_fingerprint_does_not_depend_on_the_order_of_a_configuration_s_keys",
+    "test_a_journal_edited_against_its_grid_is_refused",
+    "test_a_lost_row_is_rerun_on_resume_and_its_later_line_clears_it",
+    "test_a_resumed_journal_is_appended_to", "test_resume_of_a_journal_that_does_not_exist_is_"
+    "refused", "test_a_journal_that_is_no_regular_file_is_refused_at_once",
+    "test_a_second_writer_of_a_journal_is_refused_until_the_first_closes",
+    "test_journal_is_strict_json_and_keeps_non_finite_values",
+    "test_interrupt_keeps_the_journal_and_resume_finishes_it",
+    "test_a_full_disk_names_the_journal_and_the_study_resumes")] + [
+    "tests/test_network_axis.py::test_the_journal_holds_the_graph_and_resumes"]
 # the rechecks (issue #26): the pointed tests first, then the designs that run through them
 _T_RECHECK = _FIRST + ["tests/test_rechecks.py", "tests/test_real_loop.py", "tests/test_lmi.py"]
 
@@ -112,6 +128,13 @@ TARGETS = [
     ("recheck_design", "lmi_ptc.robust.sensitivity", ["_design_near_limit"], _T_RECHECK),
     ("recheck_key", "lmi_ptc.studies.measures", ["_ROBUST_FIELDS", "_empirical_real"],
      _FIRST + ["tests/test_rechecks.py", "tests/test_study_measures.py"]),
+    # issue #26: the journal's lost-row path and resume checks, and the post-run metrics
+    ("journal", "lmi_ptc.studies.journal",
+     ["fingerprint", "read_journal", "_row_entry", "Journal.keep", "Journal.append",
+      "open_journal", "_check_resumed", "finished_rows"], _T_JOURNAL),
+    ("post_run_metrics", "lmi_ptc.simulation.metrics",
+     ["check_leader", "omega_radius_of_run", "_optional", "run_metrics"],
+     _FIRST + ["tests/test_post_run_metrics.py"] + _T_SIM[len(_FIRST):]),
 ]
 
 #: the slow tests that check nothing the mutated formulas reach beyond what others check
@@ -123,6 +146,19 @@ TIMEOUT = 120.0   # seconds per mutant (the slowest selection runs about 40 s un
 #: why a surviving mutant is harmless: (module, function, site) -> reason (the sites are those of
 #: the code when it was last run; a survivor without a reason is listed as unexplained)
 HARMLESS = {
+    ("lmi_ptc.simulation.metrics", "check_leader", 8):
+        "equivalent: the largest deviation per time instead of per follower; the bound and the "
+        "message use only the largest deviation overall, the same either way",
+    ("lmi_ptc.simulation.metrics", "check_leader", 17):
+        "equivalent: a deviation exactly at SENSITIVITY_ATOL has measure zero",
+    ("lmi_ptc.simulation.metrics", "run_metrics", 7):
+        "unreachable: a run has at least its first sample, so its inputs u are never empty",
+    ("lmi_ptc.simulation.metrics", "run_metrics", 22):
+        "equivalent: gamma exactly 0 has measure zero",
+    ("lmi_ptc.simulation.metrics", "run_metrics", 25):
+        "equivalent: an (omega) radius exactly at the run's largest atol has measure zero",
+    ("lmi_ptc.simulation.metrics", "run_metrics", 29):
+        "equivalent: an error at t_f exactly on the (omega) radius has measure zero",
     ("lmi_ptc.simulation.exact", "check_exact", 2):
         "equivalent: SensitivityModel defines state_dependent, so getattr's default is unused",
     ("lmi_ptc.simulation.exact", "check_exact", 5):

@@ -441,6 +441,41 @@ def test_a_journal_edited_against_its_grid_is_refused(paper, tmp_path, monkeypat
         _resume(paper, grid, journal)
 
 
+def test_a_journal_error_names_the_line_it_is_on(paper, tmp_path, monkeypatch):
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    lines = journal.read_text().splitlines()           # the header, then rows 0, 1, 2
+    journal.write_text("\n".join(lines[:2] + ["{not json"] + lines[2:]) + "\n")
+    with pytest.raises(JournalError, match=r", line 3: not valid JSON"):
+        read_journal(journal)
+    journal.write_text("{not json\n" + "\n".join(lines[1:]) + "\n")
+    with pytest.raises(JournalError, match=r", line 1: not valid JSON"):
+        read_journal(journal)
+
+
+def test_a_row_line_without_lost_counts_as_done(paper, tmp_path, monkeypatch):
+    grid, journal = _journaled(paper, tmp_path, monkeypatch)
+    lines = journal.read_text().splitlines()
+    entry = json.loads(lines[2])
+    del entry["lost"]
+    journal.write_text("\n".join(lines[:2] + [json.dumps(entry)] + lines[3:]) + "\n")
+    held = read_journal(journal)
+    assert held["lost"] == set() and sorted(held["rows"]) == [0, 1, 2]
+
+
+def test_a_journal_in_folders_that_do_not_exist_yet_creates_them(paper, tmp_path, monkeypatch):
+    monkeypatch.setitem(MEASURES, "c1_back", lambda ctx: ctx["options"]["c1"])
+    journal = tmp_path / "new" / "deeper" / "j.jsonl"
+    sweep(paper, {"c1": [0.5]}, ("c1_back",), executor="serial", progress=False, journal=journal)
+    assert read_journal(journal)["rows"][0]["c1_back"] == 0.5
+
+
+def test_the_fingerprint_does_not_depend_on_the_order_of_a_configuration_s_keys(paper):
+    from lmi_ptc.studies.journal import fingerprint
+    one = fingerprint(paper, [{"c1": 0.9, "margin": 0.1}], ("c",))
+    assert one == fingerprint(paper, [{"margin": 0.1, "c1": 0.9}], ("c",))
+    assert one != fingerprint(paper, [{"c1": 0.9, "margin": 0.2}], ("c",))
+
+
 @pytest.mark.parametrize("line,match", [
     ('{"index": 1, "lost": false}', '"row" must be a JSON object; got NoneType'),
     ('{"index": 1, "row": "garbage", "lost": false}', '"row" must be a JSON object; got str'),

@@ -1096,32 +1096,31 @@ PB = paper_problem()
 """
 
 
-@case("Q7a", "V0 < 0 for a practical design")
-def v0_before_sdps(tmp):
-    r, res = api(tmp, PRACTICAL_SETUP, """\
+def _refused_before_sdps(tmp, call, fragment, done, expected):
+    """A practical design refused with a ModelError containing ``fragment`` within 0.5 s (before
+    any SDP)."""
+    r, res = api(tmp, PRACTICAL_SETUP, f"""\
         return lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
-                                        V0=-1.0)
+                                        {call})
         """)
-    problems = typed_raise(res, "ModelError", "V0")
+    problems = typed_raise(res, "ModelError", fragment)
     if res and res["seconds"] > 0.5:
         problems.append(f"refused after {res['seconds']:.2f} s (SDPs first?)")
-    return outcome("design_practical(paper, ..., V0=-1.0)", "ModelError naming V0 before any "
-                   "SDP (was after 3.5 s of them)", r, problems,
+    return outcome(done, expected, r, problems,
                    raised_text(res) + (f" in {res['seconds']:.3f} s" if res else ""))
+
+
+@case("Q7a", "V0 < 0 for a practical design")
+def v0_before_sdps(tmp):
+    return _refused_before_sdps(tmp, "V0=-1.0", "V0", "design_practical(paper, ..., V0=-1.0)",
+                                "ModelError naming V0 before any SDP (was after 3.5 s of them)")
 
 
 @case("Q7b", "x0 of the wrong shape for a practical design")
 def x0_before_sdps(tmp):
-    r, res = api(tmp, PRACTICAL_SETUP, """\
-        return lmi_ptc.design_practical(PB, c1=0.9, kappa_a=0.001, t_f=1.98, delta=0.02,
-                                        x0=np.zeros((4, 2)))
-        """)
-    problems = typed_raise(res, "ModelError", "x0 must have shape (5, 2)")
-    if res and res["seconds"] > 0.5:
-        problems.append(f"refused after {res['seconds']:.2f} s (SDPs first?)")
-    return outcome("design_practical(paper, ..., x0=np.zeros((4, 2)))", "ModelError naming x0 "
-                   "and its shape before any SDP", r, problems,
-                   raised_text(res) + (f" in {res['seconds']:.3f} s" if res else ""))
+    return _refused_before_sdps(tmp, "x0=np.zeros((4, 2))", "x0 must have shape (5, 2)",
+                                "design_practical(paper, ..., x0=np.zeros((4, 2)))",
+                                "ModelError naming x0 and its shape before any SDP")
 
 
 @case("Q8", "T = 1e300")

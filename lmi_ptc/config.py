@@ -191,7 +191,8 @@ _SIMULATION = {
                  choices=("robot", "linear")),
     "method": Key(_STR, '"auto"', 'lmi_ptc.simulate\'s integrator; "expm": the linear plant '
                   'under sensitivity = "constant", "random" or "sampled_adversarial", '
-                  'propagated exactly',
+                  'propagated exactly; "dopri": the linear plant, the step loop compiled by '
+                  'numba (the extra lmi_ptc[fast])',
                   choices=SIMULATION_METHODS),
 }
 

@@ -33,6 +33,7 @@ step below the resolution of s, a right-hand side that is not finite at the star
 ``max_steps`` steps) is repeated step by step with scipy's LSODA, as LSODA's compiled path is.
 """
 
+from functools import lru_cache
 import time
 
 import numpy as np
@@ -70,6 +71,7 @@ def available():
     return compiled.available() and compiled.ENABLED
 
 
+@lru_cache(maxsize=None)
 def _tableau(name):
     """The pair's coefficients as a tuple of arrays (padded to square A) and its flags."""
     from scipy.integrate import RK45
@@ -486,10 +488,9 @@ def dopri_segment(plan, s0, s1, y0, samples, control, max_steps):
         Why it failed ("" otherwise).
     """
     from .integrators import Segment
-    loop = plan.loop
-    check_dopri(loop)
+    loop = plan.loop   # checked by check_dopri when its plan was chosen
     jit = _jit()
-    tab = _TABLEAUX.setdefault(TABLEAU, _tableau(TABLEAU))
+    tab = _tableau(TABLEAU)
     data = _data(loop)
     if loop.observer and not loop._compiled.adversarial:
         # constant between restarts: theta at the segment's midpoint (a jump is a restart)
@@ -498,7 +499,7 @@ def dopri_segment(plan, s0, s1, y0, samples, control, max_steps):
     y0 = np.ascontiguousarray(y0, dtype=float)
     atol = np.ascontiguousarray(np.broadcast_to(np.asarray(control.atol, dtype=float), (size,)))
     samples = np.ascontiguousarray(samples, dtype=float)
-    max_step = float(control.max_step) if np.isfinite(control.max_step) else np.inf
+    max_step = float(control.max_step)
     h0 = _initial_step(tab, data, s0, s1, y0, control, atol)
     ys = np.empty((samples.size, size))
     started = time.perf_counter()
@@ -516,6 +517,3 @@ def dopri_segment(plan, s0, s1, y0, samples, control, max_steps):
             y_out = np.vstack([y_out, y_last[None, :]])
         return Segment(s_out, y_out, "diverged", float(s_last), "", int(steps), 0), ""
     return None, _FAILED[status].format(max_steps) + f" (at s = {s_last:.17g})"
-
-
-_TABLEAUX = {}

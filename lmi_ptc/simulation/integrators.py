@@ -386,13 +386,6 @@ def _dopri_segment(*args):
     return dopri_segment(*args)
 
 
-def _require_dopri():
-    from .dopri import DopriUnsupported, available
-    if not available():
-        raise DopriUnsupported("method='dopri' needs numba (pip install 'lmi_ptc[fast]') and "
-                               "lmi_ptc.simulation.compiled.ENABLED")
-
-
 def _check_dopri(loop):
     from .dopri import check_dopri
     check_dopri(loop)
@@ -420,7 +413,7 @@ INTEGRATORS = {
                         band_max_size=_cvode_band_max_size, require=import_cvode),
     "dopri": Integrator(_dopri_segment, "dense", "dense", False, {"dense": "LSODA"},
                         label_prefix="explicit Runge-Kutta compiled by numba; LSODA fallback, ",
-                        require=_require_dopri, check=_check_dopri),
+                        check=_check_dopri),   # numba's presence included
     "expm": Integrator(_exact_segment, "dense", "eigenbasis", False,
                        {"dense": "BDF", "eigenbasis": "BDF", "sparse": "BDF"},
                        label_prefix="exact, piecewise-constant theta; ", check=_check_exact,

@@ -91,7 +91,7 @@ def to_plain(value, matrices=True, typed=False):
         return value.item()
     if isinstance(value, Result):
         return _typed_fields(value, matrices) if typed else value.to_dict(matrices=matrices)
-    if hasattr(value, "to_dict"):   # ConsensusProblem, Network, SolveInfo: inputs, always in full
+    if hasattr(value, "to_dict"):   # ConsensusProblem, Network, EigenbasisMatrix: always in full
         plain = value.to_dict()
         name = type(value).__name__
         return {TYPE_KEY: name, **plain} if typed and name in SAVED_TYPES else plain

@@ -66,19 +66,20 @@ def _bisect(converges, upper_start, rtol, max_runs, log):
     return lo, hi
 
 
-def _adversarial_run(design, plant, x0, theta, method):
-    """One run of the bisection to the prescribed time: "auto" is "dopri" where that covers the
-    loop (it refuses before integrating, in milliseconds), else simulate's "auto"."""
+def _adversarial_run(design, plant, x0, theta, method, try_dopri):
+    """One run of the bisection to the prescribed time, and whether dopri ran it: with
+    ``try_dopri`` (``method="auto"``) "dopri" where that covers the loop (it refuses before
+    integrating), else simulate's ``method``."""
     from ..simulation import simulate
     from ..simulation.dopri import DopriUnsupported
     options = dict(x0=x0, theta=theta, t_end=design.problem.T, enforce_bounds=False,
                    lyapunov=False, n_points=201)
-    if method == "auto":
+    if try_dopri:
         try:
-            return simulate(design, plant, method="dopri", **options)
+            return simulate(design, plant, method="dopri", **options), True
         except DopriUnsupported:
             pass
-    return simulate(design, plant, method=method, **options)
+    return simulate(design, plant, method=method, **options), False
 
 
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
@@ -149,12 +150,15 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     progress = progress_option(progress)
     log = []
 
+    try_dopri = method == "auto"   # until the first run says whether dopri covers the loop
+
     def converges(s):
+        nonlocal try_dopri
         with warnings.catch_warnings():
             # the trial boxes exceed the design's delta_theta on purpose
             warnings.simplefilter("ignore", SimulationWarning)
-            res = _adversarial_run(design, plant, x0, AdversarialSensitivity(delta_theta=s * prof),
-                                   method)
+            res, try_dopri = _adversarial_run(design, plant, x0, AdversarialSensitivity(
+                delta_theta=s * prof), method, try_dopri)
         e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
         ok = (res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1)
               and e1 <= contraction * e0)

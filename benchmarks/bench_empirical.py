@@ -12,12 +12,13 @@ the right-hand side compiled by numba; its compilation, cached on disk by numba,
 a warm-up run precedes, timed apart as ``warmup_s``), numpy
 (``lmi_ptc.simulation.compiled.ENABLED = False``) and dopri (``method="dopri"``: the explicit
 Dormand-Prince pair whose whole step loop is compiled with the right-hand side,
-lmi_ptc.simulation.dopri; warm-up as for compiled; the limit's default since it matched). The
-verdicts of each bisection step are compared with the numpy path's and, for dopri, with the
-compiled path's.
+lmi_ptc.simulation.dopri; warm-up as for compiled; the limit's default since it matched) and
+dopri2 (dopri with ``workers=2``: item 2's batched runs, the bisection's next run started in a
+second thread). The verdicts of each bisection step are compared with the numpy path's and, for
+dopri, with the compiled path's; dopri2's runs and error ratios with dopri's.
 
 Usage: python benchmarks/bench_empirical.py [--resume] [--row-timeout 1800]
-       [--paths compiled,numpy,dopri]
+       [--paths compiled,numpy,dopri,dopri2] [--rerun dopri]
 Prints the table, saves benchmarks/results/empirical.{json,md} and its section of
 docs/benchmarks.md; rows are journaled to benchmarks/results/empirical_rows.jsonl.
 """
@@ -38,7 +39,7 @@ JOURNAL = RESULTS / "empirical_rows.jsonl"
 ROWS = [(graph, N, design) for graph in ("ring", "star") for N in (4, 5, 6, 7, 8)
         for design in ("Theorem 3", "real loop")]
 TARGETS_S = {"Theorem 3": 3.0, "real loop": 1.0}
-PATHS = ("compiled", "numpy", "dopri")
+PATHS = ("compiled", "numpy", "dopri", "dopri2")
 
 
 def _design(graph, N, which):
@@ -58,14 +59,15 @@ def _design(graph, N, which):
 
 
 def row(graph, N, which, path):
-    """One design's empirical limit on one path ("compiled", "numpy" or "dopri"), in a fresh
-    process."""
+    """One design's empirical limit on one path ("compiled", "numpy", "dopri" or "dopri2":
+    dopri with ``workers=2``), in a fresh process."""
     from lmi_ptc.simulation import compiled
     from lmi_ptc.studies import empirical_delta_theta_limit
     design = _design(graph, N, which)
-    method = "dopri" if path == "dopri" else "LSODA"   # the limit's "auto" is dopri now
+    method = "dopri" if path.startswith("dopri") else "LSODA"  # the limit's "auto" is dopri now
+    workers = 2 if path == "dopri2" else 1
     warmup = None
-    if path in ("compiled", "dopri"):
+    if path != "numpy":
         if not compiled.available():
             return {"b": float(design.b), "error": "numba is not installed"}
         t0 = time.perf_counter()
@@ -74,7 +76,7 @@ def row(graph, N, which, path):
     else:
         compiled.ENABLED = False
     t0 = time.perf_counter()
-    limit = empirical_delta_theta_limit(design, method=method)
+    limit = empirical_delta_theta_limit(design, method=method, workers=workers)
     return {"b": float(design.b), "time_s": time.perf_counter() - t0, "warmup_s": warmup,
             "upper": limit.upper, "runs": len(limit.log),
             "verdicts": [r["converged"] for r in limit.log],
@@ -88,7 +90,7 @@ def _merged(rows):
         key = (r["graph"], r["N"], r["design"])
         m = out.setdefault(key, {"graph": key[0], "N": key[1], "design": key[2]})
         m["b"] = r.get("b", m.get("b"))
-        for k in ("time_s", "warmup_s", "upper", "runs", "verdicts", "error"):
+        for k in ("time_s", "warmup_s", "upper", "runs", "verdicts", "ratios", "error"):
             if k in r:
                 m[f"{r['path']}_{k}"] = r[k]
     for m in out.values():
@@ -96,13 +98,16 @@ def _merged(rows):
             m["same_verdicts"] = m["compiled_verdicts"] == m["numpy_verdicts"]
         if "dopri_verdicts" in m and "compiled_verdicts" in m:
             m["dopri_same_verdicts"] = m["dopri_verdicts"] == m["compiled_verdicts"]
+        if "dopri2_ratios" in m and "dopri_ratios" in m:
+            m["dopri2_same_runs"] = m["dopri2_ratios"] == m["dopri_ratios"]
     return list(out.values())
 
 
 def _table(rows):
     cols = ["graph", "N", "design", "b", "runs", "numpy (s)", "compiled (s)", "speed-up",
             "same verdicts", "dopri (s)", "dopri warm-up (s)", "dopri same verdicts as compiled",
-            "upper (numpy)", "upper (compiled)", "upper (dopri)", "error"]
+            "dopri, 2 workers (s)", "2 workers: the same runs", "upper (numpy)",
+            "upper (compiled)", "upper (dopri)", "error"]
 
     def seconds(value):
         return f"{value:.2f}" if value else ""
@@ -116,7 +121,8 @@ def _table(rows):
                      f"{slow:.1f}" if slow else "", f"{fast:.1f}" if fast else "",
                      f"{slow / fast:.1f}" if fast and slow else "", r.get("same_verdicts", ""),
                      seconds(r.get("dopri_time_s")), seconds(r.get("dopri_warmup_s")),
-                     r.get("dopri_same_verdicts", "")]
+                     r.get("dopri_same_verdicts", ""), seconds(r.get("dopri2_time_s")),
+                     r.get("dopri2_same_runs", "")]
                     + [f"{r[p + '_upper']:.4g}" if p + "_upper" in r else ""
                        for p in ("numpy", "compiled", "dopri")]
                     + [errors])
@@ -126,17 +132,19 @@ def _table(rows):
 def _targets(rows):
     merged = _merged(rows)
     lines = []
-    for path in ("compiled", "dopri"):
+    for path in ("compiled", "dopri", "dopri2"):
         for which, target in TARGETS_S.items():
             at8 = [r for r in merged if r["design"] == which and r["N"] == 8
                    and f"{path}_time_s" in r]
             if not at8:
                 continue
             worst = max(r[f"{path}_time_s"] for r in at8)
-            lines.append(f"- {which}, N = 8: {path} {worst:.1f} s per row at worst (target "
+            label = "dopri, 2 workers" if path == "dopri2" else path
+            lines.append(f"- {which}, N = 8: {label} {worst:.1f} s per row at worst (target "
                          f"{target:g} s): {'met' if worst <= target else 'not met'}")
     for key, what in (("same_verdicts", "compiled against numpy"),
-                      ("dopri_same_verdicts", "dopri against compiled")):
+                      ("dopri_same_verdicts", "dopri against compiled"),
+                      ("dopri2_same_runs", "dopri with 2 workers against 1 (every error ratio)")):
         done = [r for r in merged if key in r]
         same = sum(bool(r[key]) for r in done)
         lines.append(f"- the same verdict at every bisection step, {what}: {same} of "
@@ -150,12 +158,15 @@ def main(argv=None):
     parser.add_argument("--row-timeout", type=float, default=1800.0)
     parser.add_argument("--paths", default=",".join(PATHS),
                         help="the paths to run, comma-separated (rows journaled are kept)")
+    parser.add_argument("--rerun", default="",
+                        help="paths whose journaled rows are run again, comma-separated")
     args = parser.parse_args(argv)
     paths = [p for p in args.paths.split(",") if p]
-    unknown = sorted(set(paths) - set(PATHS))
+    rerun = [p for p in args.rerun.split(",") if p]
+    unknown = sorted(set(paths + rerun) - set(PATHS))
     if unknown:
         parser.error(f"unknown paths {unknown}; choose from {PATHS}")
-    rows = read_rows(JOURNAL, args.resume)
+    rows = [r for r in read_rows(JOURNAL, args.resume) if r["path"] not in rerun]
     for graph, N, which in ROWS:
         for path in paths:
             key = {"graph": graph, "N": N, "design": which, "path": path}
@@ -176,7 +187,9 @@ def main(argv=None):
         "numpy path, on rings and stars of 4 to 8 followers; and `method=\"dopri\"`, the "
         "explicit Dormand-Prince pair whose whole step loop runs compiled with the right-hand "
         "side (`lmi_ptc.simulation.dopri`), its verdicts compared step by step with the "
-        "compiled LSODA path's. Times are wall seconds of the bisection after a warm-up run "
+        "compiled LSODA path's; and dopri with `workers=2` (each bisection step also starts, "
+        "in a second thread, the run the next step needs if this one converges; its runs and "
+        "their error ratios compared with one worker's). Times are wall seconds of the bisection after a warm-up run "
         "(numba's compilation or the load of its disk cache: `dopri warm-up`); the machine is "
         "shared, so they vary between runs. With the same verdicts on every row, dopri is the "
         "empirical limit's default (`method=\"auto\"`) where it covers the loop (numba "

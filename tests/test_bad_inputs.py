@@ -238,6 +238,10 @@ CASES = [
     ("upper_start = '0.5'", lambda: empirical_delta_theta_limit(_paper_design(),
                                                                                 upper_start="0.5"),
      ModelError, "upper_start"),
+    ("workers = 2.5", lambda: empirical_delta_theta_limit(_paper_design(), workers=2.5),
+     ModelError, "workers"),
+    ("workers = 0", lambda: empirical_delta_theta_limit(_paper_design(), workers=0),
+     ModelError, "workers"),
     # bad values fail fast, with a reason (#17 item 8)
     ("10^6 followers", lambda: Network.path(10 ** 6), ModelError, r"need ~36.4 TiB"),
     ("10^6 followers, complete", lambda: Network.complete(10 ** 6), ModelError, "DENSE_MEMORY_MAX_BYTES"),

@@ -69,14 +69,14 @@ def test_the_kernel_equals_the_closed_loop_rhs(designs, kind, model):
     loop = _loop(designs[kind], kind, MODELS[model], np.r_[0.0, np.full(4, 0.3)])
     data = dopri._data(loop)
     if loop.observer and not loop._compiled.adversarial:
-        data[7][:] = loop.theta_at(0.0)
+        dopri._set_theta(data, loop.theta_at(0.0))
     rhs = dopri._jit()["rhs"]
     loop._compiled = None                                # the numpy path as the reference
     rng = np.random.default_rng(5)
     for s in (0.02, 0.3, 1.5, 4.0):
         z = rng.standard_normal(loop.size) * 10.0 ** rng.integers(-3, 3, loop.size)
         out = np.empty(loop.size)
-        rhs(s, z, out, data)
+        rhs(s, z, out, 0, *data)
         ref = loop.rhs(s, z)
         assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
 
@@ -87,9 +87,11 @@ def test_the_diagonal_blocks_of_a_block_diagonal_matrix():
     M[3:5, 3:5] = 2.0
     M[5, 5] = 3.0
     M[0, 2] = M[2, 0] = 0.0                              # a zero inside a block keeps it whole
+    M[1, 0] = 7.0                                        # entries column by column
     starts, entries = dopri._diagonal_blocks(M)
     assert starts.tolist() == [0, 3, 5, 6]
     assert [e.size for e in entries] == [9, 4, 1]
+    assert entries[0].tolist() == [1.0, 7.0, 0.0, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0]
 
 
 def _both(design, theta, tableau="RK45", monkeypatch=None, **kw):
@@ -235,6 +237,20 @@ def test_an_empirical_limit_has_the_same_verdicts_as_lsoda(designs):
     assert {r["method"] for r in ref.log} == {"LSODA (dense Jacobian)"}
     assert [r["converged"] for r in run.log] == [r["converged"] for r in ref.log]
     assert (run.lower, run.upper) == (ref.lower, ref.upper)
+
+
+def test_two_workers_give_the_same_empirical_limit(designs):
+    """workers=2 (the next run started in a second thread, without the GIL): the same runs, to
+    the last bit of every error ratio, and the same bracket; a loop dopri does not cover runs
+    one at a time (LSODA's Python callbacks hold the GIL)."""
+    d = designs["output_feedback"]
+    one = empirical_delta_theta_limit(d, max_runs=5)
+    two = empirical_delta_theta_limit(d, max_runs=5, workers=2)
+    assert two.log == one.log and (two.lower, two.upper) == (one.lower, one.upper)
+    assert len(one.log) == 5 and one.log[0]["method"].startswith("dopri")
+    plant = IntegratorChain(2, 4, F=lambda t, X: 0 * X)
+    lsoda = empirical_delta_theta_limit(d, plant=plant, max_runs=2, workers=2)
+    assert lsoda.log == empirical_delta_theta_limit(d, plant=plant, max_runs=2).log
 
 
 def test_an_empirical_limit_runs_dopri_by_default_where_it_covers_the_loop(designs, monkeypatch):

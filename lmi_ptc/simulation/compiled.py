@@ -13,6 +13,7 @@ Without numba nothing changes (the numpy path runs; tests compare the two).
 """
 
 from importlib.util import find_spec
+import threading
 import warnings
 
 import numpy as np
@@ -27,6 +28,7 @@ __all__ = ["ENABLED", "available", "CompiledRHS"]
 #: tests and benchmarks do to compare).
 ENABLED = find_spec("numba") is not None
 _KERNELS = {}
+_COMPILING = threading.Lock()   # the first runs of an empirical limit may start together
 
 
 def available():
@@ -34,26 +36,28 @@ def available():
     return find_spec("numba") is not None
 
 
-def theta_of_weights(z, n, na, G, dev, smoothing, w, theta):
-    """The adversary's theta into ``theta`` from ``w = V xi`` (both kernels' last phase: this
-    module's and :mod:`~lmi_ptc.simulation.dopri`'s): ``theta_k = 1 + dtheta_k sign(g_k)``, or
-    tanh of ``g_k`` over ``smoothing`` times its scale."""
+def theta_of_weights(z, n, na, G, o_G, dev, o_dev, smoothing, w, o_w, theta, o_theta):
+    """The adversary's theta from ``w = V xi`` (both kernels' last phase: this module's and
+    :mod:`~lmi_ptc.simulation.dopri`'s): ``theta_k = 1 + dtheta_k sign(g_k)``, or tanh of
+    ``g_k`` over ``smoothing`` times its scale. Each array comes with the offset where its
+    values start (dopri's kernel passes its flat arrays whole: a slice costs a reference
+    count)."""
     N = na - 1
-    theta[0] = 1.0
+    theta[o_theta] = 1.0
     for k in range(N):
         g, scale = 0.0, 0.0
         for j in range(n):
-            wh, we = w[k * n + j], w[N * n + k * n + j]
-            g += (wh - we) * G[j]
-            scale += (abs(wh) + abs(we)) * abs(G[j])
+            wh, we = w[o_w + k * n + j], w[o_w + N * n + k * n + j]
+            g += (wh - we) * G[o_G + j]
+            scale += (abs(wh) + abs(we)) * abs(G[o_G + j])
         x1 = z[(k + 1) * n]
         g *= x1
         scale *= abs(x1)
         if smoothing > 0:
-            theta[k + 1] = 1.0 + dev[k + 1] * (np.tanh(g / (smoothing * scale)) if scale > 0
-                                               else 0.0)
+            theta[o_theta + k + 1] = 1.0 + dev[o_dev + k + 1] * (
+                np.tanh(g / (smoothing * scale)) if scale > 0 else 0.0)
         else:
-            theta[k + 1] = 1.0 + dev[k + 1] * np.sign(g)
+            theta[o_theta + k + 1] = 1.0 + dev[o_dev + k + 1] * np.sign(g)
 
 
 def compiled_kernel(name):
@@ -61,11 +65,13 @@ def compiled_kernel(name):
     compiled once and cached on disk). The module's functions are replaced by their compiled
     versions, so that the right-hand side calls the compiled adversary by its global name."""
     global theta_of_weights, _adversary_into, _rhs_kernel
-    if not _KERNELS:
-        import numba
-        theta_of_weights = _KERNELS["theta"] = numba.njit(cache=True)(theta_of_weights)
-        _adversary_into = _KERNELS["adversary"] = numba.njit(cache=True)(_adversary_into)
-        _rhs_kernel = _KERNELS["rhs"] = numba.njit(cache=True)(_rhs_kernel)
+    with _COMPILING:
+        if not _KERNELS:
+            import numba
+            jit = numba.njit(cache=True)
+            theta_of_weights = _KERNELS["theta"] = jit(theta_of_weights)
+            _adversary_into = _KERNELS["adversary"] = jit(_adversary_into)
+            _rhs_kernel = _KERNELS["rhs"] = jit(_rhs_kernel)
     return _KERNELS[name]
 
 
@@ -109,7 +115,7 @@ def _adversary_into(z, r, n, na, G, pw, W, dev, smoothing, theta):
             eh = (z[m + (k + 1) * n + j] - z[m + j]) * lam
             xi[k * n + j] = eh
             xi[N * n + k * n + j] = (z[(k + 1) * n + j] - z[j]) * lam - eh
-    theta_of_weights(z, n, na, G, dev, smoothing, W @ xi, theta)
+    theta_of_weights(z, n, na, G, 0, dev, 0, smoothing, W @ xi, 0, theta, 0)
 
 
 class CompiledRHS:

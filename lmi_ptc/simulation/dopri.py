@@ -12,11 +12,14 @@ estimators, or ``"RK45"``, DOPRI5), the states at the samples by the pair's dens
 
 The kernel (:func:`_rhs`) is the arithmetic of :func:`~lmi_ptc.simulation.compiled._rhs_kernel`
 (the same formulas in the same order of summation over an agent's states), allocation-free: the
-gain powers ``r^k`` by repeated products instead of ``r ** pw``; the Laplacian and the design's V
-(block diagonal: ``blockdiag(Pc, c P0)``, or the real loop's P) applied by its diagonal blocks,
-dense (for a ring of 8 followers a 16 x 16 block and eight 2 x 2 ones: 288 of its 1024 entries),
-the Laplacian through its nonzeros. The results agree with the numpy path to rounding
-(tests/test_dopri.py).
+gain powers ``r^k`` by repeated products instead of ``r ** pw``; the Laplacian, and the design's
+V (block diagonal: ``blockdiag(Pc, c P0)``, or the real loop's P) by its diagonal blocks (for a
+ring of 8 followers a 16 x 16 block and eight 2 x 2 ones: 288 of its 1024 entries), applied
+column by column. The results agree with the numpy path to rounding (tests/test_dopri.py). Its
+data are three flat arrays passed as they are, and the adversary and theta are inlined: every
+array taken out of a tuple, sliced or passed to a call that is not inlined costs an atomic
+reference count, and these were about a fifth of a call (which is now about 0.9 us on a ring of
+8 followers, against 1.1 us).
 
 An explicit pair's steps are bounded by stability: on a smooth run (constant theta) it takes
 some 20 times LSODA's steps whatever the tolerance, and is slower than LSODA; on the chattering
@@ -34,6 +37,7 @@ step below the resolution of s, a right-hand side that is not finite at the star
 """
 
 from functools import lru_cache
+import threading
 import time
 
 import numpy as np
@@ -59,6 +63,7 @@ _FAILED = {_MAX_STEPS: "more than max_steps = {} steps in the segment",
            _TOO_SMALL: "the step size fell below the resolution of s",
            _BAD_START: "the right-hand side is not finite at the segment's start"}
 _JIT = {}
+_COMPILING = threading.Lock()   # the runs of an empirical limit may start together
 
 
 class DopriUnsupported(ModelError):
@@ -73,29 +78,53 @@ def available():
 
 @lru_cache(maxsize=None)
 def _tableau(name):
-    """The pair's coefficients as a tuple of arrays (padded to square A) and its flags."""
+    """The pair's coefficients as a tuple of arrays (A padded to square, B as a row) and its
+    flags."""
     from scipy.integrate import RK45
     from scipy.integrate._ivp import dop853_coefficients as d8
     if name == "RK45":
         ns = RK45.n_stages
         A = np.zeros((ns, ns))
         A[:, :RK45.A.shape[1]] = RK45.A
-        return (0, ns, RK45.error_estimator_order, A, np.asarray(RK45.B, float),
+        return (0, ns, RK45.error_estimator_order, A, np.asarray(RK45.B, float)[None, :],
                 np.asarray(RK45.C, float), np.asarray(RK45.E, float), np.zeros(1), np.zeros(1),
                 np.asarray(RK45.P, float), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1))
     ns = d8.N_STAGES
-    return (1, ns, 7, np.ascontiguousarray(d8.A[:ns, :ns]), np.ascontiguousarray(d8.A[ns, :ns]),
+    return (1, ns, 7, np.ascontiguousarray(d8.A[:ns, :ns]),
+            np.ascontiguousarray(d8.A[ns, :ns])[None, :],
             np.ascontiguousarray(d8.C[:ns]), np.zeros(1), np.asarray(d8.E3, float),
             np.asarray(d8.E5, float), np.zeros((1, 1)), np.ascontiguousarray(d8.D),
             np.ascontiguousarray(d8.A[ns + 1:]), np.ascontiguousarray(d8.C[ns + 1:]))
 
 
 # -- the compiled kernel ------------------------------------------------------------------------
+# The loop's data is three flat arrays, passed as they are (every array taken out of a tuple, or
+# sliced, costs an atomic reference count, about a third of the kernel's time): the integers
+# ``ip`` = [n, na, observer, adversarial, axis_tau, blocks | block starts | block offsets], the
+# constants ``fp`` = [b, T, t_f, delta, smoothing | mK | G | dev | Lfull' | the blocks of V, each
+# transposed] and the scratch ``work`` = [theta | s | u | xi | V xi | r^k]; _offsets gives where
+# each starts. The products run column by column (contiguous, vectorized loops); each sum keeps
+# the order of the row-by-row sum over the nonzeros (a zero adds nothing), so the results are
+# the same as summing over the nonzeros.
 
-def _rhs(s, z, out, data):
-    """``dz/ds`` of the closed loop into ``out`` (agent-major z); ``data`` from :func:`_data`."""
-    (ip, fp, mK, G, lfv, lfi, lfp, theta, dev, wb, bstart, boff, sv, u, xi, w, rp) = data
+_HEAD = 6   # ip[:6] = n, na, observer, adversarial, axis_tau, blocks; fp[:5] = b, T, t_f, delta,
+            # smoothing
+
+
+def _offsets(n, na):
+    """Where mK, G, dev, Lfull' and the blocks start in fp; s, u, xi, V xi and r^k in work
+    (theta at 0)."""
+    dim = 2 * (na - 1) * n
+    mK = 5
+    return (mK, mK + n, mK + 2 * n, mK + 2 * n + na, mK + 2 * n + na + na * na,
+            na, 2 * na, 3 * na, 3 * na + dim, 3 * na + 2 * dim)
+
+
+def _rhs(s, z, out, o, ip, fp, work):
+    """``dz/ds`` of the closed loop into ``out[o:o + z.size]`` (agent-major z); ip, fp, work
+    from :func:`_data`."""
     n, na, observer, adversarial, axis_tau = ip[0], ip[1], ip[2], ip[3], ip[4]
+    o_mK, o_G, o_dev, o_lt, o_V, o_s, o_u, o_xi, o_w, o_r = _offsets(n, na)
     # the gain schedule (GainSchedule.at): alpha and dt/ds
     if axis_tau:
         alpha = np.exp(s) / fp[1]
@@ -105,104 +134,111 @@ def _rhs(s, z, out, data):
     else:
         alpha, sigma = 1.0 / fp[3], 1.0
     r = fp[0] * alpha
-    rp[0] = 1.0
+    work[o_r] = 1.0
     for k in range(1, n + 2):
-        rp[k] = rp[k - 1] * r
+        work[o_r + k] = work[o_r + k - 1] * r
     m = na * n
     xh0 = m if observer else 0
     for a in range(na):                       # s = Xh (-K Lambda_r), pw[j] = n - j
         acc = 0.0
         for j in range(n):
-            acc += z[xh0 + a * n + j] * mK[j] * rp[n - j]
-        sv[a] = acc
-    for a in range(na):                       # u = Lfull s
-        acc = 0.0
-        for q in range(lfp[a], lfp[a + 1]):
-            acc += lfv[q] * sv[lfi[q]]
-        u[a] = acc
+            acc += z[xh0 + a * n + j] * fp[o_mK + j] * work[o_r + n - j]
+        work[o_s + a] = acc
+    for a in range(na):                       # u = Lfull s, column by column
+        work[o_u + a] = 0.0
+    for q in range(na):
+        sq, col = work[o_s + q], o_lt + q * na
+        for a in range(na):
+            work[o_u + a] += fp[col + a] * sq
     for a in range(na):
         for j in range(n - 1):
-            out[a * n + j] = z[a * n + j + 1]
-        out[a * n + n - 1] = u[a]
+            out[o + a * n + j] = z[a * n + j + 1]
+        out[o + a * n + n - 1] = work[o_u + a]
     if observer:
         if adversarial:
-            _adversary(z, n, na, G, rp, dev, fp[4], wb, bstart, boff, xi, w, theta)
+            _adversary(z, ip, fp, work)
         for a in range(na):                   # pw_obs[j] = j + 1
-            innovation = theta[a] * z[a * n] - z[m + a * n]
+            innovation = work[a] * z[a * n] - z[m + a * n]
             for j in range(n):
-                out[m + a * n + j] = innovation * rp[j + 1] * G[j]
+                out[o + m + a * n + j] = innovation * work[o_r + j + 1] * fp[o_G + j]
                 if j < n - 1:
-                    out[m + a * n + j] += z[m + a * n + j + 1]
-            out[m + a * n + n - 1] += u[a]
+                    out[o + m + a * n + j] += z[m + a * n + j + 1]
+            out[o + m + a * n + n - 1] += work[o_u + a]
     if sigma != 1.0:
-        for i in range(out.size):
-            out[i] *= sigma
+        for i in range(z.size):
+            out[o + i] *= sigma
 
 
-def _adversary(z, n, na, G, rp, dev, smoothing, wb, bstart, boff, xi, w, theta):
-    """The continuous adversary's theta (compiled._adversary_into) into ``theta``, the design's
-    V applied block by block (its diagonal blocks, dense: ``wb`` from :func:`_diagonal_blocks`)."""
+def _adversary(z, ip, fp, work):
+    """The continuous adversary's theta (compiled._adversary_into) into work[:na], the design's
+    V applied block by block (its diagonal blocks, from :func:`_diagonal_blocks`)."""
+    n, na, blocks = ip[0], ip[1], ip[5]
+    o_mK, o_G, o_dev, o_lt, o_V, o_s, o_u, o_xi, o_w, o_r = _offsets(n, na)
     m, N = na * n, na - 1
     for k in range(N):
         for j in range(n):
-            lam = rp[n - j]
+            lam = work[o_r + n - j]
             eh = (z[m + (k + 1) * n + j] - z[m + j]) * lam
-            xi[k * n + j] = eh
-            xi[N * n + k * n + j] = (z[(k + 1) * n + j] - z[j]) * lam - eh
-    for blk in range(bstart.size - 1):
-        b0, size, o = bstart[blk], bstart[blk + 1] - bstart[blk], boff[blk]
-        for i in range(size):
-            acc = 0.0
-            row = o + i * size
-            for j in range(size):
-                acc += wb[row + j] * xi[b0 + j]
-            w[b0 + i] = acc
-    theta_of_weights(z, n, na, G, dev, smoothing, w, theta)
+            work[o_xi + k * n + j] = eh
+            work[o_xi + N * n + k * n + j] = (z[(k + 1) * n + j] - z[j]) * lam - eh
+    for i in range(2 * N * n):
+        work[o_w + i] = 0.0
+    for blk in range(blocks):                 # V xi, column by column of each block
+        b0, size = ip[_HEAD + blk], ip[_HEAD + blk + 1] - ip[_HEAD + blk]
+        o = o_V + ip[_HEAD + blocks + 1 + blk]
+        for j in range(size):
+            xj, col = work[o_xi + b0 + j], o + j * size
+            for i in range(size):
+                work[o_w + b0 + i] += fp[col + i] * xj
+    theta_of_weights(z, n, na, fp, o_G, fp, o_dev, fp[4], work, o_w, work, 0)
 
 
 # -- the compiled integrator --------------------------------------------------------------------
 
 
-def _combine(y, h, K, coefficients, count, out):
-    """``out = y + h sum_{j < count} coefficients[j] K[j]`` (row by row: contiguous loops)."""
+# K holds the stages one after the other (stage j at j * size): a row of a 2-D K passed to the
+# kernel would be a view, with its reference count, at every call.
+
+def _combine(y, h, K, coefficients, row, count, out):
+    """``out = y + h sum_{j < count} coefficients[row, j] K_j`` (stage by stage: contiguous
+    loops)."""
     size = y.size
     for i in range(size):
         out[i] = 0.0
     for j in range(count):
-        a = coefficients[j]
+        a = coefficients[row, j]
         if a != 0.0:
             for i in range(size):
-                out[i] += a * K[j, i]
+                out[i] += a * K[j * size + i]
     for i in range(size):
         out[i] = y[i] + h * out[i]
 
 
-def _stages(t, y, h, K, ytmp, A, C, first, last, data):
-    """Stages ``first..last-1`` of a step into K's rows (K[0] = f(t, y) already there)."""
+def _stages(t, y, h, K, ytmp, A, C, first, last, ip, fp, work):
+    """Stages ``first..last-1`` of a step into K (K_0 = f(t, y) already there)."""
     for st in range(first, last):
-        _combine(y, h, K, A[st], st, ytmp)
-        _rhs(t + C[st] * h, ytmp, K[st], data)
+        _combine(y, h, K, A, st, st, ytmp)
+        _rhs(t + C[st] * h, ytmp, K, st * y.size, ip, fp, work)
 
 
 def _error_norm(tab, K, h, y, y_new, rtol, atol, work):
     """Hairer's error norm of the step (scipy's RK45 / DOP853 estimators); ``work`` (2, size)."""
     kind, ns, E, E3, E5 = tab[0], tab[1], tab[6], tab[7], tab[8]
     size = y.size
-    w5, w3 = work[0], work[1]
     for i in range(size):
-        w5[i] = 0.0
-        w3[i] = 0.0
+        work[0, i] = 0.0
+        work[1, i] = 0.0
     for j in range(ns + 1):
         a5 = E[j] if kind == 0 else E5[j]
         a3 = 0.0 if kind == 0 else E3[j]
         for i in range(size):
-            w5[i] += a5 * K[j, i]
-            w3[i] += a3 * K[j, i]
+            work[0, i] += a5 * K[j * size + i]
+            work[1, i] += a3 * K[j * size + i]
     e5, e3 = 0.0, 0.0
     for i in range(size):
         scale = atol[i] + max(abs(y[i]), abs(y_new[i])) * rtol
-        e5 += (w5[i] / scale) ** 2
-        e3 += (w3[i] / scale) ** 2
+        e5 += (work[0, i] / scale) ** 2
+        e3 += (work[1, i] / scale) ** 2
     if kind == 0:
         return abs(h) * np.sqrt(e5 / size)
     if e5 == 0.0 and e3 == 0.0:
@@ -210,7 +246,7 @@ def _error_norm(tab, K, h, y, y_new, rtol, atol, work):
     return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * size)
 
 
-def _dense(tab, t_old, h, y_old, y_new, f_old, f_new, K, F, ytmp, data):
+def _dense(tab, t_old, h, y_old, y_new, f_old, f_new, K, F, ytmp, ip, fp, work):
     """The step's dense-output coefficients into F (extra stages for DOP853)."""
     kind, ns, P, D, Ax, Cx = tab[0], tab[1], tab[9], tab[10], tab[11], tab[12]
     size = y_old.size
@@ -219,7 +255,7 @@ def _dense(tab, t_old, h, y_old, y_new, f_old, f_new, K, F, ytmp, data):
             for i in range(size):
                 acc = 0.0
                 for j in range(ns + 1):
-                    acc += K[j, i] * P[j, p]
+                    acc += K[j * size + i] * P[j, p]
                 F[p, i] = acc
         return
     for e in range(Ax.shape[0]):                # DOP853's three extra stages
@@ -229,9 +265,9 @@ def _dense(tab, t_old, h, y_old, y_new, f_old, f_new, K, F, ytmp, data):
             for j in range(st):
                 a = Ax[e, j]
                 if a != 0.0:
-                    acc += a * K[j, i]
+                    acc += a * K[j * size + i]
             ytmp[i] = y_old[i] + h * acc
-        _rhs(t_old + Cx[e] * h, ytmp, K[st], data)
+        _rhs(t_old + Cx[e] * h, ytmp, K, st * size, ip, fp, work)
     for i in range(size):
         dy = y_new[i] - y_old[i]
         F[0, i] = dy
@@ -240,8 +276,8 @@ def _dense(tab, t_old, h, y_old, y_new, f_old, f_new, K, F, ytmp, data):
     for p in range(D.shape[0]):
         for i in range(size):
             acc = 0.0
-            for j in range(K.shape[0]):
-                acc += D[p, j] * K[j, i]
+            for j in range(K.size // size):
+                acc += D[p, j] * K[j * size + i]
             F[3 + p, i] = h * acc
 
 
@@ -265,21 +301,21 @@ def _interpolate(tab, x, h, y_old, F, out):
         out[i] = y_old[i] + acc
 
 
-def _attempt(tab, data, t, h, y, f, y_new, f_new, K, ytmp, rtol, atol, work):
+def _attempt(tab, ip, fp, work, t, h, y, f, y_new, f_new, K, ytmp, rtol, atol, norm_work):
     """One step of size h from (t, y, f = f(t, y)): y_new, f_new and the error norm."""
     ns = tab[1]
     size = y.size
     for i in range(size):
-        K[0, i] = f[i]
-    _stages(t, y, h, K, ytmp, tab[3], tab[5], 1, ns, data)
-    _combine(y, h, K, tab[4], ns, y_new)
-    _rhs(t + h, y_new, f_new, data)
+        K[i] = f[i]
+    _stages(t, y, h, K, ytmp, tab[3], tab[5], 1, ns, ip, fp, work)
+    _combine(y, h, K, tab[4], 0, ns, y_new)
+    _rhs(t + h, y_new, f_new, 0, ip, fp, work)
     for i in range(size):
-        K[ns, i] = f_new[i]
-    return _error_norm(tab, K, h, y, y_new, rtol, atol, work)
+        K[ns * size + i] = f_new[i]
+    return _error_norm(tab, K, h, y, y_new, rtol, atol, norm_work)
 
 
-def _write_samples(tab, data, samples, k, t, h, y, y_new, f, f_new, K, F, ytmp, ys):
+def _write_samples(tab, ip, fp, work, samples, k, t, h, y, y_new, f, f_new, K, F, ytmp, ys):
     """The states at the samples in (t, t + h] into ys from row k: the next row and the
     right-hand side calls made (DOP853's dense output takes three)."""
     t_new, calls, ready = t + h, 0, False
@@ -289,8 +325,8 @@ def _write_samples(tab, data, samples, k, t, h, y, y_new, f, f_new, K, F, ytmp, 
                 ys[k, i] = y_new[i]
         else:
             if not ready:
-                _dense(tab, t, h, y, y_new, f, f_new, K, F, ytmp, data)
-                calls, ready = (K.shape[0] - tab[1] - 1 if tab[0] == 1 else 0), True
+                _dense(tab, t, h, y, y_new, f, f_new, K, F, ytmp, ip, fp, work)
+                calls, ready = (K.size // y.size - tab[1] - 1 if tab[0] == 1 else 0), True
             _interpolate(tab, (samples[k] - t) / h, h, y, F, ys[k])
         k += 1
     return k, calls
@@ -303,7 +339,8 @@ def _diverged(y):
     return False
 
 
-def _integrate(tab, data, s0, s1, y0, samples, rtol, atol, max_step, max_steps, h_abs, ys):
+def _integrate(tab, ip, fp, work, s0, s1, y0, samples, rtol, atol, max_step, max_steps, h_abs,
+               ys):
     """Integrate dz/ds from s0 to s1, writing the states at ``samples`` (in (s0, s1], sorted)
     into the rows of ``ys``; see :func:`dopri_segment`.
 
@@ -311,14 +348,14 @@ def _integrate(tab, data, s0, s1, y0, samples, rtol, atol, max_step, max_steps, 
     """
     kind, ns, order = tab[0], tab[1], tab[2]
     size = y0.size
-    K = np.zeros((ns + 1 + (tab[11].shape[0] if kind == 1 else 0), size))
+    K = np.zeros((ns + 1 + (tab[11].shape[0] if kind == 1 else 0)) * size)
     F = np.zeros((tab[9].shape[1] if kind == 0 else 3 + tab[10].shape[0], size))
-    ytmp, work = np.empty(size), np.empty((2, size))
+    ytmp, norm_work = np.empty(size), np.empty((2, size))
     y, y_new = y0.copy(), np.empty(size)
     f, f_new = np.empty(size), np.empty(size)
     exponent = -1.0 / (order + 1)
     t = s0
-    _rhs(t, y, f, data)
+    _rhs(t, y, f, 0, ip, fp, work)
     nfev, steps, k = 1, 0, 0
     for i in range(size):
         if not np.isfinite(f[i]):
@@ -335,7 +372,8 @@ def _integrate(tab, data, s0, s1, y0, samples, rtol, atol, max_step, max_steps, 
             t_new = min(t + h_abs, s1)
             h = t_new - t
             h_abs = abs(h)
-            err = _attempt(tab, data, t, h, y, f, y_new, f_new, K, ytmp, rtol, atol, work)
+            err = _attempt(tab, ip, fp, work, t, h, y, f, y_new, f_new, K, ytmp, rtol, atol,
+                           norm_work)
             nfev += ns
             if err < 1.0:                          # False for a NaN error: rejected
                 factor = (DOPRI_MAX_FACTOR if err == 0.0
@@ -348,8 +386,8 @@ def _integrate(tab, data, s0, s1, y0, samples, rtol, atol, max_step, max_steps, 
         steps += 1
         if _diverged(y_new):
             return _DIVERGED, k, t, y, steps, nfev
-        k, calls = _write_samples(tab, data, samples, k, t, h, y, y_new, f, f_new, K, F, ytmp,
-                                  ys)
+        k, calls = _write_samples(tab, ip, fp, work, samples, k, t, h, y, y_new, f, f_new, K, F,
+                                  ytmp, ys)
         nfev += calls
         t = t_new
         y, y_new = y_new, y
@@ -360,20 +398,26 @@ def _integrate(tab, data, s0, s1, y0, samples, rtol, atol, max_step, max_steps, 
 def _jit():
     """The compiled kernel and integrator (numba imported when first needed, cached on disk).
     The module's functions are replaced by their compiled versions so that they call one
-    another compiled, by their global names."""
+    another compiled, by their global names; the entry point, _integrate, releases the GIL
+    (the runs of an empirical limit with ``workers=2`` go side by side)."""
     global theta_of_weights, _rhs, _adversary, _combine, _stages, _error_norm, _dense
-    global _interpolate, _attempt, _write_samples, _diverged, _integrate
-    if not _JIT:
+    global _interpolate, _attempt, _write_samples, _diverged, _integrate, _offsets
+    with _COMPILING:
+        if _JIT:
+            return _JIT
         import numba
-        jit = numba.njit(cache=True)
-        theta_of_weights = compiled.compiled_kernel("theta")
-        _adversary = jit(_adversary)
-        _rhs = _JIT["rhs"] = jit(_rhs)
+        jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+        inline = numba.njit(cache=True, error_model="numpy", inline="always")  # no call, no counts
+        theta_of_weights = inline(getattr(compiled.theta_of_weights, "py_func",
+                                          compiled.theta_of_weights))
+        _offsets, _adversary = inline(_offsets), inline(_adversary)
+        _rhs = jit(_rhs)
         _combine = jit(_combine)
         _stages, _error_norm = jit(_stages), jit(_error_norm)
         _dense, _interpolate, _diverged = jit(_dense), jit(_interpolate), jit(_diverged)
         _attempt, _write_samples = jit(_attempt), jit(_write_samples)
-        _integrate = _JIT["integrate"] = jit(_integrate)
+        _integrate = jit(_integrate)
+        _JIT.update(rhs=_rhs, integrate=_integrate)
     return _JIT
 
 
@@ -394,17 +438,9 @@ def check_dopri(loop):
                                "or constant between restarts; this one varies in time")
 
 
-def _csr(M):
-    """(values, column indices, row pointers) of the nonzeros of a dense matrix."""
-    M = np.asarray(M, dtype=float)
-    rows, cols = np.nonzero(M)
-    indptr = np.searchsorted(rows, np.arange(M.shape[0] + 1))
-    return M[rows, cols], cols, indptr
-
-
 def _diagonal_blocks(M):
     """The finest partition of range(len(M)) into consecutive blocks outside of which M is zero:
-    the block starts and the blocks' entries (each row-major, one after the other)."""
+    the block starts and the blocks' entries (each column by column, one after the other)."""
     M = np.asarray(M, dtype=float)
     nz = (M != 0) | (M != 0).T
     reach = np.array([np.flatnonzero(row).max(initial=i) for i, row in enumerate(nz)], dtype=int)
@@ -414,34 +450,36 @@ def _diagonal_blocks(M):
         if far == i and i + 1 < len(M):
             starts.append(i + 1)
     starts.append(len(M))
-    entries = [M[a:b, a:b].ravel() for a, b in zip(starts[:-1], starts[1:])]
+    entries = [M[a:b, a:b].T.ravel() for a, b in zip(starts[:-1], starts[1:])]
     return np.array(starts), entries
 
 
 def _data(loop):
-    """The kernel's arrays for ``loop``, cached on it (theta, index 7, still to set for a theta
-    that is not the adversary's)."""
+    """The kernel's arrays ``(ip, fp, work)`` for ``loop`` (the layout above the kernel), cached
+    on it; a theta that is not the adversary's is still to set (:func:`_set_theta`)."""
     cached = getattr(loop, "_dopri_data", None)
     if cached is not None:
         return cached
     cr, gain = loop._compiled, loop.gain
     practical = gain.axis != "tau"
-    ip = np.array([loop.n, loop.na, int(loop.observer), int(cr.adversarial), int(not practical)],
-                  dtype=np.int64)
-    fp = np.array([gain.b, gain.T, gain.t_f if practical else 0.0,
-                   gain.delta if practical else 1.0, cr.smoothing])
-    lfv, lfi, lfp = _csr(loop._lfull)
-    bstart, blocks = _diagonal_blocks(cr.W) if cr.adversarial else ([0], [])
-    boff = np.cumsum([0] + [b.size for b in blocks])
-    dim = max(2 * loop.N * loop.n, 1)
-    as_int = lambda v: np.ascontiguousarray(v, dtype=np.int64)    # noqa: E731
-    as_float = lambda v: np.ascontiguousarray(v, dtype=float)     # noqa: E731
-    loop._dopri_data = (ip, fp, as_float(loop._mK), as_float(loop.G), as_float(lfv), as_int(lfi),
-                        as_int(lfp), np.ones(loop.na), as_float(cr.dev),
-                        as_float(np.concatenate(blocks) if blocks else np.zeros(1)),
-                        as_int(bstart), as_int(boff), np.zeros(loop.na), np.zeros(loop.na),
-                        np.zeros(dim), np.zeros(dim), np.zeros(loop.n + 2))
+    starts, blocks = _diagonal_blocks(cr.W) if cr.adversarial else ([0], [])
+    offsets = np.cumsum([0] + [b.size for b in blocks])
+    ip = np.concatenate([[loop.n, loop.na, int(loop.observer), int(cr.adversarial),
+                          int(not practical), len(blocks)], starts, offsets]).astype(np.int64)
+    fp = np.concatenate([[gain.b, gain.T, gain.t_f if practical else 0.0,
+                          gain.delta if practical else 1.0, cr.smoothing],
+                         loop._mK, loop.G, cr.dev, np.asarray(loop._lfull, dtype=float).T.ravel(),
+                         *blocks]).astype(float)
+    dim = 2 * loop.N * loop.n
+    work = np.zeros(3 * loop.na + 2 * dim + loop.n + 2)
+    work[:loop.na] = 1.0
+    loop._dopri_data = (ip, fp, work)
     return loop._dopri_data
+
+
+def _set_theta(data, theta):
+    """Set the kernel's theta (a theta that is not the adversary's)."""
+    data[2][:theta.size] = theta
 
 
 def _initial_step(tab, data, s0, s1, y0, control, atol):
@@ -451,7 +489,7 @@ def _initial_step(tab, data, s0, s1, y0, control, atol):
 
     def fun(s, y):
         out = np.empty(y.size)
-        rhs(s, np.ascontiguousarray(y, dtype=float), out, data)
+        rhs(s, np.ascontiguousarray(y, dtype=float), out, 0, *data)
         return out
     f0 = fun(s0, y0)
     if not np.all(np.isfinite(f0)):
@@ -494,7 +532,7 @@ def dopri_segment(plan, s0, s1, y0, samples, control, max_steps):
     data = _data(loop)
     if loop.observer and not loop._compiled.adversarial:
         # constant between restarts: theta at the segment's midpoint (a jump is a restart)
-        data[7][:] = loop.theta_at(float(loop.gain.t_of(0.5 * (s0 + s1))))
+        _set_theta(data, loop.theta_at(float(loop.gain.t_of(0.5 * (s0 + s1)))))
     size = loop.size
     y0 = np.ascontiguousarray(y0, dtype=float)
     atol = np.ascontiguousarray(np.broadcast_to(np.asarray(control.atol, dtype=float), (size,)))
@@ -504,7 +542,7 @@ def dopri_segment(plan, s0, s1, y0, samples, control, max_steps):
     ys = np.empty((samples.size, size))
     started = time.perf_counter()
     status, k, s_last, y_last, steps, nfev = jit["integrate"](
-        tab, data, float(s0), float(s1), y0, samples, float(control.rtol), atol, max_step,
+        tab, *data, float(s0), float(s1), y0, samples, float(control.rtol), atol, max_step,
         int(min(max_steps, np.iinfo(np.int64).max)), h0, ys)
     loop.nfev += nfev + 2
     loop.model_time += time.perf_counter() - started

@@ -28,6 +28,7 @@ segment with them.
 import contextlib
 from dataclasses import dataclass, field
 import io
+import threading
 from typing import Callable, Optional
 import warnings
 
@@ -482,6 +483,11 @@ def _plan(loop, method, entry, form, perm, band):
     return Plan(loop, method, form, fallback, label, loop.rhs, jac)
 
 
+# the step-by-step path records scipy's warnings (warnings.catch_warnings: not thread-safe), and
+# the dopri runs of an empirical limit may run in two threads
+_STEPPING = threading.Lock()
+
+
 def integrate_segment(plan, s0, s1, y0, samples, control, max_steps):
     """Integrate from s0 to s1 (``samples`` in (s0, s1], ``y0`` in the plan's layout).
 
@@ -500,5 +506,6 @@ def integrate_segment(plan, s0, s1, y0, samples, control, max_steps):
         if compiled is not None:
             segment, note = compiled(plan, s0, s1, y0, samples, control, max_steps)
         if segment is None:
-            segment = _step_by_step(plan, s0, s1, y0, samples, control, max_steps)
+            with _STEPPING:
+                segment = _step_by_step(plan, s0, s1, y0, samples, control, max_steps)
     return segment, note

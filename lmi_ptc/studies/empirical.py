@@ -1,6 +1,7 @@
 """The empirical sensitivity limit of a design: bisection with the adversarial theta in
 closed-loop simulation."""
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import warnings
 
@@ -52,17 +53,43 @@ class EmpiricalLimit(Result):
     _repr_fields = ("lower", "upper", "model")
 
 
-def _bisect(converges, upper_start, rtol, max_runs, log):
-    """``(lo, hi)``: converged at lo, not at hi (inf when upper_start converges)."""
+def _bisect(trial, upper_start, rtol, max_runs, record, pool=None, speculate=lambda: False):
+    """``(lo, hi)``: converged at lo, not at hi (inf when upper_start converges).
+
+    ``trial(s)`` runs one scale and returns its log entry (``"converged"`` says the verdict);
+    ``record(entry)`` is called with each run of the bisection, in order. With a thread ``pool``
+    and while ``speculate()``, each step also starts the run that the next step needs if this
+    one converges; a run that is not needed is dropped, unrecorded, so the steps, their log and
+    the result are those of the bisection without a pool.
+    """
+    started = {}
+
+    def start(s):
+        if s not in started:
+            started[s] = pool.submit(trial, s)
+
+    def converges(s):
+        future = started.pop(s, None)
+        entry = future.result() if future is not None else trial(s)
+        record(entry)
+        return entry["converged"]
+
     lo, hi = 0.0, upper_start
     if converges(hi):
         return hi, float("inf")
-    while hi - lo > rtol * hi and len(log) < max_runs:
+    runs = 1
+    while hi - lo > rtol * hi and runs < max_runs:
         mid = 0.5 * (lo + hi)
+        if pool is not None and speculate() and hi - mid > rtol * hi and runs + 1 < max_runs:
+            start(mid)
+            start(0.5 * (mid + hi))
         if converges(mid):
             lo = mid
         else:
             hi = mid
+        runs += 1
+    for future in started.values():     # runs that were not needed: not waited for if not begun
+        future.cancel()
     return lo, hi
 
 
@@ -84,7 +111,7 @@ def _adversarial_run(design, plant, x0, theta, method, try_dopri):
 
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                                 contraction=EMPIRICAL_CONTRACTION, upper_start=0.95, rtol=0.02,
-                                max_runs=14, method="auto", progress=None):
+                                max_runs=14, method="auto", workers=1, progress=None):
     """Bisection on the sensitivity scale with the adversarial theta in closed-loop simulation.
 
     At each trial scale s the Theorem 3 protocol of ``design`` is simulated up to the
@@ -116,6 +143,14 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
         F, at most COMPILED_RHS_MAX states), else simulate's "auto" (LSODA). On the 20 reference
         rows of benchmarks/bench_empirical.py the two give the same verdict at every step; each
         step of ``log`` names the integrator it ran with.
+    workers : int
+        Runs at a time (threads), 1 (default) or more. With 2, each step of the bisection also
+        starts, beside the run it needs, the run that the next step needs if this one
+        converges; a run not needed is dropped, so the runs, ``log`` and the result are those
+        of one worker, only sooner (the N = 8 rows of benchmarks/bench_empirical.py: about
+        1.4 times). Only dopri's runs, compiled without the GIL, run side by side: with any
+        other integrator the runs go one at a time. A study, which already runs its rows in
+        parallel, keeps 1.
     progress : None, bool or callable
         Progress of the runs (the library never prints): None or False (default) silent; True
         a tqdm bar when tqdm is installed (silent without it); a callable
@@ -146,31 +181,39 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     contraction = fraction(contraction, "contraction")
     rtol = relative_tolerance(rtol, "rtol")
     max_runs = positive_int(max_runs, "max_runs")
+    workers = positive_int(workers, "workers")
     method = one_of(method, "method", METHODS)
     progress = progress_option(progress)
     log = []
 
     try_dopri = method == "auto"   # until the first run says whether dopri covers the loop
 
-    def converges(s):
+    def trial(s):
         nonlocal try_dopri
-        with warnings.catch_warnings():
-            # the trial boxes exceed the design's delta_theta on purpose
-            warnings.simplefilter("ignore", SimulationWarning)
-            res, try_dopri = _adversarial_run(design, plant, x0, AdversarialSensitivity(
-                delta_theta=s * prof), method, try_dopri)
+        res, try_dopri = _adversarial_run(design, plant, x0, AdversarialSensitivity(
+            delta_theta=s * prof), method, try_dopri)
         e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
         ok = (res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1)
               and e1 <= contraction * e0)
-        log.append({"max_delta_theta": float(s), "converged": bool(ok),
-                    "stop_reason": res.stop_reason,
-                    "error_ratio": float(e1 / e0) if e0 > 0 else float("nan"),
-                    "method": res.info["method"]})
-        report.step(f"max delta_theta {s:.6g}: " + ("converged" if ok else "did not converge"))
-        return ok
+        return {"max_delta_theta": float(s), "converged": bool(ok),
+                "stop_reason": res.stop_reason,
+                "error_ratio": float(e1 / e0) if e0 > 0 else float("nan"),
+                "method": res.info["method"]}
 
-    with reporter(progress, max_runs, "empirical limit") as report:
-        lo, hi = _bisect(converges, upper_start, rtol, max_runs, log)
+    def record(entry):
+        log.append(entry)
+        report.step(f"max delta_theta {entry['max_delta_theta']:.6g}: "
+                    + ("converged" if entry["converged"] else "did not converge"))
+
+    def speculate():   # dopri's compiled runs leave the GIL; the others run one at a time
+        return workers > 1 and log[0]["method"].startswith("dopri")
+
+    # the trial boxes exceed the design's delta_theta on purpose (the filter is set here, in
+    # this thread, since warnings.catch_warnings is not thread-safe)
+    with reporter(progress, max_runs, "empirical limit") as report, \
+            ThreadPoolExecutor(workers) as pool, warnings.catch_warnings():
+        warnings.simplefilter("ignore", SimulationWarning)
+        lo, hi = _bisect(trial, upper_start, rtol, max_runs, record, pool, speculate)
         report.finish(f"converged up to max delta_theta {lo:.6g}")
     criterion = (f"adversarial theta against the design's V ({design.model} model), the design's "
                  "protocol to the prescribed time; converged when the final tracking error is at "

@@ -693,7 +693,8 @@ def test_empirical_limit_profile_is_normalized(paper_design, monkeypatch, profil
     boxes = []
 
     def simulate(design, plant, theta, **kw):
-        boxes.append(theta.deviation(4, None)[1:])
+        if kw["t_end"] == design.problem.T:      # not the probe of whether dopri covers it
+            boxes.append(theta.deviation(4, None)[1:])
         return _FakeRun(0.0)
     monkeypatch.setattr(simulation, "simulate", simulate)
     result = empirical_delta_theta_limit(paper_design, profile=profile, upper_start=0.5)

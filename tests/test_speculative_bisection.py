@@ -30,12 +30,12 @@ class Trials:
         return {"max_delta_theta": s, "converged": s < self.limit}
 
 
-def _run(limit, workers, speculate=True, pause=0.0, **kw):
+def _run(limit, workers, pause=0.0, **kw):
     trials, records = Trials(limit, pause), []
     args = dict(dict(upper_start=0.95, rtol=0.02, max_runs=14), **kw)
     with ThreadPoolExecutor(workers) as pool:
         lo, hi = _bisect(trials, record=records.append, pool=pool if workers > 1 else None,
-                         speculate=lambda: speculate, **args)
+                         **args)
     return (lo, hi), [r["max_delta_theta"] for r in records], trials
 
 
@@ -57,15 +57,22 @@ def test_a_step_that_converges_has_its_next_run_started_already():
     assert steps == pytest.approx([0.95, 0.475, 0.7125, 0.83125, 0.890625, 0.8609375,
                                    0.87578125], rel=1e-12)
     assert trials.most == 2                                   # two runs at a time
-    # the one guess that did not come true: 0.890625 converging (the last step guesses nothing:
-    # the bracket is narrow enough whatever its verdict)
+    # the one guess that did not come true: 0.890625 converging (the first guess, that 0.95
+    # does not converge, came true; the last step guesses nothing: the bracket is narrow
+    # enough whatever its verdict)
     assert [s for s in trials.started if s not in steps] == pytest.approx(
         [0.5 * (0.890625 + 0.95)], rel=1e-12)
 
 
-def test_no_speculation_runs_one_at_a_time():
-    _, steps, trials = _run(0.5, 2, speculate=False, pause=0.01)
+def test_without_a_pool_the_runs_go_one_at_a_time():
+    _, steps, trials = _run(0.5, 1, pause=0.01)
     assert trials.started == steps and trials.most == 1
+
+
+def test_an_upper_start_that_converges_drops_the_guess_beside_it():
+    result, steps, trials = _run(0.96, 2)
+    assert result == (0.95, float("inf")) and steps == [0.95]
+    assert sorted(trials.started) == [0.475, 0.95]
 
 
 def test_a_failing_trial_is_raised_in_the_caller():
@@ -74,4 +81,4 @@ def test_a_failing_trial_is_raised_in_the_caller():
             raise RuntimeError(f"run at {s} failed")
         return {"max_delta_theta": s, "converged": False}
     with ThreadPoolExecutor(2) as pool, pytest.raises(RuntimeError, match="failed"):
-        _bisect(trial, 0.95, 0.02, 14, lambda entry: None, pool, lambda: True)
+        _bisect(trial, 0.95, 0.02, 14, lambda entry: None, pool)

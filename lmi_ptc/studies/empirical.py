@@ -53,14 +53,14 @@ class EmpiricalLimit(Result):
     _repr_fields = ("lower", "upper", "model")
 
 
-def _bisect(trial, upper_start, rtol, max_runs, record, pool=None, speculate=lambda: False):
+def _bisect(trial, upper_start, rtol, max_runs, record, pool=None):
     """``(lo, hi)``: converged at lo, not at hi (inf when upper_start converges).
 
     ``trial(s)`` runs one scale and returns its log entry (``"converged"`` says the verdict);
-    ``record(entry)`` is called with each run of the bisection, in order. With a thread ``pool``
-    and while ``speculate()``, each step also starts the run that the next step needs if this
-    one converges; a run that is not needed is dropped, unrecorded, so the steps, their log and
-    the result are those of the bisection without a pool.
+    ``record(entry)`` is called with each run of the bisection, in order. With a thread
+    ``pool``, each step also starts the run that the next step needs if this one converges
+    (the first step: if upper_start does not); a run that is not needed is dropped, unrecorded,
+    so the steps, their log and the result are those of the bisection without a pool.
     """
     started = {}
 
@@ -75,12 +75,15 @@ def _bisect(trial, upper_start, rtol, max_runs, record, pool=None, speculate=lam
         return entry["converged"]
 
     lo, hi = 0.0, upper_start
+    if pool is not None and max_runs > 1:
+        start(hi)
+        start(0.5 * hi)
     if converges(hi):
         return hi, float("inf")
     runs = 1
     while hi - lo > rtol * hi and runs < max_runs:
         mid = 0.5 * (lo + hi)
-        if pool is not None and speculate() and hi - mid > rtol * hi and runs + 1 < max_runs:
+        if pool is not None and hi - mid > rtol * hi and runs + 1 < max_runs:
             start(mid)
             start(0.5 * (mid + hi))
         if converges(mid):
@@ -88,25 +91,25 @@ def _bisect(trial, upper_start, rtol, max_runs, record, pool=None, speculate=lam
         else:
             hi = mid
         runs += 1
-    for future in started.values():     # runs that were not needed: not waited for if not begun
+    for future in started.values():     # runs not needed: dropped if not begun
         future.cancel()
     return lo, hi
 
 
-def _adversarial_run(design, plant, x0, theta, method, try_dopri):
-    """One run of the bisection to the prescribed time, and whether dopri ran it: with
-    ``try_dopri`` (``method="auto"``) "dopri" where that covers the loop (it refuses before
-    integrating), else simulate's ``method``."""
-    from ..simulation import simulate
+def _runs_method(design, plant, x0, method):
+    """The runs' integrator: for ``method="auto"``, "dopri" where it covers the loop (probed by
+    a run to T * 1e-6: dopri refuses a loop it does not cover before integrating), else
+    simulate's "auto"; any other method as it is."""
+    from ..simulation import AdversarialSensitivity, simulate
     from ..simulation.dopri import DopriUnsupported
-    options = dict(x0=x0, theta=theta, t_end=design.problem.T, enforce_bounds=False,
-                   lyapunov=False, n_points=201)
-    if try_dopri:
-        try:
-            return simulate(design, plant, method="dopri", **options), True
-        except DopriUnsupported:
-            pass
-    return simulate(design, plant, method=method, **options), False
+    if method != "auto":
+        return method
+    try:
+        simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=0.0),
+                 t_end=design.problem.T * 1e-6, lyapunov=False, n_points=2, method="dopri")
+    except DopriUnsupported:
+        return "auto"
+    return "dopri"
 
 
 def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
@@ -164,7 +167,7 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     """
     from ..design import OutputFeedbackDesign
     from ..robust import RobustDesign
-    from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning
+    from ..simulation import AdversarialSensitivity, IntegratorChain, SimulationWarning, simulate
     from ..simulation.integrators import METHODS
     if not isinstance(design, (OutputFeedbackDesign, RobustDesign)):
         raise ModelError("design must be an OutputFeedbackDesign (Theorem 3 or 4) or a real-loop "
@@ -186,12 +189,12 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
     progress = progress_option(progress)
     log = []
 
-    try_dopri = method == "auto"   # until the first run says whether dopri covers the loop
+    runs_method = _runs_method(design, plant, x0, method)
 
     def trial(s):
-        nonlocal try_dopri
-        res, try_dopri = _adversarial_run(design, plant, x0, AdversarialSensitivity(
-            delta_theta=s * prof), method, try_dopri)
+        res = simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=s * prof),
+                       t_end=pb.T, enforce_bounds=False, lyapunov=False, n_points=201,
+                       method=runs_method)
         e0, e1 = res.metrics["tracking_error_initial"], res.metrics["tracking_error_final"]
         ok = (res.stop_reason in ("prescribed_time", "t_end") and np.isfinite(e1)
               and e1 <= contraction * e0)
@@ -205,15 +208,15 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
         report.step(f"max delta_theta {entry['max_delta_theta']:.6g}: "
                     + ("converged" if entry["converged"] else "did not converge"))
 
-    def speculate():   # dopri's compiled runs leave the GIL; the others run one at a time
-        return workers > 1 and log[0]["method"].startswith("dopri")
-
     # the trial boxes exceed the design's delta_theta on purpose (the filter is set here, in
-    # this thread, since warnings.catch_warnings is not thread-safe)
+    # this thread, since warnings.catch_warnings is not thread-safe); dopri's compiled runs
+    # leave the GIL, the others run one at a time
     with reporter(progress, max_runs, "empirical limit") as report, \
             ThreadPoolExecutor(workers) as pool, warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationWarning)
-        lo, hi = _bisect(trial, upper_start, rtol, max_runs, record, pool, speculate)
+        side_by_side = workers > 1 and runs_method == "dopri"
+        lo, hi = _bisect(trial, upper_start, rtol, max_runs, record,
+                         pool if side_by_side else None)
         report.finish(f"converged up to max delta_theta {lo:.6g}")
     criterion = (f"adversarial theta against the design's V ({design.model} model), the design's "
                  "protocol to the prescribed time; converged when the final tracking error is at "

@@ -17,9 +17,10 @@ V (block diagonal: ``blockdiag(Pc, c P0)``, or the real loop's P) by its diagona
 ring of 8 followers a 16 x 16 block and eight 2 x 2 ones: 288 of its 1024 entries), applied
 column by column. The results agree with the numpy path to rounding (tests/test_dopri.py). Its
 data are three flat arrays passed as they are, and the adversary and theta are inlined: every
-array taken out of a tuple, sliced or passed to a call that is not inlined costs an atomic
-reference count, and these were about a fifth of a call (which is now about 0.9 us on a ring of
-8 followers, against 1.1 us).
+array taken out of a tuple or passed to a call that is not inlined costs an atomic reference
+count, and these were about a fifth of a call; the products run on slices local to the kernel
+(whose counts the compiler drops), which it vectorizes. A call takes about 0.7 us on a ring of 8
+followers, against 1.1 us before.
 
 An explicit pair's steps are bounded by stability: on a smooth run (constant theta) it takes
 some 20 times LSODA's steps whatever the tolerance, and is slower than LSODA; on the chattering
@@ -98,14 +99,14 @@ def _tableau(name):
 
 
 # -- the compiled kernel ------------------------------------------------------------------------
-# The loop's data is three flat arrays, passed as they are (every array taken out of a tuple, or
-# sliced, costs an atomic reference count, about a third of the kernel's time): the integers
+# The loop's data is three flat arrays, passed as they are (every array taken out of a tuple
+# costs an atomic reference count at each call: the module's docstring): the integers
 # ``ip`` = [n, na, observer, adversarial, axis_tau, blocks | block starts | block offsets], the
 # constants ``fp`` = [b, T, t_f, delta, smoothing | mK | G | dev | Lfull' | the blocks of V, each
 # transposed] and the scratch ``work`` = [theta | s | u | xi | V xi | r^k]; _offsets gives where
-# each starts. The products run column by column (contiguous, vectorized loops); each sum keeps
-# the order of the row-by-row sum over the nonzeros (a zero adds nothing), so the results are
-# the same as summing over the nonzeros.
+# each starts. The products run column by column on slices (contiguous loops the compiler
+# vectorizes); each sum keeps the order of the row-by-row sum over the nonzeros (a zero adds
+# nothing), so the results are the same as summing over the nonzeros.
 
 _HEAD = 6   # ip[:6] = n, na, observer, adversarial, axis_tau, blocks; fp[:5] = b, T, t_f, delta,
             # smoothing
@@ -144,12 +145,12 @@ def _rhs(s, z, out, o, ip, fp, work):
         for j in range(n):
             acc += z[xh0 + a * n + j] * fp[o_mK + j] * work[o_r + n - j]
         work[o_s + a] = acc
-    for a in range(na):                       # u = Lfull s, column by column
-        work[o_u + a] = 0.0
+    u = work[o_u:o_u + na]                    # u = Lfull s, column by column
+    u[:] = 0.0
     for q in range(na):
-        sq, col = work[o_s + q], o_lt + q * na
+        sq, col = work[o_s + q], fp[o_lt + q * na:o_lt + (q + 1) * na]
         for a in range(na):
-            work[o_u + a] += fp[col + a] * sq
+            u[a] += col[a] * sq
     for a in range(na):
         for j in range(n - 1):
             out[o + a * n + j] = z[a * n + j + 1]
@@ -186,10 +187,11 @@ def _adversary(z, ip, fp, work):
     for blk in range(blocks):                 # V xi, column by column of each block
         b0, size = ip[_HEAD + blk], ip[_HEAD + blk + 1] - ip[_HEAD + blk]
         o = o_V + ip[_HEAD + blocks + 1 + blk]
+        wk = work[o_w + b0:o_w + b0 + size]
         for j in range(size):
-            xj, col = work[o_xi + b0 + j], o + j * size
+            xj, col = work[o_xi + b0 + j], fp[o + j * size:o + (j + 1) * size]
             for i in range(size):
-                work[o_w + b0 + i] += fp[col + i] * xj
+                wk[i] += col[i] * xj
     theta_of_weights(z, n, na, fp, o_G, fp, o_dev, fp[4], work, o_w, work, 0)
 
 

@@ -18,7 +18,7 @@ second thread). The verdicts of each bisection step are compared with the numpy 
 dopri, with the compiled path's; dopri2's runs and error ratios with dopri's.
 
 Usage: python benchmarks/bench_empirical.py [--resume] [--row-timeout 1800]
-       [--paths compiled,numpy,dopri,dopri2] [--rerun dopri]
+       [--paths compiled,numpy,dopri,dopri2] [--rerun dopri] [--repeat 3]
 Prints the table, saves benchmarks/results/empirical.{json,md} and its section of
 docs/benchmarks.md; rows are journaled to benchmarks/results/empirical_rows.jsonl.
 """
@@ -58,9 +58,10 @@ def _design(graph, N, which):
         return design_real_loop(pb, kappa_a=DEFAULT_DESIGN["kappa_a"], strict=False)
 
 
-def row(graph, N, which, path):
+def row(graph, N, which, path, repeat=1):
     """One design's empirical limit on one path ("compiled", "numpy", "dopri" or "dopri2":
-    dopri with ``workers=2``), in a fresh process."""
+    dopri with ``workers=2``), in a fresh process: the least time of ``repeat`` bisections (the
+    machine's speed varies by some 30 % between minutes; the others are kept in times_s)."""
     from lmi_ptc.simulation import compiled
     from lmi_ptc.studies import empirical_delta_theta_limit
     design = _design(graph, N, which)
@@ -75,9 +76,12 @@ def row(graph, N, which, path):
         warmup = time.perf_counter() - t0
     else:
         compiled.ENABLED = False
-    t0 = time.perf_counter()
-    limit = empirical_delta_theta_limit(design, method=method, workers=workers)
-    return {"b": float(design.b), "time_s": time.perf_counter() - t0, "warmup_s": warmup,
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        limit = empirical_delta_theta_limit(design, method=method, workers=workers)
+        times.append(time.perf_counter() - t0)
+    return {"b": float(design.b), "time_s": min(times), "times_s": times, "warmup_s": warmup,
             "upper": limit.upper, "runs": len(limit.log),
             "verdicts": [r["converged"] for r in limit.log],
             "ratios": [r["error_ratio"] for r in limit.log]}
@@ -158,6 +162,8 @@ def main(argv=None):
     parser.add_argument("--row-timeout", type=float, default=1800.0)
     parser.add_argument("--paths", default=",".join(PATHS),
                         help="the paths to run, comma-separated (rows journaled are kept)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="bisections per row, the least time reported")
     parser.add_argument("--rerun", default="",
                         help="paths whose journaled rows are run again, comma-separated")
     args = parser.parse_args(argv)
@@ -172,8 +178,8 @@ def main(argv=None):
             key = {"graph": graph, "N": N, "design": which, "path": path}
             if find_row(rows, key):
                 continue
-            r = dict(key, **run_in_fresh_process(row, graph, N, which, path,
-                                                 timeout=args.row_timeout))
+            r = dict(key, **run_in_fresh_process(row, graph, N, which, path, args.repeat,
+                                                 timeout=args.row_timeout * args.repeat))
             rows.append(r)
             write_rows(JOURNAL, rows)
             print(f"  {key}: {r.get('time_s')} s, upper {r.get('upper')} {r.get('error', '')}",
@@ -189,9 +195,11 @@ def main(argv=None):
         "side (`lmi_ptc.simulation.dopri`), its verdicts compared step by step with the "
         "compiled LSODA path's; and dopri with `workers=2` (each bisection step also starts, "
         "in a second thread, the run the next step needs if this one converges; its runs and "
-        "their error ratios compared with one worker's). Times are wall seconds of the bisection after a warm-up run "
-        "(numba's compilation or the load of its disk cache: `dopri warm-up`); the machine is "
-        "shared, so they vary between runs. With the same verdicts on every row, dopri is the "
+        "their error ratios compared with one worker's). Times are wall seconds of the "
+        "bisection after a warm-up run (numba's compilation or the load of its disk cache: "
+        "`dopri warm-up`), the least of `--repeat` bisections where the row has `times_s` in "
+        "the journal; the machine is shared, and its speed varies by some 30 % between "
+        "minutes. With the same verdicts on every row, dopri is the "
         "empirical limit's default (`method=\"auto\"`) where it covers the loop (numba "
         "installed, no plant F, at most COMPILED_RHS_MAX states).", "", "### Targets", "",
         _targets(rows), "", _table(rows)])

@@ -186,10 +186,10 @@ def _adversary(z, ip, fp, work):
         work[o_w + i] = 0.0
     for blk in range(blocks):                 # V xi, column by column of each block
         b0, size = ip[_HEAD + blk], ip[_HEAD + blk + 1] - ip[_HEAD + blk]
-        o = o_V + ip[_HEAD + blocks + 1 + blk]
+        ob = o_V + ip[_HEAD + blocks + 1 + blk]
         wk = work[o_w + b0:o_w + b0 + size]
         for j in range(size):
-            xj, col = work[o_xi + b0 + j], fp[o + j * size:o + (j + 1) * size]
+            xj, col = work[o_xi + b0 + j], fp[ob + j * size:ob + (j + 1) * size]
             for i in range(size):
                 wk[i] += col[i] * xj
     theta_of_weights(z, n, na, fp, o_G, fp, o_dev, fp[4], work, o_w, work, 0)

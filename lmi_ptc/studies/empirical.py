@@ -100,13 +100,15 @@ def _runs_method(design, plant, x0, method):
     """The runs' integrator: for ``method="auto"``, "dopri" where it covers the loop (probed by
     a run to T * 1e-6: dopri refuses a loop it does not cover before integrating), else
     simulate's "auto"; any other method as it is."""
-    from ..simulation import AdversarialSensitivity, simulate
+    from ..simulation import AdversarialSensitivity, SimulationWarning, simulate
     from ..simulation.dopri import DopriUnsupported
     if method != "auto":
         return method
     try:
-        simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=0.0),
-                 t_end=design.problem.T * 1e-6, lyapunov=False, n_points=2, method="dopri")
+        with warnings.catch_warnings():     # of a run that is not one of the limit's
+            warnings.simplefilter("ignore", SimulationWarning)
+            simulate(design, plant, x0=x0, theta=AdversarialSensitivity(delta_theta=0.0),
+                     t_end=design.problem.T * 1e-6, lyapunov=False, n_points=2, method="dopri")
     except DopriUnsupported:
         return "auto"
     return "dopri"

@@ -152,8 +152,8 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
         Runs at a time (threads), 1 (default) or more. With 2, each step of the bisection also
         starts, beside the run it needs, the run that the next step needs if this one
         converges; a run not needed is dropped, so the runs, ``log`` and the result are those
-        of one worker, only sooner (the N = 8 rows of benchmarks/bench_empirical.py: about
-        1.4 times). Only dopri's runs, compiled without the GIL, run side by side: with any
+        of one worker, only sooner (the N = 8 rows of benchmarks/bench_empirical.py: 1.2 to
+        1.3 times). Only dopri's runs, compiled without the GIL, run side by side: with any
         other integrator the runs go one at a time. A study, which already runs its rows in
         parallel, keeps 1.
     progress : None, bool or callable

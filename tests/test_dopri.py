@@ -241,16 +241,25 @@ def test_an_empirical_limit_has_the_same_verdicts_as_lsoda(designs):
 
 def test_two_workers_give_the_same_empirical_limit(designs):
     """workers=2 (the next run started in a second thread, without the GIL): the same runs, to
-    the last bit of every error ratio, and the same bracket; a loop dopri does not cover runs
-    one at a time (LSODA's Python callbacks hold the GIL)."""
+    the last bit of every error ratio, and the same bracket."""
     d = designs["output_feedback"]
     one = empirical_delta_theta_limit(d, max_runs=5)
     two = empirical_delta_theta_limit(d, max_runs=5, workers=2)
     assert two.log == one.log and (two.lower, two.upper) == (one.lower, one.upper)
     assert len(one.log) == 5 and one.log[0]["method"].startswith("dopri")
-    plant = IntegratorChain(2, 4, F=lambda t, X: 0 * X)
-    lsoda = empirical_delta_theta_limit(d, plant=plant, max_runs=2, workers=2)
-    assert lsoda.log == empirical_delta_theta_limit(d, plant=plant, max_runs=2).log
+
+
+def test_the_runs_method_is_probed_before_the_first_run(designs, monkeypatch):
+    """dopri where it covers the loop (then two workers go side by side), simulate's "auto"
+    where it does not (a plant with F, numba disabled), any other method as it is."""
+    from lmi_ptc.studies.empirical import _runs_method
+    d, x0 = designs["output_feedback"], X0
+    chain, with_f = IntegratorChain(2, 4), IntegratorChain(2, 4, F=lambda t, X: 0 * X)
+    assert _runs_method(d, chain, x0, "auto") == "dopri"
+    assert _runs_method(d, with_f, x0, "auto") == "auto"
+    assert _runs_method(d, with_f, x0, "LSODA") == "LSODA"
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    assert _runs_method(d, chain, x0, "auto") == "auto"
 
 
 def test_an_empirical_limit_runs_dopri_by_default_where_it_covers_the_loop(designs, monkeypatch):

@@ -702,6 +702,29 @@ def test_empirical_limit_profile_is_normalized(paper_design, monkeypatch, profil
     assert boxes[0] == pytest.approx(0.5 * np.array(normalized))   # half-widths s * profile
 
 
+def test_a_guess_still_running_at_the_end_warns_nobody(paper_design, monkeypatch):
+    """workers=2 and an upper_start that converges: the guess beside it (0.475) is still
+    running when the bisection ends; the pool waits for it before the limit's warning filter
+    goes, so its SimulationWarning (a trial box beyond the design's, on purpose) stays silent."""
+    import time
+    import warnings
+    import lmi_ptc.simulation as simulation
+    from lmi_ptc.exceptions import SimulationWarning
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+
+    def simulate(design, plant, theta, **kw):
+        if kw["t_end"] == design.problem.T and _trial_scale(theta) < 0.9:
+            time.sleep(0.3)                                   # the guess ends last
+            warnings.warn("theta beyond the design's box", SimulationWarning)
+        return _FakeRun(0.0)
+    monkeypatch.setattr(simulation, "simulate", simulate)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        limit = empirical_delta_theta_limit(paper_design, upper_start=0.95, workers=2)
+    assert (limit.lower, limit.upper) == (0.95, np.inf) and len(limit.log) == 1
+    assert not [w for w in caught if issubclass(w.category, SimulationWarning)]
+
+
 def test_empirical_limit_logs_the_error_ratio(paper_design, monkeypatch):
     import lmi_ptc.simulation as simulation
     from lmi_ptc.studies.empirical import empirical_delta_theta_limit

@@ -211,10 +211,11 @@ def empirical_delta_theta_limit(design, *, plant=None, x0=None, profile=None,
                     + ("converged" if entry["converged"] else "did not converge"))
 
     # the trial boxes exceed the design's delta_theta on purpose (the filter is set here, in
-    # this thread, since warnings.catch_warnings is not thread-safe); dopri's compiled runs
+    # this thread, since warnings.catch_warnings is not thread-safe, and the pool, closed
+    # first, waits for a guess still running before the filter goes); dopri's compiled runs
     # leave the GIL, the others run one at a time
     with reporter(progress, max_runs, "empirical limit") as report, \
-            ThreadPoolExecutor(workers) as pool, warnings.catch_warnings():
+            warnings.catch_warnings(), ThreadPoolExecutor(workers) as pool:
         warnings.simplefilter("ignore", SimulationWarning)
         side_by_side = workers > 1 and runs_method == "dopri"
         lo, hi = _bisect(trial, upper_start, rtol, max_runs, record,

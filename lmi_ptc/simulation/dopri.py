@@ -472,8 +472,8 @@ def _data(loop):
                           gain.delta if practical else 1.0, cr.smoothing],
                          loop._mK, loop.G, cr.dev, np.asarray(loop._lfull, dtype=float).T.ravel(),
                          *blocks]).astype(float)
-    dim = 2 * loop.N * loop.n
-    work = np.zeros(3 * loop.na + 2 * dim + loop.n + 2)
+    o_r = getattr(_offsets, "py_func", _offsets)(loop.n, loop.na)[-1]
+    work = np.zeros(o_r + loop.n + 2)          # ... | r^0 .. r^(n+1)
     work[:loop.na] = 1.0
     loop._dopri_data = (ip, fp, work)
     return loop._dopri_data

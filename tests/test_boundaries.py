@@ -725,6 +725,29 @@ def test_a_guess_still_running_at_the_end_warns_nobody(paper_design, monkeypatch
     assert not [w for w in caught if issubclass(w.category, SimulationWarning)]
 
 
+@pytest.mark.parametrize("dopri_covers", [True, False])
+def test_only_dopri_runs_go_side_by_side(paper_design, monkeypatch, dopri_covers):
+    """workers=2: the runs leave the calling thread only when the probe says dopri runs them
+    (LSODA's callbacks hold the GIL, and ODEPACK is not thread-safe)."""
+    import threading
+    import lmi_ptc.simulation as simulation
+    from lmi_ptc.simulation.dopri import DopriUnsupported
+    from lmi_ptc.studies.empirical import empirical_delta_theta_limit
+    threads = []
+
+    def simulate(design, plant, theta, **kw):
+        if kw["t_end"] < design.problem.T:                  # the probe
+            if not dopri_covers:
+                raise DopriUnsupported("not covered")
+        else:
+            threads.append(threading.current_thread() is threading.main_thread())
+        return _FakeRun(0.0 if _trial_scale(theta) < 0.6 else 1.0)
+    monkeypatch.setattr(simulation, "simulate", simulate)
+    limit = empirical_delta_theta_limit(paper_design, upper_start=0.95, workers=2)
+    assert len(limit.log) > 2
+    assert all(threads) is not dopri_covers
+
+
 def test_empirical_limit_logs_the_error_ratio(paper_design, monkeypatch):
     import lmi_ptc.simulation as simulation
     from lmi_ptc.studies.empirical import empirical_delta_theta_limit

@@ -64,6 +64,14 @@ def test_a_step_that_converges_has_its_next_run_started_already():
         [0.5 * (0.890625 + 0.95)], rel=1e-12)
 
 
+@pytest.mark.parametrize("max_runs", [1, 2, 3])
+def test_no_guess_is_started_beyond_the_run_budget(max_runs):
+    """The limit 0.94: every step after the first converges, so every guess comes true and no
+    run beyond the ones recorded may start, the budget's last included."""
+    _, steps, trials = _run(0.94, 2, max_runs=max_runs)
+    assert len(steps) == max_runs and sorted(trials.started) == sorted(steps)
+
+
 def test_without_a_pool_the_runs_go_one_at_a_time():
     _, steps, trials = _run(0.5, 1, pause=0.01)
     assert trials.started == steps and trials.most == 1
